@@ -1,0 +1,424 @@
+"""Physical parameters of an FSMS rig: dataclasses, TOML loading, validation, presets.
+
+All values are SI (m, kg, Pa, s, rad).  A rig is described by a TOML file (see
+``fsms params table1`` for a complete commented example) or by the name of a preset shipped
+in ``fsms/presets``.  Validation collects every problem in one :class:`ParamsError` so a user
+fixes a file in one pass.
+"""
+
+from __future__ import annotations
+
+import math
+import sys
+from dataclasses import MISSING, dataclass, field, fields, replace
+from importlib import resources
+from pathlib import Path
+from typing import Any
+
+if sys.version_info >= (3, 11):
+    import tomllib
+else:  # pragma: no cover - exercised only on Python 3.10
+    import tomli as tomllib
+
+__all__ = [
+    "BASES",
+    "FORMULATIONS",
+    "Beam",
+    "Link",
+    "Lumped",
+    "Macro",
+    "ModelOptions",
+    "Params",
+    "ParamsError",
+    "list_presets",
+    "load_params",
+    "params_from_dict",
+    "to_toml",
+]
+
+BASES = ("polynomial", "clamped-free", "junkins")
+FORMULATIONS = ("full", "paper", "lumped")
+MAX_MODES = 12
+MAX_LINKS = 3
+
+
+class ParamsError(ValueError):
+    """Invalid rig parameters; the message lists every problem found."""
+
+
+def _f(unit: str, doc: str, **kw: Any) -> Any:
+    return field(metadata={"unit": unit, "doc": doc}, **kw)
+
+
+# Rules used by validation: "pos" > 0, "nonneg" >= 0, "any" finite.
+_RULES: dict[str, dict[str, str]] = {}
+
+
+@dataclass(frozen=True)
+class Beam:
+    """Euler-Bernoulli cantilever clamped to the macro manipulator's tip."""
+
+    length: float = _f("m", "beam length L_f")
+    E: float = _f("Pa", "Young's modulus")
+    I: float = _f("m^4", "second moment of area for bending in the horizontal plane")
+    mass_per_length: float = _f("kg/m", "mass per unit length rho")
+    thickness: float = _f("m", "thickness in the bending direction e_b (strain lever arm e_b/2)")
+    width: float = _f("m", "width h_b (informative)", default=0.0)
+    damping_ratio: float = _f("-", "modal viscous damping ratio of the bare beam's modes",
+                              default=0.0)
+    gauge_position: float = _f("m", "strain gauge distance from the clamp", default=0.0)
+
+    @property
+    def EI(self) -> float:
+        return self.E * self.I
+
+    @property
+    def mass(self) -> float:
+        return self.mass_per_length * self.length
+
+
+_RULES["beam"] = {"length": "pos", "E": "pos", "I": "pos", "mass_per_length": "pos",
+                  "thickness": "pos", "width": "nonneg", "damping_ratio": "nonneg",
+                  "gauge_position": "nonneg"}
+
+
+@dataclass(frozen=True)
+class Link:
+    """One rigid link of the planar micro manipulator."""
+
+    length: float = _f("m", "joint-to-joint length")
+    mass: float = _f("kg", "link mass")
+    com: float = _f("m", "distance from the joint to the centre of mass (default length/2)",
+                    default=float("nan"))
+    inertia: float = _f("kg m^2", "inertia about the centre of mass (0 = point mass)",
+                        default=0.0)
+
+    def __post_init__(self) -> None:
+        if isinstance(self.com, float) and math.isnan(self.com) and _is_number(self.length):
+            object.__setattr__(self, "com", self.length / 2.0)
+
+
+_RULES["link"] = {"length": "pos", "mass": "pos", "com": "nonneg", "inertia": "nonneg"}
+
+
+@dataclass(frozen=True)
+class Macro:
+    """Cylindrical (r, theta, z) macro manipulator carrying the beam clamp.
+
+    Its motion is a prescribed input (see the simulation scenarios); only the geometry at
+    rest is a parameter.  The beam points radially outward from the slew axis.
+    """
+
+    radius: float = _f("m", "distance from the slew axis to the beam clamp", default=0.0)
+
+
+_RULES["macro"] = {"radius": "nonneg"}
+
+
+@dataclass(frozen=True)
+class ModelOptions:
+    modes: int = _f("-", "number of assumed beam modes (1..12)", default=1)
+    basis: str = _f("-", "admissible functions: polynomial | clamped-free | junkins (eq. 3)",
+                    default="polynomial")
+    formulation: str = _f("-", "full (exact planar kinematics) | paper (eqs. 2, 6-9 as "
+                          "printed) | lumped (coefficients given in [lumped])", default="full")
+
+
+@dataclass(frozen=True)
+class Lumped:
+    """Coefficients of eq. 8 given directly (1 link, 1 mode), as printed in eqs. 17-18."""
+
+    M_rr: float = _f("kg m^2", "joint inertia M_rr")
+    M_rf: float = _f("kg m", "amplitude of the coupling M_rf = M_rf cos q_r")
+    M_ff: float = _f("kg", "modal mass M_ff")
+    K_ff: float = _f("N/m", "modal stiffness K_ff")
+    b: float = _f("1/m", "input coefficient of the flexible equation (eq. 8 right side)",
+                  default=0.0)
+    psi_tip: float = _f("-", "shape function at the tip psi(L_f), tip displacement = psi q_f",
+                        default=1.0)
+    strain_per_q: float = _f("1/m", "strain at the gauge per unit modal coordinate (K_form)",
+                             default=0.0)
+    damping_ratio: float = _f("-", "viscous damping ratio of the flexible equation",
+                              default=0.0)
+
+
+_RULES["lumped"] = {"M_rr": "pos", "M_rf": "any", "M_ff": "pos", "K_ff": "pos", "b": "any",
+                    "psi_tip": "any", "strain_per_q": "any", "damping_ratio": "nonneg"}
+
+
+@dataclass(frozen=True)
+class Params:
+    """A complete rig description."""
+
+    name: str = "custom"
+    beam: Beam | None = None
+    links: tuple[Link, ...] = ()
+    macro: Macro = field(default_factory=Macro)
+    model: ModelOptions = field(default_factory=ModelOptions)
+    lumped: Lumped | None = None
+    description: str = ""
+
+    @property
+    def n_links(self) -> int:
+        return 1 if self.model.formulation == "lumped" else len(self.links)
+
+    def with_model(self, **changes: Any) -> Params:
+        """Copy with some [model] options replaced (``None`` values are ignored)."""
+        changes = {k: v for k, v in changes.items() if v is not None}
+        if not changes:
+            return self
+        data = to_dict(self)
+        data.setdefault("model", {}).update(changes)
+        return params_from_dict(data, source=self.name)
+
+
+# ---------------------------------------------------------------------------- loading
+
+
+def _is_number(v: Any) -> bool:
+    return isinstance(v, (int, float)) and not isinstance(v, bool)
+
+
+def _check_section(cls: type, data: Any, where: str, rules: dict[str, str],
+                   problems: list[str]) -> Any:
+    """Build dataclass ``cls`` from ``data``; append problems; return instance or None."""
+    if not isinstance(data, dict):
+        problems.append(f"{where} must be a table")
+        return None
+    known = {f.name: f for f in fields(cls)}
+    for key in data:
+        if key not in known:
+            problems.append(f"unknown key '{where}.{key}'")
+    kwargs: dict[str, Any] = {}
+    ok = True
+    for name, f in known.items():
+        required = f.default is MISSING and f.default_factory is MISSING
+        if name not in data:
+            if required:
+                problems.append(f"missing {where}.{name} [{f.metadata.get('unit', '')}]")
+                ok = False
+            continue
+        value = data[name]
+        rule = rules.get(name)
+        if rule is None:  # string / int options are checked by the caller
+            kwargs[name] = value
+            continue
+        if not _is_number(value):
+            problems.append(f"{where}.{name} must be a number (got {value!r})")
+            ok = False
+            continue
+        value = float(value)
+        if not math.isfinite(value):
+            problems.append(f"{where}.{name} must be finite (got {value})")
+            ok = False
+        elif rule == "pos" and value <= 0:
+            problems.append(f"{where}.{name} must be > 0 (got {value:g})")
+            ok = False
+        elif rule == "nonneg" and value < 0:
+            problems.append(f"{where}.{name} must be >= 0 (got {value:g})")
+            ok = False
+        kwargs[name] = value
+    return cls(**kwargs) if ok else None
+
+
+def params_from_dict(data: dict[str, Any], source: str = "<dict>") -> Params:
+    """Validate a parsed TOML document and build :class:`Params`.
+
+    Raises
+    ------
+    ParamsError
+        Listing every unknown key, missing value and non-physical value at once.
+    """
+    problems: list[str] = []
+    top_known = {"name", "description", "beam", "micro", "macro", "model", "lumped"}
+    for key in data:
+        if key not in top_known:
+            problems.append(f"unknown key '{key}'")
+
+    model_data = data.get("model", {})
+    model = _check_section(ModelOptions, model_data, "model", {}, problems)
+    if model is not None:
+        if not isinstance(model.modes, int) or isinstance(model.modes, bool):
+            problems.append(f"model.modes must be an integer (got {model.modes!r})")
+        elif not 1 <= model.modes <= MAX_MODES:
+            problems.append(f"model.modes must be between 1 and {MAX_MODES} (got {model.modes})")
+        if model.basis not in BASES:
+            problems.append(f"model.basis must be one of {', '.join(BASES)} (got {model.basis!r})")
+        if model.formulation not in FORMULATIONS:
+            problems.append(f"model.formulation must be one of {', '.join(FORMULATIONS)} "
+                            f"(got {model.formulation!r})")
+    formulation = model.formulation if model is not None else "full"
+    lumped_model = formulation == "lumped"
+
+    beam = None
+    if "beam" in data:
+        beam = _check_section(Beam, data["beam"], "beam", _RULES["beam"], problems)
+    elif not lumped_model:
+        problems.append("missing [beam] section")
+
+    links: list[Link] = []
+    micro = data.get("micro")
+    if micro is None:
+        if not lumped_model:
+            problems.append("missing [[micro.links]] (1 to 3 links)")
+    elif not isinstance(micro, dict):
+        problems.append("micro must be a table with a 'links' array")
+    else:
+        for key in micro:
+            if key != "links":
+                problems.append(f"unknown key 'micro.{key}'")
+        raw_links = micro.get("links", [])
+        if not isinstance(raw_links, list):
+            problems.append("micro.links must be an array of tables")
+            raw_links = []
+        if not lumped_model and not 1 <= len(raw_links) <= MAX_LINKS:
+            problems.append(f"micro.links must have 1 to {MAX_LINKS} links (got {len(raw_links)})")
+        for i, raw in enumerate(raw_links):
+            link = _check_section(Link, raw, f"micro.links[{i}]", _RULES["link"], problems)
+            if link is not None:
+                links.append(link)
+
+    macro = Macro()
+    if "macro" in data:
+        macro = _check_section(Macro, data["macro"], "macro", _RULES["macro"], problems)
+
+    lumped = None
+    if "lumped" in data:
+        lumped = _check_section(Lumped, data["lumped"], "lumped", _RULES["lumped"], problems)
+    elif lumped_model:
+        problems.append("formulation 'lumped' needs a [lumped] section")
+
+    if model is not None and formulation == "paper" and len(links) > 1:
+        problems.append("formulation 'paper' describes exactly 1 link "
+                        f"(got {len(links)}); use formulation = 'full'")
+    if model is not None and lumped_model and model.modes != 1:
+        problems.append("formulation 'lumped' has exactly 1 mode (model.modes = 1)")
+    if beam is not None and beam.gauge_position > beam.length:
+        problems.append(f"beam.gauge_position must lie on the beam, 0..{beam.length:g} m "
+                        f"(got {beam.gauge_position:g})")
+    for i, link in enumerate(links):
+        if link.com > link.length:
+            problems.append(f"micro.links[{i}].com must be <= its length {link.length:g} m "
+                            f"(got {link.com:g})")
+    name = data.get("name", Path(source).stem if source else "custom")
+    if not isinstance(name, str):
+        problems.append("name must be a string")
+    description = data.get("description", "")
+    if not isinstance(description, str):
+        problems.append("description must be a string")
+
+    if problems:
+        raise ParamsError(f"{source}: " + "; ".join(problems))
+    return Params(name=name, beam=beam, links=tuple(links), macro=macro, model=model,
+                  lumped=lumped, description=description)
+
+
+def _preset_dir() -> Any:
+    return resources.files("fsms") / "presets"
+
+
+def list_presets() -> dict[str, str]:
+    """Preset names with their one-line descriptions."""
+    out = {}
+    for entry in sorted(_preset_dir().iterdir(), key=lambda p: p.name):
+        if entry.name.endswith(".toml"):
+            data = tomllib.loads(entry.read_text(encoding="utf-8"))
+            out[entry.name[:-5]] = data.get("description", "")
+    return out
+
+
+def load_params(source: str | Path) -> Params:
+    """Load a preset by name, or a TOML file by path.
+
+    Raises
+    ------
+    ParamsError
+        Unknown preset, unreadable file, TOML syntax error or invalid values.
+    """
+    src = str(source)
+    path = Path(src)
+    if path.suffix == ".toml" or path.exists() or "/" in src or "\\" in src:
+        if not path.is_file():
+            raise ParamsError(f"parameter file not found: {src}")
+        try:
+            text = path.read_text(encoding="utf-8")
+        except (OSError, UnicodeDecodeError) as exc:
+            raise ParamsError(f"cannot read {src}: {exc}") from None
+    else:
+        entry = _preset_dir() / f"{src}.toml"
+        if not entry.is_file():
+            raise ParamsError(f"unknown preset '{src}' (presets: {', '.join(list_presets())}; "
+                              "or give a path to a .toml file)")
+        text = entry.read_text(encoding="utf-8")
+    try:
+        data = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise ParamsError(f"{src}: TOML syntax error: {exc}") from None
+    return params_from_dict(data, source=src)
+
+
+# ---------------------------------------------------------------------------- writing
+
+
+def to_dict(p: Params) -> dict[str, Any]:
+    """Plain-dict form (the inverse of :func:`params_from_dict`)."""
+    out: dict[str, Any] = {"name": p.name}
+    if p.description:
+        out["description"] = p.description
+    if p.beam is not None:
+        out["beam"] = {f.name: getattr(p.beam, f.name) for f in fields(Beam)}
+    if p.links:
+        out["micro"] = {"links": [{f.name: getattr(lk, f.name) for f in fields(Link)}
+                                  for lk in p.links]}
+    out["macro"] = {f.name: getattr(p.macro, f.name) for f in fields(Macro)}
+    out["model"] = {f.name: getattr(p.model, f.name) for f in fields(ModelOptions)}
+    if p.lumped is not None:
+        out["lumped"] = {f.name: getattr(p.lumped, f.name) for f in fields(Lumped)}
+    return out
+
+
+def _toml_value(v: Any) -> str:
+    if isinstance(v, str):
+        return '"' + v.replace("\\", "\\\\").replace('"', '\\"') + '"'
+    if isinstance(v, bool):
+        return "true" if v else "false"
+    if isinstance(v, int):
+        return str(v)
+    return repr(float(v))
+
+
+def _toml_table(header: str, obj: Any, cls: type) -> list[str]:
+    lines = [header]
+    for f in fields(cls):
+        value = _toml_value(getattr(obj, f.name))
+        comment = f"# [{f.metadata['unit']}] {f.metadata['doc']}"
+        lines.append(f"{f.name} = {value}".ljust(34) + comment)
+    return lines
+
+
+def to_toml(p: Params) -> str:
+    """A complete, commented TOML document that :func:`load_params` reads back unchanged."""
+    lines = [f"# fsms rig description '{p.name}' (SI units)", f"name = {_toml_value(p.name)}"]
+    if p.description:
+        lines.append(f"description = {_toml_value(p.description)}")
+    lines.append("")
+    if p.beam is not None:
+        lines += _toml_table("[beam]  # cantilever clamped to the macro manipulator's tip",
+                             p.beam, Beam) + [""]
+    for i, link in enumerate(p.links):
+        head = "[[micro.links]]  # planar serial chain, 1 to 3 links"
+        lines += _toml_table(head + (f"; link {i + 1}" if i else ""), link, Link) + [""]
+    lines += _toml_table("[macro]  # cylindrical (r, theta, z) base; its motion is an input",
+                         p.macro, Macro) + [""]
+    lines += _toml_table("[model]", p.model, ModelOptions) + [""]
+    if p.lumped is not None:
+        lines += _toml_table("[lumped]  # eq. 8 coefficients given directly", p.lumped,
+                             Lumped) + [""]
+    return "\n".join(lines)
+
+
+def replace_beam(p: Params, **changes: Any) -> Params:
+    """Copy with some beam values replaced (used by studies and tests)."""
+    if p.beam is None:
+        raise ParamsError("this rig has no [beam] section")
+    return replace(p, beam=replace(p.beam, **changes))

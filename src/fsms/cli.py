@@ -1,0 +1,225 @@
+"""Command-line interface: a thin typer shell over the public API.
+
+Every command parses its options, calls one public function, and prints a table (or JSON with
+``--json``).  Bad input of any kind ends with one line on stderr and exit code 2.
+"""
+
+from __future__ import annotations
+
+import ast
+import json
+import math
+import operator
+import sys
+from pathlib import Path
+from typing import Any
+
+import click
+import typer
+
+from . import __version__
+
+app = typer.Typer(add_completion=False, no_args_is_help=True, pretty_exceptions_enable=False,
+                  help="fsms: flexible-structure-mounted manipulator systems. SI units, "
+                       "radians; frequencies printed in Hz.")
+
+
+class UserError(Exception):
+    """A problem with what the user asked for; reported in one line, exit code 2."""
+
+
+# ------------------------------------------------------------------ shared option helpers
+
+_OPS = {ast.Add: operator.add, ast.Sub: operator.sub, ast.Mult: operator.mul,
+        ast.Div: operator.truediv, ast.USub: operator.neg, ast.UAdd: operator.pos}
+
+
+def _eval_angle(text: str) -> float:
+    """A number or a tiny arithmetic expression with ``pi`` (e.g. ``pi/3``), in radians."""
+
+    def ev(node: ast.AST) -> float:
+        if isinstance(node, ast.Expression):
+            return ev(node.body)
+        if isinstance(node, ast.Constant) and isinstance(node.value, (int, float)):
+            return float(node.value)
+        if isinstance(node, ast.Name) and node.id == "pi":
+            return math.pi
+        if isinstance(node, ast.BinOp) and type(node.op) in _OPS:
+            return _OPS[type(node.op)](ev(node.left), ev(node.right))
+        if isinstance(node, ast.UnaryOp) and type(node.op) in _OPS:
+            return _OPS[type(node.op)](ev(node.operand))
+        raise ValueError
+    try:
+        value = ev(ast.parse(text.strip(), mode="eval"))
+    except (SyntaxError, ValueError, ZeroDivisionError):
+        raise UserError(f"--q0: cannot read {text!r} as an angle in rad (e.g. 0.5 or pi/3)") \
+            from None
+    if not math.isfinite(value):
+        raise UserError(f"--q0: angle must be finite (got {text!r})")
+    return value
+
+
+def parse_q0(values: list[str] | None) -> list[float] | None:
+    if not values:
+        return None
+    out: list[float] = []
+    for v in values:
+        out += [_eval_angle(part) for part in v.split(",") if part.strip()]
+    return out
+
+
+def load_rig(params: str, modes: int | None = None, basis: str | None = None,
+             formulation: str | None = None):
+    """Load ``--params`` and apply the [model] overrides given on the command line."""
+    from .params import load_params
+
+    p = load_params(params)
+    return p.with_model(modes=modes, basis=basis, formulation=formulation)
+
+
+def emit_json(data: Any) -> None:
+    typer.echo(json.dumps(data, indent=2, allow_nan=False))
+
+
+PARAMS_HELP = "Preset name (see `fsms params`) or path to a rig TOML file."
+MODES_HELP = "Number of assumed beam modes, 1..12 (default: the file's [model].modes)."
+BASIS_HELP = "Admissible functions: polynomial | clamped-free | junkins (paper eq. 3)."
+FORM_HELP = "full (exact planar kinematics) | paper (eqs. 2, 6-9 as printed) | lumped."
+Q0_HELP = ("Joint angle(s) in rad of the configuration to evaluate/linearize about; repeat or "
+           "separate by commas for several links; 'pi/3' is accepted. Default 0.")
+
+ParamsOpt = typer.Option("table1", "--params", "-p", help=PARAMS_HELP)
+ModesOpt = typer.Option(None, "--modes", "-n", help=MODES_HELP)
+BasisOpt = typer.Option(None, "--basis", help=BASIS_HELP)
+FormOpt = typer.Option(None, "--formulation", help=FORM_HELP)
+Q0Opt = typer.Option(None, "--q0", help=Q0_HELP)
+JsonOpt = typer.Option(False, "--json", help="Print machine-readable JSON.")
+
+
+# ------------------------------------------------------------------ commands
+
+
+@app.command()
+def model(params: str = ParamsOpt, modes: int = ModesOpt, basis: str = BasisOpt,
+          formulation: str = FormOpt, q0: list[str] = Q0Opt,
+          latex: bool = typer.Option(False, "--latex", help="Print the symbolic equations "
+                                     "(paper eq. 8 form) as LaTeX."),
+          as_json: bool = JsonOpt) -> None:
+    """Equations of motion: M(q), K, B (and D) at q0; eq. 9 coefficients for 1 link/1 mode.
+
+    Units: M in kg, kg m, kg m^2 by row/column (rad and m coordinates), K in N/m, B in 1 (joint
+    rows) and 1/m (modal rows of the paper formulation).
+    """
+    from .model.summary import model_summary
+
+    rig = load_rig(params, modes, basis, formulation)
+    summary = model_summary(rig, parse_q0(q0))
+    if latex:
+        typer.echo(summary["latex"])
+        return
+    summary.pop("latex")
+    if as_json:
+        emit_json(summary)
+        return
+    from .report.demo import print_model_summary
+
+    print_model_summary(summary)
+
+
+@app.command("modes")
+def modes_cmd(params: str = ParamsOpt, modes: int = ModesOpt, basis: str = BasisOpt,
+              formulation: str = FormOpt, q0: list[str] = Q0Opt,
+              joint: str = typer.Option("free", "--joint", help="free | locked: the micro "
+                                        "joints' condition for the linear modes."),
+              as_json: bool = JsonOpt) -> None:
+    """Natural frequencies (Hz) and damping ratios about q0; rigid-body modes dropped."""
+    from . import build_model
+    from . import modes as modal
+
+    rig = load_rig(params, modes, basis, formulation)
+    m = build_model(rig)
+    res = modal(m, parse_q0(q0), joint)
+    data = {"params": rig.name, "formulation": m.spec.formulation, "basis": m.spec.basis,
+            "modes": m.n_modes, "joints": joint, "q0": parse_q0(q0) or [0.0] * m.n_links,
+            "frequencies_hz": res.frequencies_hz.tolist(),
+            "damping_ratios": res.damping_ratios.tolist()}
+    if as_json:
+        emit_json(data)
+        return
+    from rich.console import Console
+    from rich.table import Table
+
+    t = Table(title=f"{rig.name}: {m.spec.formulation}, {m.spec.basis} basis, N = {m.n_modes},"
+                    f" joints {joint}, q0 = {data['q0']}")
+    t.add_column("mode", justify="right")
+    t.add_column("f [Hz]", justify="right")
+    t.add_column("zeta", justify="right")
+    for k, (f, z) in enumerate(zip(data["frequencies_hz"], data["damping_ratios"]), 1):
+        t.add_row(str(k), f"{f:.6g}", f"{z:.4g}")
+    Console().print(t)
+
+
+@app.command("params")
+def params_cmd(name: str = typer.Argument(None, help="Preset name or TOML path to print as a "
+                                          "complete, commented TOML file.")) -> None:
+    """List the presets, or print one as a TOML file to copy and edit."""
+    from .params import list_presets, load_params, to_toml
+
+    if name is None:
+        for preset, desc in list_presets().items():
+            typer.echo(f"{preset:12s} {desc}")
+        return
+    typer.echo(to_toml(load_params(name)))
+
+
+@app.command()
+def demo(out: Path = typer.Option(Path("fsms-demo.png"), "--out", "-o",
+                                  help="Where to write the mode-shape plot (PNG)."),
+         as_json: bool = JsonOpt) -> None:
+    """Derive the paper's model, print its equations and modes, and plot mode shapes."""
+    from .report.demo import run_demo
+
+    data = run_demo(out, quiet=as_json)
+    if as_json:
+        emit_json(data)
+
+
+@app.callback()
+def _root(version: bool = typer.Option(False, "--version", help="Print the version.")) -> None:
+    if version:
+        typer.echo(f"fsms {__version__}")
+        raise typer.Exit()
+
+
+# ------------------------------------------------------------------ entry point
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Run the CLI; every user error is one line on stderr and exit code 2."""
+    from .params import ParamsError
+
+    command = typer.main.get_command(app)
+    args = sys.argv[1:] if argv is None else argv
+    try:
+        rv = command.main(args=args, prog_name="fsms", standalone_mode=False)
+        return rv if isinstance(rv, int) else 0
+    except click.exceptions.NoArgsIsHelpError as exc:
+        typer.echo(exc.ctx.get_help() if exc.ctx else str(exc))
+        return 0
+    except click.UsageError as exc:
+        typer.echo(f"error: {exc.format_message()}", err=True)
+        return 2
+    except click.exceptions.Exit as exc:
+        return exc.exit_code
+    except click.exceptions.Abort:
+        typer.echo("error: aborted", err=True)
+        return 130
+    except (UserError, ParamsError, ValueError) as exc:
+        typer.echo(f"error: {' '.join(str(exc).split())}", err=True)
+        return 2
+    except BrokenPipeError:
+        return 0
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())

@@ -14,8 +14,12 @@ import sys
 from pathlib import Path
 from typing import Any
 
-import click
 import typer
+
+try:  # recent typer vendors its own copy of click
+    from typer._click import exceptions as _cx
+except ImportError:  # pragma: no cover - older typer uses click itself
+    from click import exceptions as _cx
 
 from . import __version__
 
@@ -184,7 +188,7 @@ def demo(out: Path = typer.Option(Path("fsms-demo.png"), "--out", "-o",
         emit_json(data)
 
 
-@app.callback()
+@app.callback(invoke_without_command=True)
 def _root(version: bool = typer.Option(False, "--version", help="Print the version.")) -> None:
     if version:
         typer.echo(f"fsms {__version__}")
@@ -203,15 +207,14 @@ def main(argv: list[str] | None = None) -> int:
     try:
         rv = command.main(args=args, prog_name="fsms", standalone_mode=False)
         return rv if isinstance(rv, int) else 0
-    except click.exceptions.NoArgsIsHelpError as exc:
-        typer.echo(exc.ctx.get_help() if exc.ctx else str(exc))
-        return 0
-    except click.UsageError as exc:
+    except _cx.NoArgsIsHelpError:
+        return 0  # the help text has been printed already
+    except _cx.UsageError as exc:
         typer.echo(f"error: {exc.format_message()}", err=True)
         return 2
-    except click.exceptions.Exit as exc:
+    except typer.Exit as exc:
         return exc.exit_code
-    except click.exceptions.Abort:
+    except typer.Abort:
         typer.echo("error: aborted", err=True)
         return 130
     except (UserError, ParamsError, ValueError) as exc:

@@ -22,7 +22,7 @@ to machine precision for the trigonometric and hyperbolic ones).
 from __future__ import annotations
 
 from dataclasses import dataclass
-from functools import lru_cache
+from functools import cache
 
 import numpy as np
 from numpy.polynomial import Legendre
@@ -35,7 +35,7 @@ __all__ = ["BeamConstants", "beam_constants", "clamped_free_roots", "shapes"]
 _QUAD_POINTS = 240
 
 
-@lru_cache(maxsize=None)
+@cache
 def clamped_free_roots(n: int) -> tuple[float, ...]:
     """First ``n`` roots beta_i L of cos(b) cosh(b) = -1 (cantilever eigenvalues)."""
     f = lambda b: np.cos(b) + 1.0 / np.cosh(b)  # noqa: E731 - same roots, no overflow
@@ -79,7 +79,7 @@ def _junkins(xi: np.ndarray, n: int, deriv: int) -> np.ndarray:
     return out
 
 
-@lru_cache(maxsize=None)
+@cache
 def _polynomial_series(n: int) -> tuple[tuple[Legendre, ...], ...]:
     """Legendre series (domain [0, 1]) of psi, psi', psi'' for the orthogonalised basis."""
     # Raw functions g_k with g_k'' = sqrt(2k+1) P_k(2xi - 1): their stiffness Gram matrix is

@@ -226,8 +226,6 @@ def _derive_full(n_links: int, n_modes: int) -> SymbolicModel:
     ln = [_sym(f"l_{j + 1}", f"l_{{{j + 1}}}", names) for j in range(n_links)]
     c = [_sym(f"c_{j + 1}", f"c_{{{j + 1}}}", names) for j in range(n_links)]
     J = [_sym(f"J_{j + 1}", f"J_{{{j + 1}}}", names) for j in range(n_links)]
-    qf_d = qd[n_links:]
-    qf_dd = qdd[n_links:]
 
     w_L = sp.Add(*[p * x for p, x in zip(psiL, q_f)])
     slope = sp.Add(*[p * x for p, x in zip(dpsiL, q_f)])
@@ -362,7 +360,8 @@ def _derive_lumped() -> SymbolicModel:
         _sym(s, t, names) for s, t in [("M_rr", "M_{rr}"), ("M_rf", "M_{rf}"),
                                        ("M_ff", "M_{ff}"), ("K_ff", "K_{ff}"), ("b", "b"),
                                        ("psi_tip", "\\psi(L_f)"), ("K_form", "K_{form}")])
-    T = sp.Rational(1, 2) * (M_rr * qd[0] ** 2 + M_ff * qd[1] ** 2) + M_rf * sp.cos(q[0]) * qd[0] * qd[1]
+    T = (sp.Rational(1, 2) * (M_rr * qd[0] ** 2 + M_ff * qd[1] ** 2)
+         + M_rf * sp.cos(q[0]) * qd[0] * qd[1])
     M, h = _lagrange(T, q, qd)
     K = sp.Matrix([[0, 0], [0, K_ff]])
     B = sp.Matrix([1, b])
@@ -405,8 +404,25 @@ def cache_dir() -> Path:
     return Path(base) / "fsms"
 
 
+def _source_digest() -> str:
+    """Hash of the modelling code itself: editing it invalidates every cached model."""
+    here = Path(__file__).resolve().parent
+    h = hashlib.sha1()
+    for name in ("derive.py", "compile.py"):
+        try:
+            h.update((here / name).read_bytes())
+        except OSError:
+            h.update(name.encode())
+    return h.hexdigest()[:10]
+
+
+_DIGEST = _source_digest()
+
+
 def model_key(formulation: str, n_links: int, n_modes: int) -> str:
-    text = f"{formulation}-{n_links}-{n_modes}-{_SCHEMA}-{__version__}-{sp.__version__}"
+    """Cache key: structure, code version and the modelling source."""
+    text = (f"{formulation}-{n_links}-{n_modes}-{_SCHEMA}-{__version__}-{sp.__version__}-"
+            f"{_DIGEST}")
     digest = hashlib.sha1(text.encode()).hexdigest()[:12]
     return f"{formulation}-L{n_links}-N{n_modes}-{digest}"
 

@@ -46,7 +46,7 @@ from .. import __version__
 __all__ = ["SymbolicModel", "cache_dir", "derive", "derive_uncached", "model_key"]
 
 # Bump when the derivation changes, so cached models from older code are not reused.
-_SCHEMA = 3
+_SCHEMA = 4
 
 
 @dataclass(frozen=True, eq=False)
@@ -247,8 +247,10 @@ def _derive_full(n_links: int, n_modes: int) -> SymbolicModel:
 
     tip = _Vec({sp.Integer(0): r + Lf, sp.pi / 2: w_L})
     n = len(q)
+    zero_base = {rd: 0, rdd: 0, thd: 0, thdd: 0}
     Mmat = sp.zeros(n, n)
-    Q_rest = sp.zeros(n, 1)  # generalized inertia forces with qdd = 0
+    h = sp.zeros(n, 1)  # generalized inertia forces at qdd = 0, base at rest
+    Q_base = sp.zeros(n, 1)  # the part of them due to the macro motion
     # Beam (continuous): the transverse inertial acceleration in the rotating frame is
     # wdd + thdd (r + x) + 2 thd rd - thd^2 w; its projection on psi_i gives, with
     # S0 = rho int psi, S1 = rho int x psi:
@@ -256,24 +258,29 @@ def _derive_full(n_links: int, n_modes: int) -> SymbolicModel:
         k = n_links + i
         for jj in range(n_modes):
             Mmat[k, n_links + jj] += Mb[i, jj]
-        Q_rest[k] += (thdd * (r * S0[i] + S1[i]) + 2 * thd * rd * S0[i]
+        Q_base[k] += (thdd * (r * S0[i] + S1[i]) + 2 * thd * rd * S0[i]
                       - thd**2 * sp.Add(*[Mb[i, jj] * q_f[jj] for jj in range(n_modes)]))
     joint = tip
+    no_qdd = {x: 0 for x in qdd}
     for j in range(n_links):
         e_j = _Vec({phi[j]: sp.Integer(1)})
         com = joint + e_j.scale(c[j])
         v = velocity(com)
-        a = acceleration(v)
-        a0 = a.map_coef(lambda e: e.subs({x: 0 for x in qdd}))
+        a0 = acceleration(v).map_coef(lambda e: e.xreplace(no_qdd))
+        # Split each coefficient into its base-at-rest part and the (expanded, small) rest,
+        # so that h stays factored (phi_j' appears squared, not multiplied out).
+        a_rest = a0.map_coef(lambda e: e.xreplace(zero_base))
+        a_base = _Vec({ang: sp.expand(cf - cf.xreplace(zero_base))
+                       for ang, cf in a0.terms.items()})
         partial = [v.map_coef(lambda e, s=s: sp.diff(e, s)) for s in qd]
-        # angular velocity thd + phi_j', partial derivatives are constants
+        # angular velocity thd + phi_j', partial derivatives are constants; the angular
+        # acceleration at qdd = 0 is thdd (phi_j' has constant coefficients)
         w_partial = [sp.diff(_ddt(phi[j], q, qd), s) for s in qd]
-        # angular acceleration with qdd = 0: phi_j' has constant coefficients, so only thdd
-        alpha0 = thdd
         for k in range(n):
             if not partial[k].terms and w_partial[k] == 0:
                 continue
-            Q_rest[k] += m[j] * a0.dot(partial[k]) + J[j] * w_partial[k] * alpha0
+            h[k] += m[j] * a_rest.dot(partial[k])
+            Q_base[k] += m[j] * a_base.dot(partial[k]) + J[j] * w_partial[k] * thdd
             for l in range(k, n):
                 val = m[j] * partial[k].dot(partial[l]) + J[j] * w_partial[k] * w_partial[l]
                 Mmat[k, l] += val
@@ -281,10 +288,7 @@ def _derive_full(n_links: int, n_modes: int) -> SymbolicModel:
     for k in range(n):
         for l in range(k):
             Mmat[k, l] = Mmat[l, k]
-    zero_base = {rd: 0, rdd: 0, thd: 0, thdd: 0}
-    h = Q_rest.subs(zero_base)
-    f_base = (h - Q_rest).applyfunc(sp.expand)
-    h = h.applyfunc(sp.expand)
+    f_base = -Q_base
     K = sp.zeros(n, n)
     K[n_links:, n_links:] = Kb
     B = sp.zeros(n, n_links)

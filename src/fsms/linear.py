@@ -117,3 +117,225 @@ def modes(model: NumericModel, q0=None, joints: str = "free") -> Modes:
     scale = np.max(np.abs(vec), axis=0)
     vec = vec / np.where(scale > 0, scale, 1.0)
     return Modes(_ro(omega), _ro(zeta), _ro(vec), lin.dofs)
+
+
+# ---------------------------------------------- plant: servo + mechanism + sensors
+
+PLANT_INPUTS = ("Va", "torque", "base_radial", "base_slew")
+PLANT_OUTPUTS = ("pot", "acc", "gauge", "strain", "tip", "tip_acceleration", "q_r1", "torque")
+_INPUT_UNITS = {"Va": "V", "torque": "N m", "base_radial": "m/s^2", "base_slew": "rad/s^2"}
+_OUTPUT_UNITS = {"pot": "V", "acc": "V", "gauge": "V", "strain": "-", "tip": "m",
+                 "tip_acceleration": "m/s^2", "q_r1": "rad", "torque": "N m"}
+
+
+def _output_rows(model: NumericModel, q0: np.ndarray, names: tuple[str, ...]):
+    """Linear maps of model outputs: y ~ Cq dq + Cqd dqd + Cqdd dqdd (central differences;
+    exact to rounding for the outputs that are linear in q, qd, qdd)."""
+    n = model.n
+    h = 1e-3
+    Cs = {k: np.zeros((len(names), n)) for k in ("q", "qd", "qdd")}
+    z = np.zeros(n)
+    for which in ("q", "qd", "qdd"):
+        for j in range(n):
+            e = np.zeros(n)
+            e[j] = h
+            args_p = {"q": q0.copy(), "qd": z.copy(), "qdd": z.copy()}
+            args_m = {"q": q0.copy(), "qd": z.copy(), "qdd": z.copy()}
+            args_p[which] = args_p[which] + e
+            args_m[which] = args_m[which] - e
+            yp = model.outputs(args_p["q"], args_p["qd"], args_p["qdd"])
+            ym = model.outputs(args_m["q"], args_m["qd"], args_m["qdd"])
+            for i, name in enumerate(names):
+                Cs[which][i, j] = (yp[name] - ym[name]) / (2 * h)
+    return Cs["q"], Cs["qd"], Cs["qdd"]
+
+
+def plant(model: NumericModel, q0=None):
+    """Linear model of servo + mechanism + sensors about ``(q0, qd = 0)``, base at rest.
+
+    Returns a python-control ``StateSpace`` with inputs ``Va`` (servo reference, V; only if
+    the rig has a ``[servo]``), ``torque`` (external torque on joint 1, N m), ``base_radial``
+    (macro radial acceleration, m/s^2) and ``base_slew`` (slew acceleration, rad/s^2), and
+    outputs ``pot``, ``acc``, ``gauge`` (sensor voltages, V), ``strain``, ``tip`` (m),
+    ``tip_acceleration`` (m/s^2), ``q_r1`` (rad) and ``torque`` (servo torque on joint 1).
+    Sensor transport delay is not included (see :func:`transfer_function`).
+    """
+    import control
+
+    from .actuators import joint_additions, servo_linear
+    from .sensors import acc_filter
+
+    params = model.params
+    servo, sensors = params.servo, params.sensors
+    lin = linearize(model, q0, "free")
+    q0v = np.asarray(lin.q0)
+    n, nl = model.n, model.n_links
+    M, D, K, B = (np.array(a) for a in (lin.M, lin.D, lin.K, lin.B))
+    j_add, b_add = joint_additions(servo)
+    M[0, 0] += j_add
+    D[0, 0] += b_add
+    b0 = B[:, 0]
+    base_cols = np.zeros((n, 2))
+    if model.has_base_motion:
+        rest = np.array(model.base_at_rest)
+        zero = np.zeros(n)
+        for k, idx in enumerate((2, 4)):  # rddot, thddot
+            b = rest.copy()
+            b[idx] = 1.0
+            base_cols[:, k] = model.base_forcing(q0v, zero, b)
+    sl = servo_linear(servo) if servo is not None else None
+    ns = 0 if sl is None else len(sl.names)
+    Aa, Ba, Ca, Da = acc_filter(sensors)
+    na = Aa.shape[0]
+    Minv = np.linalg.inv(M)
+    # joint torque tau = cs xs + dv Va + dw qd_r1 enters as b0 * tau
+    N = 2 * n + ns + na
+    A = np.zeros((N, N))
+    Bm = np.zeros((N, 4))
+    iq, iqd, isv, iac = slice(0, n), slice(n, 2 * n), slice(2 * n, 2 * n + ns), \
+        slice(2 * n + ns, N)
+    A[iq, iqd] = np.eye(n)
+    # accelerations: qdd = Minv (-K q - D qd + b0 tau + b0 torque + base)
+    A[iqd, iq] = -Minv @ K
+    A[iqd, iqd] = -Minv @ D
+    Bm[iqd, 1] = Minv @ b0
+    Bm[iqd, 2:4] = Minv @ base_cols
+    tau_x = np.zeros(N)  # tau as a function of the state
+    tau_va = 0.0
+    if sl is not None:
+        tau_x[n] = sl.dw  # qd_r1 is state n
+        tau_x[isv] = sl.cs
+        tau_va = sl.dv
+        A[iqd, :] += np.outer(Minv @ b0, tau_x)
+        Bm[iqd, 0] += Minv @ b0 * tau_va
+        A[isv, isv] = sl.As
+        A[isv, n] += sl.bw
+        Bm[isv, 0] = sl.bv
+    names = ("tip_displacement", "strain", "tip_acceleration")
+    Cq, Cqd, Cqdd = _output_rows(model, q0v, names)
+    # qdd as an output of state and input: rows iqd of A and Bm
+    Aqdd, Bqdd = A[iqd, :], Bm[iqd, :]
+
+    def row(i):
+        c = np.zeros(N)
+        c[iq] = Cq[i]
+        c[iqd] += Cqd[i]
+        return c + Cqdd[i] @ Aqdd, Cqdd[i] @ Bqdd
+
+    c_tip, d_tip = row(0)
+    c_strain, d_strain = row(1)
+    c_acc, d_acc = row(2)
+    # accelerometer chain driven by the tip acceleration
+    A[iac, iac] = Aa
+    A[iac, :] += Ba @ c_acc[None, :]
+    Bm[iac, :] += Ba @ d_acc[None, :]
+    c_accv = np.zeros(N)
+    c_accv[iac] = Ca[0]
+    c_accv += Da[0, 0] * c_acc
+    d_accv = Da[0, 0] * d_acc
+    c_q1 = np.zeros(N)
+    c_q1[0] = 1.0
+    d_tau = np.array([tau_va, 0.0, 0.0, 0.0])
+    C = np.vstack([sensors.pot_gain * c_q1, c_accv, sensors.gauge_gain * c_strain, c_strain,
+                   c_tip, c_acc, c_q1, tau_x])
+    Dm = np.vstack([np.zeros(4), d_accv, sensors.gauge_gain * d_strain, d_strain, d_tip,
+                    d_acc, np.zeros(4), d_tau])
+    states = ([f"{d}" for d in model.dofs] + [f"d{d}" for d in model.dofs]
+              + list(sl.names if sl else ()) + [f"acc_filter{k + 1}" for k in range(na)])
+    del nl
+    return control.ss(A, Bm, C, Dm, inputs=list(PLANT_INPUTS), outputs=list(PLANT_OUTPUTS),
+                      states=states)
+
+
+@dataclass(frozen=True)
+class ZPK:
+    """H(s) = gain * prod(s - zeros) / prod(s - poles), s in rad/s."""
+
+    zeros: np.ndarray
+    poles: np.ndarray
+    gain: float
+    input: str
+    output: str
+    delay: float = 0.0
+
+    def __call__(self, s):
+        s = np.asarray(s, dtype=complex)
+        num = np.prod([s - z for z in self.zeros], axis=0) if self.zeros.size else 1.0
+        den = np.prod([s - p for p in self.poles], axis=0) if self.poles.size else 1.0
+        return self.gain * num / den * np.exp(-s * self.delay)
+
+    def modes(self) -> list[dict[str, float]]:
+        """Oscillatory pole pairs: frequency (Hz) and damping ratio."""
+        out = []
+        for p in sorted((p for p in self.poles if p.imag > 0), key=abs):
+            out.append({"f_hz": float(abs(p) / (2 * np.pi)), "zeta": float(-p.real / abs(p))})
+        return out
+
+    def to_control(self, pade_order: int = 3):
+        """python-control ``TransferFunction`` (the delay as a Pade approximation)."""
+        import control
+
+        sys = control.zpk(self.zeros, self.poles, self.gain, inputs=[self.input],
+                          outputs=[self.output])
+        if self.delay > 0:
+            num, den = control.pade(self.delay, pade_order)
+            sys = sys * control.tf(num, den)
+        return sys
+
+
+def _cancel(zeros: np.ndarray, poles: np.ndarray, tol: float):
+    zeros, poles = list(zeros), list(poles)
+    keep_p = []
+    for p in poles:
+        if zeros:
+            d = [abs(p - z) for z in zeros]
+            k = int(np.argmin(d))
+            if d[k] <= tol * max(1.0, abs(p)):
+                zeros.pop(k)
+                continue
+        keep_p.append(p)
+    return np.array(zeros, dtype=complex), np.array(keep_p, dtype=complex)
+
+
+def transfer_function(model: NumericModel, input: str, output: str, q0=None, *,
+                      cancel_tol: float = 1e-7) -> ZPK:
+    """Transfer function from ``input`` to ``output`` of :func:`plant` about ``q0``.
+
+    Uncontrollable and unobservable modes are removed by cancelling coincident poles and
+    zeros (relative distance below ``cancel_tol``).  Sensor outputs (``pot``, ``acc``,
+    ``gauge``) carry the sensors' transport delay.
+    """
+    from scipy.linalg import eig, eigvals, matrix_balance
+
+    if input not in PLANT_INPUTS:
+        raise ValueError(f"unknown input {input!r}; expected one of {', '.join(PLANT_INPUTS)}")
+    if output not in PLANT_OUTPUTS:
+        raise ValueError(f"unknown output {output!r}; expected one of "
+                         f"{', '.join(PLANT_OUTPUTS)}")
+    if input == "Va" and model.params.servo is None:
+        raise ValueError("input 'Va' needs a [servo] section in the rig file")
+    if input.startswith("base") and not model.has_base_motion:
+        raise ValueError(f"input {input!r} needs formulation 'full' (the {model.spec.formulation}"
+                         " formulation has no macro-manipulator motion)")
+    sys = plant(model, q0)
+    i, o = PLANT_INPUTS.index(input), PLANT_OUTPUTS.index(output)
+    A, b, c, d = sys.A, sys.B[:, [i]], sys.C[[o], :], sys.D[o, i]
+    Ab, T = matrix_balance(A, permute=False, separate=False)
+    Ti = np.linalg.inv(T)
+    A, b, c = Ab, Ti @ b, c @ T
+    poles = eigvals(A)
+    n = A.shape[0]
+    pencil_a = np.block([[A, b], [c, np.array([[d]])]])
+    pencil_b = np.block([[np.eye(n), np.zeros((n, 1))], [np.zeros((1, n + 1))]])
+    gz = eig(pencil_a, pencil_b, right=False)
+    zeros = gz[np.isfinite(gz) & (np.abs(gz) < 1e12)]
+    zeros, poles = _cancel(zeros, poles, cancel_tol)
+    # gain from the response at a point away from poles and zeros
+    scale = max(1.0, float(np.max(np.abs(poles), initial=1.0)))
+    s0 = 0.37 * scale * (1 + 1j)
+    h0 = (c @ np.linalg.solve(s0 * np.eye(n) - A, b))[0, 0] + d
+    k = h0 * np.prod(s0 - poles) / np.prod(s0 - zeros) if zeros.size else h0 * np.prod(s0 - poles)
+    delay = model.params.sensors.delay if output in ("pot", "acc", "gauge") else 0.0
+    if abs(k) == 0 or not np.isfinite(k):
+        return ZPK(np.array([], complex), poles, 0.0, input, output, delay)
+    return ZPK(zeros, poles, float(k.real), input, output, delay)

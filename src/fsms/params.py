@@ -29,6 +29,8 @@ __all__ = [
     "Macro",
     "ModelOptions",
     "Params",
+    "Sensors",
+    "Servo",
     "ParamsError",
     "list_presets",
     "load_params",
@@ -145,6 +147,82 @@ class Lumped:
 _RULES["lumped"] = {"M_rr": "pos", "M_rf": "any", "M_ff": "pos", "K_ff": "pos", "b": "any",
                     "psi_tip": "any", "strain_per_q": "any", "damping_ratio": "nonneg"}
 
+SERVO_MODES = ("velocity", "current")
+
+
+@dataclass(frozen=True)
+class Servo:
+    """DC motor, gearbox and amplifier driving the first micro joint.
+
+    Velocity mode: the amplifier voltage is e = K_v (V_a - K_tach qd_r) + K_v K_i int(...)
+    (saturated at +-voltage_limit), the armature obeys L_a di/dt + R_a i + K_e eta qd_r = e,
+    and the joint torque is eta * efficiency * K_t * i.  Current mode: i = K_a V_a.  The
+    rotor's inertia and friction appear at the joint multiplied by eta^2.
+    """
+
+    mode: str = _f("-", "velocity (velocity loop on the joint rate) | current (torque amp)",
+                   default="velocity")
+    torque_constant: float = _f("N m/A", "motor torque constant K_t", default=0.05)
+    back_emf: float = _f("V s/rad", "motor back-emf constant K_e", default=0.05)
+    resistance: float = _f("ohm", "armature resistance R_a", default=2.0)
+    inductance: float = _f("H", "armature inductance L_a (0: electrical dynamics neglected)",
+                           default=0.0)
+    rotor_inertia: float = _f("kg m^2", "rotor inertia J_m (motor side)", default=0.0)
+    friction: float = _f("N m s/rad", "viscous friction b_m (motor side)", default=0.0)
+    gear_ratio: float = _f("-", "gear ratio eta (motor rad per joint rad)", default=1.0)
+    efficiency: float = _f("-", "gearbox efficiency (0 < efficiency <= 1)", default=1.0)
+    velocity_gain: float = _f("V/V", "velocity-loop amplifier gain K_v", default=10.0)
+    tach_gain: float = _f("V s/rad", "velocity feedback per joint rate K_tach", default=1.0)
+    integral_gain: float = _f("1/s", "integral action K_i of the velocity loop (0: none)",
+                              default=0.0)
+    voltage_limit: float = _f("V", "amplifier saturation +-limit", default=24.0)
+    current_gain: float = _f("A/V", "current-mode amplifier gain K_a", default=1.0)
+
+    @property
+    def reflected_inertia(self) -> float:
+        return self.gear_ratio**2 * self.rotor_inertia
+
+    @property
+    def reflected_friction(self) -> float:
+        return self.gear_ratio**2 * self.friction
+
+
+_RULES["servo"] = {"torque_constant": "pos", "back_emf": "nonneg", "resistance": "pos",
+                   "inductance": "nonneg", "rotor_inertia": "nonneg", "friction": "nonneg",
+                   "gear_ratio": "pos", "efficiency": "pos", "velocity_gain": "pos",
+                   "tach_gain": "pos", "integral_gain": "nonneg", "voltage_limit": "pos",
+                   "current_gain": "pos"}
+
+ACC_OUTPUTS = ("displacement", "acceleration")
+
+
+@dataclass(frozen=True)
+class Sensors:
+    """Potentiometer, accelerometer chain, strain-gauge bridge and the ADC that reads them."""
+
+    pot_gain: float = _f("V/rad", "potentiometer gain on joint 1", default=1.0)
+    pot_offset: float = _f("V", "potentiometer offset", default=0.0)
+    acc_output: str = _f("-", "displacement (charge amp + integrating preamp, as in the paper) "
+                         "| acceleration", default="displacement")
+    acc_gain: float = _f("V/m or V/(m/s^2)", "accelerometer chain gain at the beam tip "
+                         "(per m above the high-pass in displacement mode)", default=100.0)
+    acc_highpass_hz: float = _f("Hz", "high-pass corner of the charge amp / integrator",
+                                default=0.5)
+    gauge_gain: float = _f("V/strain", "bridge + amplifier gain on the strain at the gauge",
+                           default=2000.0)
+    adc_range: float = _f("V", "ADC input range +-adc_range (0: no clipping)", default=10.0)
+    adc_bits: int = _f("-", "ADC resolution in bits (0: no quantization)", default=16)
+    noise_pot: float = _f("V rms", "potentiometer noise", default=0.0)
+    noise_acc: float = _f("V rms", "accelerometer channel noise", default=0.0)
+    noise_gauge: float = _f("V rms", "strain channel noise", default=0.0)
+    delay: float = _f("s", "transport delay of every channel", default=0.0)
+
+
+_RULES["sensors"] = {"pot_gain": "any", "pot_offset": "any", "acc_gain": "any",
+                     "acc_highpass_hz": "pos", "gauge_gain": "any", "adc_range": "nonneg",
+                     "noise_pot": "nonneg", "noise_acc": "nonneg", "noise_gauge": "nonneg",
+                     "delay": "nonneg"}
+
 
 @dataclass(frozen=True)
 class Params:
@@ -156,6 +234,8 @@ class Params:
     macro: Macro = field(default_factory=Macro)
     model: ModelOptions = field(default_factory=ModelOptions)
     lumped: Lumped | None = None
+    servo: Servo | None = None
+    sensors: Sensors = field(default_factory=Sensors)
     description: str = ""
 
     @property
@@ -230,7 +310,8 @@ def params_from_dict(data: dict[str, Any], source: str = "<dict>") -> Params:
         Listing every unknown key, missing value and non-physical value at once.
     """
     problems: list[str] = []
-    top_known = {"name", "description", "beam", "micro", "macro", "model", "lumped"}
+    top_known = {"name", "description", "beam", "micro", "macro", "model", "lumped", "servo",
+                 "sensors"}
     for key in data:
         if key not in top_known:
             problems.append(f"unknown key '{key}'")
@@ -288,6 +369,27 @@ def params_from_dict(data: dict[str, Any], source: str = "<dict>") -> Params:
     elif lumped_model:
         problems.append("formulation 'lumped' needs a [lumped] section")
 
+    servo = None
+    if "servo" in data:
+        servo = _check_section(Servo, data["servo"], "servo", _RULES["servo"], problems)
+        if servo is not None:
+            if servo.mode not in SERVO_MODES:
+                problems.append(f"servo.mode must be one of {', '.join(SERVO_MODES)} "
+                                f"(got {servo.mode!r})")
+            if servo.efficiency > 1:
+                problems.append(f"servo.efficiency must be <= 1 (got {servo.efficiency:g})")
+    sensors = Sensors()
+    if "sensors" in data:
+        sensors = _check_section(Sensors, data["sensors"], "sensors", _RULES["sensors"],
+                                 problems)
+        if sensors is not None:
+            if sensors.acc_output not in ACC_OUTPUTS:
+                problems.append(f"sensors.acc_output must be one of {', '.join(ACC_OUTPUTS)} "
+                                f"(got {sensors.acc_output!r})")
+            bits = sensors.adc_bits
+            if not isinstance(bits, int) or isinstance(bits, bool) or not 0 <= bits <= 32:
+                problems.append(f"sensors.adc_bits must be an integer 0..32 (got {bits!r})")
+
     if model is not None and formulation == "paper" and len(links) > 1:
         problems.append("formulation 'paper' describes exactly 1 link "
                         f"(got {len(links)}); use formulation = 'full'")
@@ -310,7 +412,7 @@ def params_from_dict(data: dict[str, Any], source: str = "<dict>") -> Params:
     if problems:
         raise ParamsError(f"{source}: " + "; ".join(problems))
     return Params(name=name, beam=beam, links=tuple(links), macro=macro, model=model,
-                  lumped=lumped, description=description)
+                  lumped=lumped, servo=servo, sensors=sensors, description=description)
 
 
 def _preset_dir() -> Any:
@@ -374,6 +476,9 @@ def to_dict(p: Params) -> dict[str, Any]:
     out["model"] = {f.name: getattr(p.model, f.name) for f in fields(ModelOptions)}
     if p.lumped is not None:
         out["lumped"] = {f.name: getattr(p.lumped, f.name) for f in fields(Lumped)}
+    if p.servo is not None:
+        out["servo"] = {f.name: getattr(p.servo, f.name) for f in fields(Servo)}
+    out["sensors"] = {f.name: getattr(p.sensors, f.name) for f in fields(Sensors)}
     return out
 
 
@@ -414,6 +519,10 @@ def to_toml(p: Params) -> str:
     if p.lumped is not None:
         lines += _toml_table("[lumped]  # eq. 8 coefficients given directly", p.lumped,
                              Lumped) + [""]
+    if p.servo is not None:
+        lines += _toml_table("[servo]  # DC motor, gearbox and amplifier on joint 1", p.servo,
+                             Servo) + [""]
+    lines += _toml_table("[sensors]  # signal chain to the ADC", p.sensors, Sensors) + [""]
     return "\n".join(lines)
 
 

@@ -103,6 +103,7 @@ def _load_source(formulation: str, n_links: int, n_modes: int,
                 pass
     namespace: dict[str, Any] = {}
     exec(compile(source, str(path), "exec"), namespace)  # noqa: S102 - our own generated code
+    namespace["__source__"] = source  # for the JIT back end (fsms.model.jit)
     return namespace, sm
 
 
@@ -134,8 +135,8 @@ def parameter_vector(params: Params, names: list[str]) -> np.ndarray:
     return np.array([values[nm] for nm in names], dtype=float)
 
 
-def _beam_damping(mass: np.ndarray, stiffness: np.ndarray, zeta: float) -> np.ndarray:
-    """Viscous damping giving ratio ``zeta`` to every mode of the bare (clamped-free) beam."""
+def _modal_damping(mass: np.ndarray, stiffness: np.ndarray, zeta: float) -> np.ndarray:
+    """Viscous damping matrix giving ratio ``zeta`` to every mode of (mass, stiffness)."""
     from scipy.linalg import eigh
 
     lam, phi = eigh(stiffness, mass)  # mass-normalised: phi^T M phi = I
@@ -187,6 +188,8 @@ class NumericModel:
         self.base_at_rest = _readonly([radius, 0.0, 0.0, 0.0, 0.0])
 
     def _damping(self) -> np.ndarray:
+        """Modal damping: every mode of the beam with the micro joints locked at q = 0 gets
+        ``damping_ratio`` (what a user measures on the rig with the arm held still)."""
         D = np.zeros((self.n, self.n))
         nl = self.n_links
         if self.params.model.formulation == "lumped":
@@ -195,8 +198,8 @@ class NumericModel:
             return D
         zeta = self.params.beam.damping_ratio
         if zeta > 0:
-            bc = beam_constants(self.params.beam, self.params.model.basis, self.n_modes)
-            D[nl:, nl:] = _beam_damping(bc.mass, bc.stiffness, zeta)
+            M_ff = self.mass_matrix(np.zeros(self.n))[nl:, nl:]
+            D[nl:, nl:] = _modal_damping(M_ff, np.asarray(self.K)[nl:, nl:], zeta)
         return D
 
     # -- terms of the equations -------------------------------------------------------

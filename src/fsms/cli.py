@@ -188,6 +188,66 @@ def demo(out: Path = typer.Option(Path("fsms-demo.png"), "--out", "-o",
         emit_json(data)
 
 
+_TF_INPUTS = {"Va": "Va", "torque": "torque", "base": "base_slew", "base-slew": "base_slew",
+              "base-radial": "base_radial"}
+
+
+@app.command()
+def tf(params: str = typer.Option("unitau", "--params", "-p", help=PARAMS_HELP),
+       input: str = typer.Option("Va", "--input", "-i", help="Va (servo reference, V) | torque "
+                                 "(joint 1, N m) | base (slew accel., rad/s^2) | base-radial "
+                                 "(m/s^2)."),
+       output: str = typer.Option("strain", "--output", "-o", help="pot | acc | gauge (sensor "
+                                  "voltages, V) | strain (-) | tip (m) | tip_acceleration "
+                                  "(m/s^2) | q_r1 (rad) | torque (N m)."),
+       q0: list[str] = Q0Opt, modes: int = ModesOpt,
+       bode: Path = typer.Option(None, "--bode", help="Write a Bode plot (PNG)."),
+       pzmap: Path = typer.Option(None, "--pzmap", help="Write a pole-zero map (PNG)."),
+       symbolic: bool = typer.Option(False, "--symbolic", help="Print the symbolic eqs. "
+                                     "13-14 coefficients (1 link, 1 mode) as LaTeX."),
+       as_json: bool = JsonOpt) -> None:
+    """Transfer function of servo + mechanism + sensors about q0: H(s) = k prod(s-z)/prod(s-p).
+
+    s in rad/s; modes printed in Hz.
+    """
+    from . import build_model
+    from .linear import transfer_function
+
+    if input not in _TF_INPUTS:
+        raise UserError(f"--input: unknown input {input!r}; expected one of "
+                        f"{', '.join(_TF_INPUTS)}")
+    rig = load_rig(params, modes)
+    if symbolic:
+        from .model.transfer import servo_transfer
+
+        typer.echo(servo_transfer().latex())
+        return
+    m = build_model(rig)
+    h = transfer_function(m, _TF_INPUTS[input], output, parse_q0(q0))
+    data = {"params": rig.name, "input": input, "output": output,
+            "poles": [[float(p.real), float(p.imag)] for p in h.poles],
+            "zeros": [[float(z.real), float(z.imag)] for z in h.zeros],
+            "gain": h.gain, "delay": h.delay, "modes": h.modes()}
+    try:
+        if bode:
+            from .report.plots import bode_plot
+
+            bode_plot(h, bode, title=f"{rig.name}: {output} / {input}")
+        if pzmap:
+            from .report.plots import pole_zero_plot
+
+            pole_zero_plot(h, pzmap, title=f"{rig.name}: {output} / {input}")
+    except OSError as exc:
+        raise UserError(f"cannot write the plot: {exc}") from None
+    if as_json:
+        emit_json(data)
+        return
+    typer.echo(f"{rig.name}: {output} / {input}, gain {h.gain:.6g}, {len(h.zeros)} zeros, "
+               f"{len(h.poles)} poles" + (f", delay {h.delay:g} s" if h.delay else ""))
+    for md in data["modes"]:
+        typer.echo(f"  mode {md['f_hz']:10.4f} Hz   zeta {md['zeta']:.4f}")
+
+
 @app.callback(invoke_without_command=True)
 def _root(version: bool = typer.Option(False, "--version", help="Print the version.")) -> None:
     if version:

@@ -29,6 +29,8 @@ def bode_plot(zpk, path: Path, f_hz: np.ndarray | None = None, title: str = "") 
     a2.set_ylabel("phase [deg]")
     a2.set_xlabel("frequency [Hz]")
     for m in zpk.modes():
+        if not f[0] <= m["f_hz"] <= f[-1]:
+            continue
         for ax in (a1, a2):
             ax.axvline(m["f_hz"], color="0.7", lw=0.8, ls="--")
     a1.set_title(title or f"{zpk.output} / {zpk.input}")

@@ -1,0 +1,56 @@
+"""The controller interface shared by simulation and the real-time loop.
+
+A controller is a discrete-time object with a sample period ``dt`` (s) and a computation
+delay ``delay`` (s, applied by whoever runs it).  Every sample it receives the measured
+signals (sensor voltages ``pot``, ``acc``, ``gauge`` in V, and optionally physical signals
+such as ``q_r1``, ``qd_r1``, ``strain`` when a simulation provides them) and returns the
+commands (``Va`` in V for a velocity-servoed joint, or ``torque`` in N m).  It keeps its
+own state; ``reset()`` returns it to the initial state.  It must never return NaN: a
+controller that cannot compute a command returns zeros and says why in ``status``.
+"""
+
+from __future__ import annotations
+
+from abc import ABC, abstractmethod
+from collections.abc import Mapping
+
+__all__ = ["Controller", "ZeroController"]
+
+
+class Controller(ABC):
+    """Base class of every fsms controller (see module docstring)."""
+
+    #: names of the commands this controller returns
+    outputs: tuple[str, ...] = ("Va",)
+
+    def __init__(self, dt: float, delay: float = 0.0):
+        if not (dt > 0):
+            raise ValueError(f"controller sample period dt must be > 0 (got {dt})")
+        if delay < 0:
+            raise ValueError(f"controller delay must be >= 0 (got {delay})")
+        self.dt = float(dt)
+        self.delay = float(delay)
+        self.status = ""
+
+    def reset(self) -> None:
+        """Return to the initial state (called before every run)."""
+        self.status = ""
+
+    @abstractmethod
+    def update(self, t: float, y: Mapping[str, float]) -> dict[str, float]:
+        """One sample: measurements ``y`` at time ``t`` -> commands."""
+
+    def config(self) -> dict:
+        """Plain-data description, saved with every run log."""
+        return {"type": type(self).__name__, "dt": self.dt, "delay": self.delay}
+
+
+class ZeroController(Controller):
+    """Open loop: always commands zero (the 'controller off' half of an experiment)."""
+
+    def __init__(self, dt: float = 1e-3, outputs: tuple[str, ...] = ("Va",)):
+        super().__init__(dt)
+        self.outputs = tuple(outputs)
+
+    def update(self, t, y):
+        return {k: 0.0 for k in self.outputs}

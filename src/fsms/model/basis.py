@@ -22,7 +22,7 @@ to machine precision for the trigonometric and hyperbolic ones).
 from __future__ import annotations
 
 from dataclasses import dataclass
-from functools import cache
+from functools import cache, lru_cache
 
 import numpy as np
 from numpy.polynomial import Legendre
@@ -33,6 +33,20 @@ from ..params import BASES, MAX_MODES, Beam
 __all__ = ["BeamConstants", "beam_constants", "clamped_free_roots", "shapes"]
 
 _QUAD_POINTS = 240
+
+
+@lru_cache(maxsize=8)
+def _gauss(n: int) -> tuple[np.ndarray, np.ndarray]:
+    """Gauss-Legendre nodes and weights on [0, 1], cached.  scipy's roots_legendre rather than
+    numpy's leggauss, which solves a dense n x n eigenproblem whose threaded BLAS call can
+    take 0.5 s on a loaded machine (docs/bench-derive.md)."""
+    from scipy.special import roots_legendre
+
+    x, w = roots_legendre(n)
+    x, w = 0.5 * (x + 1), 0.5 * w
+    x.setflags(write=False)
+    w.setflags(write=False)
+    return x, w
 
 
 @cache
@@ -87,8 +101,7 @@ def _polynomial_series(n: int) -> tuple[tuple[Legendre, ...], ...]:
     # Gram matrix G (eigenvalues 1 / lambda_k), which is well conditioned.
     raw = [np.sqrt(2 * k + 1) * Legendre.basis(k, domain=[0, 1]).integ(2, lbnd=0)
            for k in range(n)]
-    x, w = np.polynomial.legendre.leggauss(n + 4)
-    x, w = 0.5 * (x + 1), 0.5 * w
+    x, w = _gauss(n + 4)
     vals = np.array([g(x) for g in raw])
     gram = (vals * w) @ vals.T
     inv_lam, vec = np.linalg.eigh(gram)
@@ -158,8 +171,7 @@ class BeamConstants:
 def beam_constants(beam: Beam, basis: str, n: int) -> BeamConstants:
     """Compute :class:`BeamConstants` for ``n`` functions of ``basis`` on ``beam``."""
     L = beam.length
-    x, w = np.polynomial.legendre.leggauss(_QUAD_POINTS)
-    xi, w = 0.5 * (x + 1), 0.5 * w
+    xi, w = _gauss(_QUAD_POINTS)
     p0, p2 = shapes(basis, n, xi, 0), shapes(basis, n, xi, 2)
     rho = beam.mass_per_length
     mass = rho * L * (p0 * w) @ p0.T

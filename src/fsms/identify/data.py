@@ -1,0 +1,634 @@
+"""Measured-data containers and readers/writers: CSV, fsms HDF5, UFF 58, MATLAB ``.mat``.
+
+A :class:`Record` is a set of equally sampled channels (``fs`` in Hz) that carry their names,
+units and calibration gains.  :func:`read_record` picks a reader from the file's extension;
+:func:`write_record` writes CSV, HDF5, UFF 58 or MAT.  Every problem with a file (a missing
+column, NaN samples, non-uniform time stamps, a corrupted file) raises :class:`DataError`, a
+``ValueError`` whose message is one line naming the file and the problem.
+
+Calibration: ``Record.signal(name)`` returns ``raw * gain`` in the channel's ``unit``; the raw
+samples are kept so that a gain can be corrected later (``with_gains``).
+"""
+
+from __future__ import annotations
+
+import csv
+import math
+import re
+from collections.abc import Mapping
+from dataclasses import dataclass, field, replace
+from pathlib import Path
+from types import MappingProxyType
+from typing import Any
+
+import numpy as np
+
+__all__ = [
+    "DataError",
+    "Record",
+    "check_fs",
+    "read_frf",
+    "read_record",
+    "write_frf",
+    "write_record",
+]
+
+TIME_NAMES = ("t", "time", "time_s", "t_s", "time [s]", "t [s]")
+_UNIT_RE = re.compile(r"^\s*(?P<name>.*?)\s*[\[(](?P<unit>[^\])]*)[\])]\s*$")
+_UNIFORM_RTOL = 1e-3  # time steps may vary by 0.1 % (rounding of printed time stamps)
+
+
+class DataError(ValueError):
+    """A problem with measured data; the message is one line."""
+
+
+def check_fs(fs: Any, name: str = "fs") -> float:
+    """The sampling rate as a positive finite float (Hz), or a one-line ``ValueError``."""
+    try:
+        value = float(fs)
+    except (TypeError, ValueError):
+        raise ValueError(f"{name} must be a number in Hz (got {fs!r})") from None
+    if not (math.isfinite(value) and value > 0):
+        raise ValueError(f"{name} must be positive and finite in Hz (got {fs!r})")
+    return value
+
+
+def _ro(a: np.ndarray) -> np.ndarray:
+    a = np.array(a, dtype=float)
+    a.setflags(write=False)
+    return a
+
+
+@dataclass(frozen=True)
+class Record:
+    """Equally sampled measured channels.
+
+    Parameters
+    ----------
+    fs : float
+        Sampling rate in Hz.
+    channels : mapping of str to 1-D array
+        Raw samples per channel (all the same length), stored read-only.
+    units : mapping of str to str
+        Physical unit of each channel *after* calibration (``""`` if unknown).
+    gains : mapping of str to float
+        Calibration gain per channel: ``signal = raw * gain`` (default 1).
+    t0 : float
+        Time of the first sample in s.
+    source : str
+        Where the record came from (a file name), for messages.
+    """
+
+    fs: float
+    channels: Mapping[str, np.ndarray]
+    units: Mapping[str, str] = field(default_factory=dict)
+    gains: Mapping[str, float] = field(default_factory=dict)
+    t0: float = 0.0
+    source: str = ""
+
+    def __post_init__(self) -> None:
+        fs = check_fs(self.fs)
+        if not self.channels:
+            raise DataError(f"{self._where()}no data channels")
+        chans = {str(k): _ro(np.ravel(v)) for k, v in self.channels.items()}
+        lengths = {k: v.size for k, v in chans.items()}
+        if len(set(lengths.values())) != 1:
+            raise DataError(f"{self._where()}channels have different lengths: "
+                            + ", ".join(f"{k}={n}" for k, n in lengths.items()))
+        for k, v in chans.items():
+            bad = ~np.isfinite(v)
+            if bad.any():
+                raise DataError(f"{self._where()}channel '{k}' has {int(bad.sum())} NaN/inf "
+                                f"samples (first at sample {int(np.argmax(bad))})")
+        unknown = (set(self.units) | set(self.gains)) - set(chans)
+        if unknown:
+            raise DataError(f"{self._where()}units/gains given for unknown channels: "
+                            f"{', '.join(sorted(unknown))}")
+        gains = {k: float(self.gains.get(k, 1.0)) for k in chans}
+        for k, g in gains.items():
+            if not (math.isfinite(g) and g != 0):
+                raise DataError(f"{self._where()}gain of channel '{k}' must be finite and "
+                                f"non-zero (got {g})")
+        object.__setattr__(self, "fs", fs)
+        object.__setattr__(self, "channels", MappingProxyType(chans))
+        object.__setattr__(self, "units",
+                           MappingProxyType({k: str(self.units.get(k, "")) for k in chans}))
+        object.__setattr__(self, "gains", MappingProxyType(gains))
+
+    def _where(self) -> str:
+        return f"{self.source}: " if self.source else ""
+
+    @property
+    def names(self) -> tuple[str, ...]:
+        return tuple(self.channels)
+
+    @property
+    def n_samples(self) -> int:
+        return next(iter(self.channels.values())).size
+
+    @property
+    def t(self) -> np.ndarray:
+        """Sample times in s."""
+        return self.t0 + np.arange(self.n_samples) / self.fs
+
+    def raw(self, name: str) -> np.ndarray:
+        return self.channels[self._check_name(name)]
+
+    def signal(self, name: str) -> np.ndarray:
+        """Calibrated samples ``raw * gain`` of channel ``name`` (in ``units[name]``)."""
+        name = self._check_name(name)
+        g = self.gains[name]
+        return self.channels[name] if g == 1.0 else self.channels[name] * g
+
+    def _check_name(self, name: str) -> str:
+        if name not in self.channels:
+            raise DataError(f"{self._where()}column '{name}' not found; available: "
+                            f"{', '.join(self.channels)}")
+        return name
+
+    def with_gains(self, **gains: float) -> Record:
+        """A copy with some calibration gains replaced."""
+        for k in gains:
+            self._check_name(k)
+        return replace(self, gains={**self.gains, **gains})
+
+    def with_units(self, **units: str) -> Record:
+        for k in units:
+            self._check_name(k)
+        return replace(self, units={**self.units, **units})
+
+
+# ---------------------------------------------------------------- helpers
+
+
+def _fs_from_time(t: np.ndarray, where: str, column: str) -> tuple[float, float]:
+    if t.size < 2:
+        raise DataError(f"{where}time column '{column}' needs at least 2 samples")
+    if not np.all(np.isfinite(t)):
+        raise DataError(f"{where}time column '{column}' has NaN/inf entries")
+    dt = np.diff(t)
+    step = float(np.median(dt))
+    if not step > 0:
+        raise DataError(f"{where}time column '{column}' is not increasing")
+    dev = float(np.max(np.abs(dt - step)) / step)
+    if dev > _UNIFORM_RTOL:
+        k = int(np.argmax(np.abs(dt - step)))
+        raise DataError(f"{where}time column '{column}' is not uniformly sampled: step "
+                        f"{dt[k]:.6g} s at sample {k} vs median {step:.6g} s (resample first)")
+    return 1.0 / float((t[-1] - t[0]) / (t.size - 1)), float(t[0])
+
+
+def _split_unit(header: str) -> tuple[str, str]:
+    m = _UNIT_RE.match(header)
+    if m and m.group("name"):
+        return m.group("name"), m.group("unit").strip()
+    return header.strip(), ""
+
+
+def _pick_time(names: list[str], time_column: str | None) -> str | None:
+    if time_column is not None:
+        return time_column
+    for n in names:
+        if n.lower() in TIME_NAMES:
+            return n
+    return None
+
+
+def _finish(channels: dict[str, np.ndarray], units: dict[str, str], fs: float | None,
+            time: np.ndarray | None, time_name: str | None, where: str, source: str,
+            gains: Mapping[str, float] | None = None, t0: float = 0.0) -> Record:
+    if time is not None:
+        fs_t, t0 = _fs_from_time(time, where, time_name or "t")
+        if fs is not None and abs(check_fs(fs) - fs_t) > 1e-6 * fs_t:
+            raise DataError(f"{where}--fs {fs} Hz disagrees with the time column "
+                            f"({fs_t:.6g} Hz)")
+        fs = fs_t
+    if fs is None:
+        raise DataError(f"{where}no time column and no sampling rate: give fs (--fs HZ)")
+    return Record(check_fs(fs), channels, units, gains or {}, t0, source)
+
+
+# ---------------------------------------------------------------- CSV
+
+
+def _read_csv(path: Path, fs: float | None, time_column: str | None) -> Record:
+    where = f"{path.name}: "
+    with open(path, newline="") as fh:
+        text = fh.read()
+    lines = [ln for ln in text.splitlines() if ln.strip() and not ln.lstrip().startswith("#")]
+    if not lines:
+        raise DataError(f"{where}empty file")
+    dialect = csv.Sniffer().sniff(lines[0], delimiters=",;\t ") if len(lines[0]) else csv.excel
+    header = next(csv.reader([lines[0]], dialect))
+    try:
+        [float(h) for h in header]
+        raise DataError(f"{where}first line must be a header naming the columns")
+    except ValueError:
+        pass
+    parsed = [_split_unit(h) for h in header]
+    names = [p[0] for p in parsed]
+    if len(set(names)) != len(names):
+        raise DataError(f"{where}duplicate column names in header: {header}")
+    rows = []
+    for i, row in enumerate(csv.reader(lines[1:], dialect), start=2):
+        if len(row) != len(names):
+            raise DataError(f"{where}line {i} has {len(row)} fields, header has {len(names)}")
+        try:
+            rows.append([float(v) if v.strip() else math.nan for v in row])
+        except ValueError:
+            raise DataError(f"{where}line {i}: cannot read {row} as numbers") from None
+    if not rows:
+        raise DataError(f"{where}no data rows")
+    data = np.array(rows, dtype=float)
+    tname = _pick_time(names, time_column)
+    if tname is not None and tname not in names:
+        raise DataError(f"{where}time column '{tname}' not found; available: "
+                        f"{', '.join(names)}")
+    chans, units, time = {}, {}, None
+    for j, (n, u) in enumerate(parsed):
+        if n == tname:
+            time = data[:, j]
+        else:
+            chans[n], units[n] = data[:, j], u
+    return _finish(chans, units, fs, time, tname, where, path.name)
+
+
+def _write_csv(rec: Record, path: Path) -> None:
+    cols = ["t [s]"] + [f"{n} [{rec.units[n]}]" if rec.units[n] else n for n in rec.names]
+    data = np.column_stack([rec.t] + [rec.signal(n) for n in rec.names])
+    with open(path, "w", newline="") as fh:
+        fh.write(",".join(cols) + "\n")
+        np.savetxt(fh, data, delimiter=",", fmt="%.17g")
+
+
+# ---------------------------------------------------------------- HDF5
+
+
+def _read_h5(path: Path, fs: float | None, time_column: str | None) -> Record:
+    """Generic HDF5: every 1-D numeric dataset of the common length is a channel.
+
+    Sampling rate from a root/group attribute ``fs`` (Hz), ``dt`` (s), or a time dataset
+    (``t``/``time``); units from dataset attributes ``unit``/``units``; gains from ``gain``.
+    fsms run files and simulation result files are read this way, without importing their
+    writers.
+    """
+    import h5py
+
+    where = f"{path.name}: "
+    found: dict[str, Any] = {}
+    attrs_fs: list[float] = []
+    try:
+        with h5py.File(path, "r") as fh:
+            def visit(name: str, obj: Any) -> None:
+                if isinstance(obj, h5py.Dataset):
+                    if obj.ndim == 1 and obj.dtype.kind in "fiu":
+                        found[name] = (np.asarray(obj[()], dtype=float), dict(obj.attrs))
+                    elif obj.ndim == 2 and obj.dtype.kind in "fiu" and min(obj.shape) > 1:
+                        arr = np.asarray(obj[()], dtype=float)
+                        labels = obj.attrs.get("columns", obj.attrs.get("names"))
+                        if arr.shape[0] < arr.shape[1]:
+                            arr = arr.T
+                        for j in range(arr.shape[1]):
+                            lab = (labels[j].decode() if isinstance(labels[j], bytes)
+                                   else str(labels[j])) if labels is not None else f"{j}"
+                            found[f"{name}/{lab}" if labels is None else lab] = (
+                                arr[:, j], {})
+                for key in ("fs", "sample_rate", "sampling_rate"):
+                    if key in obj.attrs:
+                        attrs_fs.append(float(np.ravel(obj.attrs[key])[0]))
+                if "dt" in obj.attrs:
+                    attrs_fs.append(1.0 / float(np.ravel(obj.attrs["dt"])[0]))
+            for key in ("fs", "sample_rate", "sampling_rate"):
+                if key in fh.attrs:
+                    attrs_fs.append(float(np.ravel(fh.attrs[key])[0]))
+            if "dt" in fh.attrs:
+                attrs_fs.append(1.0 / float(np.ravel(fh.attrs["dt"])[0]))
+            fh.visititems(visit)
+    except OSError as exc:
+        raise DataError(f"{where}cannot read HDF5 file ({' '.join(str(exc).split())})") \
+            from None
+    if not found:
+        raise DataError(f"{where}no 1-D numeric datasets")
+    short = {}
+    for full, val in found.items():  # use the last path component when unambiguous
+        leaf = full.rsplit("/", 1)[-1]
+        short[leaf if sum(f.rsplit("/", 1)[-1] == leaf for f in found) == 1 else full] = val
+    tname = _pick_time(list(short), time_column)
+    if time_column is not None and tname not in short:
+        raise DataError(f"{where}time column '{tname}' not found; available: "
+                        f"{', '.join(short)}")
+    time = short.pop(tname)[0] if tname in short else None
+    length = time.size if time is not None else max(v[0].size for v in short.values())
+    chans = {k: v[0] for k, v in short.items() if v[0].size == length}
+    units = {k: str(v[1].get("unit", v[1].get("units", ""))) for k, v in short.items()
+             if k in chans}
+    units = {k: (u.decode() if isinstance(u, bytes) else u) for k, u in units.items()}
+    gains = {k: float(v[1]["gain"]) for k, v in short.items() if k in chans and "gain" in v[1]}
+    if fs is None and time is None and attrs_fs:
+        fs = attrs_fs[0]
+    return _finish(chans, units, fs, time, tname, where, path.name, gains)
+
+
+def _write_h5(rec: Record, path: Path) -> None:
+    import h5py
+
+    with h5py.File(path, "w") as fh:
+        fh.attrs["format"] = "fsms-record"
+        fh.attrs["fs"] = rec.fs
+        fh.attrs["t0"] = rec.t0
+        g = fh.create_group("channels")
+        for n in rec.names:
+            ds = g.create_dataset(n, data=np.asarray(rec.raw(n)))
+            ds.attrs["unit"] = rec.units[n]
+            ds.attrs["gain"] = rec.gains[n]
+
+
+# ---------------------------------------------------------------- UFF 58
+
+
+def _pyuff():
+    try:
+        import pyuff
+    except ImportError:  # pragma: no cover - depends on the environment
+        raise DataError("reading/writing UFF files needs pyuff: pip install 'fsms[uff]'") \
+            from None
+    return pyuff
+
+
+def read_uff58(path: Path) -> list[dict]:
+    """All type-58 datasets of a UFF file (pyuff dicts), or a one-line :class:`DataError`."""
+    pyuff = _pyuff()
+    where = f"{Path(path).name}: "
+    try:
+        uff = pyuff.UFF(str(path))
+        types = list(uff.get_set_types())
+        if 58 not in [int(t) for t in types]:
+            raise DataError(f"{where}no UFF 58 datasets (found types {sorted(set(types))})")
+        sets = uff.read_sets()
+    except DataError:
+        raise
+    except Exception as exc:  # pyuff raises anything on a corrupted file
+        msg = " ".join(str(exc).split()) or type(exc).__name__
+        raise DataError(f"{where}cannot read UFF file ({msg[:120]})") from None
+    if isinstance(sets, dict):
+        sets = [sets]
+    sets = [s for s in sets if int(s.get("type", 0)) == 58]
+    for s in sets:
+        if "data" not in s or "x" not in s or len(s["data"]) != len(s["x"]):
+            raise DataError(f"{where}cannot read UFF file (incomplete dataset 58)")
+    return sets
+
+
+def _read_uff(path: Path, fs: float | None, time_column: str | None) -> Record:
+    where = f"{path.name}: "
+    sets = [s for s in read_uff58(path) if int(s.get("func_type", 0)) == 1]
+    if not sets:
+        raise DataError(f"{where}no UFF 58 time series (function type 1); for FRFs use "
+                        f"read_frf")
+    chans, units, gains = {}, {}, {}
+    x0 = np.asarray(sets[0]["x"], dtype=float)
+    for s in sets:
+        name = str(s.get("id1", "")).strip() or f"ch{len(chans) + 1}"
+        data = np.real(np.asarray(s["data"]))
+        chans[name] = data
+        units[name] = str(s.get("ordinate_axis_units_lab", "")).strip()
+    return _finish(chans, units, fs, x0, "x", where, path.name, gains)
+
+
+def _write_uff(rec: Record, path: Path) -> None:
+    pyuff = _pyuff()
+    if path.exists():
+        path.unlink()
+    uff = pyuff.UFF(str(path))
+    t = rec.t
+    for k, n in enumerate(rec.names, 1):
+        uff.write_sets(pyuff.prepare_58(
+            binary=0, func_type=1, id1=n, rsp_node=k, rsp_dir=1, ref_node=0, ref_dir=0,
+            data=np.asarray(rec.signal(n), dtype=float), x=t, abscissa_axis_units_lab="s",
+            ordinate_axis_units_lab=rec.units[n] or "-", abscissa_spec_data_type=17,
+            ordinate_spec_data_type=0), mode="add")
+
+
+# ---------------------------------------------------------------- MAT
+
+
+def _read_mat(path: Path, fs: float | None, time_column: str | None) -> Record:
+    """MATLAB v5 (scipy.io) or v7.3 (HDF5, via h5py): vectors become channels.
+
+    ``fs``/``Fs`` (Hz) or ``dt``/``Ts`` (s) scalars give the rate; a ``t``/``time`` vector
+    is the time axis; an N x k matrix becomes channels ``name_1 .. name_k``.
+    """
+    import h5py
+
+    where = f"{path.name}: "
+    variables: dict[str, np.ndarray] = {}
+    if h5py.is_hdf5(path):
+        with h5py.File(path, "r") as fh:
+            for k, ds in fh.items():
+                if isinstance(ds, h5py.Dataset) and ds.dtype.kind in "fiu":
+                    variables[k] = np.asarray(ds[()], dtype=float).T  # MATLAB is column-major
+    else:
+        from scipy.io import loadmat
+        try:
+            raw = loadmat(path, squeeze_me=False)
+        except Exception as exc:
+            raise DataError(f"{where}cannot read MAT file ({' '.join(str(exc).split())})") \
+                from None
+        for k, v in raw.items():
+            if not k.startswith("__") and isinstance(v, np.ndarray) and v.dtype.kind in "fiu":
+                variables[k] = np.asarray(v, dtype=float)
+    scal = {k: float(v.ravel()[0]) for k, v in variables.items() if v.size == 1}
+    if fs is None:
+        for k in ("fs", "Fs", "FS", "sample_rate"):
+            if k in scal:
+                fs = scal[k]
+                break
+        else:
+            for k in ("dt", "Ts", "ts"):
+                if k in scal and scal[k] > 0:
+                    fs = 1.0 / scal[k]
+                    break
+    chans: dict[str, np.ndarray] = {}
+    for k, v in variables.items():
+        if v.size <= 1:
+            continue
+        if v.ndim == 1 or min(v.shape) == 1:
+            chans[k] = v.ravel()
+        elif v.ndim == 2:
+            m = v if v.shape[0] >= v.shape[1] else v.T
+            for j in range(m.shape[1]):
+                chans[f"{k}_{j + 1}"] = m[:, j]
+    if not chans:
+        raise DataError(f"{where}no vector variables")
+    tname = _pick_time(list(chans), time_column)
+    if time_column is not None and tname not in chans:
+        raise DataError(f"{where}time column '{tname}' not found; available: "
+                        f"{', '.join(chans)}")
+    time = chans.pop(tname) if tname in chans else None
+    n = time.size if time is not None else max(v.size for v in chans.values())
+    chans = {k: v for k, v in chans.items() if v.size == n}
+    return _finish(chans, {}, fs, time, tname, where, path.name)
+
+
+def _write_mat(rec: Record, path: Path) -> None:
+    from scipy.io import savemat
+
+    savemat(path, {"fs": rec.fs, "t": rec.t, **{n: rec.signal(n) for n in rec.names}})
+
+
+# ---------------------------------------------------------------- dispatch
+
+_READERS = {".csv": _read_csv, ".txt": _read_csv, ".h5": _read_h5, ".hdf5": _read_h5,
+            ".uff": _read_uff, ".unv": _read_uff, ".mat": _read_mat}
+_WRITERS = {".csv": _write_csv, ".h5": _write_h5, ".hdf5": _write_h5, ".uff": _write_uff,
+            ".unv": _write_uff, ".mat": _write_mat}
+
+
+def read_record(path: str | Path, fs: float | None = None, *, time_column: str | None = None,
+                gains: Mapping[str, float] | None = None,
+                units: Mapping[str, str] | None = None) -> Record:
+    """Read measured channels from CSV, HDF5 (``.h5``), UFF 58 (``.uff``/``.unv``) or MAT.
+
+    Parameters
+    ----------
+    path : path
+        The file; its extension selects the reader.
+    fs : float, optional
+        Sampling rate in Hz, needed when the file has no time column / rate attribute.
+    time_column : str, optional
+        Name of the time column (default: one named ``t``/``time``/``time_s`` if present).
+    gains, units : mapping, optional
+        Calibration gains and units to apply (override what the file says).
+
+    Returns
+    -------
+    Record
+    """
+    path = Path(path)
+    reader = _READERS.get(path.suffix.lower())
+    if reader is None:
+        raise DataError(f"{path.name}: unknown data format '{path.suffix}'; expected one of "
+                        f"{', '.join(sorted(_READERS))}")
+    if not path.is_file():
+        raise DataError(f"{path}: file not found")
+    if fs is not None:
+        fs = check_fs(fs)
+    rec = reader(path, fs, time_column)
+    if gains:
+        rec = rec.with_gains(**gains)
+    if units:
+        rec = rec.with_units(**units)
+    return rec
+
+
+def write_record(record: Record, path: str | Path) -> Path:
+    """Write a record as CSV, HDF5, UFF 58 (time series, function type 1) or MAT (v5)."""
+    path = Path(path)
+    writer = _WRITERS.get(path.suffix.lower())
+    if writer is None:
+        raise DataError(f"{path.name}: cannot write format '{path.suffix}'; expected one of "
+                        f"{', '.join(sorted(_WRITERS))}")
+    writer(record, path)
+    return path
+
+
+# ---------------------------------------------------------------- FRF files
+
+
+def write_frf(frf, path: str | Path) -> Path:
+    """Write an :class:`~fsms.identify.frf.FRF` as UFF 58 (FRF + coherence) or HDF5."""
+    path = Path(path)
+    suffix = path.suffix.lower()
+    if suffix in (".uff", ".unv"):
+        pyuff = _pyuff()
+        if path.exists():
+            path.unlink()
+        uff = pyuff.UFF(str(path))
+        for k, name in enumerate(frf.output_names):
+            common = dict(binary=0, rsp_node=k + 1, rsp_dir=1, ref_node=0, ref_dir=1,
+                          x=np.asarray(frf.f), abscissa_axis_units_lab="Hz",
+                          abscissa_spec_data_type=18, rsp_ent_name=name[:10],
+                          ref_ent_name=frf.input_name[:10])
+            uff.write_sets(pyuff.prepare_58(
+                func_type=4, id1=f"{name}/{frf.input_name}", id2=frf.estimator,
+                data=np.asarray(frf.H[k]),
+                ordinate_axis_units_lab=(frf.output_units[k] or "-")[:20],
+                orddenom_axis_units_lab=(frf.input_unit or "-")[:20], **common), mode="add")
+            uff.write_sets(pyuff.prepare_58(
+                func_type=6, id1=f"{name}/{frf.input_name}", id2="coherence",
+                data=np.nan_to_num(np.asarray(frf.coherence[k], dtype=float)), **common),
+                mode="add")
+    elif suffix in (".h5", ".hdf5"):
+        import h5py
+
+        with h5py.File(path, "w") as fh:
+            fh.attrs["format"] = "fsms-frf"
+            for key in ("fs", "n_averages", "estimator", "input_name", "input_unit",
+                        "method"):
+                fh.attrs[key] = getattr(frf, key)
+            fh.attrs["output_names"] = list(frf.output_names)
+            fh.attrs["output_units"] = list(frf.output_units)
+            fh.attrs["line_correlation"] = list(frf.line_correlation)
+            fh["f"] = np.asarray(frf.f)
+            fh["f"].attrs["unit"] = "Hz"
+            fh["H"] = np.asarray(frf.H)
+            fh["coherence"] = np.asarray(frf.coherence)
+            fh["variance"] = np.asarray(frf.variance)
+            if frf.Gxx is not None:
+                fh["Gxx"] = np.asarray(frf.Gxx)
+    else:
+        raise DataError(f"{path.name}: cannot write an FRF as '{path.suffix}'; use .uff or .h5")
+    return path
+
+
+def read_frf(path: str | Path):
+    """Read an FRF written by :func:`write_frf` (UFF 58 function types 4 and 6, or HDF5)."""
+    from .frf import FRF
+
+    path = Path(path)
+    where = f"{path.name}: "
+    if not path.is_file():
+        raise DataError(f"{path}: file not found")
+    suffix = path.suffix.lower()
+    if suffix in (".uff", ".unv"):
+        sets = read_uff58(path)
+        frfs = [s for s in sets if int(s.get("func_type", 0)) in (4, 3, 2)]
+        cohs = {str(s.get("id1", "")).strip(): s for s in sets
+                if int(s.get("func_type", 0)) == 6}
+        if not frfs:
+            raise DataError(f"{where}no UFF 58 frequency response functions (types 2-4)")
+        f = np.real(np.asarray(frfs[0]["x"], dtype=complex))
+        H, coh, names, units = [], [], [], []
+        for s in frfs:
+            if len(s["x"]) != f.size:
+                raise DataError(f"{where}FRFs have different frequency axes")
+            key = str(s.get("id1", "")).strip()
+            H.append(np.asarray(s["data"], dtype=complex))
+            c = cohs.get(key)
+            coh.append(np.real(np.asarray(c["data"])) if c is not None else np.full(f.size,
+                                                                                    np.nan))
+            names.append(key.split("/")[0] or str(s.get("rsp_ent_name", "y")).strip())
+            units.append(str(s.get("ordinate_axis_units_lab", "")).strip().replace("-", ""))
+        inp = str(frfs[0].get("id1", "u/u")).split("/")[-1].strip() or "u"
+        df = float(np.median(np.diff(f))) if f.size > 1 else 1.0
+        return FRF(f, np.array(H), np.array(coh), np.full((len(H), f.size), np.nan),
+                   fs=2 * float(f[-1]) if f[-1] > 0 else 1.0, n_averages=math.nan,
+                   estimator=str(frfs[0].get("id2", "H1")).strip() or "H1", input_name=inp,
+                   output_names=tuple(names), output_units=tuple(units), method="uff",
+                   info={"df": df})
+    if suffix in (".h5", ".hdf5"):
+        import h5py
+
+        try:
+            with h5py.File(path, "r") as fh:
+                a = fh.attrs
+                return FRF(fh["f"][()], fh["H"][()], fh["coherence"][()], fh["variance"][()],
+                           float(a["fs"]), float(a["n_averages"]), str(a["estimator"]),
+                           str(a["input_name"]), tuple(str(x) for x in a["output_names"]),
+                           str(a["input_unit"]), tuple(str(x) for x in a["output_units"]),
+                           tuple(float(x) for x in a["line_correlation"]),
+                           fh["Gxx"][()] if "Gxx" in fh else None, str(a["method"]))
+        except (OSError, KeyError) as exc:
+            raise DataError(f"{where}not an fsms FRF file ({' '.join(str(exc).split())})") \
+                from None
+    raise DataError(f"{where}cannot read an FRF from '{path.suffix}'; use .uff or .h5")

@@ -1,0 +1,645 @@
+"""Rational transfer functions fitted to a measured FRF, with parameter covariance.
+
+:func:`fit_tf` fits ``G(s) = N(s) / D(s) exp(-s tau)`` (or ``B(z) / A(z)`` in discrete time)
+of given numerator and denominator orders to one output of an :class:`~fsms.identify.FRF`:
+
+1. **Levy** linear least squares on ``N - H D`` (frequency scaled to ``s / w_s`` for
+   conditioning),
+2. **Sanathanan-Koerner** iterations (re-weighting by ``1 / |D_prev|``) until the poles
+   settle,
+3. **weighted nonlinear least squares** on ``(G - H) / sigma`` with ``sigma**2`` the FRF's
+   estimated variance -- the maximum-likelihood estimate for Gaussian errors on H.  The
+   denominator is parametrized by its factors (``s**2 + 2 zeta w s + w**2`` per complex
+   pair, ``s + p`` per real pole; in discrete time ``z**2 - 2 r cos(theta) z + r**2`` and
+   ``z - c``), so stability is a box constraint and the covariance of ``(w, zeta)`` is read
+   directly off the Jacobian.
+
+The covariance is ``s**2 (J'J)^-1`` (``s**2`` from the residuals unless
+``absolute_sigma``), with a sandwich correction for the correlation that Welch windows
+leave between neighbouring lines (``FRF.line_correlation``).
+"""
+
+from __future__ import annotations
+
+import math
+import warnings
+from dataclasses import dataclass, field
+
+import numpy as np
+from scipy.optimize import least_squares
+
+from .modal import Mode
+
+__all__ = ["TFFit", "fit_tf", "simulation_fit", "simulate"]
+
+_METHODS = ("ml", "sk", "levy")
+
+
+@dataclass(frozen=True)
+class TFFit:
+    """A fitted rational transfer function and its uncertainty.
+
+    Attributes
+    ----------
+    num, den : arrays
+        Coefficients, highest power first, in ``s`` (rad/s) or ``z``; ``den[0] == 1``.
+    dt : float or None
+        Sampling period in s for a discrete-time model (``None``: continuous).
+    delay : float
+        Input delay in s (``G(s) exp(-s delay)``).
+    poles, zeros : complex arrays
+        In ``s`` (rad/s) or ``z``.
+    modes : list of Mode
+        Complex pole pairs (continuous-time equivalents), with CIs.
+    real_poles : array
+        Real poles, as ``s`` in rad/s (continuous-time equivalents).
+    params, cov : arrays
+        Nonlinear parameter vector and its covariance (internal scaling, see ``param_names``).
+    fit_percent : float
+        ``100 (1 - ||H - G|| / ||H - mean(H)||)`` over the fitted lines.
+    residuals : complex array
+        ``G(jw) - H`` per fitted line.
+    w : array
+        Fitted lines in rad/s.
+    converged : bool
+    """
+
+    num: np.ndarray
+    den: np.ndarray
+    dt: float | None
+    delay: float
+    poles: np.ndarray
+    zeros: np.ndarray
+    modes: tuple[Mode, ...]
+    real_poles: np.ndarray
+    params: np.ndarray
+    cov: np.ndarray
+    param_names: tuple[str, ...]
+    fit_percent: float
+    residuals: np.ndarray
+    w: np.ndarray
+    chi2_reduced: float
+    converged: bool
+    method: str
+    level: float = 0.90
+    info: dict = field(default_factory=dict, compare=False)
+
+    def response(self, w) -> np.ndarray:
+        """Complex frequency response at ``w`` (rad/s), delay included."""
+        w = np.asarray(w, dtype=float)
+        if self.dt is None:
+            s = 1j * w
+            return np.polyval(self.num, s) / np.polyval(self.den, s) * np.exp(-s * self.delay)
+        z = np.exp(1j * w * self.dt)
+        return np.polyval(self.num, z) / np.polyval(self.den, z) * np.exp(-1j * w * self.delay)
+
+    def tf(self):
+        """python-control ``TransferFunction`` (the rational part; ``delay`` is separate)."""
+        import control
+
+        return control.tf(self.num, self.den) if self.dt is None else \
+            control.tf(self.num, self.den, self.dt)
+
+    def to_dict(self) -> dict:
+        return {"modes": [m.to_dict() for m in self.modes],
+                "real_poles": [float(p) for p in self.real_poles],
+                "num": [float(c) for c in self.num], "den": [float(c) for c in self.den],
+                "dt": self.dt, "delay": self.delay, "frf_fit_percent": self.fit_percent,
+                "chi2_reduced": self.chi2_reduced, "converged": self.converged,
+                "method": self.method}
+
+
+# ---------------------------------------------------------------- parametrization
+
+
+class _Model:
+    """G(x) = x^m B(x) / prod q_i(x) * E(x) in a scaled variable x (s / w_s, or z)."""
+
+    def __init__(self, n_pairs: int, n_real: int, nb: int, m0: int, discrete: bool,
+                 fit_delay: bool, fixed_delay: float, x: np.ndarray, w: np.ndarray,
+                 kernel: np.ndarray | None = None):
+        self.n_pairs, self.n_real, self.nb, self.m0 = n_pairs, n_real, nb, m0
+        self.discrete, self.fit_delay, self.fixed_delay = discrete, fit_delay, fixed_delay
+        self.x, self.w = x, w  # x, w may be 2-D (kernel offsets x lines)
+        self.kernel = kernel
+        self.xpow = np.stack([x ** (j + m0) for j in range(nb)]) if nb else np.zeros(
+            (0,) + x.shape)
+        self.n_par = nb + 2 * n_pairs + n_real + int(fit_delay)
+
+    def split(self, p):
+        b = p[: self.nb]
+        pr = p[self.nb: self.nb + 2 * self.n_pairs].reshape(self.n_pairs, 2)
+        re = p[self.nb + 2 * self.n_pairs: self.nb + 2 * self.n_pairs + self.n_real]
+        tau = p[-1] if self.fit_delay else self.fixed_delay
+        return b, pr, re, tau
+
+    def _factors(self, pr, re):
+        x = self.x
+        q, dq = [], []
+        for a, c in pr:
+            if self.discrete:  # (r, theta)
+                q.append(x * x - 2 * a * math.cos(c) * x + a * a)
+                dq.append((-2 * math.cos(c) * x + 2 * a, 2 * a * math.sin(c) * x))
+            else:  # (w, zeta)
+                q.append(x * x + 2 * c * a * x + a * a)
+                dq.append((2 * c * x + 2 * a, 2 * a * x))
+        for c in re:
+            if self.discrete:
+                q.append(x - c)
+                dq.append((-np.ones_like(x),))
+            else:
+                q.append(x + c)
+                dq.append((np.ones_like(x),))
+        return q, dq
+
+    def delay_factor(self, tau):
+        if self.discrete:
+            return np.exp(-1j * self.w * tau)
+        return np.exp(-self.x * tau)
+
+    def eval(self, p, jac: bool = False):
+        b, pr, re, tau = self.split(p)
+        N = np.tensordot(b, self.xpow, 1) if self.nb else np.zeros_like(self.x)
+        q, dq = self._factors(pr, re)
+        D = np.prod(q, axis=0) if q else np.ones_like(self.x)
+        E = self.delay_factor(tau)
+        G = N / D * E
+        if not jac:
+            return G if self.kernel is None else self.kernel @ G
+        J = np.empty((self.n_par,) + self.x.shape, complex)
+        J[: self.nb] = self.xpow / D * E
+        k = self.nb
+        for qi, dqi in zip(q, dq):
+            for d in dqi:
+                J[k] = -G / qi * d
+                k += 1
+        if self.fit_delay:
+            J[k] = (-1j * self.w * G) if self.discrete else (-self.x * G)
+        if self.kernel is not None:
+            return self.kernel @ G, np.einsum("j,pjk->pk", self.kernel, J)
+        return G, J
+
+    def polys(self, p):
+        """Numerator and denominator polynomials in x (highest first)."""
+        b, pr, re, _ = self.split(p)
+        num = np.concatenate([b[::-1], np.zeros(self.m0)]) if self.nb else np.zeros(1)
+        den = np.ones(1)
+        for a, c in pr:
+            den = np.polymul(den, [1, -2 * a * math.cos(c), a * a] if self.discrete
+                             else [1, 2 * c * a, a * a])
+        for c in re:
+            den = np.polymul(den, [1, -c] if self.discrete else [1, c])
+        return num, den
+
+
+def _levy_sk(x, H, sig, nb, m0, n, iters, tol):
+    """Levy start and Sanathanan-Koerner iterations; returns (b, a, n_iter, converged)."""
+    K = x.size
+    Xb = np.vstack([x ** (j + m0) for j in range(nb)]).T if nb else np.zeros((K, 0))
+    Xa = np.vstack([x**i for i in range(n)]).T  # den = x^n + sum a_i x^i
+    rhs0 = H * x**n
+    wgt = 1 / sig
+    a = None
+    roots_prev = None
+    converged = False
+    n_done = 0
+    for n_done in range(iters + 1):  # noqa: B007 - the count is returned
+        if a is not None:
+            wgt = 1 / (sig * np.abs(np.polyval(np.concatenate([[1.0], a[::-1]]), x)))
+        A = np.hstack([Xb, -H[:, None] * Xa]) * wgt[:, None]
+        rhs = rhs0 * wgt
+        Ar = np.vstack([A.real, A.imag])
+        br = np.concatenate([rhs.real, rhs.imag])
+        scale = np.linalg.norm(Ar, axis=0)
+        scale[scale == 0] = 1
+        sol = np.linalg.lstsq(Ar / scale, br, rcond=None)[0] / scale
+        b, a = sol[:nb], sol[nb:]
+        roots = np.sort_complex(np.roots(np.concatenate([[1.0], a[::-1]])))
+        if roots_prev is not None and roots.size == roots_prev.size:
+            change = np.max(np.abs(roots - roots_prev) / np.maximum(np.abs(roots), 1e-12))
+            if change < tol:
+                converged = True
+                break
+        roots_prev = roots
+    return b, a, n_done, converged
+
+
+def _weights(frf, i, mode, keep, smooth: int):
+    H = frf.H[i, keep]
+    if isinstance(mode, np.ndarray) or isinstance(mode, (list, tuple)):
+        sig = np.asarray(mode, dtype=float)
+        if sig.shape != H.shape:
+            raise ValueError(f"sigma has the wrong shape; expected {H.shape} instead of "
+                             f"{sig.shape}")
+    elif mode in ("variance", "auto"):
+        var = np.asarray(frf.variance[i, keep], dtype=float)
+        if not np.any(np.isfinite(var) & (var > 0)):
+            if mode == "variance":
+                raise ValueError("this FRF has no variance estimates; use weighting='none'")
+            var = np.ones(H.shape)
+        raw = np.where(np.isfinite(var) & (var > 0), var, np.nanmedian(var[var > 0]))
+        if smooth > 1 and frf.method == "welch":
+            # weights from a running median of the variance: weights that follow each line's
+            # own random error estimate correlate with that error and bias the poles
+            from scipy.ndimage import median_filter
+
+            var = median_filter(raw, size=int(smooth) | 1, mode="nearest")
+        else:
+            var = raw
+        sig = np.sqrt(var)
+        good = np.isfinite(sig) & (sig > 0)
+        return np.maximum(np.where(good, sig, np.median(sig[good])),
+                          1e-3 * np.median(sig[good])), raw
+    elif mode == "coherence":
+        g2 = np.clip(frf.coherence[i, keep], 1e-6, 1 - 1e-9)
+        sig = np.abs(H) * np.sqrt((1 - g2) / g2)
+    elif mode in ("none", None):
+        sig = np.ones(H.shape)
+    else:
+        raise ValueError(f"weighting must be 'variance', 'coherence', 'none' or an array "
+                         f"(got {mode!r})")
+    good = np.isfinite(sig) & (sig > 0)
+    fill = np.median(sig[good]) if good.any() else 1.0
+    sig = np.where(good, sig, fill)
+    return np.maximum(sig, 1e-3 * np.median(sig)), None
+
+
+def _jackknife(groups, gf, f, i, model, p, sig, bounds):
+    """Delete-a-group jackknife covariance of the NLS parameters over Welch segment groups."""
+    idx = np.searchsorted(gf, f)
+    idx = np.clip(idx, 0, gf.size - 1)
+    if not np.allclose(gf[idx], f, rtol=1e-12, atol=1e-12 * max(1.0, float(gf[-1]))):
+        raise ValueError("jackknife: the FRF lines do not match its segment groups")
+    gxx, gyy, gxy = groups["Gxx"][:, idx], groups["Gyy"][:, i, idx], groups["Gxy"][:, i, idx]
+    txx, tyy, txy = gxx.sum(0), gyy.sum(0), gxy.sum(0)
+    est = groups.get("estimator", "H1")
+    from .frf import _estimate
+
+    # linearized (one Gauss-Newton step) delete-a-group estimates around the full fit
+    G0, J = model.eval(p, jac=True)
+    J = (J / sig).T
+    Jr = np.vstack([J.real, J.imag])
+    scale = np.linalg.norm(Jr, axis=0)
+    scale[scale == 0] = 1
+    R = []
+    for g in range(gxx.shape[0]):
+        Hg = _estimate(txx - gxx[g], tyy - gyy[g], txy - gxy[g], est)[0]
+        e = (Hg - G0) / sig
+        R.append(np.concatenate([e.real, e.imag]))
+    steps = np.linalg.lstsq(Jr / scale, np.array(R).T, rcond=None)[0].T / scale
+    thetas = p + steps
+    th = np.array(thetas)
+    G = th.shape[0]
+    d = th - th.mean(axis=0)
+    return (G - 1) / G * d.T @ d
+
+
+def _window_kernel(win: np.ndarray, fs: float, half_bins: float = 4.0, per_bin: int = 6):
+    """Offsets (Hz) and weights of the spectral window |W(nu)|**2 (normalized to sum 1).
+
+    ``E[Gxy](f) = integral |W(f - nu)|**2 G(nu) Suu(nu) dnu`` for a stationary process, so
+    for broadband input the Welch H1 estimates the model smoothed by this kernel.
+    """
+    n = win.size
+    u = np.arange(-half_bins * per_bin, half_bins * per_bin + 1) / per_bin  # in bins
+    W = np.exp(-2j * np.pi * np.outer(u, np.arange(n)) / n) @ win
+    c = np.abs(W) ** 2
+    return u * fs / n, c / c.sum()
+
+
+def _sandwich(Jr: np.ndarray, rho: tuple[float, ...], K: int,
+              v: np.ndarray | None = None) -> np.ndarray:
+    """J' R J for residuals stacked [re(K); im(K)] with band correlation rho per block.
+
+    ``v`` (K,) are the residuals' variances relative to the weights (1 if None).
+    """
+    if v is not None:
+        Jr = Jr * np.sqrt(np.concatenate([v, v]))[:, None]
+    M = Jr.T @ Jr
+    for blk in (slice(0, K), slice(K, 2 * K)):
+        Jb = Jr[blk]
+        for j, r in enumerate(rho, 1):
+            if j >= K:
+                break
+            C = Jb[:-j].T @ Jb[j:]
+            M += r * (C + C.T)
+    return M
+
+
+def fit_tf(frf, n_poles: int, n_zeros: int, *, output: int | str = 0,
+           fmin: float | None = None, fmax: float | None = None, discrete: bool = False,
+           dt: float | None = None, delay: bool | float = False, zeros_at_origin: int = 0,
+           weighting="auto", stable: bool = True, method: str = "ml",
+           sk_iterations: int = 30, sk_tol: float = 1e-9, max_nfev: int | None = None,
+           absolute_sigma: bool = False, level: float = 0.90, leakage: bool | str = "auto",
+           sigma_smooth: int = 31, covariance: str = "auto") -> TFFit:
+    """Fit a rational transfer function of given orders to one output of an FRF.
+
+    Parameters
+    ----------
+    frf : FRF
+        The measured response (frequencies in Hz, as stored).
+    n_poles, n_zeros : int
+        Denominator and numerator orders (``n_zeros <= n_poles``); in discrete time the
+        degrees of ``A(z)`` and ``B(z)``.
+    output : int or str
+        Which output of ``frf``.
+    fmin, fmax : float, optional
+        Frequency range to fit, Hz.
+    discrete : bool
+        Fit ``B(z)/A(z)`` with ``z = exp(i w dt)``; ``dt`` defaults to ``1 / frf.fs``.
+    delay : bool or float
+        ``True`` fits an input delay (s); a number fixes it.
+    zeros_at_origin : int
+        Force this many zeros at ``s = 0`` (e.g. 1 for paper eq. 13's factor ``s``);
+        they count in ``n_zeros``.
+    weighting : 'auto', 'variance', 'coherence', 'none' or array
+        Standard deviations of the FRF lines: from ``frf.variance`` (ML), from coherence, none,
+        or given.
+    stable : bool
+        Constrain the poles to the stable region.
+    method : {'ml', 'sk', 'levy'}
+        Stop after Levy, after SK, or refine by weighted nonlinear least squares (default).
+    level : float
+        Confidence level of the modes' intervals.
+    leakage : 'auto' or bool
+        Compare the model, smoothed by the Welch window's spectral kernel ``|W|**2``, with a
+        Welch FRF (the expected value of H1 for broadband input) instead of the bare model:
+        removes the leakage bias of sharp resonances.  'auto': when the FRF records its
+        window.
+    sigma_smooth : int
+        Running-median length (lines) applied to Welch variances before weighting.
+    covariance : {'auto', 'jackknife', 'sandwich'}
+        'jackknife': delete-a-group jackknife over the Welch segment groups the FRF keeps
+        (captures leakage errors and line correlation; Student-t intervals); 'sandwich':
+        linearized ``(J'J)^-1 J'RJ (J'J)^-1`` with the per-line variances and the window's
+        line correlation.  'auto': jackknife when the FRF has >= 4 segment groups.
+
+    Returns
+    -------
+    TFFit
+
+    Warns
+    -----
+    RuntimeWarning
+        If the nonlinear least squares stop before converging (``max_nfev``), or SK does
+        not settle with ``method='sk'``.
+    """
+    n_poles, n_zeros, zeros_at_origin = int(n_poles), int(n_zeros), int(zeros_at_origin)
+    if n_poles < 1:
+        raise ValueError(f"n_poles must be >= 1 (got {n_poles})")
+    if not 0 <= n_zeros <= n_poles:
+        raise ValueError(f"n_zeros must be between 0 and n_poles={n_poles} (got {n_zeros})")
+    if not 0 <= zeros_at_origin <= n_zeros:
+        raise ValueError(f"zeros_at_origin must be between 0 and n_zeros={n_zeros}")
+    if method not in _METHODS:
+        raise ValueError(f"method must be one of {', '.join(_METHODS)} (got {method!r})")
+    if not 0 < level < 1:
+        raise ValueError(f"level must be between 0 and 1 (got {level})")
+    i = frf.output_index(output)
+    keep = np.ones(frf.f.size, bool)
+    if fmin is not None:
+        keep &= frf.f >= fmin
+    if fmax is not None:
+        keep &= frf.f <= fmax
+    keep &= frf.f > 0 if not discrete else frf.f >= 0
+    keep &= np.isfinite(frf.H[i])
+    nb = n_zeros - zeros_at_origin + 1
+    n_par = nb + n_poles + int(delay is True)
+    if keep.sum() * 2 <= n_par:
+        raise ValueError(f"{int(keep.sum())} frequency lines in range: too few for "
+                         f"{n_par} parameters")
+    w = frf.w[keep]
+    H = frf.H[i, keep]
+    sig, var_raw = _weights(frf, i, weighting, keep, sigma_smooth)
+    if discrete:
+        dt = 1 / frf.fs if dt is None else float(dt)
+        if not dt > 0:
+            raise ValueError(f"dt must be positive (got {dt})")
+        if np.any(w * dt > math.pi * (1 + 1e-9)):
+            raise ValueError("discrete fit: lines above the Nyquist frequency of dt")
+        ws = 1.0
+        x = np.exp(1j * w * dt)
+    else:
+        dt = None
+        ws = float(np.max(w))
+        x = 1j * w / ws
+    fixed_delay = 0.0 if isinstance(delay, bool) else float(delay)
+    if not isinstance(delay, bool) and not (math.isfinite(fixed_delay) and fixed_delay >= 0):
+        raise ValueError(f"delay must be True/False or a non-negative number of s (got {delay})")
+    # delay in internal units: continuous exp(-x tau ws), discrete exp(-i w tau)
+    tau_int = fixed_delay * ws if not discrete else fixed_delay
+    Hc = H * (np.exp(x * tau_int) if not discrete else np.exp(1j * w * tau_int))
+    if delay is True:  # initial delay from the phase slope of H against an SK fit
+        b0, a0, _, _ = _levy_sk(x, Hc, sig, nb, zeros_at_origin, n_poles, sk_iterations, sk_tol)
+        G0 = (np.polyval(np.concatenate([b0[::-1], np.zeros(zeros_at_origin)]), x)
+              / np.polyval(np.concatenate([[1.0], a0[::-1]]), x))
+        ph = np.unwrap(np.angle(H / G0))
+        wt = 1 / sig**2 * np.abs(H) ** 2
+        slope = -np.sum(wt * w * ph) / np.sum(wt * w * w)
+        tau_s = max(0.0, float(slope))
+        tau_int = tau_s * ws if not discrete else tau_s
+        Hc = H * (np.exp(x * tau_int) if not discrete else np.exp(1j * w * tau_int))
+    b, a, n_it, sk_conv = _levy_sk(x, Hc, sig, nb, zeros_at_origin, n_poles,
+                                   0 if method == "levy" else sk_iterations, sk_tol)
+    if method == "sk" and not sk_conv:
+        warnings.warn(f"fit_tf: Sanathanan-Koerner iterations did not settle in "
+                      f"{sk_iterations} iterations", RuntimeWarning, stacklevel=2)
+    roots = np.roots(np.concatenate([[1.0], a[::-1]]))
+    if stable:  # reflect unstable roots into the stable region
+        if discrete:
+            roots = np.where(np.abs(roots) > 1, 1 / np.conj(roots), roots)
+        else:
+            roots = np.where(roots.real > 0, -np.conj(roots), roots)
+    pairs = sorted([r for r in roots if r.imag > 1e-12 * max(1.0, abs(r))], key=abs)
+    reals = [r.real for r in roots if abs(r.imag) <= 1e-12 * max(1.0, abs(r))]
+    eps = 1e-9
+    p0, lo, hi, names = list(b), [-np.inf] * nb, [np.inf] * nb, [f"b{j}" for j in range(nb)]
+    for k, r in enumerate(pairs):
+        if discrete:
+            rr, th = float(abs(r)), float(np.angle(r))
+            p0 += [min(rr, 1 - 1e-6) if stable else rr, th]
+            lo += [0.0, eps]
+            hi += [1 - eps if stable else np.inf, math.pi - eps]
+            names += [f"r{k}", f"theta{k}"]
+        else:
+            wn, z = float(abs(r)), float(-r.real / abs(r))
+            p0 += [wn, min(max(z, 1e-6), 1 - 1e-6) if stable else z]
+            lo += [eps, eps if stable else -1.0]
+            hi += [np.inf, 1.0]
+            names += [f"w{k}", f"zeta{k}"]
+    for k, r in enumerate(reals):
+        if discrete:
+            p0 += [float(np.clip(r, -1 + 1e-6, 1 - 1e-6)) if stable else float(r)]
+            lo += [-1 + eps if stable else -np.inf]
+            hi += [1 - eps if stable else np.inf]
+        else:
+            p0 += [max(-r, 1e-6) if stable else -r]
+            lo += [0.0 if stable else -np.inf]
+            hi += [np.inf]
+        names.append(f"p{k}")
+    if delay is True:
+        p0.append(tau_int)
+        lo.append(0.0)
+        hi.append(np.inf)
+        names.append("tau")
+    win = frf.info.get("window") if isinstance(frf.info, dict) else None
+    use_kernel = (leakage is True or leakage == "auto") and win is not None
+    if leakage is True and win is None:
+        raise ValueError("leakage=True needs a Welch FRF that records its window")
+    if use_kernel:
+        off_hz, cw = _window_kernel(np.asarray(win), frf.fs)
+        wg = w[None, :] + 2 * np.pi * off_hz[:, None]
+        xg = np.exp(1j * wg * dt) if discrete else 1j * wg / ws
+        model = _Model(len(pairs), len(reals), nb, zeros_at_origin, discrete, delay is True,
+                       tau_int if delay is not True else 0.0, xg, wg, cw)
+    else:
+        model = _Model(len(pairs), len(reals), nb, zeros_at_origin, discrete, delay is True,
+                       tau_int if delay is not True else 0.0, x, w)
+    p0 = np.clip(np.array(p0, float), np.array(lo) + 1e-15, np.array(hi) - 1e-15)
+    if delay is not True:
+        model.fixed_delay = tau_int
+
+    def resid(p):
+        e = (model.eval(p) - H) / sig
+        return np.concatenate([e.real, e.imag])
+
+    def jac(p):
+        _, J = model.eval(p, jac=True)
+        J = (J / sig).T
+        return np.vstack([J.real, J.imag])
+
+    converged = True
+    if method == "ml":
+        sol = least_squares(resid, p0, jac=jac, bounds=(lo, hi), x_scale="jac",
+                            method="trf", max_nfev=max_nfev or 200 * len(p0),
+                            ftol=1e-12, xtol=1e-12, gtol=1e-12)
+        p = sol.x
+        converged = bool(sol.status > 0)
+        if not converged:
+            warnings.warn(f"fit_tf: nonlinear least squares did not converge in {sol.nfev} "
+                          f"function evaluations ({sol.message})", RuntimeWarning,
+                          stacklevel=2)
+    else:
+        p = p0
+        converged = bool(sk_conv) or method == "levy"
+    r = resid(p)
+    Jr = jac(p)
+    dof = max(1, r.size - p.size)
+    chi2 = float(r @ r / dof)
+    try:
+        JtJ_inv = np.linalg.pinv(Jr.T @ Jr)
+        if var_raw is not None:
+            # honest covariance: weights are smoothed, the errors have the per-line variance
+            v = var_raw / sig**2
+            e = model.eval(p) - H
+            chi2_raw = float(np.sum(np.abs(e) ** 2 / var_raw) / max(1, w.size - p.size / 2))
+            Mid = _sandwich(Jr, frf.line_correlation, w.size, v)
+            cov = JtJ_inv @ Mid @ JtJ_inv * (1.0 if absolute_sigma else max(1.0, chi2_raw))
+            chi2 = chi2_raw
+        else:
+            Mid = _sandwich(Jr, frf.line_correlation, w.size)
+            cov = JtJ_inv @ Mid @ JtJ_inv * (1.0 if absolute_sigma else chi2)
+    except np.linalg.LinAlgError:
+        cov = np.full((p.size, p.size), np.nan)
+    groups = frf.info.get("groups") if isinstance(frf.info, dict) else None
+    if covariance not in ("auto", "jackknife", "sandwich"):
+        raise ValueError(f"covariance must be 'auto', 'jackknife' or 'sandwich' "
+                         f"(got {covariance!r})")
+    if covariance == "jackknife" and (groups is None or len(groups["counts"]) < 4):
+        raise ValueError("covariance='jackknife' needs a Welch FRF with >= 4 segment groups")
+    cov_dof = math.inf
+    if method == "ml" and groups is not None and len(groups["counts"]) >= 4 and \
+            covariance in ("auto", "jackknife"):
+        cov = _jackknife(groups, frf.info["groups_f"], frf.f[keep], i, model, p, sig,
+                         (lo, hi))
+        cov_dof = len(groups["counts"]) - 1
+    sd = np.sqrt(np.clip(np.diag(cov), 0, None))
+    # modes with CIs, physical units
+    modes = []
+    off = nb
+    for k in range(len(pairs)):
+        a_, c_ = p[off + 2 * k], p[off + 2 * k + 1]
+        if discrete:
+            s = complex(math.log(a_), c_) / dt
+            wn, z = abs(s), -s.real / abs(s)
+            # delta method: d(wn, z)/d(r, theta)
+            dsdr, dsdth = 1 / (a_ * dt), 1j / dt
+            gw = np.array([(s.conjugate() * dsdr).real, (s.conjugate() * dsdth).real]) / wn
+            gz = np.array([-(dsdr.real) / wn + s.real / wn**2 * gw[0],
+                           -(dsdth.real) / wn + s.real / wn**2 * gw[1]])
+            C = cov[off + 2 * k: off + 2 * k + 2, off + 2 * k: off + 2 * k + 2]
+            modes.append(Mode(wn, z, float(np.sqrt(max(gw @ C @ gw, 0))),
+                              float(np.sqrt(max(gz @ C @ gz, 0))), level, cov_dof))
+        else:
+            modes.append(Mode(a_ * ws, c_, sd[off + 2 * k] * ws, sd[off + 2 * k + 1], level,
+                              cov_dof))
+    roff = off + 2 * len(pairs)
+    real_poles = []
+    for k in range(len(reals)):
+        c_ = p[roff + k]
+        real_poles.append(-c_ * ws if not discrete else
+                          (math.log(c_) / dt if c_ > 0 else complex(np.log(complex(c_))) / dt))
+    # polynomials in physical units
+    num_x, den_x = model.polys(p)
+    if discrete:
+        num, den = num_x, den_x
+    else:
+        num = num_x / ws ** np.arange(num_x.size - 1, -1, -1)
+        den = den_x / ws ** np.arange(den_x.size - 1, -1, -1)
+        num, den = num / den[0], den / den[0]
+    tau_s = (p[-1] if delay is True else tau_int) / (ws if not discrete else 1.0)
+    G = model.eval(p)
+    fitp = float(100 * (1 - np.linalg.norm(H - G) / np.linalg.norm(H - H.mean())))
+    poles = np.roots(den)
+    zeros = np.roots(num) if num.size > 1 else np.zeros(0, complex)
+    return TFFit(np.asarray(num), np.asarray(den), dt, float(tau_s), poles, zeros,
+                 tuple(sorted(modes, key=lambda m: m.omega)), np.real_if_close(real_poles),
+                 p, cov, tuple(names), fitp, G - H, w, chi2, converged, method, level,
+                 {"sk_iterations": n_it, "sk_converged": sk_conv, "w_scale": ws,
+                  "sigma": sig})
+
+
+# ---------------------------------------------------------------- time-domain check
+
+
+def simulate(fit: TFFit, u, fs: float, *, periodic: bool = False) -> np.ndarray:
+    """Output of the fitted model for input ``u`` sampled at ``fs`` Hz.
+
+    ``periodic=True`` gives the periodic steady state (each DFT line of ``u`` times the
+    model's response at that line); otherwise the response from rest: ``lsim`` with
+    linear interpolation of ``u`` for a continuous model, ``lfilter`` for a discrete one.
+    """
+    from scipy import signal as sg
+
+    from .data import check_fs
+
+    fs = check_fs(fs)
+    u = np.asarray(u, dtype=float)
+    n = u.size
+    if periodic:
+        U = np.fft.rfft(u)
+        wk = 2 * np.pi * np.fft.rfftfreq(n, 1 / fs)
+        G = fit.response(wk)
+        if n % 2 == 0:
+            G[-1] = G[-1].real
+        G[0] = G[0].real
+        return np.fft.irfft(G * U, n)
+    t = np.arange(n) / fs
+    if fit.dt is None:
+        ud = np.interp(t - fit.delay, t, u, left=0.0) if fit.delay else u
+        num = np.trim_zeros(fit.num, "f") if np.any(fit.num) else np.zeros(1)
+        return sg.lsim((num, fit.den), ud, t)[1]
+    shift = fit.delay
+    ud = np.interp(t - shift, t, u, left=0.0) if shift else u
+    nd = fit.den.size - 1
+    b = np.concatenate([np.zeros(nd - (fit.num.size - 1)), fit.num])
+    return sg.lfilter(b, fit.den, ud)
+
+
+def simulation_fit(fit: TFFit, u, y, fs: float, *, periodic: bool = False) -> tuple[float,
+                                                                                     np.ndarray]:
+    """``(fit_percent, y_model)``: ``100 (1 - ||y - y_model|| / ||y - mean(y)||)``."""
+    y = np.asarray(y, dtype=float)
+    ym = simulate(fit, u, fs, periodic=periodic)
+    return float(100 * (1 - np.linalg.norm(y - ym) / np.linalg.norm(y - y.mean()))), ym

@@ -1,0 +1,550 @@
+"""Non-parametric frequency response functions: H1, H2, Hv with coherence and random errors.
+
+Two estimators share one result type, :class:`FRF`:
+
+* :func:`estimate_frf` with ``periodic=False`` -- Welch averaging of windowed, detrended,
+  overlapping segments (the same segmentation and scaling as ``scipy.signal.csd``), several
+  outputs in one pass sharing the input's segment FFTs;
+* ``periodic=True`` (or a given ``period``) -- leakage-free DFTs over whole periods of a
+  periodic or multisine excitation, averaged over periods; lines the input does not excite
+  are dropped and, for a single period, the noise level is read from them.
+
+Random errors follow Bendat & Piersol (Random Data, 4th ed., Table 9.6): for ``n_d``
+independent averages the normalized random error of ``|H|`` is
+``sqrt(1 - g2) / (sqrt(g2) sqrt(2 n_d))`` and the complex variance of ``H`` is
+``|H|**2 (1 - g2) / (g2 n_d)``.  Overlapping segments count as ``n_eff < n_d`` averages
+(Welch's formula with the window's overlap correlation).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass, field, replace
+
+import numpy as np
+import scipy.fft
+from scipy import signal as _sig
+
+from .data import DataError, Record, check_fs
+
+__all__ = ["ESTIMATORS", "FRF", "detect_period", "estimate_frf", "frf_from_record"]
+
+ESTIMATORS = ("H1", "H2", "Hv")
+_CHUNK_BYTES = 1 << 22  # segment block processed at once (fits in L2/L3)
+
+
+def _ro(a, dtype=float) -> np.ndarray:
+    a = np.array(a, dtype=dtype)
+    a.setflags(write=False)
+    return a
+
+
+@dataclass(frozen=True)
+class FRF:
+    """Measured frequency response of one input to one or more outputs.
+
+    Frequencies are stored in Hz (``f``) and offered in rad/s (``w``), as scikit-rf's
+    ``Frequency`` does.  Arrays have one row per output.
+
+    Attributes
+    ----------
+    f : (n_f,) array
+        Frequency lines in Hz.
+    H : (n_out, n_f) complex array
+        Frequency response, in output units per input unit.
+    coherence : (n_out, n_f) array
+        Ordinary coherence ``|Gxy|**2 / (Gxx Gyy)``, 0..1 (NaN where not defined).
+    variance : (n_out, n_f) array
+        Estimated complex variance ``E|H_est - H|**2`` per line.
+    n_averages : float
+        Effective number of independent averages behind each line.
+    line_correlation : tuple of float
+        Correlation of the estimation errors of lines 1, 2, ... apart (window leakage);
+        empty when lines are independent (whole-period DFTs).
+    Gxx : (n_f,) array
+        Input auto-spectral density (units**2/Hz; for periodic data units**2 per line).
+    """
+
+    f: np.ndarray
+    H: np.ndarray
+    coherence: np.ndarray
+    variance: np.ndarray
+    fs: float
+    n_averages: float
+    estimator: str = "H1"
+    input_name: str = "u"
+    output_names: tuple[str, ...] = ("y",)
+    input_unit: str = ""
+    output_units: tuple[str, ...] = ("",)
+    line_correlation: tuple[float, ...] = ()
+    Gxx: np.ndarray | None = None
+    method: str = "welch"
+    info: dict = field(default_factory=dict, compare=False)
+
+    def __post_init__(self) -> None:
+        f = np.asarray(self.f, dtype=float)
+        H = np.atleast_2d(np.asarray(self.H, dtype=complex))
+        if f.ndim != 1 or H.shape[-1] != f.size:
+            raise ValueError(f"H has the wrong shape; expected (n_out, {f.size}) instead of "
+                             f"{H.shape}")
+        coh = np.broadcast_to(np.atleast_2d(np.asarray(self.coherence, dtype=float)), H.shape)
+        var = np.broadcast_to(np.atleast_2d(np.asarray(self.variance, dtype=float)), H.shape)
+        object.__setattr__(self, "f", _ro(f))
+        object.__setattr__(self, "H", _ro(H, complex))
+        object.__setattr__(self, "coherence", _ro(coh))
+        object.__setattr__(self, "variance", _ro(var))
+        if self.Gxx is not None:
+            object.__setattr__(self, "Gxx", _ro(self.Gxx))
+        names = tuple(self.output_names)
+        if len(names) != H.shape[0]:
+            names = tuple(f"y{i}" for i in range(H.shape[0]))
+        object.__setattr__(self, "output_names", names)
+        units = tuple(self.output_units)
+        if len(units) != H.shape[0]:
+            units = ("",) * H.shape[0]
+        object.__setattr__(self, "output_units", units)
+
+    # --- frequency axis, scikit-rf style
+    @property
+    def w(self) -> np.ndarray:
+        """Frequency lines in rad/s."""
+        return 2 * np.pi * self.f
+
+    @property
+    def n_outputs(self) -> int:
+        return self.H.shape[0]
+
+    @property
+    def std(self) -> np.ndarray:
+        """Standard deviation of the complex estimate, ``sqrt(variance)``."""
+        return np.sqrt(self.variance)
+
+    @property
+    def magnitude_error(self) -> np.ndarray:
+        """Normalized random error of ``|H|`` (Bendat & Piersol eq. 9.90)."""
+        g2 = np.clip(self.coherence, 1e-12, 1.0)
+        return np.sqrt((1 - g2) / (2 * g2 * self.n_averages))
+
+    @property
+    def phase_error(self) -> np.ndarray:
+        """Standard deviation of the phase in rad (equal to the magnitude error)."""
+        return self.magnitude_error
+
+    @property
+    def coherence_error(self) -> np.ndarray:
+        """Normalized random error of the coherence estimate (B & P eq. 9.82)."""
+        g2 = np.clip(self.coherence, 1e-12, 1.0)
+        return np.sqrt(2) * (1 - g2) / (np.sqrt(g2) * np.sqrt(self.n_averages))
+
+    def output_index(self, output: int | str) -> int:
+        if isinstance(output, str):
+            if output not in self.output_names:
+                raise ValueError(f"output '{output}' not in this FRF; available: "
+                                 f"{', '.join(self.output_names)}")
+            return self.output_names.index(output)
+        if not -self.n_outputs <= int(output) < self.n_outputs:
+            raise ValueError(f"output index {output} out of range for {self.n_outputs} outputs")
+        return int(output) % self.n_outputs
+
+    def select(self, fmin: float | None = None, fmax: float | None = None, *,
+               outputs: Sequence[int | str] | None = None) -> FRF:
+        """The lines with ``fmin <= f <= fmax`` (Hz) and/or a subset of the outputs."""
+        keep = np.ones(self.f.size, bool)
+        if fmin is not None:
+            keep &= self.f >= fmin
+        if fmax is not None:
+            keep &= self.f <= fmax
+        if fmin is not None and fmax is not None and fmin >= fmax:
+            raise ValueError(f"fmin must be below fmax (got {fmin} >= {fmax} Hz)")
+        if not keep.any():
+            raise ValueError(f"no frequency lines between {fmin} and {fmax} Hz (data cover "
+                             f"{self.f[0]:.6g} to {self.f[-1]:.6g} Hz)")
+        rows = (list(range(self.n_outputs)) if outputs is None
+                else [self.output_index(o) for o in outputs])
+        return replace(self, f=self.f[keep], H=self.H[np.ix_(rows, keep)],
+                       coherence=self.coherence[np.ix_(rows, keep)],
+                       variance=self.variance[np.ix_(rows, keep)],
+                       Gxx=None if self.Gxx is None else self.Gxx[keep],
+                       output_names=tuple(self.output_names[r] for r in rows),
+                       output_units=tuple(self.output_units[r] for r in rows))
+
+    def to_frd(self, output: int | str = 0):
+        """python-control ``FrequencyResponseData`` of one output (omega in rad/s)."""
+        import control
+
+        i = self.output_index(output)
+        return control.frd(self.H[i], self.w, name=f"{self.output_names[i]}/{self.input_name}")
+
+    def to_dict(self) -> dict:
+        """JSON-ready summary (Hz; magnitudes and phases per output)."""
+        return {"f_hz": self.f.tolist(), "estimator": self.estimator, "method": self.method,
+                "fs": self.fs, "n_averages": self.n_averages, "input": self.input_name,
+                "outputs": [{"name": n, "unit": u, "re": self.H[i].real.tolist(),
+                             "im": self.H[i].imag.tolist(),
+                             "coherence": _nan_to_none(self.coherence[i]),
+                             "std": _nan_to_none(self.std[i])}
+                            for i, (n, u) in enumerate(zip(self.output_names,
+                                                           self.output_units))]}
+
+    def save(self, path) -> None:
+        """Write as UFF 58 (``.uff``/``.unv``: FRF + coherence) or HDF5 (``.h5``)."""
+        from .data import write_frf
+
+        write_frf(self, path)
+
+
+def _nan_to_none(a: np.ndarray) -> list:
+    return [None if not math.isfinite(v) else float(v) for v in a]
+
+
+# ---------------------------------------------------------------- helpers
+
+
+def _window(window, nperseg: int) -> np.ndarray:
+    if isinstance(window, np.ndarray) or isinstance(window, (list, tuple)) and \
+            not isinstance(window, tuple):
+        w = np.asarray(window, dtype=float)
+        if w.shape != (nperseg,):
+            raise ValueError(f"window has the wrong length; expected {nperseg} instead of "
+                             f"{w.size}")
+        return w
+    try:
+        return _sig.get_window(window, nperseg)
+    except (ValueError, TypeError) as exc:
+        raise ValueError(f"window: {exc}") from None
+
+
+def _effective_averages(w: np.ndarray, step: int, n_seg: int) -> float:
+    """Welch's equivalent number of independent averages for overlapping segments."""
+    s2 = np.sum(w * w)
+    total = 0.0
+    for j in range(1, n_seg):
+        lag = j * step
+        if lag >= w.size:
+            break
+        rho = np.sum(w[:-lag] * w[lag:]) / s2
+        total += (1 - j / n_seg) * rho**2
+    return n_seg / (1 + 2 * total)
+
+
+def _line_correlation(w: np.ndarray, lags: int = 3) -> tuple[float, ...]:
+    """Correlation of H1 errors between lines j apart: |sum w^2 e^{-2pi i jn/N}|^2 / (sum w^2)^2.
+
+    The error of H1 at a line is (noise DFT x conj(input DFT)) / Gxx; for white input and
+    noise seen through the same window both factors have correlation r_j, so the product
+    has |r_j|^2.
+    """
+    n = w.size
+    w2 = w * w
+    out = []
+    for j in range(1, lags + 1):
+        r = np.sum(w2 * np.exp(-2j * np.pi * j * np.arange(n) / n)) / np.sum(w2)
+        out.append(float(abs(r) ** 2))
+    while out and out[-1] < 1e-6:
+        out.pop()
+    return tuple(out)
+
+
+def _as_signals(u, ys, what: str = "input") -> tuple[np.ndarray, np.ndarray]:
+    u = np.asarray(u, dtype=float)
+    if u.ndim != 1:
+        raise ValueError(f"the input must be 1-D; got shape {u.shape}")
+    Y = np.atleast_2d(np.asarray(ys, dtype=float))
+    if Y.shape[-1] != u.size:
+        if Y.shape[0] == u.size:
+            Y = Y.T
+        else:
+            raise ValueError(f"outputs have {Y.shape[-1]} samples, the input has {u.size}")
+    for name, arr in (("input", u), ("output", Y)):
+        bad = ~np.isfinite(arr)
+        if bad.any():
+            raise ValueError(f"{name} has {int(bad.sum())} NaN/inf samples")
+    if np.ptp(u) == 0:
+        raise ValueError("the input channel is constant: it excites nothing, no FRF can be "
+                         "estimated")
+    return u, Y
+
+
+def _spectra(u: np.ndarray, Y: np.ndarray, w: np.ndarray, noverlap: int, detrend: str | bool,
+             fs: float, n_groups: int = 32):
+    """Welch auto/cross spectra, one pass over the input and each output (csd scaling)."""
+    nperseg = w.size
+    step = nperseg - noverlap
+    n_seg = (u.size - noverlap) // step
+    n_f = nperseg // 2 + 1
+    chunk = max(1, _CHUNK_BYTES // (8 * nperseg))
+    scale = np.full(n_f, 2.0 / (fs * np.sum(w * w)))
+    scale[0] /= 2
+    if nperseg % 2 == 0:
+        scale[-1] /= 2
+    n_out = Y.shape[0]
+    buf = np.empty((chunk, nperseg))
+
+    def seg_fft(x: np.ndarray, i0: int, m: int) -> np.ndarray:
+        view = np.lib.stride_tricks.as_strided(
+            x[i0 * step:], shape=(m, nperseg), strides=(step * x.strides[0], x.strides[0]),
+            writeable=False)
+        b = buf[:m]
+        if detrend == "constant":
+            np.subtract(view, view.mean(axis=1, keepdims=True), out=b)
+        elif detrend == "linear":
+            b[:] = _sig.detrend(view, axis=1, type="linear")
+        else:
+            b[:] = view
+        b *= w
+        return scipy.fft.rfft(b, axis=1, workers=2)
+
+    n_groups = min(n_groups, n_seg)
+    bounds = [g * n_seg // n_groups for g in range(n_groups + 1)]
+    gxx = np.zeros((n_groups, n_f))
+    gyy = np.zeros((n_groups, n_out, n_f))
+    gxy = np.zeros((n_groups, n_out, n_f), complex)
+    for g in range(n_groups):
+        for i0 in range(bounds[g], bounds[g + 1], chunk):
+            m = min(chunk, bounds[g + 1] - i0)
+            U = seg_fft(u, i0, m)
+            gxx[g] += (np.einsum("sf,sf->f", U.real, U.real)
+                       + np.einsum("sf,sf->f", U.imag, U.imag))
+            Uc = U.conj()
+            for k in range(n_out):
+                Yk = seg_fft(Y[k], i0, m)
+                gyy[g, k] += (np.einsum("sf,sf->f", Yk.real, Yk.real)
+                              + np.einsum("sf,sf->f", Yk.imag, Yk.imag))
+                gxy[g, k] += np.einsum("sf,sf->f", Uc, Yk)
+    Gxx, Gyy, Gxy = gxx.sum(0), gyy.sum(0), gxy.sum(0)
+    groups = {"counts": np.diff(bounds), "Gxx": gxx * scale, "Gyy": gyy * scale,
+              "Gxy": gxy * scale}
+    Gxx *= scale / n_seg
+    Gyy *= scale / n_seg
+    Gxy *= scale / n_seg
+    return Gxx, Gyy, Gxy, n_seg, groups
+
+
+def _estimate(Gxx, Gyy, Gxy, estimator: str):
+    with np.errstate(divide="ignore", invalid="ignore"):
+        coh = np.abs(Gxy) ** 2 / (Gxx * Gyy)
+        if estimator == "H1":
+            H = Gxy / Gxx
+        elif estimator == "H2":
+            H = Gyy / np.conj(Gxy)
+        else:  # Hv: total least squares with equal input/output noise (Shin & Hammond 9.76)
+            d = Gyy - Gxx
+            H = (d + np.sqrt(d**2 + 4 * np.abs(Gxy) ** 2)) / (2 * np.conj(Gxy))
+    return H, np.clip(coh, 0.0, 1.0)
+
+
+# ---------------------------------------------------------------- period detection
+
+
+def detect_period(u, *, min_period: int = 8, rtol: float = 0.05) -> tuple[int, int]:
+    """Detect a periodic excitation; returns ``(period_samples, n_periods)``.
+
+    First looks for the largest number ``P >= 2`` of equal whole periods that repeat within
+    ``rtol`` (relative RMS of the period-to-period difference).  Failing that, the record is
+    one whole period if the input's spectrum has unexcited lines inside its band (at least
+    a quarter of the in-band lines below 1e-2 of the median excited power): a leakage-free
+    multisine or periodic sweep.  Random (non-periodic) input fills every line; then a
+    ``ValueError`` says so.
+    """
+    u = np.asarray(u, dtype=float)
+    n = u.size
+    x = u - u.mean()
+    norm = np.linalg.norm(x)
+    if norm == 0:
+        raise ValueError("the input channel is constant: it excites nothing")
+    for p in range(n // min_period, 1, -1):
+        if n % p:
+            continue
+        L = n // p
+        blocks = x.reshape(p, L)
+        if np.linalg.norm(blocks - blocks.mean(axis=0)) <= rtol * norm:
+            return L, p
+    power = np.abs(np.fft.rfft(x)[1:]) ** 2
+    top = np.sort(power)[::-1]
+    strong = top[: max(1, top.size // 10)]
+    band = np.nonzero(power > 1e-3 * strong.min())[0]
+    lo, hi = band.min(), band.max()
+    inband = power[lo:hi + 1]
+    ref = np.median(inband[inband >= np.median(inband)])
+    if inband.size >= 8 and np.mean(inband < 1e-2 * ref) >= 0.25:
+        return n, 1
+    raise ValueError("no periodicity found in the input: it is neither repeated whole "
+                     "periods nor a leakage-free multisine (give --period, or use Welch)")
+
+
+def _excited_lines(U: np.ndarray, rel: float) -> np.ndarray:
+    p = np.abs(U) ** 2
+    p[0] = 0.0
+    return np.nonzero(p > rel * p.max())[0]
+
+
+def _periodic(u: np.ndarray, Y: np.ndarray, fs: float, period: int | None, estimator: str,
+              line_threshold: float):
+    n = u.size
+    if period is None:
+        period, n_per = detect_period(u)
+    else:
+        period = int(period)
+        if period < 4 or period > n:
+            raise ValueError(f"period must be between 4 and {n} samples (got {period})")
+        n_per = n // period
+    x = u[: n_per * period].reshape(n_per, period)
+    Ys = Y[:, : n_per * period].reshape(Y.shape[0], n_per, period)
+    Uk = np.fft.rfft(x, axis=-1)
+    Yk = np.fft.rfft(Ys, axis=-1)
+    Um, Ym = Uk.mean(axis=0), Yk.mean(axis=1)
+    lines = _excited_lines(Um, line_threshold)
+    if lines.size < 2:
+        raise ValueError("the input excites fewer than 2 frequency lines")
+    f_all = np.fft.rfftfreq(period, 1 / fs)
+    H = Ym[:, lines] / Um[lines]
+    if n_per >= 2:
+        # sample variance over periods of the output and input line values (noise)
+        var_y = np.var(Yk[:, :, lines], axis=1, ddof=1)
+        var_u = np.var(Uk[:, lines], axis=0, ddof=1)
+        Gxx = np.mean(np.abs(Uk[:, lines]) ** 2, axis=0)
+        Gyy = np.mean(np.abs(Yk[:, :, lines]) ** 2, axis=1)
+        Gxy = np.mean(np.conj(Uk[:, lines]) * Yk[:, :, lines], axis=1)
+        if estimator != "H1":
+            H = _estimate(Gxx, Gyy, Gxy, estimator)[0]
+        _, coh = _estimate(Gxx, Gyy, Gxy, "H1")
+        variance = (var_y + np.abs(H) ** 2 * var_u) / (n_per * np.abs(Um[lines]) ** 2)
+        navg = float(n_per)
+        noise_from = "periods"
+    else:
+        # one period: the output's unexcited lines carry the noise (odd-multisine analysis)
+        others = np.setdiff1d(np.arange(1, f_all.size), lines)
+        if others.size < 2:
+            raise ValueError("a single period with every line excited: no noise estimate "
+                             "possible (record more periods)")
+        variance = np.empty(H.shape)
+        for k in range(Y.shape[0]):
+            pn = np.abs(Ym[k, others]) ** 2
+            # local noise level: median of the 8 nearest unexcited lines (robust to spikes)
+            idx = np.searchsorted(others, lines)
+            for j, i in enumerate(idx):
+                nb = pn[max(0, i - 4): i + 4]
+                variance[k, j] = np.median(nb) / math.log(2)  # median of exp. dist -> mean
+        variance /= np.abs(Um[lines]) ** 2
+        with np.errstate(divide="ignore", invalid="ignore"):
+            coh = np.clip(1 / (1 + variance / np.abs(H) ** 2), 0, 1)
+        navg = 1.0
+        noise_from = "unexcited lines"
+    info = {"period_samples": int(period), "n_periods": int(n_per), "noise_from": noise_from,
+            "excited_lines": lines.tolist()}
+    return f_all[lines], H, coh, variance, navg, np.abs(Um[lines]) ** 2, info
+
+
+# ---------------------------------------------------------------- public estimator
+
+
+def estimate_frf(u, y, fs: float, *, estimator: str = "H1", window="hann",
+                 nperseg: int | None = None, noverlap: int | None = None,
+                 detrend: str | bool = "constant", periodic: bool = False,
+                 period: int | None = None, fmin: float | None = None,
+                 fmax: float | None = None, line_threshold: float = 1e-4,
+                 input_name: str = "u", output_names: Sequence[str] | None = None,
+                 input_unit: str = "", output_units: Sequence[str] | None = None) -> FRF:
+    """Estimate the FRF from input ``u`` to one or more outputs ``y``.
+
+    Parameters
+    ----------
+    u : (n,) array
+        Input (excitation) samples.
+    y : (n,) or (n_out, n) array
+        Output samples; several outputs share the input's spectra (one pass).
+    fs : float
+        Sampling rate in Hz.
+    estimator : {'H1', 'H2', 'Hv'}
+        H1 = Gxy/Gxx (noise on the output), H2 = Gyy/Gyx (noise on the input), Hv (total
+        least squares, equal noise on both).
+    window, nperseg, noverlap, detrend
+        Welch options as in ``scipy.signal.csd``; default ``nperseg = min(n, 1024)`` and
+        half overlap.  Ignored with ``periodic``.
+    periodic : bool
+        DFTs over whole periods (detected, or ``period`` samples), averaged over periods;
+        leakage-free for periodic / multisine excitation.  Only excited lines are kept
+        (input power above ``line_threshold`` x the strongest line).
+    fmin, fmax : float, optional
+        Keep lines in this range (Hz).
+
+    Returns
+    -------
+    FRF
+        ``H`` in output units per input unit; ``Gxx`` in input units**2/Hz (Welch).
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> rng = np.random.default_rng(0)
+    >>> u = rng.standard_normal(8192)
+    >>> y = np.convolve(u, [0.5, 0.5])[:8192]
+    >>> frf = estimate_frf(u, y, fs=100.0, nperseg=256)
+    >>> bool(np.allclose(abs(frf.H[0, 0]), 1.0, rtol=1e-2))
+    True
+    """
+    fs = check_fs(fs)
+    if estimator not in ESTIMATORS:
+        raise ValueError(f"estimator must be one of {', '.join(ESTIMATORS)} (got {estimator!r})")
+    u, Y = _as_signals(u, y)
+    n_out = Y.shape[0]
+    names = tuple(output_names) if output_names is not None else tuple(
+        f"y{i}" for i in range(n_out)) if n_out > 1 else ("y",)
+    if len(names) != n_out:
+        raise ValueError(f"output_names has {len(names)} names for {n_out} outputs")
+    units = tuple(output_units) if output_units is not None else ("",) * n_out
+    if periodic or period is not None:
+        f, H, coh, var, navg, Gxx, info = _periodic(u, Y, fs, period, estimator,
+                                                   line_threshold)
+        frf = FRF(f, H, coh, var, fs, navg, estimator, input_name, names, input_unit, units,
+                  (), Gxx, "periodic", info)
+    else:
+        if nperseg is None:
+            nperseg = min(u.size, 1024)
+        nperseg = int(nperseg)
+        if nperseg < 4:
+            raise ValueError(f"nperseg must be at least 4 (got {nperseg})")
+        if u.size < nperseg:
+            raise ValueError(f"the record has {u.size} samples, fewer than one segment "
+                             f"(nperseg={nperseg})")
+        noverlap = nperseg // 2 if noverlap is None else int(noverlap)
+        if not 0 <= noverlap < nperseg:
+            raise ValueError(f"noverlap must be in [0, nperseg) (got {noverlap})")
+        if detrend not in ("constant", "linear", False, None, "none"):
+            raise ValueError(f"detrend must be 'constant', 'linear' or False (got {detrend!r})")
+        w = _window(window, nperseg)
+        Gxx, Gyy, Gxy, n_seg, groups = _spectra(u, Y, w, noverlap,
+                                        detrend if detrend not in (None, "none") else False,
+                                        fs)
+        if np.all(Gxx[1:] <= 1e-300):
+            raise ValueError("the input channel has no power: it excites nothing")
+        H, coh = _estimate(Gxx, Gyy, Gxy, estimator)
+        navg = _effective_averages(w, nperseg - noverlap, n_seg)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            var = np.abs(H) ** 2 * (1 - coh) / (coh * navg)
+        f = np.fft.rfftfreq(nperseg, 1 / fs)
+        groups["estimator"] = estimator
+        frf = FRF(f, H, coh, var, fs, navg, estimator, input_name, names, input_unit, units,
+                  _line_correlation(w), Gxx, "welch",
+                  {"nperseg": nperseg, "noverlap": noverlap, "n_segments": n_seg,
+                   "Gyy": Gyy, "Gxy": Gxy, "window": _ro(w),
+                   "groups": groups, "groups_f": f})
+    if fmin is not None or fmax is not None:
+        frf = frf.select(fmin, fmax)
+    return frf
+
+
+def frf_from_record(record: Record, input: str, outputs: Sequence[str] | str, **kw) -> FRF:
+    """:func:`estimate_frf` on named, calibrated channels of a :class:`Record`."""
+    if isinstance(outputs, str):
+        outputs = [outputs]
+    if not outputs:
+        raise DataError("give at least one output channel")
+    u = record.signal(input)
+    Y = np.vstack([record.signal(o) for o in outputs])
+    if np.ptp(u) == 0:
+        raise DataError(f"input channel '{input}' is constant: it excites nothing")
+    return estimate_frf(u, Y, record.fs, input_name=input, output_names=list(outputs),
+                        input_unit=record.units[input],
+                        output_units=[record.units[o] for o in outputs], **kw)

@@ -248,6 +248,106 @@ def tf(params: str = typer.Option("unitau", "--params", "-p", help=PARAMS_HELP),
         typer.echo(f"  mode {md['f_hz']:10.4f} Hz   zeta {md['zeta']:.4f}")
 
 
+# ------------------------------------------------------------------ identification (sec. 3, 5)
+
+DATA_HELP = "Measured data: .csv (header; time column or --fs), .h5, .uff/.unv, .mat."
+FS_HELP = "Sampling rate in Hz (when the file has no time column / rate)."
+
+
+def _print_modes(modes: list[dict], title: str) -> None:
+    from rich.console import Console
+    from rich.table import Table
+
+    t = Table(title=title)
+    for col in ("mode", "f [Hz]", "90% CI f [Hz]", "zeta", "90% CI zeta"):
+        t.add_column(col, justify="right")
+    for k, m in enumerate(modes, 1):
+        fci = m.get("f_ci") or [None, None]
+        t.add_row(str(k), f"{m['f_hz']:.6g}",
+                  "" if fci[0] is None else f"{fci[0]:.6g} .. {fci[1]:.6g}",
+                  f"{m['zeta']:.4g}", f"{m['zeta_ci'][0]:.4g} .. {m['zeta_ci'][1]:.4g}")
+    Console().print(t)
+
+
+@app.command("frf")
+def frf_cmd(data: Path = typer.Argument(..., help=DATA_HELP),
+            input: str = typer.Option(..., "--input", help="Input (excitation) column."),
+            output: list[str] = typer.Option(..., "--output", help="Output column; repeat."),
+            fs: float = typer.Option(None, "--fs", help=FS_HELP),
+            estimator: str = typer.Option("H1", "--estimator", help="H1 | H2 | Hv."),
+            nperseg: int = typer.Option(None, "--nperseg", help="Welch segment length in "
+                                        "samples (default min(n, 1024))."),
+            periodic: bool = typer.Option(False, "--periodic", help="Whole-period DFTs of a "
+                                          "periodic/multisine input (period detected)."),
+            out: Path = typer.Option(None, "--out", help="Write the FRF: .uff or .h5."),
+            plot: Path = typer.Option(None, "--plot", help="Write a PNG (magnitude, phase, "
+                                      "coherence)."),
+            as_json: bool = JsonOpt) -> None:
+    """Non-parametric FRFs (H1/H2/Hv) with coherence of outputs against one input (Hz)."""
+    from .identify import frf_file
+
+    d = frf_file(data, input, output, fs=fs, estimator=estimator, nperseg=nperseg,
+                 periodic=periodic, out=out, plot=plot)
+    if as_json:
+        emit_json(d)
+        return
+    f = d["f_hz"]
+    typer.echo(f"{d['estimator']} ({d['method']}): {len(f)} lines {f[0]:.6g}..{f[-1]:.6g} Hz, "
+               f"{d['n_averages']:.3g} averages")
+    for o in d["outputs"]:
+        mag = [abs(complex(a, b)) for a, b in zip(o["re"], o["im"])]
+        k = max(range(len(mag)), key=mag.__getitem__)
+        coh = [c for c in o["coherence"] if c is not None]
+        typer.echo(f"  {o['name']}: peak |H| {mag[k]:.4g} at {f[k]:.6g} Hz, mean coherence "
+                   f"{sum(coh) / max(1, len(coh)):.3f}")
+
+
+@app.command("identify")
+def identify_cmd(data: Path = typer.Argument(..., help=DATA_HELP),
+                 input: str = typer.Option(..., "--input", help="Input column."),
+                 output: str = typer.Option(..., "--output", help="Output column."),
+                 poles: int = typer.Option(..., "--poles", help="Denominator order."),
+                 zeros: int = typer.Option(..., "--zeros", help="Numerator order."),
+                 fs: float = typer.Option(None, "--fs", help=FS_HELP),
+                 fmin: float = typer.Option(None, "--fmin", help="Lowest line to fit, Hz."),
+                 fmax: float = typer.Option(None, "--fmax", help="Highest line to fit, Hz."),
+                 discrete: bool = typer.Option(False, "--discrete", help="Fit B(z)/A(z)."),
+                 plot: Path = typer.Option(None, "--plot", help="Write a PNG of the fit."),
+                 as_json: bool = JsonOpt) -> None:
+    """Fit a rational transfer function; modes (Hz, zeta) with 90 % intervals.
+
+    fit_percent is the time-domain fit of the simulated to the measured output.
+    """
+    from .identify import identify_file
+
+    d = identify_file(data, input, output, poles, zeros, fs=fs, fmin=fmin, fmax=fmax,
+                      discrete=discrete, plot=plot)
+    if as_json:
+        emit_json(d)
+        return
+    _print_modes(d["modes"], f"{output}/{input}: {poles} poles, {zeros} zeros, "
+                             f"simulation fit {d['fit_percent']:.1f} %")
+
+
+@app.command("damping")
+def damping_cmd(data: Path = typer.Argument(..., help=DATA_HELP),
+                signal: str = typer.Option(..., "--signal", help="Column with the decay."),
+                fs: float = typer.Option(None, "--fs", help=FS_HELP),
+                method: str = typer.Option("nls", "--method", help="logdec | hilbert | nls | "
+                                           "pencil (multi-mode)."),
+                n_modes: int = typer.Option(1, "--modes", help="Modes to fit (pencil, nls)."),
+                plot: Path = typer.Option(None, "--plot", help="Write a PNG of the fit."),
+                as_json: bool = JsonOpt) -> None:
+    """Frequency (Hz) and damping ratio from a free decay, with 90 % intervals."""
+    from .identify import damping_file
+
+    d = damping_file(data, signal, fs=fs, method=method, n_modes=n_modes, plot=plot)
+    if as_json:
+        emit_json(d)
+        return
+    _print_modes(d["modes"], f"{signal}: {method}, decay {d['start_s']:.3g}..{d['stop_s']:.3g} s")
+
+
 @app.callback(invoke_without_command=True)
 def _root(version: bool = typer.Option(False, "--version", help="Print the version.")) -> None:
     if version:

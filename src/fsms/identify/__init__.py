@@ -12,6 +12,10 @@ Parametric fits
     :func:`fit_greybox` (any ``params -> LTI`` callable, several FRFs) -> :class:`GreyBoxFit`.
 Modes
     :class:`Mode`, :func:`stabilization` -> :class:`StabilizationChart`.
+Workflows (CLI)
+    :func:`frf_file`, :func:`identify_file`, :func:`damping_file`.
+Plots
+    :mod:`fsms.identify.plot`: ``plot_frf``, ``plot_decay``, ``plot_stabilization``.
 Free decay
     :func:`damping_from_decay` (logdec, hilbert, nls, pencil) -> :class:`DecayFit`,
     :func:`detect_decay_start`.
@@ -20,16 +24,38 @@ Frequencies are rad/s in the API; ``fs`` and anything named ``*_hz`` are in Hz.
 """
 
 from .data import DataError, Record, read_frf, read_record, write_frf, write_record
+from .decay import DECAY_METHODS, DecayFit, damping_from_decay, detect_decay_start
+from .fit import TFFit, fit_tf, simulate, simulation_fit
 from .frf import ESTIMATORS, FRF, detect_period, estimate_frf, frf_from_record
+from .greybox import GreyBoxFit, fit_greybox
+from .modal import Mode, StabilizationChart, modes_from_poles, stabilization
+from .run import damping_file, frf_file, identify_file
 
 __all__ = [
+    "DECAY_METHODS",
     "DataError",
+    "DecayFit",
     "ESTIMATORS",
     "FRF",
+    "GreyBoxFit",
+    "Mode",
     "Record",
+    "StabilizationChart",
+    "TFFit",
+    "damping_file",
+    "damping_from_decay",
+    "detect_decay_start",
     "detect_period",
     "estimate_frf",
+    "fit_greybox",
+    "fit_tf",
+    "frf_file",
     "frf_from_record",
+    "identify_file",
+    "modes_from_poles",
+    "simulate",
+    "simulation_fit",
+    "stabilization",
     "read_frf",
     "read_record",
     "write_frf",

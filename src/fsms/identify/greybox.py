@@ -1,0 +1,190 @@
+"""Grey-box identification: physical parameters fitted jointly to several measured FRFs.
+
+:func:`fit_greybox` takes any callable ``model(theta)`` that returns the model's frequency
+responses for a parameter vector -- python-control systems (one per FRF output, or one
+SIMO system whose outputs follow the FRFs' outputs), or callables ``f(s)`` -- and minimizes
+``sum |G(i w) - H|**2 / sigma**2`` over all FRFs and outputs with bounds.  The covariance
+``s**2 (J'J)^-1`` (finite-difference Jacobian in log-parameters for positive parameters)
+gives intervals on every parameter.  The fsms-model-backed wrapper (beam stiffness, servo
+gains, sensor gains from ``fsms.params``) plugs in here.
+"""
+
+from __future__ import annotations
+
+import math
+import warnings
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.optimize import least_squares
+from scipy.stats import norm
+
+from .frf import FRF
+
+__all__ = ["GreyBoxFit", "fit_greybox"]
+
+
+@dataclass(frozen=True)
+class GreyBoxFit:
+    """Fitted physical parameters with standard deviations and intervals at ``level``."""
+
+    names: tuple[str, ...]
+    params: np.ndarray
+    std: np.ndarray
+    cov: np.ndarray
+    level: float
+    fit_percent: tuple[float, ...]
+    chi2_reduced: float
+    converged: bool
+    nfev: int
+
+    @property
+    def ci(self) -> np.ndarray:
+        z = float(norm.ppf(0.5 + self.level / 2))
+        return np.column_stack([self.params - z * self.std, self.params + z * self.std])
+
+    def as_dict(self) -> dict:
+        return {n: {"value": float(v), "std": float(s), "ci": [float(a), float(b)]}
+                for n, v, s, (a, b) in zip(self.names, self.params, self.std, self.ci)}
+
+
+def _responses(obj, s: np.ndarray, n_expected: int) -> list[np.ndarray]:
+    """Evaluate the model's output(s) at complex frequencies s."""
+    items = list(obj) if isinstance(obj, (list, tuple)) else [obj]
+    out: list[np.ndarray] = []
+    for it in items:
+        if callable(it) and not hasattr(it, "noutputs"):
+            out.append(np.asarray(it(s), dtype=complex).reshape(-1, s.size))
+            continue
+        if hasattr(it, "noutputs"):  # python-control LTI (first input)
+            if it.ninputs != 1 and it.noutputs * it.ninputs != 1:
+                it = it[:, 0]
+            resp = it.frequency_response(s.imag, squeeze=False)
+            out.append(np.asarray(resp.complex, dtype=complex).reshape(it.noutputs, -1))
+            continue
+        out.append(np.asarray(it, dtype=complex).reshape(-1, s.size))
+    rows = [r for a in out for r in a]
+    if len(rows) != n_expected:
+        raise ValueError(f"the model returned {len(rows)} responses; expected {n_expected} "
+                         f"(one per FRF output)")
+    return rows
+
+
+def fit_greybox(model: Callable[[np.ndarray], object], frfs: FRF | Sequence[FRF], x0,
+                *, bounds=None, names: Sequence[str] | None = None,
+                fmin: float | None = None, fmax: float | None = None,
+                weighting: str = "variance", level: float = 0.90,
+                max_nfev: int | None = None) -> GreyBoxFit:
+    """Fit physical parameters of ``model`` jointly to the outputs of one or more FRFs.
+
+    Parameters
+    ----------
+    model : callable
+        ``model(theta) -> responses``: python-control systems (a sequence, one per output
+        of all ``frfs`` in order, or one SIMO system), callables of ``s``, or arrays
+        already evaluated at the FRF lines (``s = i w``, rad/s).
+    frfs : FRF or sequence of FRF
+    x0 : array
+        Initial parameters (SI units).
+    bounds : (lower, upper), optional
+        Bounds per parameter; positive lower bounds make the search run in log scale.
+    weighting : {'variance', 'none'}
+        ``'variance'`` weights each line by the FRF's estimated standard deviation
+        (the ML estimate for Gaussian errors on H); lines without one get the median.
+
+    Returns
+    -------
+    GreyBoxFit
+    """
+    frfs = [frfs] if isinstance(frfs, FRF) else list(frfs)
+    if not frfs:
+        raise ValueError("give at least one FRF")
+    x0 = np.asarray(x0, dtype=float)
+    n_p = x0.size
+    names = tuple(names) if names is not None else tuple(f"p{i}" for i in range(n_p))
+    if len(names) != n_p:
+        raise ValueError(f"names has {len(names)} entries for {n_p} parameters")
+    lo, hi = (np.full(n_p, -np.inf), np.full(n_p, np.inf)) if bounds is None else (
+        np.broadcast_to(np.asarray(bounds[0], float), (n_p,)).copy(),
+        np.broadcast_to(np.asarray(bounds[1], float), (n_p,)).copy())
+    if np.any(lo >= hi) or np.any(x0 < lo) or np.any(x0 > hi):
+        raise ValueError("x0 must lie inside bounds, with lower < upper")
+    sel = [f.select(fmin, fmax) if (fmin is not None or fmax is not None) else f for f in frfs]
+    s_list = [1j * f.w for f in sel]
+    H_rows, sig_rows, s_rows = [], [], []
+    for f, s in zip(sel, s_list):
+        for k in range(f.n_outputs):
+            H_rows.append(f.H[k])
+            if weighting == "variance":
+                sd = np.sqrt(f.variance[k])
+                good = np.isfinite(sd) & (sd > 0)
+                sd = np.where(good, sd, np.median(sd[good]) if good.any() else 1.0)
+                sd = np.maximum(sd, 1e-3 * np.median(sd))
+            elif weighting == "none":
+                sd = np.full(f.f.size, np.median(np.abs(f.H[k])) or 1.0)
+            else:
+                raise ValueError(f"weighting must be 'variance' or 'none' (got {weighting!r})")
+            sig_rows.append(sd)
+            s_rows.append(s)
+    logp = lo > 0  # positive parameters are searched in log scale
+
+    def to_theta(q):
+        th = q.copy()
+        th[logp] = np.exp(q[logp])
+        return th
+
+    q0 = x0.copy()
+    q0[logp] = np.log(x0[logp])
+    qlo, qhi = lo.copy(), hi.copy()
+    qlo[logp], qhi[logp] = np.log(lo[logp]), np.log(hi[logp])
+
+    def resid(q):
+        th = to_theta(q)
+        obj = model(th)
+        rows: list[np.ndarray] = []
+        seq = isinstance(obj, (list, tuple))
+        if seq and len(obj) == len(H_rows):  # one system per output row
+            for it, s in zip(obj, s_rows):
+                rows += _responses(it, s, 1)
+        elif seq and len(obj) == len(sel):  # one system per FRF
+            for it, f, s in zip(obj, sel, s_list):
+                rows += _responses(it, s, f.n_outputs)
+        elif len(sel) == 1:
+            rows += _responses(obj, s_list[0], sel[0].n_outputs)
+        else:
+            raise ValueError(f"the model must return one system per FRF ({len(sel)}) or per "
+                             f"output ({len(H_rows)})")
+        # sd is the complex standard deviation: each of re/im has sd / sqrt(2)
+        e = np.concatenate([(g - h) / sd * math.sqrt(2)
+                            for g, h, sd in zip(rows, H_rows, sig_rows)])
+        return np.concatenate([e.real, e.imag])
+
+    sol = least_squares(resid, q0, bounds=(qlo, qhi), x_scale="jac", method="trf",
+                        jac="3-point", max_nfev=max_nfev or 100 * n_p, ftol=1e-12,
+                        xtol=1e-12, gtol=1e-12)
+    converged = bool(sol.status > 0)
+    if not converged:
+        warnings.warn(f"fit_greybox: did not converge in {sol.nfev} evaluations "
+                      f"({sol.message})", RuntimeWarning, stacklevel=2)
+    q = sol.x
+    th = to_theta(q)
+    r = sol.fun
+    dof = max(1, r.size - n_p)
+    chi2 = float(r @ r / dof)
+    J = sol.jac
+    cov_q = np.linalg.pinv(J.T @ J) * chi2
+    D = np.where(logp, th, 1.0)  # d theta / d q
+    cov = cov_q * np.outer(D, D)
+    std = np.sqrt(np.clip(np.diag(cov), 0, None))
+    e_all = resid(q)
+    n = e_all.size // 2
+    e = (e_all[:n] + 1j * e_all[n:])
+    fits = []
+    pos = 0
+    for h, sd in zip(H_rows, sig_rows):
+        ek = e[pos: pos + h.size] * sd / math.sqrt(2)
+        pos += h.size
+        fits.append(float(100 * (1 - np.linalg.norm(ek) / np.linalg.norm(h - h.mean()))))
+    return GreyBoxFit(names, th, std, cov, level, tuple(fits), chi2,
+                      converged and math.isfinite(chi2), int(sol.nfev))

@@ -1,0 +1,96 @@
+"""Plots: measured vs identified FRF (paper Figs. 5-7), decays (Figs. 8-9), stabilization.
+
+Every function draws on new or given matplotlib axes and returns the figure; frequency axes
+are labelled in Hz.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+__all__ = ["plot_decay", "plot_frf", "plot_stabilization"]
+
+
+def _plt():
+    import matplotlib
+
+    if matplotlib.get_backend().lower() not in ("agg", "module://matplotlib_inline.backend_inline"):
+        try:
+            matplotlib.use("Agg")
+        except Exception:  # pragma: no cover
+            pass
+    import matplotlib.pyplot as plt
+
+    return plt
+
+
+def plot_frf(frf, fits=(), *, output: int | str = 0, title: str | None = None):
+    """Magnitude (dB), phase (deg) and coherence of a measured FRF with fitted models."""
+    plt = _plt()
+    i = frf.output_index(output)
+    fig, (a1, a2, a3) = plt.subplots(3, 1, sharex=True, figsize=(7, 7),
+                                     gridspec_kw={"height_ratios": [3, 2, 1]})
+    H = frf.H[i]
+    a1.semilogx(frf.f, 20 * np.log10(np.abs(H)), ".", ms=3, label=f"measured ({frf.estimator})")
+    a2.semilogx(frf.f, np.degrees(np.angle(H)), ".", ms=3)
+    f_dense = np.geomspace(max(frf.f[frf.f > 0].min(), 1e-6), frf.f.max(), 2000)
+    for fit in fits:
+        G = fit.response(2 * np.pi * f_dense)
+        lab = (f"fit {len(fit.den) - 1} poles/{len(fit.num) - 1} zeros"
+               f" ({fit.fit_percent:.1f} %)")
+        a1.semilogx(f_dense, 20 * np.log10(np.abs(G)), "-", lw=1.2, label=lab)
+        a2.semilogx(f_dense, np.degrees(np.angle(G)), "-", lw=1.2)
+        for m in fit.modes:
+            a1.axvline(m.f_hz, color="0.7", lw=0.6, ls=":")
+    a3.semilogx(frf.f, frf.coherence[i], ".", ms=3)
+    a1.set_ylabel(f"|{frf.output_names[i]}/{frf.input_name}| [dB]")
+    a2.set_ylabel("phase [deg]")
+    a3.set_ylabel("coherence")
+    a3.set_ylim(0, 1.05)
+    a3.set_xlabel("frequency [Hz]")
+    a1.legend(fontsize=8)
+    for a in (a1, a2, a3):
+        a.grid(True, which="both", lw=0.3)
+    if title:
+        a1.set_title(title)
+    fig.tight_layout()
+    return fig
+
+
+def plot_decay(x, fs: float, fit, *, title: str | None = None):
+    """The decay record with the fitted model/envelope over the analysed span."""
+    plt = _plt()
+    x = np.asarray(x, dtype=float)
+    t = np.arange(x.size) / fs
+    fig, ax = plt.subplots(figsize=(7, 3.5))
+    ax.plot(t, x, lw=0.6, color="0.4", label="measured")
+    tt = t[fit.start: fit.stop]
+    ax.plot(tt, fit.model[: tt.size], lw=1.0, label=f"fit ({fit.method})")
+    if fit.method in ("logdec", "hilbert"):
+        ax.plot(tt, -fit.model[: tt.size], lw=1.0, color="C1")
+    txt = ", ".join(f"{m.f_hz:.3g} Hz, zeta = {m.zeta:.4f}" for m in fit.modes)
+    ax.set_title(title or txt, fontsize=9)
+    ax.set_xlabel("time [s]")
+    ax.legend(fontsize=8)
+    ax.grid(True, lw=0.3)
+    fig.tight_layout()
+    return fig
+
+
+def plot_stabilization(chart, *, title: str | None = None):
+    """Stabilization chart: pole frequencies per model order over the FRF magnitude."""
+    plt = _plt()
+    fig, ax = plt.subplots(figsize=(7, 4))
+    for n, f, st in zip(chart.orders, chart.f_hz, chart.stable):
+        ax.plot(f[~st], np.full((~st).sum(), n), "o", mfc="none", color="0.6", ms=4)
+        ax.plot(f[st], np.full(st.sum(), n), "s", color="C3", ms=4)
+    ax.set_xlabel("frequency [Hz]")
+    ax.set_ylabel("model order (poles)")
+    if chart.frf is not None:
+        ax2 = ax.twinx()
+        H = chart.frf.H[chart.output]
+        ax2.semilogy(chart.frf.f, np.abs(H), lw=0.8, color="C0")
+        ax2.set_ylabel("|H|")
+    ax.set_title(title or "stabilization chart (filled: stable in f and zeta)", fontsize=9)
+    fig.tight_layout()
+    return fig

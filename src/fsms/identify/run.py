@@ -1,0 +1,105 @@
+"""One-call workflows behind the CLI commands ``fsms frf``, ``identify`` and ``damping``.
+
+Each reads a data file, runs the estimator and returns a JSON-ready dict (numbers in SI,
+frequencies in Hz where named ``*_hz``); an optional plot is written to ``plot``.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+from .data import read_record, write_frf
+from .decay import damping_from_decay
+from .fit import fit_tf, simulation_fit
+from .frf import frf_from_record
+
+__all__ = ["damping_file", "frf_file", "identify_file"]
+
+
+def _save(fig, plot):
+    if plot is not None:
+        fig.savefig(plot, dpi=120)
+        import matplotlib.pyplot as plt
+
+        plt.close(fig)
+
+
+def frf_file(data, input: str, outputs: list[str], *, fs: float | None = None,
+             estimator: str = "H1", nperseg: int | None = None, periodic: bool = False,
+             period: int | None = None, fmin: float | None = None, fmax: float | None = None,
+             out=None, plot=None) -> dict:
+    """FRFs of ``outputs`` against ``input`` from a data file; summary dict."""
+    rec = read_record(data, fs)
+    frf = frf_from_record(rec, input, outputs, estimator=estimator, nperseg=nperseg,
+                          periodic=periodic, period=period, fmin=fmin, fmax=fmax)
+    if out is not None:
+        write_frf(frf, out)
+    if plot is not None:
+        from .plot import plot_frf
+
+        _save(plot_frf(frf, title=Path(data).name), plot)
+    d = frf.to_dict()
+    d["info"] = {k: v for k, v in frf.info.items() if k in ("nperseg", "noverlap",
+                                                            "n_segments", "period_samples",
+                                                            "n_periods", "noise_from")}
+    return d
+
+
+def identify_file(data, input: str, output: str, poles: int, zeros: int, *,
+                  fs: float | None = None, fmin: float | None = None,
+                  fmax: float | None = None, discrete: bool = False,
+                  periodic: bool | None = None, nperseg: int | None = None,
+                  delay: bool = False, plot=None) -> dict:
+    """FRF (whole periods if the input is periodic, else Welch) -> rational fit -> modes.
+
+    ``fit_percent`` is the time-domain fit of the model's simulated output to the measured
+    one (periodic steady state for periodic data, from rest otherwise).
+    """
+    rec = read_record(data, fs)
+    u, y = rec.signal(input), rec.signal(output)
+    if periodic is None:
+        from .frf import detect_period
+
+        try:
+            detect_period(u)
+            periodic = True
+        except ValueError:
+            periodic = False
+    frf = frf_from_record(rec, input, [output], periodic=periodic, nperseg=nperseg)
+    fit = fit_tf(frf, poles, zeros, fmin=fmin, fmax=fmax, discrete=discrete, delay=delay)
+    if periodic:
+        P = frf.info["period_samples"]
+        n = frf.info["n_periods"] * P
+        fp, ym = simulation_fit(fit, u[:P], np.mean(y[:n].reshape(-1, P), axis=0), rec.fs,
+                                periodic=True)
+        fp, _ = _fit_percent(y[:n], np.tile(ym, n // P))
+    else:
+        fp, ym = simulation_fit(fit, u, y, rec.fs)
+    if plot is not None:
+        from .plot import plot_frf
+
+        _save(plot_frf(frf, [fit], title=Path(data).name), plot)
+    d = fit.to_dict()
+    d.update({"fit_percent": fp, "periodic": bool(periodic), "n_lines": int(fit.w.size),
+              "fs": rec.fs, "input": input, "output": output})
+    return d
+
+
+def _fit_percent(y, ym):
+    y = np.asarray(y, float)
+    return float(100 * (1 - np.linalg.norm(y - ym) / np.linalg.norm(y - y.mean()))), ym
+
+
+def damping_file(data, signal: str, *, fs: float | None = None, method: str = "nls",
+                 n_modes: int = 1, plot=None) -> dict:
+    """Free-decay damping of one channel of a data file."""
+    rec = read_record(data, fs)
+    x = rec.signal(signal)
+    res = damping_from_decay(x, rec.fs, method=method, n_modes=n_modes)
+    if plot is not None:
+        from .plot import plot_decay
+
+        _save(plot_decay(x, rec.fs, res), plot)
+    return res.to_dict()

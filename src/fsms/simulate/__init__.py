@@ -1,0 +1,42 @@
+"""Nonlinear simulation of FSMS models: compiled right-hand side, integrators, inputs.
+
+- :func:`simulate` integrates a :class:`~fsms.NumericModel` and returns a
+  :class:`SimulationResult` (every signal, energy, coupling momentum; CSV/HDF5; plots).
+- Inputs: :class:`Signal` (:func:`constant`, :func:`table`, :func:`rest_to_rest`,
+  :func:`sweep`, :func:`random_signal`), :class:`BaseMotion`, :class:`AccelerationLaw`,
+  :class:`MotionFunction`.
+- Scenarios: :func:`tip_impulse`, :func:`tip_deflection`, :func:`modal_damping`.
+- :func:`rhs_function`: the compiled ``f(t, x)`` for use with any integrator.
+"""
+
+from .engine import (
+    JOINT_MODES,
+    METHODS,
+    AccelerationLaw,
+    MotionFunction,
+    rhs_function,
+    simulate,
+)
+from .result import SimulationResult
+from .scenarios import BaseMotion, modal_damping, tip_deflection, tip_impulse
+from .signals import Signal, constant, random_signal, rest_to_rest, sweep, table
+
+__all__ = [
+    "JOINT_MODES",
+    "METHODS",
+    "AccelerationLaw",
+    "BaseMotion",
+    "MotionFunction",
+    "Signal",
+    "SimulationResult",
+    "constant",
+    "modal_damping",
+    "random_signal",
+    "rest_to_rest",
+    "rhs_function",
+    "simulate",
+    "sweep",
+    "table",
+    "tip_deflection",
+    "tip_impulse",
+]

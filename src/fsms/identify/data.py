@@ -222,9 +222,11 @@ def _read_csv(path: Path, fs: float | None, time_column: str | None) -> Record:
     header = next(csv.reader([lines[0]], dialect))
     try:
         [float(h) for h in header]
-        raise DataError(f"{where}first line must be a header naming the columns")
+        numeric = True
     except ValueError:
-        pass
+        numeric = False
+    if numeric:
+        raise DataError(f"{where}first line must be a header naming the columns")
     parsed = [_split_unit(h) for h in header]
     names = [p[0] for p in parsed]
     if len(set(names)) != len(names):
@@ -355,6 +357,15 @@ def _pyuff():
     return pyuff
 
 
+def _prep58(pyuff, **kw) -> dict:
+    """A complete dataset-58 dict: pyuff's writer needs every field, unused ones zero."""
+    d = pyuff.prepare_58(return_full_dict=True, **kw)
+    for k, v in d.items():
+        if v is None:
+            d[k] = "NONE" if k.startswith("id") or k.endswith(("_name", "_lab")) else 0
+    return d
+
+
 def read_uff58(path: Path) -> list[dict]:
     """All type-58 datasets of a UFF file (pyuff dicts), or a one-line :class:`DataError`."""
     pyuff = _pyuff()
@@ -402,8 +413,8 @@ def _write_uff(rec: Record, path: Path) -> None:
     uff = pyuff.UFF(str(path))
     t = rec.t
     for k, n in enumerate(rec.names, 1):
-        uff.write_sets(pyuff.prepare_58(
-            binary=0, func_type=1, id1=n, rsp_node=k, rsp_dir=1, ref_node=0, ref_dir=0,
+        uff.write_sets(_prep58(
+            pyuff, binary=1, func_type=1, id1=n, rsp_node=k, rsp_dir=1, ref_node=0, ref_dir=0,
             data=np.asarray(rec.signal(n), dtype=float), x=t, abscissa_axis_units_lab="s",
             ordinate_axis_units_lab=rec.units[n] or "-", abscissa_spec_data_type=17,
             ordinate_spec_data_type=0), mode="add")
@@ -545,19 +556,20 @@ def write_frf(frf, path: str | Path) -> Path:
             path.unlink()
         uff = pyuff.UFF(str(path))
         for k, name in enumerate(frf.output_names):
-            common = dict(binary=0, rsp_node=k + 1, rsp_dir=1, ref_node=0, ref_dir=1,
+            common = dict(binary=1, rsp_node=k + 1, rsp_dir=1, ref_node=0, ref_dir=1,
                           x=np.asarray(frf.f), abscissa_axis_units_lab="Hz",
                           abscissa_spec_data_type=18, rsp_ent_name=name[:10],
                           ref_ent_name=frf.input_name[:10])
-            uff.write_sets(pyuff.prepare_58(
-                func_type=4, id1=f"{name}/{frf.input_name}", id2=frf.estimator,
+            uff.write_sets(_prep58(
+                pyuff, func_type=4, id1=f"{name}/{frf.input_name}", id2=frf.estimator,
                 data=np.asarray(frf.H[k]),
                 ordinate_axis_units_lab=(frf.output_units[k] or "-")[:20],
-                orddenom_axis_units_lab=(frf.input_unit or "-")[:20], **common), mode="add")
-            uff.write_sets(pyuff.prepare_58(
-                func_type=6, id1=f"{name}/{frf.input_name}", id2="coherence",
-                data=np.nan_to_num(np.asarray(frf.coherence[k], dtype=float)), **common),
-                mode="add")
+                orddenom_axis_units_lab=(frf.input_unit or "-")[:20],
+                **common), mode="add")
+            uff.write_sets(_prep58(
+                pyuff, func_type=6, id1=f"{name}/{frf.input_name}", id2="coherence",
+                data=np.nan_to_num(np.asarray(frf.coherence[k], dtype=float)),
+                **common), mode="add")
     elif suffix in (".h5", ".hdf5"):
         import h5py
 

@@ -119,9 +119,9 @@ def detect_decay_start(x, fs: float, *, threshold: float = 5.0) -> tuple[int, in
     above = np.nonzero(sm[i_max:] > threshold * noise)[0]
     stop = i_max + (int(above[-1]) + 1 if above.size else seg.size)
     stop = min(stop, x.size)
-    # start at the first extreme after the envelope maximum
-    w = xc[i_max: i_max + period + 1]
-    start = i_max + int(np.argmax(np.abs(w[: max(2, period // 2 + 1)])))
+    # start at the largest extreme within one period of the onset (the first one for a decay)
+    w = xc[onset: onset + period + 1]
+    start = onset + int(np.argmax(np.abs(w)))
     if stop - start < 16:
         raise ValueError("the decay is too short above the noise (fewer than 16 samples); "
                          "check the record or lower the threshold")
@@ -222,7 +222,7 @@ def _damped_jac(p, tt, n_modes):
     return J
 
 
-def _nls(x, fs, level, init: list[tuple[float, float, float, float]]):
+def _nls(x, fs, level, init: list[tuple[float, float, float, float]], max_nfev=None):
     tt = np.arange(x.size) / fs
     n_modes = len(init)
     p0 = np.array([v for mode in init for v in mode] + [0.0])
@@ -231,7 +231,7 @@ def _nls(x, fs, level, init: list[tuple[float, float, float, float]]):
     p0 = np.clip(p0, lo + 1e-12, hi - 1e-12)
     sol = least_squares(lambda p: _damped(p, tt, n_modes) - x, p0,
                         jac=lambda p: _damped_jac(p, tt, n_modes), bounds=(lo, hi),
-                        x_scale="jac", method="trf", max_nfev=200 * p0.size)
+                        x_scale="jac", method="trf", max_nfev=max_nfev or 200 * p0.size)
     if sol.status <= 0:
         warnings.warn(f"damping_from_decay: nonlinear least squares did not converge "
                       f"({sol.message})", RuntimeWarning, stacklevel=3)
@@ -254,7 +254,7 @@ def _pencil(x, fs, n_modes: int):
     """Matrix pencil poles; returns [(A, sigma, omega_d, phase)] per mode."""
     n0 = x.size
     f_max = 0.45 * fs
-    q = max(1, n0 // 1500)
+    q = max(1, n0 // 800)
     while q > 1 and fs / q < 4 * _dominant_freq(x, fs):
         q -= 1
     xd = x[::q]
@@ -286,7 +286,7 @@ def _pencil(x, fs, n_modes: int):
 
 def damping_from_decay(x, fs: float, *, method: str = "nls", n_modes: int = 1,
                        start: int | None = None, stop: int | None = None,
-                       level: float = 0.90) -> DecayFit:
+                       level: float = 0.90, max_nfev: int | None = None) -> DecayFit:
     """Frequencies and damping ratios of a free decay.
 
     Parameters
@@ -340,7 +340,7 @@ def damping_from_decay(x, fs: float, *, method: str = "nls", n_modes: int = 1,
             wd0 = m0.omega * math.sqrt(max(1 - m0.zeta**2, 1e-12))
             a = seg[0]
             init = [(a, sig0, wd0, 0.0)]
-        modes, amps, model = _nls(seg, fs, level, init)
+        modes, amps, model = _nls(seg, fs, level, init, max_nfev)
     if model is None:
         tt = np.arange(seg.size) / fs
         m = modes[0]

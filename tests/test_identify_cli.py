@@ -1,0 +1,90 @@
+"""fsms frf / identify / damping: JSON outputs and one-line errors with exit code 2."""
+
+import json
+
+import numpy as np
+import pytest
+
+from fsms.cli import main
+
+DAISY = "/work/shared/data/daisy-96-009-robot-arm.csv"
+
+
+def run(capsys, *args):
+    code = main([str(a) for a in args])
+    out = capsys.readouterr()
+    return code, out.out, out.err
+
+
+def test_identify_daisy_json(capsys, tmp_path):
+    png = tmp_path / "fit.png"
+    code, out, err = run(capsys, "identify", DAISY, "--input", "u", "--output", "y",
+                         "--poles", "4", "--zeros", "4", "--fs", "1", "--json", "--plot", png)
+    assert code == 0, err
+    d = json.loads(out)
+    assert len(d["modes"]) == 2 and d["fit_percent"] >= 90
+    for m in d["modes"]:
+        assert set(m) >= {"f_hz", "zeta", "f_ci", "zeta_ci"}
+        assert m["f_ci"][0] < m["f_hz"] < m["f_ci"][1]
+    assert len(d["den"]) == 5 and d["den"][0] == 1.0
+    assert png.read_bytes()[:4] == b"\x89PNG"
+
+
+def test_frf_json_and_uff_out(capsys, tmp_path):
+    out_uff = tmp_path / "frf.uff"
+    code, out, err = run(capsys, "frf", DAISY, "--input", "u", "--output", "y", "--fs", "1",
+                         "--periodic", "--json", "--out", out_uff)
+    assert code == 0, err
+    d = json.loads(out)
+    assert d["method"] == "periodic" and d["info"]["period_samples"] == 1024
+    assert out_uff.stat().st_size > 1000
+
+
+def test_damping_json(capsys, tmp_path):
+    fs, z = 200.0, 0.038
+    t = np.arange(4000) / fs
+    x = np.exp(-z * 4 * np.pi * t) * np.sin(4 * np.pi * np.sqrt(1 - z * z) * t)
+    x += np.random.default_rng(0).standard_normal(t.size) * np.sqrt(np.mean(x**2)) / 10
+    p = tmp_path / "decay.csv"
+    np.savetxt(p, np.column_stack([t, x]), delimiter=",", header="t,q_f", comments="")
+    code, out, err = run(capsys, "damping", p, "--signal", "q_f", "--method", "logdec",
+                         "--json")
+    assert code == 0, err
+    (m,) = json.loads(out)["modes"]
+    assert m["zeta"] == pytest.approx(z, rel=0.05)
+    assert m["zeta_ci"][0] < m["zeta"] < m["zeta_ci"][1]
+
+
+def _csv(tmp_path, name, text):
+    p = tmp_path / name
+    p.write_text(text)
+    return p
+
+
+@pytest.mark.parametrize("make, args, fragment", [
+    (lambda d: _csv(d, "nan.csv", "u,y\n1,2\nnan,3\n" + "1,2\n" * 40),
+     ["frf", "--input", "u", "--output", "y", "--fs", "1", "--nperseg", "8"], "NaN"),
+    (lambda d: _csv(d, "t.csv", "t,u,y\n0,1,2\n0.1,2,3\n0.3,3,4\n0.4,1,1\n"),
+     ["frf", "--input", "u", "--output", "y"], "not uniformly sampled"),
+    (lambda d: _csv(d, "c.csv", "u,y\n" + "1,2\n1,3\n" * 40),
+     ["frf", "--input", "u", "--output", "y", "--fs", "1", "--nperseg", "8"], "is constant"),
+    (lambda d: _csv(d, "s.csv", "u,y\n" + "1,2\n2,3\n" * 20),
+     ["frf", "--input", "u", "--output", "y", "--fs", "1", "--nperseg", "256"],
+     "fewer than one segment"),
+    (lambda d: DAISY, ["frf", "--input", "u", "--output", "acc", "--fs", "1"],
+     "column 'acc' not found"),
+    (lambda d: _csv(d, "bad.uff", "    -1\n    58\nthis is not a uff file\n"),
+     ["frf", "--input", "u", "--output", "y"], "UFF"),
+    (lambda d: DAISY, ["identify", "--input", "u", "--output", "y", "--poles", "2",
+                       "--zeros", "5", "--fs", "1"], "n_zeros must be between"),
+    (lambda d: DAISY, ["damping", "--signal", "y", "--fs", "1", "--method", "prony"],
+     "method must be one of"),
+    (lambda d: DAISY, ["frf", "--input", "u", "--output", "y", "--fs", "1",
+                       "--estimator", "H5"], "estimator must be one of"),
+])
+def test_bad_input_exit_2_one_line(capsys, tmp_path, make, args, fragment):
+    path = make(tmp_path)
+    code, out, err = run(capsys, args[0], path, *args[1:])
+    assert code == 2, (out, err)
+    assert err.startswith("error: ") and err.count("\n") == 1, err
+    assert fragment in err

@@ -1,0 +1,72 @@
+"""Free-decay damping (acceptance 4): zeta = 0.018 and 0.038 within 5 % at 20 dB SNR."""
+
+import numpy as np
+import pytest
+
+from fsms.identify import damping_from_decay, detect_decay_start
+
+FS = 200.0
+
+
+def decay(modes, T=20.0, pre=1.0, seed=0, snr_db=20.0):
+    """Exact damped sinusoids (impulse responses) after pre-trigger noise; SNR on the RMS."""
+    rng = np.random.default_rng(seed)
+    t = np.arange(int(T * FS)) / FS
+    x = np.zeros_like(t)
+    for A, f, z in modes:
+        wn = 2 * np.pi * f
+        x += A * np.exp(-z * wn * t) * np.sin(wn * np.sqrt(1 - z * z) * t)
+    x = np.concatenate([np.zeros(int(pre * FS)), x])
+    sd = np.sqrt(np.mean(x**2)) / 10 ** (snr_db / 20)
+    return x + sd * rng.standard_normal(x.size)
+
+
+@pytest.mark.parametrize("zeta", [0.018, 0.038])
+@pytest.mark.parametrize("method", ["logdec", "hilbert", "nls", "pencil"])
+def test_paper_damping_within_5_percent(zeta, method):
+    for seed in range(5):
+        res = damping_from_decay(decay([(1.0, 2.0, zeta)], seed=seed), FS, method=method)
+        m = res.modes[0]
+        assert m.zeta == pytest.approx(zeta, rel=0.05), (seed, m.zeta)
+        assert m.f_hz == pytest.approx(2.0 * np.sqrt(1), rel=0.005)
+        lo, hi = m.zeta_ci
+        assert lo < m.zeta < hi
+
+
+def test_decay_start_and_stop():
+    x = decay([(1.0, 2.0, 0.018)], pre=1.5)
+    start, stop, noise = detect_decay_start(x, FS)
+    assert 1.5 * FS <= start <= 1.5 * FS + FS / 2 / 2  # first extreme within a quarter period
+    # the envelope exp(-zeta w t) reaches 5 x noise at t = ln(1/(5 noise)) / (zeta w)
+    t_end = np.log(1 / (5 * noise)) / (0.018 * 2 * np.pi * 2.0)
+    assert stop / FS - 1.5 == pytest.approx(t_end, rel=0.15)
+    assert noise == pytest.approx(np.std(x[: int(1.4 * FS)]), rel=0.1)
+
+
+def test_two_close_modes_separated_by_pencil():
+    x = decay([(1.0, 2.0, 0.018), (0.7, 2.3, 0.03)], T=30.0)
+    res = damping_from_decay(x, FS, method="pencil", n_modes=2)
+    (m1, m2) = res.modes
+    assert m1.f_hz == pytest.approx(2.0 * np.sqrt(1 - 0.018**2) / np.sqrt(1 - 0.018**2),
+                                    rel=0.002)
+    assert m2.f_hz == pytest.approx(2.3, rel=0.002)
+    assert m1.zeta == pytest.approx(0.018, rel=0.05)
+    assert m2.zeta == pytest.approx(0.03, rel=0.05)
+
+
+def test_single_mode_methods_refuse_two_modes_and_warn_on_nonconvergence():
+    x = decay([(1.0, 2.0, 0.018)])
+    with pytest.raises(ValueError, match="single-mode"):
+        damping_from_decay(x, FS, method="logdec", n_modes=2)
+    with pytest.warns(RuntimeWarning, match="did not converge"):
+        damping_from_decay(x, FS, method="nls", max_nfev=1)
+
+
+@pytest.mark.parametrize("x, fragment", [
+    (np.zeros(100), "constant"),
+    (np.r_[np.ones(50), np.nan], "NaN"),
+    (np.ones(5), "at least 16 samples"),
+])
+def test_bad_decay_input(x, fragment):
+    with pytest.raises(ValueError, match=fragment):
+        damping_from_decay(x, FS)

@@ -348,6 +348,142 @@ def damping_cmd(data: Path = typer.Argument(..., help=DATA_HELP),
     _print_modes(d["modes"], f"{signal}: {method}, decay {d['start_s']:.3g}..{d['stop_s']:.3g} s")
 
 
+# ------------------------------------------------------------------ simulation (sec. 4)
+
+
+@app.command("simulate")
+def simulate_cmd(
+        params: str = ParamsOpt,
+        duration: float = typer.Option(..., "--duration", "-T", help="Simulated time, s."),
+        modes: int = ModesOpt, basis: str = BasisOpt, formulation: str = FormOpt,
+        q0: list[str] = Q0Opt,
+        joint: str = typer.Option(None, "--joint", help="free | locked | torque | prescribed "
+                                  "(all joints; default torque with --excite/--torque, "
+                                  "prescribed with --motion, else free)."),
+        tip_impulse: float = typer.Option(None, "--tip-impulse", help="Impulse struck sideways "
+                                          "at the beam tip at t = 0, N s."),
+        tip_deflection: float = typer.Option(None, "--tip-deflection", help="Initial static "
+                                             "tip deflection (released at t = 0), m."),
+        base_slew: float = typer.Option(None, "--base-slew", help="Macro-manipulator slew, "
+                                        "deg, rest to rest (quintic), starting at t = 0."),
+        slew_time: float = typer.Option(1.0, "--slew-time", help="Duration of the slew, s."),
+        excite: str = typer.Option(None, "--excite", help="random | sweep: excite joint 1 "
+                                   "(its torque, or its angle with --joint prescribed)."),
+        amplitude: float = typer.Option(None, "--amplitude", help="Excitation amplitude (rms "
+                                        "for random): N m for a torque (default 0.01), rad "
+                                        "for a prescribed angle (default 0.01)."),
+        band: str = typer.Option("0.5,50", "--band", help="Excitation band f_lo,f_hi in Hz."),
+        seed: int = typer.Option(0, "--seed", help="Seed of the random excitation."),
+        torque_csv: Path = typer.Option(None, "--torque", help="CSV of joint torques: header, "
+                                        "t then one column per joint; held between samples."),
+        motion_csv: Path = typer.Option(None, "--motion", help="CSV of prescribed joint "
+                                        "motion (rad, added to q0): header, t then one column "
+                                        "per joint; cubic spline."),
+        damping: float = typer.Option(None, "--damping", help="Modal damping ratio of the beam "
+                                      "modes (default: the rig's)."),
+        method: str = typer.Option("adaptive", "--method", help="adaptive (DOP853) | rk45 | "
+                                   "rk4 (fixed step --dt, torque held per step) | stiff "
+                                   "(Radau) | bdf | lsoda."),
+        dt: float = typer.Option(1e-3, "--dt", help="Sample interval of the result, s; for "
+                                 "rk4 the step and zero-order-hold period."),
+        substeps: str = typer.Option("auto", "--substeps", help="RK4 steps per sample, or "
+                                     "auto (stable for the highest mode)."),
+        rtol: float = typer.Option(1e-8, "--rtol", help="Relative tolerance (adaptive)."),
+        out: Path = typer.Option(..., "--out", "-o", help="Result file: run.csv or run.h5."),
+        plot: Path = typer.Option(None, "--plot", help="Write a Fig. 3-4 style plot (PNG)."),
+        as_json: bool = JsonOpt) -> None:
+    """Simulate the nonlinear model (eq. 8) and save every signal (CSV or HDF5).
+
+    A failed integration keeps and saves the samples computed so far, says where it
+    stopped, and exits with code 1.
+    """
+    import time
+
+    from . import build_model
+    from . import simulate as sim
+
+    t_start = time.perf_counter()
+    if out.suffix.lower() not in (".csv", ".h5", ".hdf5"):
+        raise UserError(f"--out: use a .csv, .h5 or .hdf5 file name (got {str(out)!r})")
+    if tip_impulse is not None and tip_deflection is not None:
+        raise UserError("--tip-impulse and --tip-deflection exclude each other")
+    if excite is not None and excite not in ("random", "sweep"):
+        raise UserError(f"--excite: expected random or sweep (got {excite!r})")
+    if sum(v is not None for v in (excite, torque_csv, motion_csv)) > 1:
+        raise UserError("give only one of --excite, --torque and --motion")
+    try:
+        lo, hi = (float(v) for v in band.split(","))
+    except ValueError:
+        raise UserError(f"--band: expected f_lo,f_hi in Hz (got {band!r})") from None
+    if substeps != "auto":
+        try:
+            substeps = int(substeps)
+        except ValueError:
+            raise UserError(f"--substeps: expected auto or an integer (got {substeps!r})") \
+                from None
+    if joint is None:
+        joint = ("prescribed" if motion_csv is not None else
+                 "torque" if (excite is not None or torque_csv is not None) else "free")
+    rig = load_rig(params, modes, basis, formulation)
+    m = build_model(rig)
+    q = parse_q0(q0)
+    kw: dict[str, Any] = {"joints": joint}
+    if tip_impulse is not None:
+        kw["x0"] = sim.tip_impulse(m, tip_impulse, q0=q, joints=joint)
+    elif tip_deflection is not None:
+        kw["x0"] = sim.tip_deflection(m, tip_deflection, q0=q)
+    else:
+        kw["q0"] = q
+    prescribed_joint = joint == "prescribed"
+    if excite is not None:
+        if joint not in ("torque", "prescribed"):
+            raise UserError(f"--excite drives a torque or a prescribed joint; --joint is {joint}")
+        amp = amplitude if amplitude is not None else 0.01
+        ramp = min(0.05 * duration, 0.5) if prescribed_joint else 0.0
+        if excite == "sweep":
+            sig = sim.sweep(amp, lo, hi, duration, ramp=ramp)
+        else:
+            fs = max(1.0 / dt, 20.0 * hi) if prescribed_joint else 1.0 / dt
+            sig = sim.random_signal(amp, (lo, hi), duration, fs, seed=seed, ramp=ramp,
+                                    interp="cubic" if prescribed_joint else "zoh")
+        sigs = [sig] + [None] * (m.n_links - 1)
+        kw["prescribed" if prescribed_joint else "torque"] = sigs if m.n_links > 1 else sig
+    if torque_csv is not None:
+        kw["torque"] = torque_csv
+    if motion_csv is not None:
+        from .io import read_signal_csv
+
+        _, sigs = read_signal_csv(motion_csv, interp="cubic")
+        if len(sigs) != m.n_links:
+            raise UserError(f"--motion: {motion_csv} has {len(sigs)} motion columns, the rig "
+                            f"has {m.n_links} joints")
+        kw["prescribed"] = sigs if m.n_links > 1 else sigs[0]
+    if base_slew is not None:
+        kw["base"] = sim.BaseMotion(slew=sim.rest_to_rest(math.radians(base_slew), slew_time))
+    if damping is not None:
+        kw["damping"] = damping
+    res = sim.simulate(m, duration, method=method, dt=dt, substeps=substeps, rtol=rtol,
+                       progress=True, label=f"simulating {rig.name}", **kw)
+    try:
+        res.save(out)
+        if plot is not None:
+            res.plot(plot, title=f"{rig.name}: {res.metadata['method']}, {joint} joint")
+    except OSError as exc:
+        raise UserError(f"cannot write {exc.filename or out}: {exc.strerror or exc}") from None
+    summary = res.summary()
+    summary.update({"params": rig.name, "out": str(out), "plot": str(plot) if plot else None,
+                    "total_time_s": time.perf_counter() - t_start})
+    if as_json:
+        emit_json(summary)
+    else:
+        typer.echo(f"{rig.name}: {summary['samples']} samples to t = {summary['t_end']:.6g} s, "
+                   f"{res.metadata['method']}, energy drift {summary['energy_drift']:.3g}, "
+                   f"{summary['wall_time_s']:.3g} s; saved {out}")
+    if res.status == "failed":
+        typer.echo(f"error: {res.message}; partial result saved to {out}", err=True)
+        raise typer.Exit(code=1)
+
+
 @app.callback(invoke_without_command=True)
 def _root(version: bool = typer.Option(False, "--version", help="Print the version.")) -> None:
     if version:

@@ -23,7 +23,6 @@ from collections.abc import Sequence
 from dataclasses import dataclass, field, replace
 
 import numpy as np
-import scipy.fft
 from scipy import signal as _sig
 
 from .data import DataError, Record, check_fs
@@ -31,7 +30,7 @@ from .data import DataError, Record, check_fs
 __all__ = ["ESTIMATORS", "FRF", "detect_period", "estimate_frf", "frf_from_record"]
 
 ESTIMATORS = ("H1", "H2", "Hv")
-_CHUNK_BYTES = 1 << 22  # segment block processed at once (fits in L2/L3)
+_CHUNK_BYTES = 1 << 21  # segment block processed at once (fits in L2/L3)
 
 
 def _ro(a, dtype=float) -> np.ndarray:
@@ -266,9 +265,19 @@ def _as_signals(u, ys, what: str = "input") -> tuple[np.ndarray, np.ndarray]:
     return u, Y
 
 
+def _rfft(b: np.ndarray) -> np.ndarray:
+    """Real FFT along the last axis: numpy's (pocketfft C++, SIMD) is the faster one here."""
+    return np.fft.rfft(b, axis=-1)
+
+
 def _spectra(u: np.ndarray, Y: np.ndarray, w: np.ndarray, noverlap: int, detrend: str | bool,
              fs: float, n_groups: int = 32):
-    """Welch auto/cross spectra, one pass over the input and each output (csd scaling)."""
+    """Welch auto/cross spectra, one pass over the input and each output (csd scaling).
+
+    Segments are split into ``n_groups`` contiguous groups whose (unnormalized) sums are
+    returned too (for the delete-a-group jackknife); groups run on two threads (numpy's FFT
+    and ufuncs release the GIL), each over cache-sized blocks of segments.
+    """
     nperseg = w.size
     step = nperseg - noverlap
     n_seg = (u.size - noverlap) // step
@@ -279,9 +288,8 @@ def _spectra(u: np.ndarray, Y: np.ndarray, w: np.ndarray, noverlap: int, detrend
     if nperseg % 2 == 0:
         scale[-1] /= 2
     n_out = Y.shape[0]
-    buf = np.empty((chunk, nperseg))
 
-    def seg_fft(x: np.ndarray, i0: int, m: int) -> np.ndarray:
+    def seg_fft(x: np.ndarray, i0: int, m: int, buf: np.ndarray) -> np.ndarray:
         view = np.lib.stride_tricks.as_strided(
             x[i0 * step:], shape=(m, nperseg), strides=(step * x.strides[0], x.strides[0]),
             writeable=False)
@@ -293,25 +301,39 @@ def _spectra(u: np.ndarray, Y: np.ndarray, w: np.ndarray, noverlap: int, detrend
         else:
             b[:] = view
         b *= w
-        return scipy.fft.rfft(b, axis=1, workers=2)
+        return _rfft(b)
+
+    def power(F: np.ndarray) -> np.ndarray:
+        a = np.einsum("sf,sf->f", F.view(np.float64), F.view(np.float64))
+        return a[0::2] + a[1::2]
 
     n_groups = min(n_groups, n_seg)
     bounds = [g * n_seg // n_groups for g in range(n_groups + 1)]
     gxx = np.zeros((n_groups, n_f))
     gyy = np.zeros((n_groups, n_out, n_f))
     gxy = np.zeros((n_groups, n_out, n_f), complex)
-    for g in range(n_groups):
-        for i0 in range(bounds[g], bounds[g + 1], chunk):
-            m = min(chunk, bounds[g + 1] - i0)
-            U = seg_fft(u, i0, m)
-            gxx[g] += (np.einsum("sf,sf->f", U.real, U.real)
-                       + np.einsum("sf,sf->f", U.imag, U.imag))
-            Uc = U.conj()
-            for k in range(n_out):
-                Yk = seg_fft(Y[k], i0, m)
-                gyy[g, k] += (np.einsum("sf,sf->f", Yk.real, Yk.real)
-                              + np.einsum("sf,sf->f", Yk.imag, Yk.imag))
-                gxy[g, k] += np.einsum("sf,sf->f", Uc, Yk)
+
+    def do_groups(gs) -> None:
+        buf = np.empty((chunk, nperseg))
+        for g in gs:
+            for i0 in range(bounds[g], bounds[g + 1], chunk):
+                m = min(chunk, bounds[g + 1] - i0)
+                U = seg_fft(u, i0, m, buf)
+                gxx[g] += power(U)
+                Uc = U.conj()
+                for k in range(n_out):
+                    Yk = seg_fft(Y[k], i0, m, buf)
+                    gyy[g, k] += power(Yk)
+                    gxy[g, k] += np.einsum("sf,sf->f", Uc, Yk)
+
+    n_threads = 2 if n_seg * nperseg * (n_out + 1) > (1 << 22) and n_groups >= 2 else 1
+    if n_threads == 1:
+        do_groups(range(n_groups))
+    else:
+        from concurrent.futures import ThreadPoolExecutor
+
+        with ThreadPoolExecutor(n_threads) as ex:
+            list(ex.map(do_groups, [range(t, n_groups, n_threads) for t in range(n_threads)]))
     Gxx, Gyy, Gxy = gxx.sum(0), gyy.sum(0), gxy.sum(0)
     groups = {"counts": np.diff(bounds), "Gxx": gxx * scale, "Gyy": gyy * scale,
               "Gxy": gxy * scale}

@@ -7,7 +7,13 @@
   :class:`MotionFunction`.
 - Scenarios: :func:`tip_impulse`, :func:`tip_deflection`, :func:`modal_damping`.
 - :func:`rhs_function`: the compiled ``f(t, x)`` for use with any integrator.
+
+The package itself is callable: ``fsms.simulate(model, 10.0, ...)`` is
+``fsms.simulate.simulate(model, 10.0, ...)``.
 """
+
+import sys as _sys
+import types as _types
 
 from .engine import (
     JOINT_MODES,
@@ -40,3 +46,14 @@ __all__ = [
     "tip_deflection",
     "tip_impulse",
 ]
+
+
+class _CallablePackage(_types.ModuleType):
+    """Lets ``fsms.simulate(...)`` call :func:`simulate` while ``fsms.simulate.X`` stays the
+    package (a function of the same name would hide the package from ``import ... as``)."""
+
+    def __call__(self, *args, **kwargs):
+        return simulate(*args, **kwargs)
+
+
+_sys.modules[__name__].__class__ = _CallablePackage

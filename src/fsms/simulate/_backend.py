@@ -87,6 +87,8 @@ def flat_functions(source: str, n: int) -> str:
                 body.append(f"    {m.group(1)} = " + _ARG_PLACES[m.group(2)].format(i=m.group(3)))
                 continue
             m = _OUT_LINE.match(ln)
+            if m and re.search(r"\b(q|qd|qdd|base|p|out)\[", m.group(3)):
+                raise ValueError(f"unexpected line in generated {name}: {ln!r}")
             if m:
                 i, j, expr = m.group(1), m.group(2), m.group(3)
                 idx = f"{target} + {int(i) * n + int(j)}" if j is not None else f"{target} + {i}"

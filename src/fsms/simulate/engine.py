@@ -424,9 +424,10 @@ class _Progress:
         if self.fn is not None:
             self.fn(frac)
         if self.rich and self.bar is None and time.perf_counter() - self.t0 > 1.0:
+            from rich.console import Console
             from rich.progress import Progress
 
-            self.bar = Progress(transient=True)
+            self.bar = Progress(console=Console(stderr=True), transient=True)
             self.bar.start()
             self.task = self.bar.add_task(self.label, total=1.0)
         if self.bar is not None:

@@ -484,6 +484,117 @@ def simulate_cmd(
         raise typer.Exit(code=1)
 
 
+# ------------------------------------------------------------------ real-time control (sec. 5)
+
+rt_app = typer.Typer(no_args_is_help=True, help="Real-time digital control (the paper's DACS): "
+                     "run the loop on a DAQ back end (virtual rig by default), replay a log.")
+app.add_typer(rt_app, name="rt")
+
+
+@rt_app.command("run")
+def rt_run_cmd(
+    backend: str = typer.Option("virtual", "--backend", help="virtual (simulated rig) | "
+                                "nidaqmx (NI boards; needs --daq-config)."),
+    rig: str = typer.Option("unitau", "--rig", help=PARAMS_HELP + " The virtual plant, and "
+                            "the sensor gains the estimates use."),
+    controller: Path = typer.Option(None, "--controller", help="Controller TOML file "
+                                    "([controller] law/gain or class; see docs/realtime.md)."),
+    law: str = typer.Option(None, "--law", help="off | strain | strain-rate (built-in "
+                            "placeholders) | coupling (fsms.control's coupling-momentum "
+                            "damping). Default off."),
+    gain: float = typer.Option(None, "--gain", help="Gain of --law (strain: V/V, strain-rate: "
+                               "V s/V, coupling: modal damping gain g in 1/s)."),
+    rate: float = typer.Option(1000.0, "--rate", help="Loop rate in Hz (1..20000)."),
+    duration: float = typer.Option(..., "--duration", help="Run time in s (then the outputs "
+                                   "ramp to zero)."),
+    log: Path = typer.Option(..., "--log", help="Run log to write (HDF5, .h5)."),
+    experiment: str = typer.Option(None, "--experiment", help="decay (tap, free/controlled "
+                                   "decay) | noise (random excitation for identification)."),
+    daq_config: Path = typer.Option(None, "--daq-config", help="DAQ TOML: [daq] channels "
+                                    "(nidaqmx), [safety] limits, [virtual] rig options."),
+    fault: list[str] = typer.Option(None, "--fault", help="Inject a fault (virtual): "
+                                    "KIND[:CHANNEL]@T[+DUR][=VALUE], KIND dropout|stuck|spike|"
+                                    "late; repeat."),
+    monitor: bool = typer.Option(False, "--monitor", help="Serve a live monitor page."),
+    monitor_host: str = typer.Option("127.0.0.1", "--monitor-host", help="Monitor address "
+                                     "(default loopback only)."),
+    monitor_port: int = typer.Option(8765, "--monitor-port", help="Monitor port (0: any)."),
+    realtime: str = typer.Option("auto", "--realtime", help="auto | on | off: SCHED_FIFO, CPU "
+                                 "pinning, mlockall (auto falls back where refused)."),
+    seed: int = typer.Option(None, "--seed", help="Seed of the noise (excitation, virtual "
+                             "sensors)."),
+    as_json: bool = JsonOpt) -> None:
+    """Run the fixed-rate loop: read, estimate, control, write, log.
+
+    Exit code 0 when the run completed (or was stopped from the monitor), 130 after Ctrl-C,
+    1 when a limit, fault, watchdog or controller error stopped it, 2 for bad input.
+    """
+    from .realtime.commands import rt_run
+
+    quiet = as_json
+
+    def on_event(ev: dict) -> None:
+        if not quiet and ev.get("kind") in ("stop", "watchdog") or \
+                ev.get("kind") == "tap" and not ev.get("supported"):
+            msg = ev.get("reason") or ("tap the beam now" if ev.get("kind") == "tap"
+                                       else ev.get("kind"))
+            typer.echo(f"[{ev.get('t') or 0:8.3f} s] {ev.get('kind')}: {msg}", err=True)
+
+    def on_start(info: dict) -> None:
+        if info.get("monitor_url"):
+            typer.echo(f"monitor: {info['monitor_url']}", err=True)
+
+    last = [-1.0]
+
+    def on_progress(t: float, total: float) -> None:
+        if not quiet and sys.stderr.isatty() and t - last[0] >= 1.0:
+            last[0] = t
+            typer.echo(f"\r  {t:7.1f} / {total:g} s", err=True, nl=False)
+
+    res = rt_run(backend=backend, rig=rig, controller=controller, law=law, gain=gain,
+                 rate=rate, duration=duration, log=log, experiment=experiment,
+                 daq_config=daq_config, faults=fault or (), monitor=monitor,
+                 monitor_host=monitor_host, monitor_port=monitor_port, realtime=realtime,
+                 seed=seed, on_event=on_event, on_progress=on_progress, on_start=on_start)
+    data = res.to_json()
+    if as_json:
+        emit_json(data)
+    else:
+        if sys.stderr.isatty():
+            typer.echo("", err=True)
+        typer.echo(f"{data['samples']} samples at {rate:g} Hz, {data['overruns']} overruns, "
+                   f"period jitter p99 {data['jitter_p99_us']:.1f} µs (max "
+                   f"{data['jitter_max_us']:.0f}); stopped: {data['stop_reason']}; log {log}")
+        for k, v in (data.get("experiment") or {}).items():
+            typer.echo(f"  {k}: {v}")
+    reason = data["stop_reason"]
+    if reason.startswith("interrupted"):
+        raise typer.Exit(code=130)
+    if reason not in ("completed", "stop button (monitor)"):
+        raise typer.Exit(code=1)
+
+
+@rt_app.command("replay")
+def rt_replay_cmd(log: Path = typer.Argument(..., help="Run log (HDF5) written by `fsms rt "
+                                             "run`."),
+                  out: Path = typer.Option(None, "--out", "-o", help="PNG to write (default: "
+                                           "LOG with .png)."),
+                  as_json: bool = JsonOpt) -> None:
+    """Plot a run (q_f, q_r, command, loop timing, events) and print its summary."""
+    from .realtime.commands import rt_replay
+
+    d = rt_replay(log, out)
+    if as_json:
+        emit_json(d)
+        return
+    typer.echo(f"{d['log']}: {d['samples']} samples ({d['duration_s']:.3f} s at "
+               f"{d['rate_hz']:g} Hz), {d['overruns']} overruns, stopped: "
+               f"{d['stop_reason'] or d['status']}; plot {d['plot']}")
+    for ev in d["events"]:
+        typer.echo(f"  [{ev.get('t') or 0:8.3f} s] {ev.get('kind')} "
+                   f"{ev.get('reason') or ev.get('impulse') or ''}")
+
+
 @app.callback(invoke_without_command=True)
 def _root(version: bool = typer.Option(False, "--version", help="Print the version.")) -> None:
     if version:

@@ -1,0 +1,825 @@
+"""The virtual rig: an fsms plant simulated in real time behind the DAQ interface.
+
+:class:`VirtualPlant` is the rig itself — the nonlinear equations of motion of a
+:class:`~fsms.model.compile.NumericModel`, the velocity servo with saturation
+(:func:`fsms.actuators.servo_derivatives`, same equations) and the sensor chain
+(potentiometer, accelerometer with its filter, strain-gauge bridge), stepped by classic
+RK4 in sub-steps of at most ``1/substep_hz``.  Its one method that matters is
+``step(dt, Va) -> sensor voltages``: the simulation engine can replace it later.
+
+:class:`VirtualDAQ` is what the loop sees.  The plant runs in its own process; the loop
+process holds only the client side, which talks to it through a pipe (commands) and a
+shared-memory mailbox (samples):
+
+* plant time is the loop's clock: every message carries the loop time ``t`` (s since the
+  loop's epoch on ``CLOCK_MONOTONIC``), and the plant advances exactly to it, so it moves
+  by exactly the elapsed loop period whatever the jitter;
+* a write at ``t_w`` takes effect at ``t_w + ao_latency`` (zero-order hold, DAC range and
+  quantization); with it comes the time of the next read, up to which the plant
+  integrates while the loop sleeps and publishes the sample there with its time
+  derivative;
+* a read at ``t_r`` a little after that time returns ``y + dy/dt (t_r - t_s)``
+  (first-order hold over the wake-up jitter, error <= |y''| dt^2 / 2); a read later than
+  ``exact_after`` periods asks the plant for an exact sample at ``t_r`` (one round trip);
+* sensor transport delay (rig ``[sensors] delay``) comes from a history of samples;
+  noise (rig noise plus ``adc_noise_lsb`` of ADC input noise), clipping and quantization
+  to the rig's ADC are applied to every read;
+* faults can be injected: ``dropout`` (NaN: no data), ``stuck`` (value frozen), ``spike``
+  (one sample offset by ``value`` V, default full scale), ``late`` (reads delivered
+  ``value`` s late, default 5 periods);
+* like a real board with an output watchdog, the plant zeroes its output when no write
+  arrived for ``ao_watchdog`` s of wall-clock time.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import importlib.util
+import math
+import os
+import re
+import struct
+import sys
+import time
+from collections import deque
+from collections.abc import Mapping
+from dataclasses import dataclass
+from importlib import resources
+from typing import Any
+
+import numpy as np
+
+from . import DAQ, DAQConfigError, DAQError
+
+__all__ = ["FAULT_KINDS", "Fault", "VirtualDAQ", "VirtualPlant", "parse_fault",
+           "plant_kernels"]
+
+SENSORS = ("pot", "acc", "gauge")
+FAULT_KINDS = ("dropout", "stuck", "spike", "late")
+
+# ---------------------------------------------------------------- compiled kernels
+
+_KERNEL_FUNCS = ("solve_spd", "servo_torque", "derivative", "advance", "sensor_values",
+                 "mass_matrix", "velocity_terms", "outputs")
+_KERNELS: dict[str, Any] = {}
+
+
+def _numba():
+    if os.environ.get("FSMS_JIT", "1").strip().lower() in ("0", "off", "no", "false"):
+        return None
+    try:
+        import numba
+    except Exception:  # noqa: BLE001 - any failure to import means: no JIT
+        return None
+    return numba
+
+
+def plant_kernels(model) -> Any:
+    """The integration kernels of the virtual rig for ``model``'s structure.
+
+    The kernel template (``_plant_kernel.py``) and the model's generated source are
+    written as one module file under ``cache_dir()/realtime`` and compiled with
+    ``numba.njit(cache=True)``, so only the first run of a structure compiles (plain
+    Python without numba, or with ``FSMS_JIT=0``: same numbers, too slow for real time).
+    """
+    from ...model.derive import cache_dir
+
+    numba = _numba()
+    template = (resources.files(__package__) / "_plant_kernel.py").read_text("utf-8")
+    generated = model._ns.get("__source__")
+    if generated is None:  # pragma: no cover - models built by build_model carry it
+        from ...model.compile import generate_source
+
+        generated = generate_source(model.symbolic)
+    source = template + "\n\n# ---- generated model source\n" + generated
+    tag = f"numba {numba.__version__}" if numba is not None else "python"
+    digest = hashlib.sha1((source + tag).encode()).hexdigest()[:12]
+    if digest in _KERNELS:
+        return _KERNELS[digest]
+    folder = cache_dir() / "realtime"
+    try:
+        folder.mkdir(parents=True, exist_ok=True)
+    except OSError:
+        import tempfile
+
+        folder = __import__("pathlib").Path(tempfile.gettempdir()) / "fsms-realtime"
+        folder.mkdir(parents=True, exist_ok=True)
+    path = folder / f"plant_{digest}.py"
+    if not path.exists():
+        tmp = path.with_suffix(f".tmp{os.getpid()}")
+        tmp.write_text(source, encoding="utf-8")
+        os.replace(tmp, path)
+    name = f"_fsms_rt_plant_{digest}"
+    spec = importlib.util.spec_from_file_location(name, path)
+    mod = importlib.util.module_from_spec(spec)
+    sys.modules[name] = mod
+    spec.loader.exec_module(mod)
+    if numba is not None:
+        for fn in _KERNEL_FUNCS:
+            setattr(mod, fn, numba.njit(cache=True, nogil=True)(getattr(mod, fn)))
+    mod.JIT = tag
+    _KERNELS[digest] = mod
+    return mod
+
+
+# ---------------------------------------------------------------- the plant
+
+
+class VirtualPlant:
+    """The rig ``params`` simulated: model + servo + sensor chain (see module docstring).
+
+    Parameters
+    ----------
+    params : Params
+        The rig; it needs a ``[servo]`` (the DAC output ``Va`` drives it).
+    model : NumericModel, optional
+        Built from ``params`` when not given.
+    substep_hz : float
+        Largest RK4 step is ``1/substep_hz`` s (default 10 kHz: the unitau servo's
+        electrical pole at 5000 rad/s gives h*|lambda| = 0.5).
+    """
+
+    sensors = SENSORS
+
+    def __init__(self, params, model=None, *, substep_hz: float = 10000.0,
+                 tap_duration: float = 0.008):
+        from ...actuators import servo_state_names
+        from ...model.compile import build_model
+        from ...sensors import acc_filter
+
+        if params.servo is None:
+            raise DAQConfigError(f"rig '{params.name}' has no [servo] section: the virtual "
+                                 "rig needs one (the DAC output Va drives the servo)")
+        if not (substep_hz > 0 and math.isfinite(substep_hz)):
+            raise DAQConfigError(f"substep_hz must be > 0 (got {substep_hz})")
+        self.params = params
+        self.model = model if model is not None else build_model(params)
+        self.substep_hz = float(substep_hz)
+        if not (tap_duration >= 0):
+            raise DAQConfigError(f"tap_duration must be >= 0 s (got {tap_duration})")
+        self.tap_duration = float(tap_duration)
+        self.k = plant_kernels(self.model)
+        m, servo, sen = self.model, params.servo, params.sensors
+        self.n = m.n
+        names = servo_state_names(servo)
+        self.ns = len(names)
+        A, B, C, D = acc_filter(sen)
+        self.na = A.shape[0]
+        sv = np.zeros(14)
+        sv[0] = 1.0 if servo.mode == "current" else 0.0
+        sv[1] = servo.gear_ratio * servo.efficiency * servo.torque_constant
+        sv[2:6] = (servo.velocity_gain, servo.tach_gain, servo.integral_gain,
+                   servo.voltage_limit)
+        sv[6:10] = (servo.resistance, servo.inductance, servo.back_emf * servo.gear_ratio,
+                    servo.current_gain)
+        sv[10] = names.index("servo_current") if "servo_current" in names else -1
+        sv[11] = names.index("servo_integral") if "servo_integral" in names else -1
+        sv[12] = servo.reflected_inertia
+        sv[13] = servo.reflected_friction
+        out_names = list(m.output_names)
+        for needed in ("strain", "tip_acceleration", "tip_displacement"):
+            if needed not in out_names:  # pragma: no cover - every formulation has them
+                raise DAQConfigError(f"model has no output '{needed}'")
+        pack = np.zeros(15)
+        pack[0:3] = (sen.pot_gain, sen.pot_offset, sen.gauge_gain)
+        pack[3] = out_names.index("strain")
+        pack[4] = out_names.index("tip_acceleration")
+        pack[5] = D[0, 0]
+        pack[6] = self.na
+        pack[7:7 + self.na * self.na] = 0.0
+        for i in range(self.na):
+            for j in range(self.na):
+                pack[7 + 2 * i + j] = A[i, j]
+            pack[11 + i] = B[i, 0]
+            pack[13 + i] = C[0, i]
+        self._tip_jacobian = self._output_jacobian("tip_displacement")
+        self._args = (self.n, self.ns, np.array(m.p), np.array(m.K), np.array(m.D),
+                      np.ascontiguousarray(np.array(m.B)[:, 0]), self._tip_jacobian, sv,
+                      pack, np.array(m.base_at_rest))
+        self._out = np.zeros(7)
+        self.reset()
+
+    def _output_jacobian(self, name: str) -> np.ndarray:
+        """d output / d q at rest (central differences; the outputs used are linear)."""
+        n, h = self.n, 1e-6
+        jac = np.zeros(n)
+        z = np.zeros(n)
+        for j in range(n):
+            e = np.zeros(n)
+            e[j] = h
+            jac[j] = (self.model.outputs(e, z)[name] - self.model.outputs(-e, z)[name]) / (2 * h)
+        return jac
+
+    def reset(self, q0=None) -> None:
+        """Back to rest at time 0 (optionally at joint/modal coordinates ``q0``)."""
+        self.x = np.zeros(2 * self.n + self.ns + self.na)
+        if q0 is not None:
+            self.x[:self.n] = np.asarray(q0, float)
+        self.t = 0.0
+        self.va = 0.0
+        self.steps = 0
+        self._pulses: list[tuple[float, float, float]] = []  # (start, duration, impulse)
+
+    _SEG = 8  # a tap's half-sine force is held piecewise constant over this many pieces
+
+    def _force(self, t: float) -> float:
+        """Tip force (N) at ``t`` from the taps in progress."""
+        f = 0.0
+        for t0, tau, imp in self._pulses:
+            if t0 <= t < t0 + tau:
+                j = min(int((t - t0) / tau * self._SEG), self._SEG - 1)
+                f += imp * (math.cos(math.pi * j / self._SEG)
+                            - math.cos(math.pi * (j + 1) / self._SEG)) / (2 * tau / self._SEG)
+        return f
+
+    def advance(self, dt: float, va: float) -> None:
+        """Hold ``Va`` (V) for ``dt`` s."""
+        if not dt > 0:
+            return
+        self.va = float(va)
+        t, end = self.t, self.t + dt
+        cuts = sorted({t0 + tau * j / self._SEG for t0, tau, _ in self._pulses
+                       for j in range(self._SEG + 1)
+                       if t < t0 + tau * j / self._SEG < end})
+        h = 1.0 / self.substep_hz
+        for b in cuts + [end]:
+            if b > t:
+                self.steps += self.k.advance(self.x, b - t, self.va, self._force(0.5 * (t + b)),
+                                             h, *self._args)
+                t = b
+        self.t = end
+        if self._pulses:
+            self._pulses = [p for p in self._pulses if p[0] + p[1] > self.t]
+
+    def sample(self) -> np.ndarray:
+        """[pot, acc, gauge] (V, analog: before the ADC), their time derivatives (V/s) and
+        the true strain, at the current state."""
+        return self.k.sensor_values(self.x, self.va, self._force(self.t), *self._args,
+                                    self._out).copy()
+
+    def step(self, dt: float, va: float) -> dict[str, float]:
+        """Hold ``Va`` for ``dt`` s; the analog sensor voltages at the end (V)."""
+        self.advance(dt, va)
+        y = self.sample()
+        return dict(zip(SENSORS, y[:3].tolist()))
+
+    def tap(self, impulse: float, duration: float | None = None) -> None:
+        """A tap of ``impulse`` N s on the beam tip, transverse: a half-sine force pulse of
+        ``duration`` s (default ``tap_duration``; a hammer's contact time keeps the modes
+        far above 1/duration quiet) starting now, or with duration 0 an ideal impulse
+        qd += M(q)^-1 J^T impulse with J = d(tip displacement)/dq."""
+        tau = self.tap_duration if duration is None else float(duration)
+        if tau > 0:
+            self._pulses.append((self.t, tau, float(impulse)))
+            return
+        q = np.ascontiguousarray(self.x[:self.n])
+        M = np.zeros((self.n, self.n))
+        self.k.mass_matrix(q, self._args[2], M)
+        M[0, 0] += self.params.servo.reflected_inertia
+        dv = np.zeros(self.n)  # the kernel's Cholesky: no BLAS threads in the plant process
+        self.k.solve_spd(M, self._tip_jacobian * float(impulse), dv)
+        self.x[self.n:2 * self.n] += dv
+
+    def truth(self) -> dict[str, float]:
+        """Physical state: joint angle/rate, tip displacement, strain (for tests/logs)."""
+        q, qd = self.x[:self.n], self.x[self.n:2 * self.n]
+        out = self.model.outputs(q, qd)
+        return {"t": self.t, "q_r1": float(q[0]), "qd_r1": float(qd[0]),
+                "tip_displacement": out["tip_displacement"], "strain": out["strain"],
+                "Va": self.va}
+
+    def __reduce__(self):  # rebuilt (not copied) when sent to a spawned process
+        return (_rebuild_plant, (self.params, self.substep_hz, self.tap_duration))
+
+
+def _rebuild_plant(params, substep_hz, tap_duration):
+    return VirtualPlant(params, substep_hz=substep_hz, tap_duration=tap_duration)
+
+
+# ---------------------------------------------------------------- faults
+
+
+@dataclass(frozen=True)
+class Fault:
+    """A fault injected into the virtual DAQ at loop time ``t`` (s since the run start).
+
+    ``kind``: ``dropout`` (the channel delivers no data: NaN), ``stuck`` (the channel
+    repeats its value at ``t``), ``spike`` (one sample offset by ``value`` V, default the
+    ADC's full scale), ``late`` (every read delivered ``value`` s late, default 5 loop
+    periods).  ``duration`` (s): default the rest of the run (0: one sample for spikes).
+    """
+
+    kind: str
+    t: float
+    channel: str | None = None
+    duration: float | None = None
+    value: float | None = None
+
+    def __post_init__(self):
+        problems = []
+        if self.kind not in FAULT_KINDS:
+            problems.append(f"unknown fault kind {self.kind!r}; expected one of "
+                            f"{', '.join(FAULT_KINDS)}")
+        if self.kind in ("dropout", "stuck", "spike") and self.channel not in SENSORS:
+            problems.append(f"fault '{self.kind}' needs a channel, one of {', '.join(SENSORS)}"
+                            f" (got {self.channel!r})")
+        if not (math.isfinite(self.t) and self.t >= 0):
+            problems.append(f"fault time must be >= 0 s (got {self.t})")
+        if self.duration is not None and not (self.duration >= 0):
+            problems.append(f"fault duration must be >= 0 s (got {self.duration})")
+        if self.value is not None and not math.isfinite(self.value):
+            problems.append(f"fault value must be finite (got {self.value})")
+        if problems:
+            raise DAQConfigError("fault: " + "; ".join(problems))
+
+    def spec(self) -> str:
+        s = self.kind + (f":{self.channel}" if self.channel else "") + f"@{self.t:g}"
+        if self.duration is not None:
+            s += f"+{self.duration:g}"
+        if self.value is not None:
+            s += f"={self.value:g}"
+        return s
+
+
+_FAULT_RE = re.compile(r"^(?P<kind>[a-z]+)(?::(?P<ch>[a-z_0-9]+))?@(?P<t>[-+0-9.eE]+)"
+                       r"(?:\+(?P<dur>[0-9.eE+-]+))?(?:=(?P<val>[-+0-9.eE]+))?$")
+
+
+def parse_fault(text: str | Mapping[str, Any]) -> Fault:
+    """A fault from ``KIND[:CHANNEL]@T[+DURATION][=VALUE]`` (e.g. ``dropout:gauge@1.0``,
+    ``spike:pot@0.5=5``, ``late@1+0.1=0.004``) or a TOML table with the same keys."""
+    if isinstance(text, Mapping):
+        known = {"kind", "t", "channel", "duration", "value"}
+        bad = [k for k in text if k not in known]
+        missing = [k for k in ("kind", "t") if k not in text]
+        if bad or missing:
+            raise DAQConfigError("fault table: " + "; ".join(
+                [f"unknown key '{k}'" for k in bad] + [f"missing key '{k}'" for k in missing]))
+        try:
+            return Fault(kind=str(text["kind"]), t=float(text["t"]),
+                         channel=text.get("channel"),
+                         duration=None if text.get("duration") is None
+                         else float(text["duration"]),
+                         value=None if text.get("value") is None else float(text["value"]))
+        except (TypeError, ValueError) as exc:
+            if isinstance(exc, DAQConfigError):
+                raise
+            raise DAQConfigError(f"fault table: {exc}") from None
+    m = _FAULT_RE.match(text.strip())
+    if not m:
+        raise DAQConfigError(f"--fault: cannot read {text!r}; expected "
+                             "KIND[:CHANNEL]@T[+DURATION][=VALUE], e.g. dropout:gauge@1.5")
+    try:
+        return Fault(kind=m["kind"], t=float(m["t"]), channel=m["ch"],
+                     duration=None if m["dur"] is None else float(m["dur"]),
+                     value=None if m["val"] is None else float(m["val"]))
+    except ValueError as exc:
+        if isinstance(exc, DAQConfigError):
+            raise
+        raise DAQConfigError(f"--fault: cannot read {text!r} ({exc})") from None
+
+
+# ---------------------------------------------------------------- plant process
+
+_MB = 24  # mailbox doubles
+_MB_ID, _MB_T, _MB_Y, _MB_YD, _MB_NOISE, _MB_STRAIN, _MB_PT, _MB_U, _MB_ERR = (
+    0, 1, 2, 5, 8, 11, 12, 13, 14)
+_MB_TRUTH = 15  # q_r1, qd_r1, tip, va at plant time (for tests)
+_W = struct.Struct("<cqddd")   # W, id, t_write, Va, t_next
+_R = struct.Struct("<cqd")     # R, id, t_read
+_T = struct.Struct("<cdd")     # T, t, impulse
+_B = struct.Struct("<cd")      # B (begin at loop time t), Z (zero), Q (quit), S (status)
+
+_OPTIONS = {
+    "substep_hz": (10000.0, "largest RK4 step 1/substep_hz (Hz)"),
+    "tap_duration": (0.008, "s of contact of a tap (half-sine force on the beam tip; 0: "
+                            "ideal impulse)"),
+    "ao_latency": (10e-6, "s from a write to the new output voltage (DAC update)"),
+    "ai_latency": (0.0, "s by which every sample lags its read (conversion), added to "
+                        "the rig's [sensors] delay"),
+    "dac_range": (10.0, "DAC output range +-V"),
+    "dac_bits": (16, "DAC resolution (0: none)"),
+    "adc_noise_lsb": (1.0, "ADC input noise, rms in LSB of the rig's ADC (added to the "
+                           "rig's sensor noise)"),
+    "ao_watchdog": (0.1, "s of wall-clock time without a write after which the output "
+                         "goes to 0 (0: off)"),
+    "exact_after": (0.25, "a read later than this many periods after the expected time "
+                          "gets an exact sample (round trip) instead of the extrapolated one"),
+    "encoder_counts_per_rev": (0, "joint encoder (counter input 'enc', counts) resolution; "
+                                  "0: no encoder"),
+    "reply_timeout": (0.5, "s to wait for the plant before the read fails"),
+    "seed": (None, "noise seed (default: random)"),
+    "faults": ([], "[[virtual.faults]] tables: kind, t, channel, duration, value"),
+}
+
+
+def _serve(plant: VirtualPlant, loop_conn, sup_conn, mailbox, opts: dict,
+           rt: dict | None) -> None:
+    """Main of the plant process."""
+    import signal
+
+    signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C is the supervisor's business
+    from ..loop import realtime_setup
+
+    try:
+        report = realtime_setup(rt, name="fsms-rt-plant")
+    except RuntimeError as exc:
+        report = {"error": str(exc)}
+    sup_conn.send(("rt", report))
+    mb = np.ndarray((_MB,), dtype=np.float64, buffer=mailbox.buf)
+    sens = plant.params.sensors
+    lsb = 2 * sens.adc_range / 2**sens.adc_bits if sens.adc_range > 0 and sens.adc_bits else 0.0
+    adc_sd = opts["adc_noise_lsb"] * lsb
+    sd = np.sqrt(np.array([sens.noise_pot, sens.noise_acc, sens.noise_gauge]) ** 2 + adc_sd**2)
+    rng = np.random.default_rng(opts["seed"])
+    delay = sens.delay + opts["ai_latency"]
+    ao_lat = opts["ao_latency"]
+    hist: deque = deque(maxlen=4096)
+    u = 0.0
+    pending: list[tuple[float, float]] = []  # (time it takes effect, value)
+    last_write = time.monotonic()
+    wd = opts["ao_watchdog"]
+
+    def advance_to(t: float) -> None:
+        nonlocal u
+        while pending and pending[0][0] <= t:
+            te, val = pending.pop(0)
+            if te > plant.t:
+                plant.advance(te - plant.t, u)
+            u = val
+        if t > plant.t:
+            plant.advance(t - plant.t, u)
+        y = plant.sample()
+        hist.append((plant.t, y))
+
+    def value_at(ts: float) -> np.ndarray:
+        if delay <= 0 or len(hist) < 2:
+            return hist[-1][1]
+        target = ts - delay
+        if target <= hist[0][0]:
+            return hist[0][1]
+        for i in range(len(hist) - 1, 0, -1):  # recent first: the delay is small
+            t0, y0 = hist[i - 1]
+            t1, y1 = hist[i]
+            if t0 <= target <= t1:
+                h = t1 - t0
+                if h <= 0:
+                    return y1
+                s = (target - t0) / h  # cubic Hermite with the derivatives
+                h00, h10 = 2 * s**3 - 3 * s**2 + 1, s**3 - 2 * s**2 + s
+                h01, h11 = -2 * s**3 + 3 * s**2, s**3 - s**2
+                out = y1.copy()
+                out[:3] = (h00 * y0[:3] + h10 * h * y0[3:6] + h01 * y1[:3]
+                           + h11 * h * y1[3:6])
+                out[3:6] = y0[3:6] + s * (y1[3:6] - y0[3:6])
+                return out
+        return hist[-1][1]
+
+    def publish(ident: int, ts: float) -> None:
+        y = value_at(ts)
+        mb[_MB_T] = ts
+        mb[_MB_Y:_MB_Y + 3] = y[:3]
+        mb[_MB_YD:_MB_YD + 3] = y[3:6]
+        mb[_MB_NOISE:_MB_NOISE + 3] = rng.normal(0.0, 1.0, 3) * sd
+        mb[_MB_STRAIN] = y[6]
+        mb[_MB_PT] = plant.t
+        mb[_MB_U] = u
+        tr = plant.x
+        mb[_MB_TRUTH] = tr[0]
+        mb[_MB_TRUTH + 1] = tr[plant.n]
+        mb[_MB_ID] = ident  # last: the client waits for it
+
+    from multiprocessing.connection import wait
+
+    conns = [c for c in (loop_conn, sup_conn) if c is not None]
+    running = True
+    try:
+        while running:
+            ready = wait(conns, timeout=0.02)
+            if not ready:
+                if wd > 0 and u != 0.0 and time.monotonic() - last_write > wd:
+                    u = 0.0  # output watchdog expired
+                    pending.clear()
+                    mb[_MB_U] = 0.0
+                continue
+            for c in ready:
+                try:
+                    msg = c.recv_bytes()
+                except (EOFError, OSError):
+                    conns.remove(c)
+                    if c is sup_conn or not conns:
+                        running = False
+                    continue
+                kind = msg[:1]
+                if kind == b"W":
+                    _, ident, tw, va, tnext = _W.unpack(msg)
+                    last_write = time.monotonic()
+                    pending.append((tw + ao_lat, va))
+                    advance_to(max(tnext, plant.t))
+                    publish(ident, tnext)
+                elif kind == b"R":
+                    _, ident, tr = _R.unpack(msg)
+                    advance_to(max(tr, plant.t))
+                    publish(ident, tr)
+                elif kind == b"T":
+                    _, tt, imp = _T.unpack(msg)
+                    advance_to(max(tt, plant.t))
+                    plant.tap(imp)
+                    hist.append((plant.t, plant.sample()))
+                elif kind == b"B":
+                    _, t0 = _B.unpack(msg)
+                    plant.t = t0
+                    hist.clear()
+                    hist.append((plant.t, plant.sample()))
+                    pending.clear()
+                    last_write = time.monotonic()
+                elif kind == b"Z":
+                    u = 0.0
+                    pending.clear()
+                    mb[_MB_U] = 0.0
+                    if c is sup_conn:
+                        c.send(("zeroed", {"Va": u}))
+                elif kind == b"S":
+                    c.send(("status", {"Va": u, "plant_t": plant.t, "steps": plant.steps,
+                                       **{f"true_{k}": v for k, v in plant.truth().items()}}))
+                elif kind == b"Q":
+                    running = False
+    except Exception as exc:  # noqa: BLE001 - report to the client instead of hanging it
+        mb[_MB_ERR] = 1.0
+        try:
+            sup_conn.send(("error", f"{type(exc).__name__}: {exc}"))
+        except Exception:  # noqa: BLE001
+            pass
+
+
+# ---------------------------------------------------------------- the DAQ back end
+
+
+def _adc(x: float, rng_v: float, lsb: float) -> float:
+    if rng_v > 0:
+        x = min(max(x, -rng_v), rng_v)
+        if lsb > 0:
+            x = round(x / lsb) * lsb
+    return x
+
+
+class VirtualDAQ(DAQ):
+    """DAQ back end on the virtual rig (see the module docstring).
+
+    Inputs ``pot``, ``acc``, ``gauge`` (V; and ``enc`` in counts with an encoder), output
+    ``Va`` (V).  ``options`` is the ``[virtual]`` table of the DAQ config file.
+    """
+
+    backend = "virtual"
+    outputs = ("Va",)
+
+    def __init__(self, rig, options: Mapping[str, Any] | None = None, *,
+                 rate_hz: float = 1000.0, faults=(), seed: int | None = None):
+        from ...params import load_params
+
+        options = dict(options or {})
+        problems = [f"unknown key 'virtual.{k}'" for k in options if k not in _OPTIONS]
+        opts = {k: v[0] for k, v in _OPTIONS.items()}
+        for k, v in options.items():
+            if k in _OPTIONS and k not in ("faults", "seed"):
+                if not isinstance(v, (int, float)) or isinstance(v, bool) or not (v >= 0):
+                    problems.append(f"virtual.{k} must be a number >= 0 (got {v!r})")
+                    continue
+            opts[k] = v
+        if opts["substep_hz"] <= 0:
+            problems.append("virtual.substep_hz must be > 0")
+        fault_list = list(faults)
+        raw = options.get("faults", [])
+        if not isinstance(raw, list):
+            problems.append("virtual.faults must be an array of tables")
+            raw = []
+        for entry in raw:
+            try:
+                fault_list.append(parse_fault(entry))
+            except DAQConfigError as exc:
+                problems.append(str(exc))
+        if problems:
+            raise DAQConfigError("DAQ config: " + "; ".join(problems))
+        if seed is not None:
+            opts["seed"] = seed
+        self.rig = load_params(rig if rig is not None else "unitau") \
+            if not hasattr(rig, "sensors") else rig
+        self.options = opts
+        self.faults = tuple(fault_list)
+        self.rate_hz = float(rate_hz)
+        self.cpr = int(opts["encoder_counts_per_rev"])
+        self.inputs = SENSORS + (("enc",) if self.cpr > 0 else ())
+        self.units = {"pot": "V", "acc": "V", "gauge": "V", "Va": "V",
+                      **({"enc": "counts"} if self.cpr > 0 else {})}
+        sens = self.rig.sensors
+        self._rng = sens.adc_range
+        self._lsb = 2 * sens.adc_range / 2**sens.adc_bits \
+            if sens.adc_range > 0 and sens.adc_bits else 0.0
+        self._dac_rng = float(opts["dac_range"])
+        self._dac_lsb = 2 * self._dac_rng / 2 ** int(opts["dac_bits"]) \
+            if opts["dac_bits"] and self._dac_rng > 0 else 0.0
+        self._plant: VirtualPlant | None = None
+        self._proc = None
+        self._mailbox = None
+
+    # -- supervisor side -----------------------------------------------------------
+    def prepare(self, rt: dict | None = None) -> None:
+        from multiprocessing import shared_memory
+
+        from ..loop import mp_context
+
+        if self._proc is not None:
+            return
+        self._plant = VirtualPlant(self.rig, substep_hz=float(self.options["substep_hz"]),
+                                   tap_duration=float(self.options["tap_duration"]))
+        self._plant.sample()  # compile every entry point now, not inside a loop cycle
+        self._plant.tap(0.0, duration=0.0)
+        self._plant.tap(0.0)
+        self._plant.advance(1e-3, 0.0)
+        self._plant.reset()
+        ctx = mp_context()
+        self._mailbox = shared_memory.SharedMemory(create=True, size=_MB * 8)
+        self._mb = np.ndarray((_MB,), dtype=np.float64, buffer=self._mailbox.buf)
+        self._mb[:] = 0.0
+        self._mb[_MB_ID] = -1
+        self._loop_end, plant_loop = ctx.Pipe(duplex=True)
+        self._sup_end, plant_sup = ctx.Pipe(duplex=True)
+        self._proc = ctx.Process(target=_serve, name="fsms-rt-plant", daemon=True,
+                                 args=(self._plant, plant_loop, plant_sup, self._mailbox,
+                                       dict(self.options), rt))
+        self._proc.start()
+        plant_loop.close()
+        plant_sup.close()
+        self.rt_report = None
+        if self._sup_end.poll(30.0):
+            kind, data = self._sup_end.recv()
+            self.rt_report = data
+            if "error" in data:
+                self.shutdown()
+                raise DAQConfigError(f"virtual rig: {data['error']}")
+
+    def emergency_zero(self) -> dict[str, float] | None:
+        if self._proc is None or not self._proc.is_alive():
+            return None
+        try:
+            self._sup_end.send_bytes(b"Z" + bytes(8))
+            if self._sup_end.poll(2.0):
+                kind, data = self._sup_end.recv()
+                return data if kind == "zeroed" else None
+        except (OSError, EOFError):
+            return None
+        return None
+
+    def status(self) -> dict[str, float] | None:
+        """Plant process: output value, plant time, true state (supervisor side)."""
+        if self._proc is None or not self._proc.is_alive():
+            return None
+        try:
+            self._sup_end.send_bytes(b"S" + bytes(8))
+            if self._sup_end.poll(2.0):
+                kind, data = self._sup_end.recv()
+                return data if kind == "status" else None
+        except (OSError, EOFError):
+            return None
+        return None
+
+    def shutdown(self) -> None:
+        if self._proc is not None:
+            try:
+                self._sup_end.send_bytes(b"Q" + bytes(8))
+            except (OSError, EOFError):
+                pass
+            self._proc.join(2.0)
+            if self._proc.is_alive():
+                self._proc.kill()
+                self._proc.join(1.0)
+            self._proc = None
+        if self._mailbox is not None:
+            try:
+                self._mailbox.close()
+                self._mailbox.unlink()
+            except (FileNotFoundError, BufferError):
+                pass
+            self._mailbox = None
+
+    # -- loop side -----------------------------------------------------------------
+    def open(self) -> None:
+        if self._proc is None:
+            raise DAQError("virtual rig: prepare() was not called (no plant process)")
+        self._conn = self._loop_end
+        self._next_id = 0
+        self._next_t: float | None = None
+        self._period = 1.0 / self.rate_hz
+        self._exact = float(self.options["exact_after"]) * self._period
+        self._timeout_ns = int(float(self.options["reply_timeout"]) * 1e9)
+        self._va = 0.0
+        self._held: dict[str, float] = {}
+        self._faults = sorted(self.faults, key=lambda f: f.t)
+        self._run_t0 = math.inf  # no faults before the run starts
+        self._fired: set[int] = set()
+
+    def start(self, epoch_ns: int) -> None:
+        super().start(epoch_ns)
+        t = (time.monotonic_ns() - self.epoch_ns) * 1e-9
+        self._conn.send_bytes(_B.pack(b"B", t))
+        self._next_t = None
+
+    def set_run_start(self, t0: float) -> None:
+        """Loop time at which the run (fault schedule) starts."""
+        self._run_t0 = float(t0)
+
+    def _wait(self, ident: int) -> None:
+        mb = self._mb
+        limit = time.monotonic_ns() + self._timeout_ns
+        while mb[_MB_ID] != ident:
+            if mb[_MB_ERR]:
+                raise DAQError("virtual rig: the plant process failed")
+            if time.monotonic_ns() > limit:
+                raise DAQError("virtual rig: no sample from the plant process within "
+                               f"{self._timeout_ns / 1e9:g} s (plant process dead?)")
+
+    def read(self, t: float) -> dict[str, float]:
+        ident = self._next_id
+        self._next_id += 1
+        if self._next_t is None or t - self._next_t > self._exact:
+            self._conn.send_bytes(_R.pack(b"R", ident, t))
+        self._wait(ident)
+        mb = self._mb
+        dt = t - mb[_MB_T]
+        rng_v, lsb = self._rng, self._lsb
+        out = {}
+        for i, name in enumerate(SENSORS):
+            out[name] = _adc(mb[_MB_Y + i] + mb[_MB_YD + i] * dt + mb[_MB_NOISE + i],
+                             rng_v, lsb)
+        if self.cpr > 0:
+            # counts of the true joint angle at the plant's time (an encoder has no noise)
+            out["enc"] = float(round(mb[_MB_TRUTH] * self.cpr / (2 * math.pi)))
+        if self._faults and t >= self._run_t0:
+            out = self._apply_faults(t - self._run_t0, out)
+        return out
+
+    def _apply_faults(self, tr: float, out: dict[str, float]) -> dict[str, float]:
+        for i, f in enumerate(self._faults):
+            if tr < f.t:
+                break
+            end = math.inf if f.duration is None else f.t + f.duration
+            if f.kind == "spike":
+                if i not in self._fired:
+                    self._fired.add(i)
+                    full = self._rng if self._rng > 0 else 10.0
+                    out[f.channel] = _adc(out[f.channel] + (f.value if f.value is not None
+                                                            else 2 * full),
+                                          self._rng, self._lsb)
+                continue
+            if tr > end:
+                continue
+            if f.kind == "dropout":
+                out[f.channel] = math.nan
+            elif f.kind == "stuck":
+                key = f"{i}"
+                if key not in self._held:
+                    self._held[key] = out[f.channel]
+                out[f.channel] = self._held[key]
+            elif f.kind == "late":
+                lag = f.value if f.value is not None else 5 * self._period
+                until = time.monotonic_ns() + int(lag * 1e9)
+                while time.monotonic_ns() < until:
+                    pass
+        return out
+
+    def write(self, t: float, values: Mapping[str, float], *,
+              next_read: float | None = None) -> None:
+        va = float(values.get("Va", 0.0))
+        if not math.isfinite(va):
+            va = 0.0
+        va = _adc(va, self._dac_rng, self._dac_lsb)
+        self._va = va
+        nxt = t + self._period if next_read is None else float(next_read)
+        self._next_t = max(nxt, t)
+        self._conn.send_bytes(_W.pack(b"W", self._next_id, t, va, self._next_t))
+
+    def last_output(self) -> dict[str, float]:
+        return {"Va": self._va}
+
+    def event(self, name: str, t: float, **options: Any) -> bool:
+        if name != "tap":
+            return False
+        self._conn.send_bytes(_T.pack(b"T", t, float(options.get("impulse", 0.02))))
+        return True
+
+    def zero(self) -> None:
+        t = (time.monotonic_ns() - self.epoch_ns) * 1e-9 if hasattr(self, "epoch_ns") else 0.0
+        self.write(t, {"Va": 0.0})
+
+    def close(self) -> None:
+        pass
+
+    def config(self) -> dict[str, Any]:
+        cfg = super().config()
+        cfg.update({"rig": self.rig.name, "rate_hz": self.rate_hz,
+                    "adc_range": self._rng, "adc_lsb": self._lsb,
+                    "dac_range": self._dac_rng, "dac_lsb": self._dac_lsb,
+                    "options": {k: v for k, v in self.options.items() if k != "faults"},
+                    "faults": [f.spec() for f in self.faults],
+                    "jit": getattr(self._plant.k, "JIT", "?") if self._plant else None})
+        return cfg

@@ -1,0 +1,70 @@
+"""Signals the loop estimates from the raw sensor voltages each cycle.
+
+* ``q_r1`` (rad) = (pot - pot_offset) / pot_gain, or from the encoder when there is one;
+* ``qd_r1`` (rad/s): the joint angle differentiated through a first-order low-pass at
+  ``rate_cutoff_hz`` (the paper: "the potentiometer signal was digitally derived");
+* ``strain`` (-) = gauge / gauge_gain;
+* ``q_f`` (m): the flexible coordinate estimated from the strain gauge as in the paper's
+  eq. 12, expressed as the tip displacement of the first beam mode (arm locked) that
+  produces this strain: ``q_f = strain * tip_1 / strain_1`` with (tip_1, strain_1) the
+  first locked mode's tip displacement and strain.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping
+
+__all__ = ["Estimator", "tip_per_strain"]
+
+
+def tip_per_strain(model) -> float:
+    """Tip displacement (m) per unit strain at the gauge in the first locked beam mode."""
+    import numpy as np
+
+    from ..linear import modes
+
+    md = modes(model, joints="locked")
+    shape = np.zeros(model.n)
+    shape[model.n_links:] = md.shapes[:, 0]
+    out = model.outputs(shape, np.zeros(model.n))
+    if out["strain"] == 0:
+        return math.nan
+    return float(out["tip_displacement"] / out["strain"])
+
+
+class Estimator:
+    """Per-cycle estimates (see module docstring); ``update`` returns a new dict."""
+
+    names = ("q_r1", "qd_r1", "strain", "q_f")
+    units = {"q_r1": "rad", "qd_r1": "rad/s", "strain": "-", "q_f": "m"}
+
+    def __init__(self, sensors, rate_hz: float, tip_ratio: float = math.nan, *,
+                 rate_cutoff_hz: float = 50.0, counts_per_rev: int = 0):
+        self.pot_gain = sensors.pot_gain
+        self.pot_offset = sensors.pot_offset
+        self.gauge_gain = sensors.gauge_gain
+        self.dt = 1.0 / rate_hz
+        self.a = math.exp(-2 * math.pi * rate_cutoff_hz * self.dt)
+        self.tip_ratio = tip_ratio
+        self.cpr = int(counts_per_rev)
+        self.reset()
+
+    def reset(self) -> None:
+        self._q = None
+        self._qd = 0.0
+
+    def update(self, y: Mapping[str, float]) -> dict[str, float]:
+        if self.cpr > 0 and "enc" in y:
+            q = y["enc"] * 2 * math.pi / self.cpr
+        else:
+            q = (y["pot"] - self.pot_offset) / self.pot_gain if self.pot_gain else math.nan
+        if self._q is None or not math.isfinite(self._q):
+            qd = 0.0
+        else:
+            qd = self.a * self._qd + (1 - self.a) * (q - self._q) / self.dt
+        if math.isfinite(q):
+            self._q, self._qd = q, qd
+        strain = y["gauge"] / self.gauge_gain if self.gauge_gain else math.nan
+        return {"q_r1": q, "qd_r1": qd, "strain": strain,
+                "q_f": strain * self.tip_ratio if math.isfinite(self.tip_ratio) else math.nan}

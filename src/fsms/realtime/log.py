@@ -1,0 +1,467 @@
+"""Run logs: a shared-memory sample ring, the streaming HDF5 writer, and the reader.
+
+The loop process appends one row per cycle to a :class:`SampleRing` (shared memory, no
+locks: one writer, readers follow its counter).  A separate logger process
+(:func:`logger_main`) drains the ring into HDF5 and flushes at least every
+``flush_interval`` (default 50 ms), so a run killed at any moment leaves a file that opens
+with everything up to the last flush; when the loop process dies the logger is still
+alive and finishes the file properly.
+
+File layout (``format = "fsms-rt-run"``)::
+
+    /samples/<signal>   1-D float64, one value per loop cycle, attrs unit, description
+                        (t in s is the nominal sample time k/fs; t_read the measured one)
+    /config             JSON text: the run's full configuration (rig, DAQ, controller,
+                        safety, experiment, loop, real-time settings)
+    root attributes     format, version, fs, rate_hz, started, status (running | done),
+                        n_samples (valid samples at the last flush), stop_reason,
+                        summary (JSON: timing statistics), events (JSON list)
+
+Every 1-D dataset under ``/samples`` has ``n_samples`` valid entries; a file whose writer
+was killed between a resize and the next flush may hold a few more in some datasets —
+:func:`read_log` (and :func:`repair_log`) cut them to the common length.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import time
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from types import MappingProxyType
+from typing import Any
+
+import numpy as np
+
+__all__ = ["FORMAT", "LogData", "SampleRing", "check_log_path", "read_log", "repair_log",
+           "timing_summary"]
+
+FORMAT = "fsms-rt-run"
+VERSION = 1
+
+
+# ---------------------------------------------------------------- shared-memory ring
+
+
+class SampleRing:
+    """Fixed-size ring of float64 rows in shared memory (one writer, many readers).
+
+    ``count`` (total rows ever pushed) lives in the header; a row is complete before the
+    counter moves past it.  A reader whose cursor falls more than ``capacity`` rows behind
+    has lost data (:meth:`read_since` reports it).
+    """
+
+    def __init__(self, names: Sequence[str], capacity: int, *, _shm=None):
+        from multiprocessing import shared_memory
+
+        self.names = tuple(names)
+        self.width = len(self.names)
+        self.capacity = int(capacity)
+        size = 8 * (8 + self.capacity * self.width)
+        self._owner = _shm is None
+        self.shm = _shm or shared_memory.SharedMemory(create=True, size=size)
+        self._header = np.ndarray((8,), dtype=np.int64, buffer=self.shm.buf)
+        self.data = np.ndarray((self.capacity, self.width), dtype=np.float64,
+                               buffer=self.shm.buf, offset=64)
+        if self._owner:
+            self._header[:] = 0
+
+    @property
+    def count(self) -> int:
+        return int(self._header[0])
+
+    def push(self, row) -> None:
+        n = self._header[0]
+        self.data[n % self.capacity] = row
+        self._header[0] = n + 1
+
+    def read_since(self, cursor: int, limit: int | None = None) -> tuple[np.ndarray, int, int]:
+        """Rows from ``cursor`` to the current count: (rows, new cursor, rows lost)."""
+        end = self.count
+        lost = 0
+        if end - cursor > self.capacity:
+            lost = end - cursor - self.capacity
+            cursor = end - self.capacity
+        if limit is not None and end - cursor > limit:
+            end = cursor + limit
+        if end <= cursor:
+            return np.empty((0, self.width)), cursor, lost
+        i0, i1 = cursor % self.capacity, end % self.capacity
+        if i0 < i1 or end - cursor == 0:
+            rows = self.data[i0:i1].copy()
+        else:
+            rows = np.concatenate([self.data[i0:], self.data[:i1]])
+        return rows, end, lost
+
+    def latest(self, n: int) -> tuple[np.ndarray, int]:
+        """The last ``n`` rows (fewer at the start) and the count they end at."""
+        end = self.count
+        start = max(0, end - min(n, self.capacity))
+        rows, end2, _ = self.read_since(start)
+        return rows, end2
+
+    def column(self, name: str) -> int:
+        return self.names.index(name)
+
+    def close(self) -> None:
+        del self._header, self.data
+        try:
+            self.shm.close()
+            if self._owner:
+                self.shm.unlink()
+        except (FileNotFoundError, BufferError):
+            pass
+
+    def __reduce__(self):  # for spawned processes: attach by name
+        return (_attach_ring, (self.names, self.capacity, self.shm.name))
+
+
+def _attach_ring(names, capacity, shm_name):
+    from multiprocessing import shared_memory
+
+    return SampleRing(names, capacity, _shm=shared_memory.SharedMemory(name=shm_name))
+
+
+# ---------------------------------------------------------------- timing statistics
+
+
+def timing_summary(period: np.ndarray, compute: np.ndarray, lateness: np.ndarray,
+                   overrun: np.ndarray, rate_hz: float) -> dict[str, Any]:
+    """Per-run timing statistics (µs) from the per-cycle records.
+
+    Period jitter is ``|period - 1/rate|`` over every cycle after the first; lateness is
+    how long after its deadline a cycle started; an overrun is a cycle that finished after
+    the next deadline.
+    """
+    T = 1.0 / rate_hz
+    per = np.asarray(period, float)[1:]
+    per = per[np.isfinite(per)]
+    jit = np.abs(per - T) * 1e6
+    comp = np.asarray(compute, float) * 1e6
+    late = np.asarray(lateness, float) * 1e6
+    n = int(np.size(overrun))
+
+    def pct(a, q):
+        return float(np.percentile(a, q)) if np.size(a) else 0.0
+
+    ov = int(np.nansum(np.asarray(overrun, float)))
+    return {
+        "cycles": n, "rate_hz": float(rate_hz), "period_us": T * 1e6,
+        "overruns": ov, "overrun_fraction": ov / n if n else 0.0,
+        "jitter_p50_us": pct(jit, 50), "jitter_p99_us": pct(jit, 99),
+        "jitter_p999_us": pct(jit, 99.9), "jitter_max_us": float(np.max(jit)) if jit.size
+        else 0.0,
+        "lateness_p50_us": pct(late, 50), "lateness_p99_us": pct(late, 99),
+        "lateness_max_us": float(np.max(late)) if late.size else 0.0,
+        "compute_p50_us": pct(comp, 50), "compute_p99_us": pct(comp, 99),
+        "compute_max_us": float(np.max(comp)) if comp.size else 0.0,
+        "period_mean_us": float(np.mean(per) * 1e6) if per.size else 0.0,
+    }
+
+
+# ---------------------------------------------------------------- writer (logger process)
+
+
+def check_log_path(path: str | os.PathLike) -> Path:
+    """The log path if a file can be created there, else ``ValueError`` (one line)."""
+    p = Path(path)
+    if p.suffix.lower() not in (".h5", ".hdf5"):
+        raise ValueError(f"--log: the run log is HDF5; give a .h5 path (got '{p}')")
+    if p.is_dir():
+        raise ValueError(f"--log: '{p}' is a directory")
+    parent = p.parent if str(p.parent) else Path(".")
+    if not parent.is_dir():
+        raise ValueError(f"--log: cannot write '{p}': directory '{parent}' does not exist")
+    existed = p.exists()
+    try:
+        with open(p, "ab"):
+            pass
+    except OSError as exc:
+        raise ValueError(f"--log: cannot write '{p}': {exc.strerror or exc}") from None
+    if not existed:
+        try:
+            p.unlink()
+        except OSError:
+            pass
+    return p
+
+
+def _json(obj: Any) -> str:
+    def default(o):
+        if isinstance(o, (np.integer,)):
+            return int(o)
+        if isinstance(o, (np.floating,)):
+            return float(o)
+        if isinstance(o, np.ndarray):
+            return o.tolist()
+        if isinstance(o, Path):
+            return str(o)
+        return str(o)
+
+    def clean(o):
+        if isinstance(o, float) and not math.isfinite(o):
+            return None
+        if isinstance(o, dict):
+            return {str(k): clean(v) for k, v in o.items()}
+        if isinstance(o, (list, tuple)):
+            return [clean(v) for v in o]
+        return o
+
+    return json.dumps(clean(obj), default=default, allow_nan=False)
+
+
+class _Writer:
+    """Streaming HDF5 writer used inside the logger process."""
+
+    def __init__(self, path: Path, names: Sequence[str], meta: Mapping[str, Mapping],
+                 rate_hz: float, config: Mapping[str, Any], chunk: int):
+        import h5py
+
+        self.path = path
+        self.fh = h5py.File(path, "w")  # default (earliest) format: readable after a kill
+        fh = self.fh
+        fh.attrs["format"] = FORMAT
+        fh.attrs["version"] = VERSION
+        fh.attrs["fs"] = float(rate_hz)
+        fh.attrs["rate_hz"] = float(rate_hz)
+        fh.attrs["started"] = time.strftime("%Y-%m-%dT%H:%M:%S%z")
+        fh.attrs["status"] = "running"
+        fh.attrs["n_samples"] = 0
+        fh.attrs["stop_reason"] = ""
+        fh.attrs["events"] = "[]"
+        fh.attrs["summary"] = "{}"
+        fh.create_dataset("config", data=_json(config))
+        g = fh.create_group("samples")
+        self.names = tuple(names)
+        self.ds = []
+        for name in self.names:
+            d = g.create_dataset(name, shape=(0,), maxshape=(None,), dtype="f8",
+                                 chunks=(chunk,))
+            m = meta.get(name, {})
+            d.attrs["unit"] = m.get("unit", "")
+            d.attrs["description"] = m.get("description", "")
+            self.ds.append(d)
+        self.n = 0
+        self.events: list[dict] = []
+        fh.flush()
+
+    def append(self, rows: np.ndarray) -> None:
+        if not len(rows):
+            return
+        m = len(rows)
+        for j, d in enumerate(self.ds):
+            d.resize((self.n + m,))
+            d[self.n:self.n + m] = rows[:, j]
+        self.n += m
+
+    def flush(self) -> None:
+        self.fh.attrs["n_samples"] = self.n
+        self.fh.flush()
+
+    def event(self, ev: Mapping[str, Any]) -> None:
+        self.events.append(dict(ev))
+        self.fh.attrs["events"] = _json(self.events)
+
+    def finish(self, stop_reason: str, summary: Mapping[str, Any]) -> None:
+        fh = self.fh
+        fh.attrs["stop_reason"] = stop_reason
+        fh.attrs["summary"] = _json(summary)
+        fh.attrs["status"] = "done"
+        fh.attrs["n_samples"] = self.n
+        fh.attrs["events"] = _json(self.events)
+        fh.flush()
+        fh.close()
+
+
+def logger_main(path: str, ring: SampleRing, meta: Mapping[str, Mapping], rate_hz: float,
+                config: Mapping[str, Any], conn, flush_interval: float = 0.05,
+                parent_pid: int | None = None, cpus=None) -> None:
+    """Main of the logger process: drain ``ring`` into ``path`` until told to finish.
+
+    Messages on ``conn`` (from the supervisor): ``("event", dict)``, ``("config", dict)``
+    (replaces /config), ``("finish", stop_reason, extra_summary)``.  Replies
+    ``("done", summary)`` after closing the file.  Finishes on its own when the
+    supervisor disappears.
+    """
+    import signal
+
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    _set_name("fsms-rt-log")
+    if cpus:  # off the loop's CPU: file I/O there would delay the loop's wake-ups
+        try:
+            os.sched_setaffinity(0, cpus)
+        except OSError:
+            pass
+    names = ring.names
+    w = _Writer(Path(path), names, meta, rate_hz, config,
+                chunk=max(256, min(65536, int(rate_hz))))
+    cols = {n: i for i, n in enumerate(names)}
+    keep = {k: [] for k in ("period", "compute", "lateness", "overrun") if k in cols}
+    cursor = 0
+    lost = 0
+    last_flush = time.monotonic()
+    finish = None
+    try:
+        while True:
+            if conn.poll(flush_interval / 2):
+                try:
+                    msg = conn.recv()
+                except (EOFError, OSError):
+                    msg = ("finish", "supervisor process died", {})
+                if msg[0] == "event":
+                    w.event(msg[1])
+                elif msg[0] == "config":
+                    del w.fh["config"]
+                    w.fh.create_dataset("config", data=_json(msg[1]))
+                elif msg[0] == "finish":
+                    finish = msg
+            elif parent_pid is not None and os.getppid() != parent_pid:
+                finish = ("finish", "supervisor process died", {})
+            rows, cursor, l = ring.read_since(cursor)
+            lost += l
+            if len(rows):
+                w.append(rows)
+                for k, v in keep.items():
+                    v.append(rows[:, cols[k]].copy())
+            now = time.monotonic()
+            if finish is not None or now - last_flush >= flush_interval:
+                w.flush()
+                last_flush = now
+            if finish is not None:
+                break
+        arrays = {k: (np.concatenate(v) if v else np.zeros(0)) for k, v in keep.items()}
+        summary = timing_summary(arrays.get("period", np.zeros(0)),
+                                 arrays.get("compute", np.zeros(0)),
+                                 arrays.get("lateness", np.zeros(0)),
+                                 arrays.get("overrun", np.zeros(0)), rate_hz)
+        summary["samples"] = w.n
+        summary["lost_samples"] = lost
+        summary.update(finish[2] if len(finish) > 2 else {})
+        w.finish(finish[1], summary)
+        try:
+            conn.send(("done", summary))
+        except (OSError, EOFError):
+            pass
+    except BaseException as exc:  # keep what we have
+        try:
+            w.flush()
+            w.fh.attrs["stop_reason"] = f"logger error: {type(exc).__name__}: {exc}"
+            w.fh.close()
+        except Exception:  # noqa: BLE001
+            pass
+        try:
+            conn.send(("error", f"{type(exc).__name__}: {exc}"))
+        except Exception:  # noqa: BLE001
+            pass
+        raise
+
+
+def _set_name(name: str) -> None:
+    """Name the process (``/proc/<pid>/comm``) so that it can be found and killed."""
+    try:
+        import ctypes
+
+        libc = ctypes.CDLL(None, use_errno=True)
+        libc.prctl(15, name.encode()[:15], 0, 0, 0)  # PR_SET_NAME
+    except Exception:  # noqa: BLE001 - cosmetic
+        pass
+
+
+# ---------------------------------------------------------------- reader
+
+
+@dataclass(frozen=True)
+class LogData:
+    """A run log read back (arrays read-only)."""
+
+    path: Path
+    fs: float
+    samples: Mapping[str, np.ndarray]
+    units: Mapping[str, str]
+    attrs: Mapping[str, Any]
+    config: Mapping[str, Any]
+    events: tuple[dict, ...] = ()
+    summary: Mapping[str, Any] = field(default_factory=dict)
+
+    @property
+    def t(self) -> np.ndarray:
+        return self.samples["t"]
+
+    @property
+    def stop_reason(self) -> str:
+        return str(self.attrs.get("stop_reason", ""))
+
+    @property
+    def duration(self) -> float:
+        t = self.t
+        return float(t[-1] - t[0] + 1.0 / self.fs) if t.size else 0.0
+
+    def __getitem__(self, name: str) -> np.ndarray:
+        if name not in self.samples:
+            raise KeyError(f"signal '{name}' not in {self.path.name}; available: "
+                           f"{', '.join(self.samples)}")
+        return self.samples[name]
+
+
+def _attr(v: Any) -> Any:
+    if isinstance(v, bytes):
+        return v.decode()
+    if isinstance(v, np.generic):
+        return v.item()
+    return v
+
+
+def read_log(path: str | os.PathLike) -> LogData:
+    """Read a run log written by the real-time loop (also a crashed one)."""
+    import h5py
+
+    p = Path(path)
+    try:
+        with h5py.File(p, "r") as fh:
+            attrs = {k: _attr(v) for k, v in fh.attrs.items()}
+            if attrs.get("format") != FORMAT:
+                raise ValueError(f"{p.name}: not an fsms real-time run log "
+                                 f"(format {attrs.get('format')!r})")
+            g = fh["samples"]
+            lengths = [g[k].shape[0] for k in g]
+            n = min(lengths) if lengths else 0
+            n_ok = int(attrs.get("n_samples", n))
+            if attrs.get("status") == "done":
+                n = min(n, n_ok)
+            samples, units = {}, {}
+            for k in g:
+                a = np.array(g[k][:n], dtype=float)
+                a.setflags(write=False)
+                samples[k] = a
+                units[k] = _attr(g[k].attrs.get("unit", ""))
+            config = json.loads(_attr(fh["config"][()])) if "config" in fh else {}
+    except OSError as exc:
+        raise ValueError(f"{p.name}: cannot read the run log ({' '.join(str(exc).split())})") \
+            from None
+    events = tuple(json.loads(attrs.get("events", "[]") or "[]"))
+    summary = json.loads(attrs.get("summary", "{}") or "{}")
+    return LogData(path=p, fs=float(attrs.get("fs", 0.0)), samples=MappingProxyType(samples),
+                   units=MappingProxyType(units), attrs=MappingProxyType(attrs),
+                   config=MappingProxyType(config), events=events,
+                   summary=MappingProxyType(summary))
+
+
+def repair_log(path: str | os.PathLike, stop_reason: str | None = None) -> int:
+    """Cut every /samples dataset of a killed run's log to their common length; mark the
+    file done with ``stop_reason``.  Returns the number of samples kept."""
+    import h5py
+
+    with h5py.File(path, "r+") as fh:
+        g = fh["samples"]
+        n = min(g[k].shape[0] for k in g) if len(g) else 0
+        for k in g:
+            if g[k].shape[0] != n:
+                g[k].resize((n,))
+        fh.attrs["n_samples"] = n
+        if stop_reason is not None and not fh.attrs.get("stop_reason", ""):
+            fh.attrs["stop_reason"] = stop_reason
+        fh.attrs["status"] = "done"
+    return n

@@ -1,0 +1,886 @@
+"""The fixed-rate real-time loop, in its own process, and the supervisor that runs it.
+
+Processes of one run (``ps -o pid,comm`` names)::
+
+    supervisor (the caller of run(), e.g. `fsms rt run`): validation, Ctrl-C, watchdog,
+    |                                    live monitor, final zeroing of the outputs
+    +-- fsms-rt-loop   read -> estimate -> safety -> controller/experiment -> write -> ring
+    +-- fsms-rt-log    ring -> HDF5, flushed every 50 ms
+    +-- fsms-rt-plant  the virtual rig (virtual back end only)
+
+Timing.  Cycle k is due at ``t0 + k T`` on ``CLOCK_MONOTONIC``.  The loop sleeps until
+``spin`` µs before the deadline and spins for the rest (hybrid sleep/spin); it never skips
+a cycle — a late cycle runs at once and the loop catches up — so sample k always has the
+nominal time ``t = k T`` (``t_read`` is the measured one).  Per cycle it records the
+period (start-to-start), lateness (start - deadline), computation time (start to the end
+of the write) and whether it overran (finished after the next deadline).
+
+Real-time settings (``RealtimeSettings``, mode ``auto``): ``SCHED_FIFO`` priority 80 for
+the loop and 70 for the virtual plant, the loop pinned to the last CPU and the plant to the
+first, ``mlockall``, 1 ns timer slack, garbage collector frozen and disabled.  Where the OS
+refuses (no ``CAP_SYS_NICE``/rtprio limit, one CPU, not Linux) the loop runs at normal
+priority with a longer spin (``fallback``, recorded in the log); mode ``on`` makes that an
+error, ``off`` skips it.
+
+Before any output is driven the loop runs a dry run (``preflight`` s, outputs held at
+zero) at the requested rate; when the machine cannot hold the rate (cycle time above 80 %
+of the period or starts later than half a period, at the 90th percentile) the run is
+refused with one line — a rate that passes but then overruns is run and the overruns are
+reported (and trip the loop after ``safety.max_overruns`` in a row).
+"""
+
+from __future__ import annotations
+
+import gc
+import math
+import multiprocessing as mp
+import os
+import signal
+import sys
+import threading
+import time
+from collections import deque
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+__all__ = ["MAX_RATE_HZ", "RealtimeSettings", "RunResult", "mp_context", "realtime_setup",
+           "run", "wait_until"]
+
+MAX_RATE_HZ = 20000.0
+STOP_TEXT = {1: "interrupted (Ctrl-C)", 2: "stop button (monitor)",
+             3: "watchdog: loop heartbeat stalled", 4: "terminated (SIGTERM)",
+             5: "logger process failed", 6: "stop requested"}
+# ctl (shared int64) slots
+C_STOP, C_HEART, C_LAST_NS, C_STATE, C_T0_NS, C_PID = 0, 1, 2, 3, 4, 5
+S_INIT, S_PREFLIGHT, S_RUNNING, S_STOPPING, S_DONE = 0, 1, 2, 3, 4
+RUN, RAMP, DONE = 0, 1, 2
+
+
+def mp_context():
+    """``fork`` where available (children inherit compiled kernels), else ``spawn``."""
+    methods = mp.get_all_start_methods()
+    return mp.get_context("fork" if "fork" in methods else "spawn")
+
+
+# ---------------------------------------------------------------- real-time settings
+
+
+@dataclass(frozen=True)
+class RealtimeSettings:
+    """How hard the OS is asked for real time (see module docstring)."""
+
+    mode: str = "auto"           # auto | on | off
+    priority: int = 80           # SCHED_FIFO priority of the loop
+    plant_priority: int = 70     # ... and of the virtual plant
+    loop_cpu: int | None = None  # default: the last allowed CPU
+    plant_cpu: int | None = None  # default: the first allowed CPU
+    spin_us: float | None = None  # spin before each deadline; default 150 (RT) / 400 µs
+    lock_memory: bool = True
+
+    def __post_init__(self):
+        if self.mode not in ("auto", "on", "off"):
+            raise ValueError(f"--realtime must be auto, on or off (got {self.mode!r})")
+        if not 1 <= self.priority <= 99 or not 1 <= self.plant_priority <= 99:
+            raise ValueError("real-time priorities must be 1..99")
+        if self.spin_us is not None and not (0 <= self.spin_us <= 1e5):
+            raise ValueError(f"spin_us must be 0..100000 (got {self.spin_us})")
+
+    def for_process(self, role: str) -> dict[str, Any] | None:
+        if self.mode == "off":
+            return None
+        cpus = sorted(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else []
+        if role == "loop":
+            cpu = self.loop_cpu if self.loop_cpu is not None else (cpus[-1] if cpus else None)
+            prio = self.priority
+        else:
+            cpu = self.plant_cpu if self.plant_cpu is not None else (cpus[0] if cpus else None)
+            prio = self.plant_priority
+        return {"mode": self.mode, "priority": prio, "cpu": cpu, "n_cpus": len(cpus),
+                "lock_memory": self.lock_memory and role == "loop"}
+
+
+def realtime_setup(rt: Mapping[str, Any] | None, *, name: str) -> dict[str, Any]:
+    """Apply real-time settings to the calling process; a report of what took effect.
+
+    Raises ``RuntimeError`` when ``rt['mode'] == 'on'`` and the OS refuses.
+    """
+    from .log import _set_name
+
+    _set_name(name)
+    report: dict[str, Any] = {"process": name, "pid": os.getpid(), "policy": "SCHED_OTHER",
+                              "priority": 0, "cpu": None, "mlock": False, "notes": []}
+    try:  # 1 ns timer slack: sleeps end when asked, not up to 50 µs later
+        import ctypes
+
+        libc = ctypes.CDLL(None, use_errno=True)
+        if libc.prctl(29, 1, 0, 0, 0) == 0:  # PR_SET_TIMERSLACK
+            report["timer_slack_ns"] = 1
+    except Exception:  # noqa: BLE001
+        libc = None
+    if not rt:
+        report["notes"].append("real-time settings off")
+        return report
+    strict = rt.get("mode") == "on"
+    problems = []
+    if rt.get("n_cpus", 2) < 2:
+        problems.append("only one CPU: a SCHED_FIFO loop would starve the other processes")
+    else:
+        if rt.get("cpu") is not None and hasattr(os, "sched_setaffinity"):
+            try:
+                os.sched_setaffinity(0, {int(rt["cpu"])})
+                report["cpu"] = int(rt["cpu"])
+            except OSError as exc:
+                problems.append(f"CPU pinning refused ({exc.strerror})")
+        if hasattr(os, "sched_setscheduler"):
+            try:
+                os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(int(rt["priority"])))
+                report["policy"] = "SCHED_FIFO"
+                report["priority"] = int(rt["priority"])
+            except OSError as exc:
+                problems.append(f"SCHED_FIFO refused ({exc.strerror}; needs root, "
+                                "CAP_SYS_NICE or an rtprio limit)")
+        else:
+            problems.append("no SCHED_FIFO on this OS")
+    if rt.get("lock_memory") and libc is not None:
+        try:
+            if libc.mlockall(3) == 0:  # MCL_CURRENT | MCL_FUTURE
+                report["mlock"] = True
+            else:
+                problems.append(f"mlockall refused (errno {ctypes.get_errno()})")
+        except Exception:  # noqa: BLE001
+            problems.append("mlockall unavailable")
+    report["notes"] += problems
+    if strict and report["policy"] != "SCHED_FIFO":
+        raise RuntimeError("real-time scheduling not available: " + "; ".join(problems))
+    return report
+
+
+def wait_until(deadline_ns: int, spin_ns: int) -> None:
+    """Sleep until ``spin_ns`` before ``deadline_ns`` (monotonic ns), then spin."""
+    rem = deadline_ns - time.monotonic_ns()
+    if rem > spin_ns:
+        time.sleep((rem - spin_ns) * 1e-9)
+    while time.monotonic_ns() < deadline_ns:
+        pass
+
+
+# ---------------------------------------------------------------- the loop process
+
+
+@dataclass
+class _LoopSpec:
+    daq: Any
+    controller: Any
+    experiment: Any
+    limits: Any
+    rate_hz: float
+    duration: float
+    rig: Any
+    tip_ratio: float
+    rt: dict | None
+    spin_us: float | None
+    preflight: float
+    stuck_check: bool
+    names: tuple[str, ...]
+
+
+def _loop_main(spec: _LoopSpec, ring, ctl, conn) -> None:
+    """Main of the loop process (see module docstring)."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+
+    def on_term(signum, frame):
+        if ctl[C_STOP] == 0:
+            ctl[C_STOP] = 4
+
+    signal.signal(signal.SIGTERM, on_term)
+    _parent_death_signal()
+    ctl[C_PID] = os.getpid()
+    try:
+        report = realtime_setup(spec.rt, name="fsms-rt-loop")
+    except RuntimeError as exc:
+        conn.send(("failed", str(exc)))
+        return
+    conn.send(("rt", report))
+    daq = spec.daq
+    try:
+        daq.open()
+    except Exception as exc:  # noqa: BLE001 - the device's own message
+        conn.send(("failed", f"{daq.backend}: cannot open the device: {exc}"))
+        return
+    try:
+        _loop_body(spec, daq, ring, ctl, conn, report)
+    except BaseException as exc:  # a bug in the loop itself: stop the outputs first
+        try:
+            daq.zero()
+        except Exception:  # noqa: BLE001
+            pass
+        conn.send(("stopped", {"reason": f"loop error: {type(exc).__name__}: {exc}"}))
+    finally:
+        try:
+            daq.close()
+        except Exception:  # noqa: BLE001
+            pass
+
+
+def _parent_death_signal() -> None:
+    """Ask Linux to SIGTERM this process when the supervisor dies (orderly stop)."""
+    try:
+        import ctypes
+
+        ctypes.CDLL(None).prctl(1, signal.SIGTERM, 0, 0, 0)  # PR_SET_PDEATHSIG
+    except Exception:  # noqa: BLE001
+        pass
+
+
+def _loop_body(spec: _LoopSpec, daq, ring, ctl, conn, report) -> None:
+    from .daq import DAQError
+    from .estimate import Estimator
+    from .safety import Ramp, SafetyMonitor
+
+    rate = spec.rate_hz
+    T = 1.0 / rate
+    T_ns = 1e9 / rate
+    fifo = report["policy"] == "SCHED_FIFO"
+    spin_us = spec.spin_us if spec.spin_us is not None else (150.0 if fifo else 400.0)
+    spin_ns = int(min(spin_us * 1e3, T_ns))
+    mono = time.monotonic_ns
+    ctrl = spec.controller
+    exp = spec.experiment
+    lim = spec.limits
+    est = Estimator(spec.rig.sensors, rate, spec.tip_ratio,
+                    counts_per_rev=getattr(daq, "cpr", 0))
+    analog = tuple(c for c in daq.inputs if c in ("pot", "acc", "gauge"))
+    safety = SafetyMonitor(lim, rate, analog, stuck=spec.stuck_check)
+    delay_n = int(round(getattr(ctrl, "delay", 0.0) * rate))
+    delay_line: deque = deque([0.0] * delay_n)
+
+    gc.collect()
+    if hasattr(gc, "freeze"):
+        gc.freeze()
+    gc.disable()
+
+    # ---- dry run (outputs at zero) and idle until the supervisor says go
+    epoch = mono()
+    daq.start(epoch)
+    ctl[C_STATE] = S_PREFLIGHT
+    n_pre = max(100, int(spec.preflight * rate))
+    comp, late = [], []
+    k = 0
+    deadline = epoch + int(2 * T_ns)
+    base = deadline
+    go = False
+    try:
+        ctrl.reset()
+        while True:
+            wait_until(deadline, spin_ns)
+            now = mono()
+            last_idle = now
+            t = (now - epoch) * 1e-9
+            y = daq.read(t)
+            e = est.update(y)
+            if k < n_pre:
+                ctrl.update(k * T, {**y, **e})
+            nxt = base + int(round((k + 1) * T_ns))
+            daq.write(t, {"Va": 0.0}, next_read=(nxt - epoch) * 1e-9)
+            end = mono()
+            if k < n_pre:
+                comp.append((end - now) * 1e-9)
+                late.append((now - deadline) * 1e-9)
+            k += 1
+            deadline = nxt
+            if k == n_pre:
+                c90, l90 = float(np.percentile(comp, 90)), float(np.percentile(late, 90))
+                pre = {"cycles": n_pre, "compute_p90_us": c90 * 1e6,
+                       "lateness_p90_us": l90 * 1e6, "spin_us": spin_us,
+                       "compute_max_us": max(comp) * 1e6}
+                refuse = c90 > 0.8 * T or l90 > 0.5 * T
+                if refuse:
+                    best = math.floor(0.7 / c90 / 100.0) * 100.0
+                    pre["reason"] = (f"the machine cannot hold {rate:g} Hz: the dry run's "
+                                     f"cycles took {c90 * 1e6:.0f} µs and started "
+                                     f"{l90 * 1e6:.0f} µs late (90th percentiles; period "
+                                     f"{T * 1e6:.0f} µs); try at most about "
+                                     f"{max(best, 100.0):.0f} Hz")
+                    conn.send(("refused", pre))
+                    daq.zero()
+                    return
+                conn.send(("preflight", pre))
+            if k > n_pre and conn.poll():
+                msg = conn.recv()
+                if msg == "go":
+                    go = True
+                    break
+                conn.send(("stopped", {"reason": "aborted before the run started"}))
+                daq.zero()
+                return
+            if k > n_pre + 30 * rate:
+                conn.send(("stopped", {"reason": "supervisor never started the run"}))
+                daq.zero()
+                return
+    except DAQError as exc:
+        daq.zero()
+        conn.send(("failed", f"{daq.backend}: {exc}"))
+        return
+    except Exception as exc:  # noqa: BLE001 - the controller failed in the dry run
+        daq.zero()
+        conn.send(("failed", f"controller {type(ctrl).__name__} failed in the dry run: "
+                             f"{type(exc).__name__}: {exc}"))
+        return
+    assert go
+
+    # ---- the run
+    ctrl.reset()
+    est.reset()
+    safety.reset()
+    t0_ns = deadline
+    ctl[C_T0_NS] = t0_ns
+    if hasattr(daq, "set_run_start"):
+        daq.set_run_start((t0_ns - epoch) * 1e-9)
+    names = spec.names
+    ix = {n: i for i, n in enumerate(names)}
+    row = [0.0] * len(names)
+    inputs = daq.inputs
+    i_in = [ix[c] for c in inputs]
+    i_est = [ix[c] for c in est.names]
+    i_t, i_tr, i_per, i_late, i_comp, i_ov, i_state = (
+        ix["t"], ix["t_read"], ix["period"], ix["lateness"], ix["compute"], ix["overrun"],
+        ix["state"])
+    i_uc, i_ex, i_va, i_on, i_tap = (ix["u_ctrl"], ix["excitation"], ix["Va"],
+                                     ix["controller_on"], ix["tap"])
+    state = RUN
+    reason = ""
+    ramp = None
+    u_out = 0.0
+    prev = last_idle  # the run continues the dry run's deadline grid
+    overrun = False
+    duration = spec.duration
+    kr = 0
+    isfinite = math.isfinite
+    ctl[C_STATE] = S_RUNNING
+    deadline = t0_ns
+
+    def begin_stop(why: str, tn: float) -> None:
+        nonlocal state, reason, ramp
+        if state != RUN:
+            return
+        state = RAMP
+        reason = why
+        ramp = Ramp({"Va": u_out}, tn, lim.ramp_time)
+        ctl[C_STATE] = S_STOPPING
+        conn.send(("event", {"t": tn, "kind": "stop", "reason": why}))
+
+    while True:
+        wait_until(deadline, spin_ns)
+        now = mono()
+        t = (now - epoch) * 1e-9
+        tn = kr * T
+        lateness = (now - deadline) * 1e-9
+        try:
+            y = daq.read(t)
+        except DAQError as exc:
+            reason = reason or f"DAQ error: {exc}"
+            break
+        e = est.update(y)
+        u_ctrl = exc_v = 0.0
+        on = False
+        tap = 0.0
+        if state == RUN:
+            code = ctl[C_STOP]
+            if code:
+                begin_stop(STOP_TEXT.get(int(code), f"stop code {code}"), tn)
+            else:
+                el = (now - prev) * 1e-9 if prev is not None else None
+                why = safety.check(y, e, el) or safety.check_timing(lateness, overrun)
+                if why:
+                    begin_stop(why, tn)
+        if state == RUN:
+            exc_v, on, tap = exp.at(kr, tn, e)
+            if tap:
+                ok = daq.event("tap", t, impulse=tap)
+                conn.send(("event", {"t": tn, "kind": "tap", "impulse": tap,
+                                     "supported": ok}))
+            try:
+                cmd = ctrl.update(tn, {**y, **e})
+                u_ctrl = float(cmd.get("Va", 0.0))
+            except Exception as exc:  # noqa: BLE001 - any crash of the controller code
+                begin_stop(f"controller error: {type(exc).__name__}: {exc}", tn)
+                u_ctrl = 0.0
+            if state == RUN and not isfinite(u_ctrl):
+                begin_stop(f"controller error: non-finite command {u_ctrl}", tn)
+                u_ctrl = 0.0
+            if delay_n:
+                delay_line.append(u_ctrl)
+                u_ctrl = delay_line.popleft()
+            if state == RUN:
+                u, why = safety.clamp((u_ctrl if on else 0.0) + exc_v)
+                if why:
+                    begin_stop(why, tn)
+                else:
+                    u_out = u
+                if state == RUN and tn >= duration:
+                    begin_stop("completed", tn)
+        if state == RAMP:
+            vals, finished = ramp.at(tn)
+            u_out = vals["Va"]
+            if finished:
+                state = DONE
+                u_out = 0.0
+        nxt = t0_ns + int(round((kr + 1) * T_ns))
+        try:
+            daq.write(t, {"Va": u_out}, next_read=(nxt - epoch) * 1e-9)
+        except DAQError as exc:
+            reason = reason or f"DAQ error: {exc}"
+            break
+        end = mono()
+        overrun = end > nxt
+        row[i_t] = tn
+        row[i_tr] = (now - t0_ns) * 1e-9
+        row[i_per] = (now - prev) * 1e-9 if prev is not None else math.nan
+        row[i_late] = lateness
+        row[i_comp] = (end - now) * 1e-9
+        row[i_ov] = 1.0 if overrun else 0.0
+        row[i_state] = float(state)
+        for c, i in zip(inputs, i_in):
+            row[i] = y[c]
+        for c, i in zip(est.names, i_est):
+            row[i] = e[c]
+        row[i_uc] = u_ctrl
+        row[i_ex] = exc_v
+        row[i_va] = u_out
+        row[i_on] = 1.0 if on else 0.0
+        row[i_tap] = tap
+        ring.push(row)
+        ctl[C_HEART] = kr
+        ctl[C_LAST_NS] = now
+        if state == DONE:
+            break
+        prev = now
+        kr += 1
+        deadline = nxt
+    try:
+        daq.zero()
+        zero_ok = True
+    except Exception:  # noqa: BLE001
+        zero_ok = False
+    ctl[C_STATE] = S_DONE
+    out = daq.last_output() if hasattr(daq, "last_output") else {"Va": 0.0 if zero_ok else None}
+    conn.send(("stopped", {"reason": reason, "cycles": kr + 1, "outputs": out,
+                           "zeroed_by_loop": zero_ok}))
+
+
+# ---------------------------------------------------------------- the supervisor
+
+
+@dataclass(frozen=True)
+class RunResult:
+    """What a run did; ``to_json()`` is what ``fsms rt run --json`` prints."""
+
+    log: Path
+    samples: int
+    rate_hz: float
+    overruns: int
+    jitter_p99_us: float
+    jitter_max_us: float
+    stop_reason: str
+    summary: Mapping[str, Any] = field(default_factory=dict)
+    outputs_at_stop: Mapping[str, Any] | None = None
+    analysis: Mapping[str, Any] = field(default_factory=dict)
+    realtime: Mapping[str, Any] = field(default_factory=dict)
+    events: tuple = ()
+
+    def to_json(self) -> dict[str, Any]:
+        d = {"samples": self.samples, "rate_hz": self.rate_hz, "overruns": self.overruns,
+             "jitter_p99_us": round(self.jitter_p99_us, 3),
+             "jitter_max_us": round(self.jitter_max_us, 3), "stop_reason": self.stop_reason,
+             "log": str(self.log), "outputs_at_stop": self.outputs_at_stop}
+        if self.analysis:
+            d["experiment"] = dict(self.analysis)
+        return d
+
+
+def _signal_meta(inputs, units) -> tuple[tuple[str, ...], dict[str, dict]]:
+    meta = {
+        "t": ("s", "nominal sample time k/fs"),
+        "t_read": ("s", "measured start of the cycle (inputs read), since the run start"),
+        "period": ("s", "start-to-start time of this cycle and the previous one"),
+        "lateness": ("s", "start of the cycle minus its deadline"),
+        "compute": ("s", "read + estimate + control + write time of the cycle"),
+        "overrun": ("-", "1 when the cycle ended after the next deadline"),
+        "state": ("-", "0 running, 1 ramping the outputs to zero, 2 stopped (outputs 0)"),
+        "pot": ("V", "potentiometer (ADC)"), "acc": ("V", "accelerometer chain (ADC)"),
+        "gauge": ("V", "strain-gauge bridge (ADC)"), "enc": ("counts", "joint encoder"),
+        "q_r1": ("rad", "joint angle estimate"), "qd_r1": ("rad/s", "joint rate estimate"),
+        "strain": ("-", "strain at the gauge"),
+        "q_f": ("m", "flexible coordinate from the gauge, as first-mode tip displacement"),
+        "u_ctrl": ("V", "the controller's command (before gating, clamping, ramp)"),
+        "excitation": ("V", "experiment excitation added to the command"),
+        "Va": ("V", "command written to the DAC (servo reference)"),
+        "controller_on": ("-", "1 when the controller's command was applied"),
+        "tap": ("N s", "impulse requested on the beam this cycle"),
+    }
+    names = ("t", "t_read", "period", "lateness", "compute", "overrun", "state") \
+        + tuple(inputs) + ("q_r1", "qd_r1", "strain", "q_f") \
+        + ("u_ctrl", "excitation", "Va", "controller_on", "tap")
+    out = {}
+    for n in names:
+        unit, desc = meta.get(n, (units.get(n, ""), "input"))
+        out[n] = {"unit": units.get(n, unit) if n in inputs else unit, "description": desc}
+    return names, out
+
+
+class _Interrupt:
+    """Ctrl-C/SIGTERM in the supervisor become an orderly stop request."""
+
+    def __init__(self, ctl):
+        self.ctl = ctl
+        self.old = {}
+
+    def __enter__(self):
+        if threading.current_thread() is threading.main_thread():
+            for sig, code in ((signal.SIGINT, 1), (signal.SIGTERM, 4)):
+                self.old[sig] = signal.signal(sig, self._handler(code))
+        return self
+
+    def _handler(self, code):
+        def handler(signum, frame):
+            if self.ctl[C_STOP] == 0:
+                self.ctl[C_STOP] = code
+        return handler
+
+    def __exit__(self, *exc):
+        for sig, old in self.old.items():
+            signal.signal(sig, old)
+
+
+def _validate_rate(rate_hz: float, duration: float) -> None:
+    if not (isinstance(rate_hz, (int, float)) and math.isfinite(rate_hz)
+            and 1.0 <= rate_hz <= MAX_RATE_HZ):
+        raise ValueError(f"--rate must be 1..{MAX_RATE_HZ:g} Hz (got {rate_hz})")
+    if not (isinstance(duration, (int, float)) and math.isfinite(duration)
+            and 0 < duration <= 86400):
+        raise ValueError(f"--duration must be > 0 and at most 86400 s (got {duration})")
+
+
+def run(*, backend: str = "virtual", rig: Any = "unitau", controller=None,
+        rate_hz: float = 1000.0, duration: float = 10.0, log: str | os.PathLike = "run.h5",
+        experiment=None, daq_config: Mapping[str, Any] | None = None, faults=(),
+        limits=None, realtime: RealtimeSettings | str = "auto", monitor=None,
+        seed: int | None = None, preflight: float = 0.3,
+        on_event: Callable[[dict], None] | None = None,
+        on_progress: Callable[[float, float], None] | None = None,
+        on_start: Callable[[dict], None] | None = None,
+        extra_config: Mapping[str, Any] | None = None) -> RunResult:
+    """Run the real-time loop for ``duration`` s and log it to ``log`` (HDF5).
+
+    Parameters
+    ----------
+    backend : 'virtual' | 'nidaqmx'
+    rig : preset name, TOML path or :class:`~fsms.params.Params` — the virtual plant, and
+        the sensor calibration the estimates use.
+    controller : :class:`fsms.control.Controller` with ``dt = 1/rate_hz`` (default: off).
+    experiment : :class:`~fsms.realtime.experiments.Experiment` (default: none).
+    daq_config : parsed DAQ configuration (tables ``daq``, ``safety``, ``virtual``).
+    faults : :class:`~fsms.realtime.daq.virtual.Fault` s to inject (virtual back end).
+    limits : :class:`~fsms.realtime.safety.Limits` (default: ``[safety]`` of daq_config).
+    monitor : None, or a :class:`~fsms.realtime.monitor.MonitorOptions`.
+    on_event, on_progress, on_start : callbacks (events as dicts; run time and duration;
+        ``{"loop_pid", "logger_pid", "plant_pid", "monitor_url"}`` once running).
+
+    Every check of the input happens before any process starts or output is driven, and
+    raises ``ValueError`` (one line).  After that the run always ends with the outputs at
+    zero and a log that says why it stopped (``RunResult.stop_reason``).
+    """
+    from ..control.base import ZeroController
+    from ..params import load_params
+    from .daq import DAQConfigError, make_daq
+    from .estimate import tip_per_strain
+    from .experiments import Experiment
+    from .laws import check_controller
+    from .log import SampleRing, _json, check_log_path, logger_main, read_log
+    from .safety import Limits, limits_from_dict
+
+    # ---------------- validation: nothing is started before all of this passed
+    _validate_rate(rate_hz, duration)
+    rt = realtime if isinstance(realtime, RealtimeSettings) else RealtimeSettings(mode=realtime)
+    params = rig if hasattr(rig, "sensors") else load_params(rig)
+    daq_config = dict(daq_config or {})
+    bad = [k for k in daq_config if k not in ("daq", "safety", "virtual", "controller",
+                                              "experiment")]
+    if bad:
+        raise ValueError("DAQ config: " + "; ".join(f"unknown table [{k}]" for k in bad))
+    if limits is None:
+        limits = limits_from_dict(daq_config.get("safety"))
+    elif not isinstance(limits, Limits):
+        limits = limits_from_dict(limits)
+    controller = controller if controller is not None else ZeroController(1.0 / rate_hz)
+    check_controller(controller, rate_hz)
+    experiment = experiment if experiment is not None else Experiment()
+    experiment.prepare(rate_hz, duration, params)
+    log_path = check_log_path(log)
+    if preflight <= 0:
+        raise ValueError(f"preflight must be > 0 s (got {preflight})")
+    daq = make_daq(backend, rig=params, config=daq_config, rate_hz=rate_hz, faults=faults,
+                   seed=seed)
+    mon_opts = monitor
+    if mon_opts is not None:
+        from .monitor import MonitorOptions, check_monitor
+
+        if mon_opts is True:
+            mon_opts = MonitorOptions()
+        check_monitor(mon_opts)
+    from ..model.compile import build_model
+
+    model = daq._plant.model if getattr(daq, "_plant", None) is not None else build_model(params)
+    tip_ratio = tip_per_strain(model) if params.model.formulation != "lumped" else math.nan
+    stuck = True
+    noise_lsb = getattr(daq, "options", {}).get("adc_noise_lsb") if backend == "virtual" else None
+    if noise_lsb is not None and noise_lsb < 0.3 and not any(
+            (params.sensors.noise_pot, params.sensors.noise_acc, params.sensors.noise_gauge)):
+        stuck = False  # a noiseless virtual ADC repeats values at rest: no stuck detection
+
+    ctx = mp_context()
+    procs: dict[str, Any] = {}
+    ring = None
+    monitor_srv = None
+    old_affinity = None
+    loop_rt = rt.for_process("loop")
+    others = None
+    if loop_rt and loop_rt.get("cpu") is not None and hasattr(os, "sched_getaffinity"):
+        allowed = os.sched_getaffinity(0)
+        others = allowed - {loop_rt["cpu"]} or None
+    if mon_opts is not None:
+        from .monitor import MonitorServer
+
+        monitor_srv = MonitorServer(None, mon_opts, rate_hz=rate_hz, duration=duration,
+                                    stop=None, info={"rig": params.name, "backend": backend,
+                                                     "controller": controller.config(),
+                                                     "experiment": experiment.name})
+    try:
+        try:
+            daq.prepare(rt=rt.for_process("plant")) if backend == "virtual" else daq.prepare()
+        except DAQConfigError:
+            raise
+        names, meta = _signal_meta(daq.inputs, daq.units)
+        capacity = int(max(4096, min(rate_hz * 20, 400000)))
+        ring = SampleRing(names, capacity)
+        ctl = ctx.RawArray("q", 8)
+        sup_conn, loop_conn = ctx.Pipe(duplex=True)
+        spec = _LoopSpec(daq=daq, controller=controller, experiment=experiment, limits=limits,
+                         rate_hz=float(rate_hz), duration=float(duration), rig=params,
+                         tip_ratio=tip_ratio, rt=loop_rt, spin_us=rt.spin_us,
+                         preflight=preflight, stuck_check=stuck, names=names)
+        loop_p = ctx.Process(target=_loop_main, args=(spec, ring, ctl, loop_conn),
+                             name="fsms-rt-loop", daemon=True)
+        loop_p.start()
+        procs["loop"] = loop_p
+        loop_conn.close()
+
+        # ---------------- dry run: refuse before any output is driven
+        rt_report, pre = {}, None
+        limit = time.monotonic() + 60.0 + preflight
+        while pre is None:
+            if not sup_conn.poll(0.05):
+                if not loop_p.is_alive():
+                    raise RuntimeError("the loop process died during start-up (exit code "
+                                       f"{loop_p.exitcode})")
+                if time.monotonic() > limit:
+                    raise RuntimeError("the loop process did not finish its dry run")
+                continue
+            kind, data = sup_conn.recv()
+            if kind == "rt":
+                rt_report = data
+            elif kind == "preflight":
+                pre = data
+            elif kind in ("refused", "failed"):
+                loop_p.join(5)
+                msg = data["reason"] if kind == "refused" else data
+                raise ValueError(msg)
+            elif kind == "stopped":
+                raise RuntimeError(data.get("reason", "loop stopped"))
+
+        # ---------------- the log, then go
+        config = {
+            "fsms_version": _version(), "backend": backend, "rate_hz": float(rate_hz),
+            "duration_s": float(duration), "rig": _rig_dict(params),
+            "daq": daq.config(), "daq_config": daq_config,
+            "controller": controller.config(), "experiment": experiment.config(),
+            "safety": limits.to_dict(), "stuck_detection": stuck,
+            "realtime": {"settings": rt.__dict__, "loop": rt_report,
+                         "plant": getattr(daq, "rt_report", None)},
+            "preflight": pre, "tip_per_strain": tip_ratio, "signals": meta,
+            "host": {"cpus": os.cpu_count(), "platform": sys.platform},
+            **(dict(extra_config) if extra_config else {}),
+        }
+        log_sup, log_child = ctx.Pipe(duplex=True)
+        logger_p = ctx.Process(target=logger_main, name="fsms-rt-log", daemon=True,
+                               args=(str(log_path), ring, meta, float(rate_hz), config,
+                                     log_child, 0.05, os.getpid(), others))
+        logger_p.start()
+        procs["logger"] = logger_p
+        log_child.close()
+        if others is not None:  # keep the supervisor (and its monitor) off the loop's CPU
+            old_affinity = os.sched_getaffinity(0)
+            try:
+                os.sched_setaffinity(0, others)
+            except OSError:
+                old_affinity = None
+        if monitor_srv is not None:
+            monitor_srv.attach(ring, stop=lambda: _request_stop(ctl, 2))
+            monitor_srv.start()
+        sup_conn.send("go")
+        if on_start is not None:
+            plant = getattr(daq, "_proc", None)
+            on_start({"loop_pid": loop_p.pid, "logger_pid": logger_p.pid,
+                      "plant_pid": plant.pid if plant is not None else None,
+                      "monitor_url": monitor_srv.url if monitor_srv else None})
+
+        # ---------------- supervise
+        events: list[dict] = []
+        stopped = None
+        watchdog_at = None
+        last_progress = 0.0
+        with _Interrupt(ctl):
+            while True:
+                if sup_conn.poll(0.01):
+                    try:
+                        kind, data = sup_conn.recv()
+                    except (EOFError, OSError):
+                        kind, data = "eof", None
+                    if kind == "event":
+                        events.append(data)
+                        log_sup.send(("event", data))
+                        if monitor_srv:
+                            monitor_srv.event(data)
+                        if on_event:
+                            on_event(data)
+                    elif kind == "stopped":
+                        stopped = data
+                    elif kind == "eof":
+                        pass
+                if stopped is not None or not loop_p.is_alive():
+                    break
+                now_ns = time.monotonic_ns()
+                last = ctl[C_LAST_NS]
+                if ctl[C_STATE] in (S_RUNNING, S_STOPPING) and last and \
+                        now_ns - last > limits.watchdog * 1e9:
+                    if watchdog_at is None:
+                        watchdog_at = time.monotonic()
+                        stall = (now_ns - last) * 1e-9
+                        ev = {"t": None, "kind": "watchdog", "stalled_s": stall}
+                        events.append(ev)
+                        log_sup.send(("event", ev))
+                        if ctl[C_STOP] == 0:
+                            ctl[C_STOP] = 3
+                    elif time.monotonic() - watchdog_at > limits.ramp_time + 1.0:
+                        loop_p.kill()  # it does not answer: kill it, zero the outputs below
+                        stopped = {"reason": f"watchdog: loop stalled for more than "
+                                             f"{limits.watchdog:g} s and was killed"}
+                        break
+                elif watchdog_at is not None and last and now_ns - last < limits.watchdog * 1e9:
+                    watchdog_at = None
+                if not logger_p.is_alive() and ctl[C_STOP] == 0:
+                    ctl[C_STOP] = 5
+                if monitor_srv and monitor_srv.stop_requested and ctl[C_STOP] == 0:
+                    ctl[C_STOP] = 2
+                if on_progress and time.monotonic() - last_progress > 0.25:
+                    last_progress = time.monotonic()
+                    on_progress(ctl[C_HEART] / rate_hz, duration)
+            loop_p.join(5.0)
+            if loop_p.is_alive():
+                loop_p.kill()
+                loop_p.join(2.0)
+            if stopped is None:
+                code = loop_p.exitcode
+                why = (f"loop process killed by signal {signal.Signals(-code).name}"
+                       if code is not None and code < 0 else
+                       f"loop process exited (code {code}) without stopping")
+                stopped = {"reason": why}
+            while sup_conn.poll(0):  # late events
+                try:
+                    kind, data = sup_conn.recv()
+                except (EOFError, OSError):
+                    break
+                if kind == "event":
+                    events.append(data)
+                    log_sup.send(("event", data))
+            reason = stopped.get("reason") or "stopped"
+            # outputs to zero whatever happened in the loop process
+            final = daq.emergency_zero()
+            if final is None:
+                final = stopped.get("outputs")
+            extra = {"stop_reason": reason, "outputs_at_stop": final,
+                     "zeroed_by_loop": stopped.get("zeroed_by_loop", False),
+                     "plant": daq.status() if hasattr(daq, "status") else None}
+            summary = {}
+            if logger_p.is_alive():
+                log_sup.send(("finish", reason, extra))
+                if log_sup.poll(60.0):
+                    kind, data = log_sup.recv()
+                    summary = data if kind == "done" else {"logger_error": data}
+                logger_p.join(10.0)
+            else:
+                from .log import repair_log
+
+                try:
+                    repair_log(log_path, reason)
+                except OSError:
+                    pass
+        analysis = {}
+        try:
+            data = read_log(log_path)
+            analysis = experiment.analyse(data) if data.t.size else {}
+            if analysis:
+                import h5py
+
+                with h5py.File(log_path, "r+") as fh:
+                    fh.attrs["analysis"] = _json(analysis)
+        except Exception as exc:  # noqa: BLE001 - the run itself is over and logged
+            analysis = {"error": f"{type(exc).__name__}: {exc}"}
+        if monitor_srv:
+            monitor_srv.finish(reason)
+        return RunResult(log=log_path, samples=int(summary.get("samples", 0)),
+                         rate_hz=float(rate_hz), overruns=int(summary.get("overruns", 0)),
+                         jitter_p99_us=float(summary.get("jitter_p99_us", 0.0)),
+                         jitter_max_us=float(summary.get("jitter_max_us", 0.0)),
+                         stop_reason=reason, summary=summary, outputs_at_stop=final,
+                         analysis=analysis, realtime={"loop": rt_report}, events=tuple(events))
+    finally:
+        for p in procs.values():
+            if p.is_alive():
+                p.kill()
+                p.join(2.0)
+        try:
+            daq.shutdown()
+        except Exception:  # noqa: BLE001
+            pass
+        if monitor_srv is not None:
+            monitor_srv.close()
+        if ring is not None:
+            ring.close()
+        if old_affinity is not None:
+            try:
+                os.sched_setaffinity(0, old_affinity)
+            except OSError:
+                pass
+
+
+def _request_stop(ctl, code: int) -> None:
+    if ctl[C_STOP] == 0:
+        ctl[C_STOP] = code
+
+
+def _version() -> str:
+    from .. import __version__
+
+    return __version__
+
+
+def _rig_dict(params) -> dict:
+    from ..params import to_dict
+
+    return to_dict(params)
+

@@ -595,6 +595,45 @@ def rt_replay_cmd(log: Path = typer.Argument(..., help="Run log (HDF5) written b
                    f"{ev.get('reason') or ev.get('impulse') or ''}")
 
 
+# ------------------------------------------------------------------ paper reproduction
+
+
+@app.command("paper")
+def paper_cmd(out: Path = typer.Option(Path("fsms-paper"), "--out", "-o",
+                                       help="Directory for report.html, the PNG figures and "
+                                            "summary.json (created if needed)."),
+              as_json: bool = typer.Option(False, "--json", help="Print summary.json to "
+                                           "stdout instead of the progress bar.")) -> None:
+    """Reproduce the paper end to end: DIR/report.html (self-contained), figures, summary.json."""
+    from .report.paper import paper_report
+
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise UserError(f"--out: cannot create {out}: {exc}") from None
+    if as_json:
+        emit_json(paper_report(out))
+        return
+    from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
+
+    with Progress(TextColumn("{task.description:<60}"), BarColumn(), TextColumn(
+            "{task.completed}/{task.total}"), TimeElapsedColumn(), transient=False) as bar:
+        task = bar.add_task("fsms paper", total=1)
+
+        def progress(what: str, done: int, total: int) -> None:
+            bar.update(task, description=what[:60], completed=done, total=total)
+
+        summary = paper_report(out, progress=progress)
+    rows = summary["paper_vs_fsms"]
+    n_done = sum(r["status"] == "computed" for r in rows)
+    typer.echo(f"wrote {out / 'report.html'}, {out / 'summary.json'} and "
+               f"{sum(len(s['figures']) for s in summary['sections']['done'].values())} figures "
+               f"in {summary['timing_s']['total']:.1f} s; {n_done}/{len(rows)} paper numbers "
+               "computed")
+    for key, why in summary["sections"]["pending"].items():
+        typer.echo(f"  not yet in the report: {key} ({why.split(' -> ')[0][:70]}...)")
+
+
 @app.callback(invoke_without_command=True)
 def _root(version: bool = typer.Option(False, "--version", help="Print the version.")) -> None:
     if version:

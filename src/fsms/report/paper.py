@@ -1,0 +1,552 @@
+"""Reproduce the reference paper end to end: ``fsms paper --out DIR``.
+
+:func:`paper_report` runs one function per section of the paper, each returning its
+numbers and figures, and writes
+
+* ``DIR/report.html`` -- self-contained (figures embedded as base64 PNG, LaTeX shown as
+  text, inline CSS; no network needed to view it);
+* ``DIR/*.png`` -- every figure;
+* ``DIR/summary.json`` -- the numbers under stable keys: ``coefficients``,
+  ``frequencies_hz``, ``damping``, ``convergence``, ``simulation``, ``inputs``,
+  ``structure``, ``paper_vs_fsms`` (one row per number the paper prints, see
+  :mod:`fsms.report.paper_numbers`), ``sections`` (status of each section) and, once the
+  sections that compute them exist, ``identified_modes``, ``zeta_open``,
+  ``zeta_closed_mismatched``, ``zeta_closed_matched``.
+
+Sections and what they compute:
+
+``equations`` (paper sec. 2)
+    eqs. 8-9 derived by fsms as LaTeX; the eq. 9 coefficients of the numbers printed in
+    eqs. 17-18 (preset ``paper-eq17``) next to Table 1 put into eqs. 8-9 (preset ``paper``);
+    the audit of each discrepancy.
+``simulation`` (sec. 4, Figs. 2-4)
+    the printed model (eqs. 17-18) released from a tip deflection, under the control law
+    of eq. 19 (:class:`fsms.control.laws.CouplingDamping`, acceleration form) and without
+    it: modal coordinate and joint angle.
+``transfer`` (sec. 3 and 5, Figs. 5-7)
+    the linear model of the ``unitau`` rig: its modes and the Bode plots from the servo
+    reference ``Va`` to the potentiometer, accelerometer and strain gauge.
+``convergence``
+    the assumed-modes frequencies against the number of modes for each basis, relative to
+    the exact continuum solution (:mod:`fsms.report.exact_beam`).
+
+Sections that need parts of fsms still being built (the random-noise identification on
+the virtual rig, Figs. 5-7 measured; the impulse decays with and without control, Figs.
+8-9) are listed in :data:`PENDING` and left out of the report, with the reason, until
+their functions exist: the report never shows a number it did not compute.
+"""
+
+from __future__ import annotations
+
+import base64
+import html
+import json
+import math
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from .paper_numbers import AUDIT, compare
+
+__all__ = ["PENDING", "SECTIONS", "Section", "paper_report", "section_convergence",
+           "section_equations", "section_simulation", "section_transfer"]
+
+#: Sections not in the report yet, and what each needs.
+PENDING: dict[str, str] = {
+    "identification": "random-noise excitation of the virtual unitau rig (servo, sensors, "
+                      "nonlinear model) recorded as a Record, then fsms.identify: FRFs of pot, "
+                      "acc, gauge with the identified models (Figs. 5-7), modes with intervals "
+                      "-> identified_modes",
+    "decay": "impulse decays of the virtual unitau rig without and with the control law, "
+             "with a mismatched and a matched design model (Figs. 8-9), damping from "
+             "fsms.identify.damping_from_decay -> zeta_open, zeta_closed_mismatched, "
+             "zeta_closed_matched",
+}
+
+CONVERGENCE_NS = (1, 2, 3, 4, 6, 8)
+SIM_ZETA = 0.1           # damping ratio the eq. 19 gain is designed for (G_f is not printed)
+SIM_DEFLECTION = 1e-3    # m, initial tip deflection of the simulation (not printed either)
+SIM_DURATION = 10.0      # s
+SENSORS = ("pot", "acc", "gauge")
+
+
+@dataclass
+class Section:
+    """One section of the report: its numbers (JSON-ready), figures and HTML body."""
+
+    key: str
+    title: str
+    numbers: dict[str, Any] = field(default_factory=dict)
+    figures: dict[str, Path] = field(default_factory=dict)  # caption -> PNG
+    body: list[str] = field(default_factory=list)           # HTML fragments, in order
+    seconds: float = 0.0
+
+
+# ----------------------------------------------------------------------------- helpers
+
+
+def _plt():
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    return plt
+
+
+def _save(fig, path: Path) -> Path:
+    fig.savefig(path, dpi=110)
+    _plt().close(fig)
+    return path
+
+
+def _esc(x: Any) -> str:
+    return html.escape(str(x))
+
+
+def _fmt(v: Any, digits: int = 6) -> str:
+    if v is None:
+        return "—"
+    if isinstance(v, (int, np.integer)) and not isinstance(v, bool):
+        return str(int(v))
+    if isinstance(v, (float, np.floating)):
+        if v == 0:
+            return "0"
+        if not math.isfinite(v):
+            return str(v)
+        return f"{v:.{digits}g}"
+    return str(v)
+
+
+def _table(header: list[str], rows: list[list[Any]], cls: str = "") -> str:
+    h = "".join(f"<th>{_esc(c)}</th>" for c in header)
+    body = "".join("<tr>" + "".join(f"<td>{c if isinstance(c, _Raw) else _esc(_fmt(c))}</td>"
+                                    for c in r) + "</tr>" for r in rows)
+    return f'<table class="{cls}"><thead><tr>{h}</tr></thead><tbody>{body}</tbody></table>'
+
+
+class _Raw(str):
+    """HTML that :func:`_table` must not escape."""
+
+
+def _p(text: str) -> str:
+    return f"<p>{_esc(text)}</p>"
+
+
+# ----------------------------------------------------------------------------- sections
+
+
+def section_equations(out: Path) -> Section:
+    """Paper sec. 2: eqs. 8-9 derived by fsms, eqs. 17-18 vs Table 1, the audit."""
+    from .. import build_model, load_params
+    from ..model.summary import coefficients
+    from .demo import equations_text
+
+    sec = Section("equations", "Equations of motion (sec. 2, eqs. 8-9, 17-18)")
+    paper, eq17 = load_params("paper"), load_params("paper-eq17")
+    m_paper, m_eq17 = build_model(paper), build_model(eq17)
+    c_paper, c_eq17 = coefficients(m_paper), coefficients(m_eq17)
+    t1 = load_params("table1")
+    beam, link = t1.beam, t1.links[0]
+    sec.numbers["coefficients"] = {"paper-eq17": c_eq17, "paper": c_paper}
+    sec.numbers["inputs"] = {
+        "table1": {"E": beam.E, "I": beam.I, "m_r": link.mass, "L_r": link.length,
+                   "L_f": beam.length, "rho": beam.mass_per_length, "e_b": beam.thickness,
+                   "h_b": beam.width},
+        "I_from_section": beam.width * beam.thickness**3 / 12.0,
+    }
+    from dataclasses import fields
+
+    from ..simulate import BaseMotion
+
+    sec.numbers["structure"] = {
+        "macro_dof": len(fields(BaseMotion)),  # the macro coordinates fsms moves the base in
+        "micro_links_two_link": load_params("two-link").n_links,
+        "paper_links": m_paper.n_links, "paper_modes": m_paper.n_modes}
+    latex = m_paper.latex()
+    sec.numbers["latex"] = {"paper": latex}
+    sec.body += [
+        _p("The paper's model (preset paper: Table 1, one link as a point mass, one eq. 3 "
+           "function, eqs. 2 and 6-9 as printed), derived symbolically by fsms. LaTeX of eq. 8 "
+           "with the entries of eq. 9:"),
+        f"<pre class='latex'>{_esc(latex)}</pre>",
+        _p("With Table 1's numbers (preset paper) and with the numbers printed in eqs. 17-18 "
+           "(preset paper-eq17):"),
+        f"<pre>{_esc(equations_text(m_paper))}\n\n{_esc(equations_text(m_eq17))}</pre>",
+    ]
+    names = [("M_rr", "kg m^2", "9a"), ("M_rf", "kg m", "9c (amplitude of cos q_r)"),
+             ("M_ff", "kg", "9b"), ("K_ff", "N/m", "9e"), ("b", "1/m", "9f"),
+             ("psi_tip", "-", "psi(L_f)")]
+    rows = []
+    for k, unit, eq in names:
+        a, b = c_eq17[k], c_paper[k]
+        rows.append([k, eq, unit, a, b, (b - a) / a if a else None])
+    sec.body += [
+        "<h3>Coefficients: eqs. 17-18 as printed vs Table 1 in eqs. 8-9</h3>",
+        _table(["coefficient", "eq.", "unit", "eqs. 17-18 (paper-eq17)",
+                "Table 1 + eq. 3 (paper)", "relative difference"], rows),
+        "<h3>Audit of the discrepancies</h3>",
+        "<ol>" + "".join(f"<li><b>{_esc(t)}.</b> {_esc(d)}</li>" for t, d in AUDIT) + "</ol>",
+    ]
+    return sec
+
+
+def section_convergence(out: Path, ns: tuple[int, ...] = CONVERGENCE_NS) -> Section:
+    """Frequencies vs number of assumed modes and basis, against the exact solution."""
+    from .. import build_model, load_params, modes
+    from ..params import BASES
+    from .exact_beam import exact_frequencies_hz, link_tip_matrix
+
+    sec = Section("convergence", "Convergence of the assumed-modes model")
+    rig = load_params("table1")
+    beam, link = rig.beam, rig.links[0]
+    cases = (("locked", 0.0), ("free", 0.0))
+    exact, rel = {}, {}
+    plt = _plt()
+    fig, axes = plt.subplots(1, 2, figsize=(10, 4))
+    for ax, (joints, q0) in zip(axes, cases):
+        tip = link_tip_matrix(link.mass, link.com, link.inertia, q0, joints)
+        ex = exact_frequencies_hz(beam.EI, beam.mass_per_length, beam.length, tip, 2)
+        exact[joints] = ex.tolist()
+        rel[joints] = {}
+        for basis in BASES:
+            errs = []
+            for n in ns:
+                f = modes(build_model(rig.with_model(modes=n, basis=basis)), [q0],
+                          joints).frequencies_hz
+                errs.append([float((f[k] - ex[k]) / ex[k]) if len(f) > k else None
+                             for k in range(2)])
+            rel[joints][basis] = errs
+            color = f"C{BASES.index(basis)}"
+            for k, ls in ((0, "-"), (1, "--")):
+                pts = [(n, abs(e[k])) for n, e in zip(ns, errs) if e[k] is not None]
+                if pts:
+                    ax.semilogy(*zip(*[(n, max(v, 1e-16)) for n, v in pts]), "o" + ls,
+                                color=color, label=f"{basis} f{k + 1}")
+        ax.set_title(f"table1, joint {joints}: exact {ex[0]:.4f}, {ex[1]:.3f} Hz")
+        ax.set_xlabel("number of assumed modes N")
+        ax.set_ylabel("|relative error|")
+        ax.grid(alpha=0.3, which="both")
+    axes[0].legend(fontsize=7)
+    fig.tight_layout()
+    sec.figures["Relative frequency error against the exact continuum solution "
+                "(solid: first mode, dashed: second)"] = _save(fig, out / "convergence.png")
+    sec.numbers["convergence"] = {"rig": "table1", "ns": list(ns), "exact_hz": exact,
+                                  "relative_error": rel}
+    sec.body.append(_p("Rig table1 (Table 1, the link a uniform rod), formulation full. The "
+                       "reference is the frequency equation of the clamped beam carrying the "
+                       "link as a rigid tip body (fsms.report.exact_beam)."))
+    for joints in ("locked", "free"):
+        header = ["N"] + [f"{b} f{k + 1}" for b in BASES for k in range(2)]
+        rows = []
+        for i, n in enumerate(ns):
+            rows.append([n] + [_Raw("—") if rel[joints][b][i][k] is None
+                               else _Raw(f"{rel[joints][b][i][k]:+.2e}")
+                               for b in BASES for k in range(2)])
+        sec.body += [f"<h3>joint {joints}, q0 = 0: exact {exact[joints][0]:.6f} Hz, "
+                     f"{exact[joints][1]:.5f} Hz</h3>", _table(header, rows)]
+    return sec
+
+
+def section_transfer(out: Path) -> Section:
+    """Linear model of the unitau rig: modes and Bode plots from Va to each sensor."""
+    from .. import build_model, load_params, modes
+    from ..linear import transfer_function
+
+    sec = Section("transfer", "Linear model and transfer functions of the unitau rig "
+                  "(sec. 3, eqs. 13-14; Figs. 5-7)")
+    freqs: dict[str, dict[str, list[float]]] = {}
+    damp: dict[str, dict[str, list[float]]] = {}
+    for preset, n in (("paper-eq17", None), ("paper", None), ("table1", 8), ("unitau", None)):
+        m = build_model(load_params(preset).with_model(modes=n))
+        freqs[preset], damp[preset] = {}, {}
+        for joints in ("locked", "free"):
+            md = modes(m, None, joints)
+            freqs[preset][joints] = md.frequencies_hz.tolist()
+            damp[preset][joints] = md.damping_ratios.tolist()
+    rig = load_params("unitau")
+    m = build_model(rig)
+    plt = _plt()
+    f = np.logspace(-1, np.log10(200), 800)
+    tfs = {}
+    for s in SENSORS:
+        h = transfer_function(m, "Va", s)
+        key = f"Va->{s}"
+        freqs["unitau"][key] = [md["f_hz"] for md in h.modes()]
+        damp["unitau"][key] = [md["zeta"] for md in h.modes()]
+        tfs[s] = h
+        H = h(2j * np.pi * f)
+        fig, (a1, a2) = plt.subplots(2, 1, sharex=True, figsize=(7, 5))
+        a1.loglog(f, np.abs(H))
+        a1.set_ylabel("|H| [V/V]")
+        a2.semilogx(f, np.degrees(np.unwrap(np.angle(H))))
+        a2.set_ylabel("phase [deg]")
+        a2.set_xlabel("frequency [Hz]")
+        for md in h.modes():
+            if f[0] <= md["f_hz"] <= f[-1]:
+                for ax in (a1, a2):
+                    ax.axvline(md["f_hz"], color="0.7", lw=0.8, ls="--")
+        a1.set_title(f"unitau: {s} / Va (model)")
+        for ax in (a1, a2):
+            ax.grid(True, which="both", alpha=0.3)
+        fig.tight_layout()
+        fig_no = {"pot": 5, "acc": 6, "gauge": 7}[s]
+        sec.figures[f"Fig. {fig_no}: model FRF {s} / Va"] = _save(fig, out / f"tf_{s}.png")
+    sec.numbers["frequencies_hz"] = freqs
+    sec.numbers["damping"] = damp
+    rows = []
+    for preset in freqs:
+        for key, fl in freqs[preset].items():
+            z = damp[preset][key]
+            rows.append([preset, key, ", ".join(f"{v:.4g}" for v in fl[:4]),
+                         ", ".join(f"{v:.3g}" for v in z[:4])])
+    sec.body += [
+        _p("Modes of the linear models (Hz; first four) with the joint locked or free, and the "
+           "poles of the transfer functions from the servo reference Va to each sensor of the "
+           "unitau rig (velocity servo, pot, accelerometer with charge amplifier, strain gauge)."),
+        _table(["model", "joint / transfer function", "f [Hz]", "zeta"], rows),
+        _p("The stiff velocity servo holds the joint nearly still against the beam: the sensor "
+           "transfer functions show the locked-joint modes, about 2 Hz and 25 Hz (the paper "
+           "measures 2 Hz and 26 Hz)."),
+    ]
+    return sec
+
+
+def section_simulation(out: Path, zeta: float = SIM_ZETA, deflection: float = SIM_DEFLECTION,
+                       duration: float = SIM_DURATION) -> Section:
+    """Sec. 4, Figs. 2-4: the printed model (eqs. 17-18) under the control law of eq. 19."""
+    from .. import build_model, load_params
+    from ..control.laws import CouplingDamping
+    from ..identify import damping_from_decay
+    from ..simulate import AccelerationLaw, simulate, tip_deflection
+
+    sec = Section("simulation", "Simulation of the control law (sec. 4, eqs. 17-19; Figs. 2-4)")
+    m = build_model(load_params("paper-eq17"))
+    n = m.n
+    dt = 1e-3
+    law = CouplingDamping(m, dt, zeta=zeta, form="acceleration", estimator="ideal",
+                          k_home=0.0)
+    x0 = tip_deflection(m, deflection)
+    controlled = simulate(m, duration, x0=x0, joints="prescribed", dt=dt,
+                          prescribed=AccelerationLaw(lambda t, x: law.joint_command(x[:n], x[n:]),
+                                                     label="eq. 19"))
+    free = simulate(m, duration, x0=x0, joints="locked", dt=dt)
+    fs = 1.0 / dt
+    est = {}
+    for name, res in (("controlled", controlled), ("locked", free)):
+        if not res.success:
+            raise RuntimeError(f"simulation '{name}' failed: {res.status}")
+        qf = np.asarray(res["q_f1"])
+        if np.ptp(qf) > 0:
+            d = damping_from_decay(qf, fs, method="nls")
+            est[name] = {"f_hz": d.modes[0].f_hz, "zeta": d.modes[0].zeta,
+                         "zeta_ci": list(d.modes[0].zeta_ci)}
+    g = float(law.g[0])
+    sec.numbers["simulation"] = {
+        "model": "paper-eq17", "law": "eq. 19 (coupling-momentum damping, acceleration form)",
+        "zeta_design": zeta, "gain_per_s": g, "G_f": g * float(m.mass_matrix(x0[:n])[1, 1]),
+        "tip_deflection_m": deflection, "duration_s": duration, "estimated": est,
+        "q_r_max_rad": float(np.max(np.abs(controlled["q_r1"]))),
+        "q_r_final_rad": float(controlled["q_r1"][-1]),
+    }
+    plt = _plt()
+    t = np.asarray(controlled["t"])
+    fig, ax = plt.subplots(figsize=(7, 3.2))
+    ax.plot(t, np.asarray(free["q_f1"]) * 1e3, color="0.7", lw=0.8, label="joint locked")
+    ax.plot(t, np.asarray(controlled["q_f1"]) * 1e3, label="eq. 19 control")
+    ax.set_xlabel("t [s]")
+    ax.set_ylabel("q_f [mm]")
+    ax.legend()
+    ax.grid(alpha=0.3)
+    fig.tight_layout()
+    sec.figures["Fig. 3: modal coordinate q_f(t)"] = _save(fig, out / "fig3_qf.png")
+    fig, ax = plt.subplots(figsize=(7, 3.2))
+    ax.plot(t, np.asarray(controlled["q_r1"]))
+    ax.set_xlabel("t [s]")
+    ax.set_ylabel("q_r [rad]")
+    ax.grid(alpha=0.3)
+    fig.tight_layout()
+    sec.figures["Fig. 4: joint angle q_r(t) under the control law"] = _save(
+        fig, out / "fig4_qr.png")
+    rows = [[k, v["f_hz"], v["zeta"], f"{v['zeta_ci'][0]:.4g} .. {v['zeta_ci'][1]:.4g}"]
+            for k, v in est.items()]
+    sec.body += [
+        _p(f"The model of eqs. 17-18 (preset paper-eq17) released from a {deflection * 1e3:g} mm "
+           f"tip deflection, with the joint locked and under eq. 19, "
+           f"q_r'' = M_fr^+ (G_f q_f' - N_fr q_r'), with G_f chosen for a damping ratio of "
+           f"{zeta:g} (the paper does not print its gain): G_f = "
+           f"{sec.numbers['simulation']['G_f']:.4g} N s/m. The joint's acceleration is "
+           "prescribed (a stiff servo), as in the paper's simulation scheme (Fig. 2). Damping "
+           "estimated from the simulated q_f by a damped-sinusoid fit:"),
+        _table(["run", "f [Hz]", "zeta", "90 % interval"], rows),
+    ]
+    return sec
+
+
+#: The sections in report order: (key, function).
+SECTIONS: tuple[tuple[str, Callable[[Path], Section]], ...] = (
+    ("equations", section_equations),
+    ("simulation", section_simulation),
+    ("transfer", section_transfer),
+    ("convergence", section_convergence),
+)
+
+# ----------------------------------------------------------------------------- output
+
+_CSS = """
+body{font-family:system-ui,-apple-system,Segoe UI,Helvetica,Arial,sans-serif;max-width:70em;
+margin:2em auto;padding:0 1em;color:#222;line-height:1.45}
+h1{border-bottom:2px solid #444}h2{border-bottom:1px solid #aaa;margin-top:2em}
+table{border-collapse:collapse;margin:1em 0;font-size:90%}
+th,td{border:1px solid #bbb;padding:.25em .5em;text-align:left;vertical-align:top}
+th{background:#eee}tr.pending td{color:#777;background:#fafafa}
+pre{background:#f6f6f6;padding:.6em;overflow-x:auto;white-space:pre-wrap;font-size:85%}
+figure{margin:1em 0}figcaption{font-size:90%;color:#444}img{max-width:100%}
+.note{font-size:85%;color:#555}
+"""
+
+
+def _png_data_uri(path: Path) -> str:
+    return "data:image/png;base64," + base64.b64encode(Path(path).read_bytes()).decode()
+
+
+def _paper_table(rows: list[dict[str, Any]]) -> str:
+    head = ["where", "quantity", "paper", "fsms", "difference", "relative", "fsms source",
+            "note"]
+    out = []
+    for r in rows:
+        cls = "" if r["status"] == "computed" else " class='pending'"
+        fsms_v = (_fmt(r["fsms"]) + (f" {r['unit']}" if r["unit"] != "-" else "")
+                  if r["fsms"] is not None else r["status"])
+        also = "; ".join(f"{a['label']}: {_fmt(a['value'])}" for a in r["also"])
+        cells = [r["where"], r["quantity"], r["printed"], fsms_v, _fmt(r["difference"], 4),
+                 "—" if r["relative"] is None else f"{100 * r['relative']:+.2f} %",
+                 r["fsms_source"] + (f" (also {also})" if also else ""), r["note"]]
+        out.append(f"<tr{cls}>" + "".join(f"<td>{_esc(c)}</td>" for c in cells) + "</tr>")
+    h = "".join(f"<th>{_esc(c)}</th>" for c in head)
+    return f"<table><thead><tr>{h}</tr></thead><tbody>{''.join(out)}</tbody></table>"
+
+
+def _html(sections: list[Section], rows: list[dict[str, Any]], summary: dict[str, Any]) -> str:
+    from .. import __version__
+
+    parts = [
+        "<!DOCTYPE html><html lang='en'><head><meta charset='utf-8'>",
+        "<title>fsms: reproduction of the reference paper</title>",
+        f"<style>{_CSS}</style></head><body>",
+        "<h1>Reproduction of <i>Dynamic modelling and experimental identification of "
+        "micro/macro hybrid manipulator system</i></h1>",
+        f"<p class='note'>fsms {_esc(__version__)}; generated in "
+        f"{summary['timing_s']['total']:.1f} s. Every number below is computed by fsms in "
+        "this run; numbers of sections not yet in fsms are marked <i>not yet computed</i>."
+        "</p>",
+        "<h2>Contents</h2><ul>",
+        *[f"<li><a href='#{s.key}'>{_esc(s.title)}</a></li>" for s in sections],
+        "<li><a href='#paper-vs-fsms'>Paper vs fsms: every number the paper states</a></li>",
+    ]
+    if summary["sections"]["pending"]:
+        parts.append("<li><a href='#pending'>Not yet in this report</a></li>")
+    parts.append("</ul>")
+    for s in sections:
+        parts.append(f"<h2 id='{s.key}'>{_esc(s.title)}</h2>")
+        parts += s.body
+        for caption, path in s.figures.items():
+            parts.append(f"<figure><img alt='{_esc(caption)}' src='{_png_data_uri(path)}'>"
+                         f"<figcaption>{_esc(caption)} ({_esc(Path(path).name)})</figcaption>"
+                         "</figure>")
+    n_done = sum(r["status"] == "computed" for r in rows)
+    parts += [
+        "<h2 id='paper-vs-fsms'>Paper vs fsms: every number the paper states</h2>",
+        _p(f"{len(rows)} numbers from the text, eqs. 17-19, the figure captions and Table 1; "
+           f"{n_done} computed by fsms in this run. Difference = fsms - paper."),
+        _paper_table(rows),
+    ]
+    if summary["sections"]["pending"]:
+        parts.append("<h2 id='pending'>Not yet in this report</h2><ul>")
+        parts += [f"<li><b>{_esc(k)}</b>: {_esc(v)}</li>"
+                  for k, v in summary["sections"]["pending"].items()]
+        parts.append("</ul>")
+    parts.append("</body></html>")
+    return "\n".join(parts)
+
+
+def _jsonable(x: Any) -> Any:
+    if isinstance(x, dict):
+        return {str(k): _jsonable(v) for k, v in x.items()}
+    if isinstance(x, (list, tuple)):
+        return [_jsonable(v) for v in x]
+    if isinstance(x, np.ndarray):
+        return _jsonable(x.tolist())
+    if isinstance(x, (np.floating, float)):
+        v = float(x)
+        return v if math.isfinite(v) else None
+    if isinstance(x, np.integer):
+        return int(x)
+    if isinstance(x, Path):
+        return str(x)
+    return x
+
+
+def paper_report(out_dir: str | Path, progress: Callable[[str, int, int], None] | None = None,
+                 sections: tuple[str, ...] | None = None) -> dict[str, Any]:
+    """Run every section, write ``report.html``, the PNG figures and ``summary.json``.
+
+    Parameters
+    ----------
+    out_dir : path
+        Output directory (created if needed).
+    progress : callable, optional
+        Called as ``progress(section_title, done, total)`` before each section and once at
+        the end with ``done == total``.
+    sections : tuple of str, optional
+        Run only these section keys (default: all of :data:`SECTIONS`).
+
+    Returns
+    -------
+    dict
+        The summary written to ``summary.json``.
+    """
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    chosen = [(k, fn) for k, fn in SECTIONS if sections is None or k in sections]
+    if sections is not None:
+        unknown = set(sections) - {k for k, _ in SECTIONS}
+        if unknown:
+            raise ValueError(f"unknown report section(s): {', '.join(sorted(unknown))}; "
+                             f"expected some of {', '.join(k for k, _ in SECTIONS)}")
+    t_start = time.perf_counter()
+    done: list[Section] = []
+    total = len(chosen) + 1
+    for i, (_, fn) in enumerate(chosen):
+        if progress is not None:
+            progress(fn.__doc__.splitlines()[0] if fn.__doc__ else fn.__name__, i, total)
+        t0 = time.perf_counter()
+        sec = fn(out)
+        sec.seconds = time.perf_counter() - t0
+        done.append(sec)
+    if progress is not None:
+        progress("writing report.html and summary.json", len(chosen), total)
+    summary: dict[str, Any] = {}
+    for sec in done:
+        summary.update(sec.numbers)
+    summary["sections_done"] = [s.key for s in done]
+    summary["sections"] = {
+        "done": {s.key: {"title": s.title, "figures": [p.name for p in s.figures.values()],
+                         "seconds": round(s.seconds, 3)} for s in done},
+        "pending": dict(PENDING),
+    }
+    summary["timing_s"] = {"total": time.perf_counter() - t_start}
+    summary = _jsonable(summary)
+    rows = compare(summary)
+    summary["paper_vs_fsms"] = rows
+    (out / "report.html").write_text(_html(done, rows, summary), encoding="utf-8")
+    summary["timing_s"]["total"] = time.perf_counter() - t_start
+    (out / "summary.json").write_text(json.dumps(_jsonable(summary), indent=2,
+                                                 allow_nan=False) + "\n")
+    if progress is not None:
+        progress("done", total, total)
+    return summary

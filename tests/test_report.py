@@ -1,0 +1,167 @@
+"""`fsms paper`: the report's files, its numbers against the individual commands, and its
+table of paper numbers against the paper's text."""
+
+import json
+import math
+import re
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from fsms.cli import main
+from fsms.report.paper import PENDING, SECTIONS, paper_report
+from fsms.report.paper_numbers import PAPER_NUMBERS, compare, lookup
+
+ROOT = Path(__file__).resolve().parent.parent
+PAPER_TXT = ROOT.parent / "shared" / "reference" / "fsms-paper.txt"
+PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
+
+
+@pytest.fixture(scope="module")
+def report(tmp_path_factory):
+    out = tmp_path_factory.mktemp("paper")
+    calls = []
+    summary = paper_report(out, progress=lambda what, done, total: calls.append((done, total)))
+    return out, summary, calls
+
+
+def cli_json(capsys, *args):
+    capsys.readouterr()
+    assert main(list(args) + ["--json"]) == 0
+    return json.loads(capsys.readouterr().out)
+
+
+def test_files(report):
+    out, summary, calls = report
+    assert (out / "report.html").is_file() and (out / "summary.json").is_file()
+    assert json.loads((out / "summary.json").read_text()) == json.loads(json.dumps(summary))
+    assert calls[-1][0] == calls[-1][1] and [c[0] for c in calls] == sorted(c[0] for c in calls)
+    figures = [f for s in summary["sections"]["done"].values() for f in s["figures"]]
+    assert len(figures) >= 6
+    for name in figures:
+        data = (out / name).read_bytes()
+        assert data.startswith(PNG_MAGIC), name
+        import matplotlib.image as mpimg
+
+        img = mpimg.imread(out / name)
+        assert img.ndim == 3 and img.shape[0] > 100 and img.shape[1] > 100, name
+    assert set(summary["sections"]["done"]) == {k for k, _ in SECTIONS}
+    assert set(summary["sections"]["pending"]) == set(PENDING)
+
+
+def test_html_self_contained(report):
+    out, summary, _ = report
+    html = (out / "report.html").read_text()
+    assert not re.search(r"""(src|href)\s*=\s*["']?(https?:)?//""", html), "external resource"
+    assert "<script" not in html
+    n_fig = sum(len(s["figures"]) for s in summary["sections"]["done"].values())
+    assert html.count("src='data:image/png;base64,") == n_fig
+    for pn in PAPER_NUMBERS:  # a row for every number the paper states
+        assert f"<td>{pn.printed}</td>" in html.replace("&#x27;", "'"), pn.key
+    assert "\\begin{matrix}" in html  # eqs. 8-9 as LaTeX
+
+
+def test_summary_keys(report):
+    _, summary, _ = report
+    for key in ("coefficients", "frequencies_hz", "paper_vs_fsms", "convergence",
+                "simulation"):
+        assert key in summary
+    # keys of sections still pending are absent, never filled with made-up numbers
+    for key in ("zeta_open", "zeta_closed_mismatched", "zeta_closed_matched",
+                "identified_modes"):
+        section = "identification" if key == "identified_modes" else "decay"
+        assert (key in summary) == (section in summary["sections"]["done"])
+    rows = {r["key"]: r for r in summary["paper_vs_fsms"]}
+    assert set(rows) == {pn.key for pn in PAPER_NUMBERS}
+    for r in rows.values():
+        if r["status"] == "computed":
+            assert math.isfinite(r["fsms"]) and math.isclose(r["difference"],
+                                                             r["fsms"] - r["paper"])
+        else:
+            assert r["fsms"] is None and r["status"].startswith("not yet computed")
+
+
+def test_coefficients_match_fsms_model(report, capsys):
+    _, summary, _ = report
+    for preset in ("paper", "paper-eq17"):
+        d = cli_json(capsys, "model", "--params", preset)
+        assert summary["coefficients"][preset] == d["coefficients"], preset
+
+
+def test_frequencies_match_fsms_tf_and_modes(report, capsys):
+    _, summary, _ = report
+    f = summary["frequencies_hz"]
+    for sensor in ("pot", "acc", "gauge"):
+        d = cli_json(capsys, "tf", "--params", "unitau", "--input", "Va", "--output", sensor)
+        np.testing.assert_allclose(f["unitau"][f"Va->{sensor}"], [m["f_hz"] for m in d["modes"]],
+                                   rtol=1e-12)
+    for preset in ("paper-eq17", "unitau"):
+        for joint in ("locked", "free"):
+            d = cli_json(capsys, "modes", "--params", preset, "--joint", joint)
+            np.testing.assert_allclose(f[preset][joint], d["frequencies_hz"], rtol=1e-12)
+
+
+def test_printed_coefficients_reproduced(report):
+    """The paper-eq17 preset holds the printed numbers; Table 1 in eqs. 8-9 gives its own."""
+    _, summary, _ = report
+    c = summary["coefficients"]["paper-eq17"]
+    assert (c["M_rr"], c["M_rf"], c["M_ff"], c["K_ff"]) == (0.01125, 0.26775, 6.4138, 1192.85)
+    p = summary["coefficients"]["paper"]
+    # independent arithmetic: Table 1 in eqs. 9a, 9c with eq. 3's psi_1(L_f) = 2 + pi^2/2
+    assert math.isclose(p["M_rr"], 0.45 * 0.30**2 / 4)
+    assert math.isclose(p["M_rf"], 0.45 * (2 + math.pi**2 / 2) * 0.15)
+    assert math.isclose(p["K_ff"], 1.5 * math.pi**4 * 7.1e10 * 2.97e-10 / 0.81**3, rel_tol=1e-9)
+
+
+def test_convergence_against_reference(report):
+    """The report's packaged exact solver agrees with the test suite's independent one."""
+    sys.path.insert(0, str(ROOT / "tests"))
+    from reference.exact_beam import exact_frequencies_hz, link_tip_matrix
+
+    import fsms
+
+    _, summary, _ = report
+    rig = fsms.load_params(summary["convergence"]["rig"])
+    b, link = rig.beam, rig.links[0]
+    for joint in ("locked", "free"):
+        ex = exact_frequencies_hz(b.EI, b.mass_per_length, b.length,
+                                  link_tip_matrix(link.mass, link.com, link.inertia, 0.0, joint),
+                                  2)
+        np.testing.assert_allclose(summary["convergence"]["exact_hz"][joint], ex, rtol=1e-12)
+    err = summary["convergence"]["relative_error"]["locked"]["polynomial"]
+    assert abs(err[-1][0]) < 1e-10 and abs(err[-1][1]) < 1e-8  # N = 8: converged
+
+
+def test_simulation_damps(report):
+    s = report[1]["simulation"]
+    assert s["estimated"]["locked"]["zeta"] < 1e-4  # eqs. 17-18 have no damping
+    assert abs(s["estimated"]["controlled"]["zeta"] - s["zeta_design"]) < 0.1 * s["zeta_design"]
+
+
+@pytest.mark.skipif(not PAPER_TXT.is_file(), reason="shared/reference/fsms-paper.txt not beside "
+                    "the repository")
+def test_table_has_every_number_of_the_paper():
+    """Every decimal number of the paper's text, equations 17-19 and Table 1, every frequency
+    (Hz), damping ratio and record length, is a row of PAPER_NUMBERS."""
+    text = PAPER_TXT.read_text()
+    text = text[:text.index("7. REFERENCES")]
+    printed = " ".join(pn.printed for pn in PAPER_NUMBERS)
+    ignore = {"0.5"}  # the constant of eq. 3's admissible functions
+    found = set(re.findall(r"(?<![\w.])\d+\.\d+(?:e-?\d+)?", text))
+    found |= set(re.findall(r"(\d+(?:\.\d+)?)\s*Hz", text))
+    found |= set(re.findall(r"=\s*(\d*\.\d+)", text))
+    found |= set(re.findall(r"time\s*(\d+\.\d+)", text))
+    missing = sorted(n for n in found - ignore if n not in printed)
+    assert not missing, f"paper numbers without a row in PAPER_NUMBERS: {missing}"
+
+
+def test_lookup_and_pending_rows():
+    s = {"a": {"b-c": [1.0, {"d": 2.0}]}, "sections_done": ["equations"]}
+    assert lookup(s, "a.b-c[0]") == 1.0 and lookup(s, "a.b-c[1].d") == 2.0
+    assert lookup(s, "a.x") is None and lookup(s, "a.b-c[5]") is None
+    rows = compare(s)
+    assert all(r["fsms"] is None for r in rows)
+    assert {r["status"] for r in rows if r["section"] == "decay"} == \
+        {"not yet computed (section decay)"}

@@ -7,7 +7,8 @@
   cycle (``delta`` per cycle, ``zeta = delta / sqrt(4 pi**2 + delta**2)``);
 * ``hilbert`` -- straight lines through the log-envelope and the unwrapped phase of the
   analytic signal (``-sigma`` and ``omega_d``);
-* ``nls`` -- nonlinear least squares of damped sinusoids ``A exp(-sigma t) cos(w_d t + phi)``;
+* ``nls`` -- nonlinear least squares of damped sinusoids ``A exp(-sigma t) cos(w_d t + phi)``
+  (started from the matrix pencil);
 * ``pencil`` -- the matrix pencil method (Hua & Sarkar 1990) for several modes, refined by
   multi-mode nonlinear least squares (intervals from its covariance).
 
@@ -262,9 +263,10 @@ def _pencil(x, fs, n_modes: int):
     n = xd.size
     L = n // 3
     Y = np.lib.stride_tricks.sliding_window_view(xd, L + 1)
-    _, sv, Vh = np.linalg.svd(Y, full_matrices=False)
     M = 2 * n_modes + 1  # + 1 for an offset / noise pole
-    V = Vh[:M].conj().T
+    # dominant right singular vectors of the Hankel matrix = top eigenvectors of Y'Y
+    _, V = np.linalg.eigh(Y.T @ Y)  # ascending; LAPACK's SVD is far slower here
+    V = V[:, ::-1][:, :M]
     V1, V2 = V[:-1], V[1:]
     z = np.linalg.eigvals(np.linalg.pinv(V1) @ V2)
     s = np.log(z.astype(complex)) * fsd
@@ -332,14 +334,16 @@ def damping_from_decay(x, fs: float, *, method: str = "nls", n_modes: int = 1,
     elif method == "hilbert":
         modes, amps, _ = _hilbert(seg, fs, level)
     else:
-        if method == "pencil" or n_modes > 1:
+        # start values from the matrix pencil (robust at low SNR); Hilbert if it fails
+        try:
             init = _pencil(seg, fs, n_modes)
-        else:
+        except (ValueError, np.linalg.LinAlgError):
+            if method == "pencil" or n_modes > 1:
+                raise
             (m0,), (a0,), _ = _hilbert(seg, fs, level)
             sig0 = m0.zeta * m0.omega
             wd0 = m0.omega * math.sqrt(max(1 - m0.zeta**2, 1e-12))
-            a = seg[0]
-            init = [(a, sig0, wd0, 0.0)]
+            init = [(seg[0], sig0, wd0, 0.0)]
         modes, amps, model = _nls(seg, fs, level, init, max_nfev)
     if model is None:
         tt = np.arange(seg.size) / fs

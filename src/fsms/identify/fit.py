@@ -530,8 +530,9 @@ def fit_tf(frf, n_poles: int, n_zeros: int, *, output: int | str = 0,
     try:
         JtJ_inv = np.linalg.pinv(Jr.T @ Jr)
         if var_raw is not None:
-            # honest covariance: weights are smoothed, the errors have the per-line variance
-            v = var_raw / sig**2
+            # honest covariance: weights are smoothed, the errors have the per-line variance;
+            # each of re/im of a line carries half of its complex variance
+            v = var_raw / sig**2 / 2
             e = model.eval(p) - H
             chi2_raw = float(np.sum(np.abs(e) ** 2 / var_raw) / max(1, w.size - p.size / 2))
             Mid = _sandwich(Jr, frf.line_correlation, w.size, v)

@@ -271,7 +271,7 @@ def _rfft(b: np.ndarray) -> np.ndarray:
 
 
 def _spectra(u: np.ndarray, Y: np.ndarray, w: np.ndarray, noverlap: int, detrend: str | bool,
-             fs: float, n_groups: int = 32):
+             fs: float, n_groups: int = 8):
     """Welch auto/cross spectra, one pass over the input and each output (csd scaling).
 
     Segments are split into ``n_groups`` contiguous groups whose (unnormalized) sums are

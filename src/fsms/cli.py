@@ -534,7 +534,7 @@ def rt_run_cmd(
     quiet = as_json
 
     def on_event(ev: dict) -> None:
-        if not quiet and ev.get("kind") in ("stop", "watchdog") or \
+        if not quiet and ev.get("kind") in ("stop", "watchdog", "waiting") or \
                 ev.get("kind") == "tap" and not ev.get("supported"):
             msg = ev.get("reason") or ("tap the beam now" if ev.get("kind") == "tap"
                                        else ev.get("kind"))

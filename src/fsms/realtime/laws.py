@@ -240,8 +240,10 @@ def load_controller_file(path: str | Path, dt: float, model=None
         raise ValueError(f"--controller: {p.name}: TOML syntax error: {exc}") from None
     if "controller" not in data:
         raise ValueError(f"--controller: {p.name}: missing [controller] table")
-    ctrl = controller_from_config(data["controller"], dt, where=f"{p.name}: controller",
-                                  model=model)
+    try:
+        ctrl = controller_from_config(data["controller"], dt, model=model)
+    except ValueError as exc:
+        raise ValueError(f"--controller: {p.name}: {exc}") from None
     rest = {k: v for k, v in data.items() if k != "controller"}
     return ctrl, rest
 

@@ -369,7 +369,7 @@ def _loop_body(spec: _LoopSpec, daq, ring, ctl, conn, report) -> None:
             return
         state = RAMP
         reason = why
-        ramp = Ramp({"Va": u_out}, tn, lim.ramp_time)
+        ramp = Ramp({"Va": u_out}, tr, lim.ramp_time)
         ctl[C_STATE] = S_STOPPING
         conn.send(("event", {"t": tn, "kind": "stop", "reason": why}))
 
@@ -378,6 +378,7 @@ def _loop_body(spec: _LoopSpec, daq, ring, ctl, conn, report) -> None:
         now = mono()
         t = (now - epoch) * 1e-9
         tn = kr * T
+        tr = (now - t0_ns) * 1e-9  # measured run time: the stop ramp runs on it
         lateness = (now - deadline) * 1e-9
         try:
             y = daq.read(t)
@@ -424,7 +425,7 @@ def _loop_body(spec: _LoopSpec, daq, ring, ctl, conn, report) -> None:
                 if state == RUN and tn >= duration:
                     begin_stop("completed", tn)
         if state == RAMP:
-            vals, finished = ramp.at(tn)
+            vals, finished = ramp.at(tr)
             u_out = vals["Va"]
             if finished:
                 state = DONE
@@ -573,7 +574,8 @@ def run(*, backend: str = "virtual", rig: Any = "unitau", controller=None,
         on_event: Callable[[dict], None] | None = None,
         on_progress: Callable[[float, float], None] | None = None,
         on_start: Callable[[dict], None] | None = None,
-        extra_config: Mapping[str, Any] | None = None) -> RunResult:
+        extra_config: Mapping[str, Any] | None = None,
+        lock_timeout: float = 600.0) -> RunResult:
     """Run the real-time loop for ``duration`` s and log it to ``log`` (HDF5).
 
     Parameters
@@ -589,6 +591,8 @@ def run(*, backend: str = "virtual", rig: Any = "unitau", controller=None,
     monitor : None, or a :class:`~fsms.realtime.monitor.MonitorOptions`.
     on_event, on_progress, on_start : callbacks (events as dicts; run time and duration;
         ``{"loop_pid", "logger_pid", "plant_pid", "monitor_url"}`` once running).
+    lock_timeout : s to wait while another real-time run holds the machine (one run at a
+        time when real-time scheduling is asked for).
 
     Every check of the input happens before any process starts or output is driven, and
     raises ``ValueError`` (one line).  After that the run always ends with the outputs at
@@ -642,6 +646,7 @@ def run(*, backend: str = "virtual", rig: Any = "unitau", controller=None,
             (params.sensors.noise_pot, params.sensors.noise_acc, params.sensors.noise_gauge)):
         stuck = False  # a noiseless virtual ADC repeats values at rest: no stuck detection
 
+    lock = _machine_lock(lock_timeout, on_event) if rt.mode != "off" else None
     ctx = mp_context()
     procs: dict[str, Any] = {}
     ring = None
@@ -652,13 +657,18 @@ def run(*, backend: str = "virtual", rig: Any = "unitau", controller=None,
     if loop_rt and loop_rt.get("cpu") is not None and hasattr(os, "sched_getaffinity"):
         allowed = os.sched_getaffinity(0)
         others = allowed - {loop_rt["cpu"]} or None
-    if mon_opts is not None:
-        from .monitor import MonitorServer
+    try:
+        if mon_opts is not None:
+            from .monitor import MonitorServer
 
-        monitor_srv = MonitorServer(None, mon_opts, rate_hz=rate_hz, duration=duration,
-                                    stop=None, info={"rig": params.name, "backend": backend,
-                                                     "controller": controller.config(),
-                                                     "experiment": experiment.name})
+            monitor_srv = MonitorServer(None, mon_opts, rate_hz=rate_hz, duration=duration,
+                                        stop=None, info={"rig": params.name,
+                                                         "backend": backend,
+                                                         "controller": controller.config(),
+                                                         "experiment": experiment.name})
+    except BaseException:
+        _release(lock)
+        raise
     try:
         try:
             daq.prepare(rt=rt.for_process("plant")) if backend == "virtual" else daq.prepare()
@@ -866,6 +876,56 @@ def run(*, backend: str = "virtual", rig: Any = "unitau", controller=None,
                 os.sched_setaffinity(0, old_affinity)
             except OSError:
                 pass
+        _release(lock)
+
+
+def _machine_lock(timeout: float, on_event=None):
+    """One real-time run per machine: an exclusive ``flock`` on a file in the temp dir
+    (two SCHED_FIFO loops pinned to the same CPU would starve each other).  Waits up to
+    ``timeout`` s for another run to finish."""
+    import tempfile
+
+    try:
+        import fcntl
+    except ImportError:  # pragma: no cover - not POSIX
+        return None
+    path = os.path.join(tempfile.gettempdir(), "fsms-realtime.lock")
+    fh = open(path, "a+")
+    t_end = time.monotonic() + timeout
+    told = False
+    while True:
+        try:
+            fcntl.flock(fh, fcntl.LOCK_EX | fcntl.LOCK_NB)
+            break
+        except BlockingIOError:
+            if time.monotonic() > t_end:
+                fh.seek(0)
+                holder = fh.read().strip() or "?"
+                fh.close()
+                raise ValueError(f"another real-time run (pid {holder}) holds this machine "
+                                 f"({path}); waited {timeout:g} s") from None
+            if not told and on_event is not None:
+                on_event({"t": None, "kind": "waiting",
+                          "reason": "another real-time run is active; waiting for it"})
+                told = True
+            time.sleep(0.1)
+    fh.seek(0)
+    fh.truncate()
+    fh.write(str(os.getpid()))
+    fh.flush()
+    return fh
+
+
+def _release(lock) -> None:
+    if lock is None:
+        return
+    try:
+        import fcntl
+
+        fcntl.flock(lock, fcntl.LOCK_UN)
+    except (ImportError, OSError):
+        pass
+    lock.close()
 
 
 def _request_stop(ctl, code: int) -> None:

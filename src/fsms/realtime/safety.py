@@ -166,5 +166,7 @@ class Ramp:
         """Outputs at ``t`` and whether the ramp is over."""
         if self.duration <= 0:
             return {k: 0.0 for k in self.start}, True
-        s = max(0.0, 1.0 - (t - self.t0) / self.duration)
-        return {k: v * s for k, v in self.start.items()}, s <= 0.0
+        s = 1.0 - (t - self.t0) / self.duration
+        if s <= 1e-9:  # the last cycle of the ramp: exactly zero, whatever the rounding
+            return {k: 0.0 for k in self.start}, True
+        return {k: v * s for k, v in self.start.items()}, False

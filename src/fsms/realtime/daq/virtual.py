@@ -124,6 +124,15 @@ def plant_kernels(model) -> Any:
 
 # ---------------------------------------------------------------- the plant
 
+_MODELS: dict[Any, Any] = {}  # built models by rig: runs in one process reuse them
+
+
+def _model_key(params) -> Any:
+    try:
+        return hash(params), params
+    except TypeError:  # pragma: no cover - Params is a frozen dataclass of numbers
+        return id(params), params
+
 
 class VirtualPlant:
     """The rig ``params`` simulated: model + servo + sensor chain (see module docstring).
@@ -153,7 +162,12 @@ class VirtualPlant:
         if not (substep_hz > 0 and math.isfinite(substep_hz)):
             raise DAQConfigError(f"substep_hz must be > 0 (got {substep_hz})")
         self.params = params
-        self.model = model if model is not None else build_model(params)
+        if model is None:
+            key = _model_key(params)
+            model = _MODELS.get(key)
+            if model is None:
+                model = _MODELS[key] = build_model(params)
+        self.model = model
         self.substep_hz = float(substep_hz)
         if not (tap_duration >= 0):
             raise DAQConfigError(f"tap_duration must be >= 0 s (got {tap_duration})")
@@ -341,8 +355,9 @@ class Fault:
         return s
 
 
-_FAULT_RE = re.compile(r"^(?P<kind>[a-z]+)(?::(?P<ch>[a-z_0-9]+))?@(?P<t>[-+0-9.eE]+)"
-                       r"(?:\+(?P<dur>[0-9.eE+-]+))?(?:=(?P<val>[-+0-9.eE]+))?$")
+_NUM = r"[0-9]*\.?[0-9]+(?:[eE][-+]?[0-9]+)?"
+_FAULT_RE = re.compile(rf"^(?P<kind>[a-z]+)(?::(?P<ch>[a-z_0-9]+))?@(?P<t>{_NUM})"
+                       rf"(?:\+(?P<dur>{_NUM}))?(?:=(?P<val>[-+]?{_NUM}))?$")
 
 
 def parse_fault(text: str | Mapping[str, Any]) -> Fault:

@@ -47,9 +47,11 @@ def test_damping_json(capsys, tmp_path):
     x += np.random.default_rng(0).standard_normal(t.size) * np.sqrt(np.mean(x**2)) / 10
     p = tmp_path / "decay.csv"
     np.savetxt(p, np.column_stack([t, x]), delimiter=",", header="t,q_f", comments="")
+    png = tmp_path / "decay.png"
     code, out, err = run(capsys, "damping", p, "--signal", "q_f", "--method", "logdec",
-                         "--json")
+                         "--json", "--plot", png)
     assert code == 0, err
+    assert png.stat().st_size > 5000 and png.read_bytes()[:4] == b"\x89PNG"
     (m,) = json.loads(out)["modes"]
     assert m["zeta"] == pytest.approx(z, rel=0.05)
     assert m["zeta_ci"][0] < m["zeta"] < m["zeta_ci"][1]

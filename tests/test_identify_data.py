@@ -112,3 +112,20 @@ def test_missing_column_and_corrupted_uff(tmp_path):
     assert "\n" not in str(e.value)
     with pytest.raises(DataError, match="unknown data format"):
         read_record(tmp_path / "x.xlsx")
+
+
+def test_generic_hdf5_run_file(tmp_path):
+    # a run/simulation file written by another tool: time dataset, units as attributes
+    p = tmp_path / "run.h5"
+    t = np.arange(200) / 400.0
+    with h5py.File(p, "w") as fh:
+        g = fh.create_group("signals")
+        g["t"] = t
+        g["V_a"] = np.sin(2 * np.pi * 5 * t)
+        g["V_a"].attrs["unit"] = "V"
+        g["strain"] = np.cos(2 * np.pi * 5 * t)
+        g["strain"].attrs["gain"] = 1e-3
+        fh["meta/notes"] = np.arange(3.0)  # other lengths are ignored
+    rec = read_record(p)
+    assert rec.fs == pytest.approx(400.0) and set(rec.names) == {"V_a", "strain"}
+    assert rec.units["V_a"] == "V" and rec.signal("strain")[0] == pytest.approx(1e-3)

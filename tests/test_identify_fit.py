@@ -118,6 +118,10 @@ def test_stabilization_finds_the_modes():
         chart = stabilization(_exact_frf(H, f, 200.0), orders=[4, 6, 8])
     f_stable = np.concatenate([fz[st] for fz, st in zip(chart.f_hz, chart.stable)])
     assert np.any(np.abs(f_stable - 2.0) < 0.01) and np.any(np.abs(f_stable - 26.0) < 0.1)
+    from fsms.identify.plot import plot_stabilization
+
+    fig = plot_stabilization(chart)
+    assert len(fig.axes) == 2 and len(fig.axes[0].lines) == 2 * len(chart.orders)
 
 
 @pytest.mark.parametrize("args, kw, fragment", [

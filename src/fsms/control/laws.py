@@ -43,12 +43,16 @@ def locked_modes(model: NumericModel, q_home) -> tuple[np.ndarray, np.ndarray, n
     return np.sqrt(np.clip(lam, 0, None)), phi, M_ff
 
 
-def _dls(C: np.ndarray, lam: float) -> tuple[np.ndarray, bool]:
-    """Damped least-squares inverse of C (d x n_joints); flag when damping dominates."""
+def _dls(C: np.ndarray, eps: float) -> tuple[np.ndarray, bool]:
+    """Singularity-robust inverse of C (d x n_joints): the exact pseudo-inverse while the
+    smallest singular value s_min of C stays above ``eps``, damped least squares with
+    lambda^2 = eps^2 (1 - (s_min / eps)^2) below it (variable damping, so the law is exact
+    away from the singularity and bounded at it)."""
     CCt = C @ C.T
-    inv = C.T @ np.linalg.inv(CCt + lam**2 * np.eye(C.shape[0]))
-    smin = np.sqrt(max(np.min(np.linalg.eigvalsh(CCt)), 0.0))
-    return inv, smin < lam
+    smin = float(np.sqrt(max(np.min(np.linalg.eigvalsh(CCt)), 0.0)))
+    lam2 = 0.0 if smin >= eps else eps**2 * (1.0 - (smin / eps) ** 2)
+    inv = C.T @ np.linalg.inv(CCt + lam2 * np.eye(C.shape[0]))
+    return inv, smin < eps
 
 
 class _StateSource:
@@ -170,15 +174,22 @@ class CouplingDamping(Controller):
         Cinv, singular = _dls(C, self.lam)
         self.status = "singular coupling: damped least squares" if singular else ""
         eta = self.phi_d.T @ M[nl:, nl:] @ q[nl:]
-        home = -self.k_home * (q[:nl] - self.q_home)
+        # Slow regulation to the home angle (the drift of Fig. 4).  With a redundant arm it
+        # acts in the null space of the coupling; with as many damped modes as joints there
+        # is no null space and it acts directly, at a rate k_home far below the beam modes so
+        # that its reaction hardly undoes the damping.
+        P = np.eye(nl) - Cinv @ C
+        if np.allclose(P, 0.0, atol=1e-9):
+            P = np.eye(nl)
+        err = q[:nl] - self.q_home
         if self.form == "velocity":
-            rate = Cinv @ (self.g * eta) + (np.eye(nl) - Cinv @ C) @ home
+            rate = Cinv @ (self.g * eta) - self.k_home * (P @ err)
             return np.clip(rate, -self.rate_limit, self.rate_limit)
         etad = self.phi_d.T @ M[nl:, nl:] @ qd[nl:]
         h_f = m.velocity_terms(q, qd)[nl:]
-        acc = Cinv @ (self.g * etad - self.phi_d.T @ h_f) \
-            + (np.eye(nl) - Cinv @ C) @ (self.k_home * (home - qd[:nl]))
-        return acc
+        # acceleration level: a critically damped PD at k_home rad/s
+        home = -(self.k_home**2) * err - 2.0 * self.k_home * qd[:nl]
+        return Cinv @ (self.g * etad - self.phi_d.T @ h_f) + P @ home
 
     def update(self, t, y):
         out = self._update(t, y)

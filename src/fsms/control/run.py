@@ -1,0 +1,125 @@
+"""Closed-loop runs: a controller designed on one rig, sampled, driving another (the plant).
+
+:func:`closed_loop` simulates the plant with the controller in the loop at its sample rate
+(zero-order hold on the command, like a D/A converter), from an impulse on the beam tip, and
+:func:`decay_metrics` turns the result into the numbers of the paper's Figs. 8-9: the damping
+ratio of the decay (estimated by the identification code, not read from the model), peak
+joint motion, torque and saturation.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from ..model.compile import NumericModel
+from .base import Controller, ZeroController
+
+__all__ = ["ClosedLoopResult", "closed_loop", "decay_metrics", "measurements"]
+
+
+def measurements(model: NumericModel, x: np.ndarray) -> dict[str, float]:
+    """What a controller sees at state ``x``: sensor voltages (noise-free, unquantized) and,
+    for the 'ideal' estimator, the true coordinates and rates."""
+    n = model.n
+    q, qd = x[:n], x[n:]
+    y = model.outputs(q, qd)
+    s = model.params.sensors
+    out = {"pot": s.pot_gain * q[0] + s.pot_offset, "gauge": s.gauge_gain * y["strain"],
+           "acc": 0.0, "strain": y["strain"], "tip": y["tip_displacement"]}
+    for i, d in enumerate(model.dofs):
+        out[d] = float(q[i])
+        out["d" + d] = float(qd[i])
+    return out
+
+
+@dataclass(frozen=True)
+class ClosedLoopResult:
+    """A closed-loop run: the simulation, the command history and summary numbers."""
+
+    sim: Any  # fsms.simulate.SimulationResult
+    t_cmd: np.ndarray
+    commands: dict[str, np.ndarray]
+    statuses: tuple[str, ...]
+
+
+def closed_loop(plant: NumericModel, controller: Controller, duration: float, *,
+                x0=None, q0=None, tip_impulse: float = 0.0, progress=None
+                ) -> ClosedLoopResult:
+    """Simulate ``plant`` with ``controller`` in the loop (sampled at ``controller.dt``).
+
+    Torque commands (``torque``, ``torque1``..) drive the joints in torque mode;
+    joint-acceleration commands (``qdd_r1``..) prescribe the joints (the paper's eq. 19
+    scheme of Fig. 2).  Velocity-servo commands (``Va``) need the servo in the simulation
+    engine.
+    """
+    from ..simulate import AccelerationLaw, simulate
+    from ..simulate import tip_impulse as impulse_state
+
+    outs = tuple(controller.outputs)
+    nl = plant.n_links
+    if x0 is None:
+        joints = "locked" if outs[0].startswith("qdd") else "free"
+        x0 = impulse_state(plant, tip_impulse, q0=q0, joints=joints) if tip_impulse else None
+    controller.reset()
+    t_cmd: list[float] = []
+    cmds: list[list[float]] = []
+    statuses: set[str] = set()
+
+    def command(t: float, x: np.ndarray) -> np.ndarray:
+        u = controller.update(t, measurements(plant, np.asarray(x, float)))
+        vals = [float(u.get(k, 0.0)) for k in outs]
+        if not all(math.isfinite(v) for v in vals):
+            vals = [0.0] * len(vals)
+            statuses.add("non-finite command replaced by zero")
+        if controller.status:
+            statuses.add(controller.status)
+        t_cmd.append(float(t))
+        cmds.append(vals)
+        return np.asarray(vals[:nl] + [0.0] * (nl - len(vals)))
+
+    if outs[0] in ("torque", "torque1"):
+        sim = simulate(plant, duration, x0=x0, q0=None if x0 is not None else q0,
+                       joints="torque", torque=command, method="rk4", dt=controller.dt,
+                       progress=progress)
+    elif outs[0].startswith("qdd"):
+        # acceleration-level law evaluated continuously, as in the paper's Fig. 2 scheme
+        sim = simulate(plant, duration, x0=x0, q0=None if x0 is not None else q0,
+                       joints="prescribed", prescribed=AccelerationLaw(command),
+                       method="rk4", dt=controller.dt, progress=progress)
+    else:
+        raise ValueError(f"closed-loop runs with {outs[0]!r} commands need the servo in the "
+                         "simulation engine (joint mode 'servo')")
+    arr = np.asarray(cmds, float).reshape(-1, len(outs))
+    return ClosedLoopResult(sim, np.asarray(t_cmd), {k: arr[:, i] for i, k in enumerate(outs)},
+                            tuple(sorted(statuses)))
+
+
+def decay_metrics(res: ClosedLoopResult, *, signal: str = "q_f1", method: str = "nls"
+                  ) -> dict[str, float]:
+    """Damping and frequency of the decay of ``signal`` (by the identification code), peaks
+    of the joint motion and commands."""
+    from ..identify import damping_from_decay
+
+    sim = res.sim
+    t = np.asarray(sim.t)
+    fs = 1.0 / float(t[1] - t[0])
+    x = np.asarray(sim.signal(signal) if hasattr(sim, "signal") else sim[signal], float)
+    fit = damping_from_decay(x, fs, method=method)
+    mode = fit.modes[0]
+    q_r = np.asarray(sim.signal("q_r1") if hasattr(sim, "signal") else sim["q_r1"], float)
+    qd_r = np.gradient(q_r, t)
+    out = {"zeta": float(mode.zeta), "f_hz": float(mode.omega / (2 * np.pi)),
+           "peak_joint_rad": float(np.max(np.abs(q_r - q_r[0]))),
+           "peak_joint_rate": float(np.max(np.abs(qd_r)))}
+    for k, v in res.commands.items():
+        out[f"peak_{k}"] = float(np.max(np.abs(v))) if v.size else 0.0
+    return out
+
+
+def open_loop_controller(controller: Controller) -> ZeroController:
+    """The 'controller off' counterpart of ``controller`` (same sample rate and outputs)."""
+    return ZeroController(controller.dt, controller.outputs)

@@ -127,4 +127,29 @@ def test_runs_without_numba(tmp_path, how):
     assert out.returncode == 0, out.stderr[-2000:]
     data = json.loads(out.stdout.strip().splitlines()[-1])
     assert data["backend"] == "python" and data["status"] == "success"
-    np.testing.assert_allclose(np.array(data["x"]), ref.x, rtol=1e-12, atol=1e-15)
+    # the same algorithm; the compiled code contracts a*b+c to FMA, so rounding (and with
+    # it the step sizes) differ: agreement to the integration tolerance, not to the last bit
+    np.testing.assert_allclose(np.array(data["x"]), ref.x, rtol=0,
+                               atol=1e-6 * np.max(np.abs(ref.x)))
+
+
+def test_modal_damping_gives_each_locked_mode_its_ratio():
+    """The eigenvalues of the locked-arm state matrix with D = modal_damping(zeta) have
+    exactly the requested ratios; one ratio for all reproduces beam.damping_ratio."""
+    from fsms.params import replace_beam
+    from fsms.simulate import modal_damping
+
+    m = model("table1")
+    zeta = np.array([0.01, 0.02, 0.05, 0.1])
+    D = modal_damping(m, zeta)[1:, 1:]
+    M = m.mass_matrix(np.zeros(m.n))[1:, 1:]
+    K = np.asarray(m.K)[1:, 1:]
+    k = M.shape[0]
+    A = np.block([[np.zeros((k, k)), np.eye(k)],
+                  [-np.linalg.solve(M, K), -np.linalg.solve(M, D)]])
+    ev = np.linalg.eigvals(A)
+    ev = ev[ev.imag > 0]
+    ev = ev[np.argsort(np.abs(ev))]
+    np.testing.assert_allclose(-ev.real / np.abs(ev), zeta, rtol=1e-9)
+    rig = build_model(replace_beam(load_params("table1"), damping_ratio=0.03))
+    np.testing.assert_allclose(modal_damping(rig, 0.03), rig.D, rtol=1e-12, atol=1e-15)

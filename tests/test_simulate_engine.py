@@ -56,7 +56,7 @@ def reference(name: str, modes: int):
 
 def _energy_cases():
     t1 = model("table1")
-    two = model("two-link")
+    two = model("two-link", 2)
     lump = model("paper-eq17")
     return {
         "table1 locked, tip impulse": (t1, dict(x0=tip_impulse(t1, 1e-3, joints="locked"),
@@ -66,8 +66,8 @@ def _energy_cases():
         "table1 free, tip deflection": (t1, dict(x0=tip_deflection(t1, 0.02), joints="free")),
         "table1 free, large joint motion": (t1, dict(x0=np.r_[0.3, 0.01, 0, 0, 0,
                                                            2.0, 0, 0, 0, 0])),
-        "two-link free, large motion": (two, dict(x0=np.r_[0.2, -0.4, 0.01, 0, 0, 0,
-                                                         1.0, -2.0, 0, 0, 0, 0])),
+        "two-link free, large motion": (two, dict(x0=np.r_[0.2, -0.4, 0.01, 0,
+                                                         1.0, -2.0, 0, 0])),
         "paper-eq17 free": (lump, dict(x0=[0.1, 0.01, 0.5, 0.0])),
     }
 
@@ -84,7 +84,7 @@ def test_energy_conserved_adaptive(case):
 
 @pytest.mark.parametrize("name, modes, x0", [
     ("paper-eq17", None, [0.1, 0.01, 0.5, 0.0]),
-    ("table1", 1, [0.3, 0.01, 2.0, 0.0]),
+    ("table1", 2, [0.3, 0.01, 0.0, 2.0, 0.0, 0.0]),
 ])
 def test_rk4_energy_error_shrinks_with_its_order(name, modes, x0):
     """Fixed-step RK4 (4th order) with all modes resolved: the energy error falls by
@@ -340,8 +340,9 @@ def test_joint_limit_lock_is_a_plastic_impact(method):
 
 
 def test_failed_integration_keeps_the_partial_result():
-    """RK4 far beyond its stability limit blows up; the samples before are kept."""
-    m = model("table1", 6)
+    """RK4 beyond its stability limit (omega h = 4.7 for the 372 Hz mode) blows up; the
+    samples before are kept."""
+    m = model("table1")
     x0 = tip_impulse(m, 1e-3, joints="free")
     res = simulate(m, 1.0, x0=x0, method="rk4", dt=2e-3, substeps=1)
     assert res.status == "failed" and not res.success
@@ -351,12 +352,12 @@ def test_failed_integration_keeps_the_partial_result():
 
 
 def test_auto_substeps_keep_rk4_stable():
-    m = model("table1", 6)
+    m = model("table1")
     x0 = tip_impulse(m, 1e-3, joints="free")
     res = simulate(m, 0.2, x0=x0, method="rk4", dt=2e-3)
     assert res.status == "success"
-    # highest free mode ~1.3 kHz: omega h <= 2.5 needs >= 7 substeps at 2 ms
-    assert res.metadata["substeps"] >= 7
+    # highest free mode 372 Hz: omega h = 4.7 at 2 ms, <= 2.5 needs 2 substeps
+    assert res.metadata["substeps"] == 2
 
 
 @pytest.mark.parametrize("kwargs, message", [

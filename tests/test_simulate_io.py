@@ -146,7 +146,7 @@ def test_cli_bad_input_is_one_line_exit_2(tmp_path, capsys, args, message):
 
 def test_cli_failed_run_saves_the_partial_result(tmp_path, capsys):
     out = tmp_path / "fail.csv"
-    rc = main(["simulate", "-p", "table1", "-n", "6", "-T", "1", "--tip-impulse", "1e-3",
+    rc = main(["simulate", "-p", "table1", "-T", "1", "--tip-impulse", "1e-3",
                "--method", "rk4", "--dt", "2e-3", "--substeps", "1", "--out", str(out)])
     err = capsys.readouterr().err
     assert rc == 1

@@ -37,6 +37,8 @@ def _import_numba():
 
 
 _NUMBA = _import_numba()
+_OPTIONS_TAG = "nogil fastmath=contract,arcp,nsz"  # part of the kernel file names: a change
+# of the compile options must not reuse machine code cached under the old ones
 
 
 def available() -> bool:
@@ -66,7 +68,10 @@ def njit(fn=None, *, signature: str | None = None, cache: bool = True,
     def wrap(f):
         if _NUMBA is None:
             return f
-        opts = {"cache": cache, "nogil": True, "inline": inline}
+        # FMA contraction and reciprocal division: ~20 % faster kernels; no flag that lets
+        # LLVM assume finite values (the integrators test for inf/nan)
+        opts = {"cache": cache, "nogil": True, "inline": inline,
+                "fastmath": {"contract", "arcp", "nsz"}}
         if signature is not None:
             return _NUMBA.njit(signature, **opts)(f)
         return _NUMBA.njit(**opts)(f)
@@ -98,7 +103,7 @@ def write_module(stem: str, source: str) -> Path:
     The name carries a hash of the content (and of the back end), so an existing file is
     never rewritten: rewriting would change its time stamp and invalidate numba's cache.
     """
-    digest = hashlib.sha1((source + backend()).encode()).hexdigest()[:12]
+    digest = hashlib.sha1((source + backend() + _OPTIONS_TAG).encode()).hexdigest()[:12]
     path = jit_dir() / f"{stem}_{digest}.py"
     if not path.exists():
         tmp = path.with_suffix(f".tmp{os.getpid()}")

@@ -23,6 +23,7 @@ from ..model.derive import model_key
 J_TORQUE, J_LOCKED, J_PRESCRIBED, J_ACCEL, J_TORQUE_EXT = 0, 1, 2, 3, 4
 LIM_NONE, LIM_STOP, LIM_LOCK = 0, 1, 2
 FLAG_BASE_MOVING = 1
+FLAG_DAMPED = 2
 
 _MODULES: dict[str, ModuleType] = {}
 _MODEL_DECORATOR = "@njit(inline='always')"
@@ -177,7 +178,8 @@ def pack(model: NumericModel, modes: np.ndarray, terms: list[tuple[int, int, np.
     nt = len(terms)
     ci = np.concatenate([
         np.asarray(modes, np.int64),
-        np.array([FLAG_BASE_MOVING if base_moving else 0, nt], np.int64),
+        np.array([(FLAG_BASE_MOVING if base_moving else 0)
+                  | (FLAG_DAMPED if np.any(np.asarray(D) != 0) else 0), nt], np.int64),
         np.array([k for _, k, _ in terms], np.int64),
         np.array([c for c, _, _ in terms], np.int64),
         np.array(offs, np.int64)]).astype(np.int64)

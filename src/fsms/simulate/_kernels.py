@@ -38,6 +38,7 @@ CI_FLAGS = NL
 CI_NT = NL + 1
 CI_TERMS = NL + 2
 FLAG_BASE_MOVING = 1
+FLAG_DAMPED = 2
 
 # joint modes
 J_TORQUE = 0      # torque from the signal channel (a free joint has no terms: torque 0)
@@ -221,6 +222,7 @@ def accel(t, x, x0, cf, ci, wk, hold, u_ext, a_ext, out, o0):
     for i in range(1, 5):
         wk[W_BASE + i] = 0.0
     moving = nt > 0 and (ci[CI_FLAGS] & FLAG_BASE_MOVING) != 0
+    damped = (ci[CI_FLAGS] & FLAG_DAMPED) != 0
     if moving:
         wk[W_BASE] += wk[W_CH + 3 * CH_R]
         wk[W_BASE + 1] = wk[W_CH + 3 * CH_R + 1]
@@ -236,7 +238,10 @@ def accel(t, x, x0, cf, ci, wk, hold, u_ext, a_ext, out, o0):
         if HAS_BASE and moving:
             s += wk[W_FB + i]
         for j in range(N):
-            s -= cf[OFF_K + i * N + j] * wk[W_QS + j] + cf[OFF_D + i * N + j] * wk[W_QDS + j]
+            s -= cf[OFF_K + i * N + j] * wk[W_QS + j]
+        if damped:
+            for j in range(N):
+                s -= cf[OFF_D + i * N + j] * wk[W_QDS + j]
         for j in range(NL):
             s += cf[OFF_B + i * NL + j] * wk[W_U + j]  # u = 0 for locked/prescribed joints
         wk[W_R + i] = s
@@ -270,6 +275,8 @@ def accel(t, x, x0, cf, ci, wk, hold, u_ext, a_ext, out, o0):
 @njit
 def rhs(cf, ci, t, x):
     """x' = f(t, x) with inputs from the signal channels (the fast path seen from Python)."""
+    if x.shape[0] != NX:
+        raise ValueError("x has the wrong size")
     wk = np.empty(W_SIZE)
     dx = np.empty(NX)
     accel(t, x, 0, cf, ci, wk, False, wk, wk, dx, 0)
@@ -279,6 +286,8 @@ def rhs(cf, ci, t, x):
 @njit
 def rhs_ext(cf, ci, t, x, u_ext, a_ext, hold):
     """x' = f(t, x) with torques / accelerations given from outside (Python callables)."""
+    if x.shape[0] != NX:
+        raise ValueError("x has the wrong size")
     wk = np.empty(W_SIZE)
     dx = np.empty(NX)
     accel(t, x, 0, cf, ci, wk, hold, u_ext, a_ext, dx, 0)
@@ -288,6 +297,8 @@ def rhs_ext(cf, ci, t, x, u_ext, a_ext, hold):
 @njit
 def jacobian(cf, ci, t, x, u_ext, a_ext, hold):
     """df/dx by central differences of the compiled right-hand side (2 NX evaluations)."""
+    if x.shape[0] != NX:
+        raise ValueError("x has the wrong size")
     wk = np.empty(W_SIZE)
     J = np.empty((NX, NX))
     fp = np.empty(NX)

@@ -728,8 +728,8 @@ def simulate(model: NumericModel, duration: float, *, x0=None, q0=None, qd0=None
         initial angle, rad) or a sequence per joint, a :class:`MotionFunction`, or an
         :class:`AccelerationLaw` (state feedback, e.g. the paper's eq. 19)
     base : :class:`BaseMotion` of the macro manipulator (formulation 'full')
-    damping : None (the rig's beam damping ratio), modal damping ratio(s) of the bare
-        beam's modes, or a full n x n matrix D
+    damping : None (the rig's ``beam.damping_ratio``), modal damping ratio(s) of the beam's
+        modes with the arm locked (one, or one per mode), or a full n x n matrix D
     method : 'adaptive' (= 'dop853'), 'rk45', 'rk4' (fixed step ``dt``, torque held over
         each step), 'stiff' (= 'radau'), 'bdf', 'lsoda'
     dt : s, sample interval of the result; for 'rk4' also the zero-order-hold period

@@ -5,7 +5,8 @@
 - :func:`tip_deflection`: the tip is pulled aside and released: the static deflection
   under a tip force, ``K_ff q_f = F dw(L_f)/dq_f``, scaled to the requested displacement.
 - :class:`BaseMotion`: slew and radial motion of the cylindrical macro manipulator.
-- :func:`modal_damping`: a damping matrix giving chosen ratios to the bare beam's modes.
+- :func:`modal_damping`: a damping matrix giving chosen ratios to the beam's modes (arm
+  locked, as ``beam.damping_ratio``).
 """
 
 from __future__ import annotations
@@ -126,8 +127,10 @@ def tip_deflection(model: NumericModel, deflection: float, *, q0=None) -> np.nda
 
 
 def modal_damping(model: NumericModel, zeta) -> np.ndarray:
-    """Viscous damping matrix D giving the ratios ``zeta`` (one number, or one per mode) to
-    the modes of the bare clamped-free beam (the lumped formulation: its single mode)."""
+    """Viscous damping matrix D giving the ratios ``zeta`` (one number, or one per mode in
+    order of frequency) to the modes of the beam with the micro joints locked at q = 0 --
+    the convention of ``beam.damping_ratio`` (docs/decisions.md D5), so ``damping=0.02``
+    equals a rig file with ``damping_ratio = 0.02``.  Lumped formulation: its one mode."""
     nl, nm = model.n_links, model.n_modes
     z = np.atleast_1d(np.asarray(zeta, dtype=float))
     if z.size == 1:
@@ -143,11 +146,10 @@ def modal_damping(model: NumericModel, zeta) -> np.ndarray:
         return D
     from scipy.linalg import eigh
 
-    from ..model.basis import beam_constants
-
-    bc = beam_constants(p.beam, p.model.basis, nm)
-    lam, phi = eigh(bc.stiffness, bc.mass)  # mass-normalised: phi^T M phi = I
+    M_ff = model.mass_matrix(np.zeros(model.n))[nl:, nl:]
+    K_ff = np.asarray(model.K)[nl:, nl:]
+    lam, phi = eigh(K_ff, M_ff)  # ascending; mass-normalised: phi^T M phi = I
     omega = np.sqrt(np.clip(lam, 0.0, None))
-    mp = bc.mass @ phi
+    mp = M_ff @ phi
     D[nl:, nl:] = mp @ np.diag(2.0 * z * omega) @ mp.T
     return D

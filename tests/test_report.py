@@ -69,10 +69,13 @@ def test_summary_keys(report):
                 "simulation"):
         assert key in summary
     # keys of sections still pending are absent, never filled with made-up numbers
-    for key in ("zeta_open", "zeta_closed_mismatched", "zeta_closed_matched",
-                "identified_modes"):
-        section = "identification" if key == "identified_modes" else "decay"
-        assert (key in summary) == (section in summary["sections"]["done"])
+    sections = {"identified_modes": "identification", "zeta_open": "decay",
+                "zeta_closed_mismatched": "closed-loop decays",
+                "zeta_closed_matched": "closed-loop decays"}
+    for key, section in sections.items():
+        assert (key in summary) == (section in summary["sections"]["done"]), key
+        if section in summary["sections"]["pending"]:
+            assert key not in summary
     rows = {r["key"]: r for r in summary["paper_vs_fsms"]}
     assert set(rows) == {pn.key for pn in PAPER_NUMBERS}
     for r in rows.values():
@@ -132,6 +135,19 @@ def test_convergence_against_reference(report):
         np.testing.assert_allclose(summary["convergence"]["exact_hz"][joint], ex, rtol=1e-12)
     err = summary["convergence"]["relative_error"]["locked"]["polynomial"]
     assert abs(err[-1][0]) < 1e-10 and abs(err[-1][1]) < 1e-8  # N = 8: converged
+
+
+def test_identification_and_decay(report):
+    """The virtual rig's identified modes and open-loop damping against the rig's model."""
+    s = report[1]
+    ident = s["identification"]
+    for sensor, modes in ident["matched"].items():
+        for mode, f_model in zip(modes, ident["model_hz"]):
+            assert abs(mode["f_hz"] - f_model) < 0.05 * f_model, (sensor, mode, f_model)
+            assert mode in s["identified_modes"][sensor]
+    # unitau: beam damping 0.017 on the locked modes, the servo's share makes 0.018 (Fig. 8)
+    assert 0.016 < s["zeta_open"] < 0.020
+    assert s["decay"]["duration_s"] == 32.29
 
 
 def test_simulation_damps(report):

@@ -57,14 +57,10 @@ __all__ = ["PENDING", "SECTIONS", "Section", "paper_report", "section_convergenc
 
 #: Sections not in the report yet, and what each needs.
 PENDING: dict[str, str] = {
-    "identification": "random-noise excitation of the virtual unitau rig (servo, sensors, "
-                      "nonlinear model) recorded as a Record, then fsms.identify: FRFs of pot, "
-                      "acc, gauge with the identified models (Figs. 5-7), modes with intervals "
-                      "-> identified_modes",
-    "decay": "impulse decays of the virtual unitau rig without and with the control law, "
-             "with a mismatched and a matched design model (Figs. 8-9), damping from "
-             "fsms.identify.damping_from_decay -> zeta_open, zeta_closed_mismatched, "
-             "zeta_closed_matched",
+    "closed-loop decays": "impulse decays of the virtual unitau rig with the control law (Fig. "
+                          "9), designed on a mismatched model (the paper's case) and on the "
+                          "rig itself -> zeta_closed_mismatched, zeta_closed_matched; needs the "
+                          "closed-loop run with the velocity servo (fsms control)",
 }
 
 CONVERGENCE_NS = (1, 2, 3, 4, 6, 8)
@@ -321,42 +317,36 @@ def section_simulation(out: Path, zeta: float = SIM_ZETA, deflection: float = SI
     """Sec. 4, Figs. 2-4: the printed model (eqs. 17-18) under the control law of eq. 19."""
     from .. import build_model, load_params
     from ..control.laws import CouplingDamping
-    from ..identify import damping_from_decay
-    from ..simulate import AccelerationLaw, simulate, tip_deflection
+    from ..control.run import closed_loop, decay_metrics, open_loop_controller
+    from ..simulate import tip_deflection
 
     sec = Section("simulation", "Simulation of the control law (sec. 4, eqs. 17-19; Figs. 2-4)")
     m = build_model(load_params("paper-eq17"))
-    n = m.n
     dt = 1e-3
     law = CouplingDamping(m, dt, zeta=zeta, form="acceleration", estimator="ideal",
                           k_home=0.0)
     x0 = tip_deflection(m, deflection)
-    controlled = simulate(m, duration, x0=x0, joints="prescribed", dt=dt,
-                          prescribed=AccelerationLaw(lambda t, x: law.joint_command(x[:n], x[n:]),
-                                                     label="eq. 19"))
-    free = simulate(m, duration, x0=x0, joints="locked", dt=dt)
-    fs = 1.0 / dt
+    runs = {"controlled": closed_loop(m, law, duration, x0=x0),
+            "locked": closed_loop(m, open_loop_controller(law), duration, x0=x0)}
     est = {}
-    for name, res in (("controlled", controlled), ("locked", free)):
-        if not res.success:
-            raise RuntimeError(f"simulation '{name}' failed: {res.status}")
-        qf = np.asarray(res["q_f1"])
-        if np.ptp(qf) > 0:
-            d = damping_from_decay(qf, fs, method="nls")
-            est[name] = {"f_hz": d.modes[0].f_hz, "zeta": d.modes[0].zeta,
-                         "zeta_ci": list(d.modes[0].zeta_ci)}
+    for name, res in runs.items():
+        if not res.sim.success:
+            raise RuntimeError(f"simulation '{name}' failed: {res.sim.status}")
+        est[name] = decay_metrics(res)
     g = float(law.g[0])
+    controlled = runs["controlled"].sim
     sec.numbers["simulation"] = {
         "model": "paper-eq17", "law": "eq. 19 (coupling-momentum damping, acceleration form)",
-        "zeta_design": zeta, "gain_per_s": g, "G_f": g * float(m.mass_matrix(x0[:n])[1, 1]),
-        "tip_deflection_m": deflection, "duration_s": duration, "estimated": est,
-        "q_r_max_rad": float(np.max(np.abs(controlled["q_r1"]))),
-        "q_r_final_rad": float(controlled["q_r1"][-1]),
+        "zeta_design": zeta, "gain_per_s": g,
+        "G_f": g * float(m.mass_matrix(x0[:m.n])[1, 1]),
+        "tip_deflection_m": deflection, "duration_s": duration, "dt_s": dt,
+        "estimated": est, "q_r_final_rad": float(controlled["q_r1"][-1]),
     }
     plt = _plt()
     t = np.asarray(controlled["t"])
     fig, ax = plt.subplots(figsize=(7, 3.2))
-    ax.plot(t, np.asarray(free["q_f1"]) * 1e3, color="0.7", lw=0.8, label="joint locked")
+    ax.plot(t, np.asarray(runs["locked"].sim["q_f1"]) * 1e3, color="0.7", lw=0.8,
+            label="joint held (law off)")
     ax.plot(t, np.asarray(controlled["q_f1"]) * 1e3, label="eq. 19 control")
     ax.set_xlabel("t [s]")
     ax.set_ylabel("q_f [mm]")
@@ -372,17 +362,163 @@ def section_simulation(out: Path, zeta: float = SIM_ZETA, deflection: float = SI
     fig.tight_layout()
     sec.figures["Fig. 4: joint angle q_r(t) under the control law"] = _save(
         fig, out / "fig4_qr.png")
-    rows = [[k, v["f_hz"], v["zeta"], f"{v['zeta_ci'][0]:.4g} .. {v['zeta_ci'][1]:.4g}"]
-            for k, v in est.items()]
+    rows = [[k, v["f_hz"], v["zeta"], v["peak_joint_rad"]] for k, v in est.items()]
     sec.body += [
         _p(f"The model of eqs. 17-18 (preset paper-eq17) released from a {deflection * 1e3:g} mm "
-           f"tip deflection, with the joint locked and under eq. 19, "
-           f"q_r'' = M_fr^+ (G_f q_f' - N_fr q_r'), with G_f chosen for a damping ratio of "
-           f"{zeta:g} (the paper does not print its gain): G_f = "
+           "tip deflection, with the joint held and under eq. 19, "
+           "q_r'' = M_fr^+ (G_f q_f' - N_fr q_r'), sampled at "
+           f"{1 / dt:g} Hz (fsms.control.run.closed_loop), with G_f chosen for a damping ratio "
+           f"of {zeta:g} (the paper does not print its gain): G_f = "
            f"{sec.numbers['simulation']['G_f']:.4g} N s/m. The joint's acceleration is "
            "prescribed (a stiff servo), as in the paper's simulation scheme (Fig. 2). Damping "
-           "estimated from the simulated q_f by a damped-sinusoid fit:"),
-        _table(["run", "f [Hz]", "zeta", "90 % interval"], rows),
+           "estimated from the simulated q_f (fsms.control.run.decay_metrics):"),
+        _table(["run", "f [Hz]", "zeta", "peak joint motion [rad]"], rows),
+    ]
+    return sec
+
+
+IDENT_RATE_HZ = 500.0     # sampling rate of the identification record
+IDENT_DURATION = 60.0     # s of random-noise excitation
+IDENT_NOISE_V = 1e-3      # V rms of white noise added to each sensor record
+IDENT_ORDERS = {"acc": (6, 5), "gauge": (6, 4)}  # (poles, zeros) fitted over 0.5-40 Hz
+PLANT_SUBSTEP_HZ = 5000.0  # RK4 rate of the virtual rig (h |lambda_max| = 1 for unitau)
+
+
+def _virtual_plant(rig):
+    from ..realtime.daq.virtual import VirtualPlant
+
+    return VirtualPlant(rig, substep_hz=PLANT_SUBSTEP_HZ)
+
+
+def section_identification(out: Path, duration: float = IDENT_DURATION,
+                           seed: int = 1) -> Section:
+    """Sec. 5, Figs. 5-7: random-noise identification on the virtual unitau rig."""
+    import warnings
+
+    from .. import build_model, load_params
+    from ..identify import Record, fit_tf, frf_from_record
+    from ..identify.plot import plot_frf
+    from ..linear import transfer_function
+    from ..realtime.experiments import NoiseExcitation
+
+    sec = Section("identification", "Random-noise identification on the virtual unitau rig "
+                  "(sec. 5; Figs. 5-7)")
+    rig = load_params("unitau")
+    plant = _virtual_plant(rig)
+    fs = IDENT_RATE_HZ
+    n = int(round(duration * fs))
+    exc = NoiseExcitation(rms=1.0, f_lo=0.5, f_hi=60.0, seed=seed)
+    exc.prepare(fs, duration, rig)
+    u = np.zeros(n)
+    y = np.zeros((3, n))
+    meas = {"pot": 0.0}
+    for k in range(n):
+        u[k] = exc.at(k, k / fs, {"q_r1": meas["pot"] / rig.sensors.pot_gain})[0]
+        meas = plant.step(1.0 / fs, u[k])
+        y[:, k] = [meas[s] for s in SENSORS]
+    y += IDENT_NOISE_V * np.random.default_rng(seed).standard_normal(y.shape)
+    rec = Record(fs, {"Va": u, **{s: y[i] for i, s in enumerate(SENSORS)}},
+                 units={"Va": "V", **{s: "V" for s in SENSORS}}, source="virtual unitau rig")
+    frf = frf_from_record(rec, "Va", list(SENSORS), nperseg=4096)
+    model = build_model(rig)
+    identified: dict[str, list[dict]] = {}
+    fits = {}
+    for s, (npol, nzer) in IDENT_ORDERS.items():
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", RuntimeWarning)
+            fit = fit_tf(frf, npol, nzer, output=s, fmin=0.5, fmax=40.0)
+        fits[s] = fit
+        identified[s] = [md.to_dict() for md in fit.modes]
+    for s in SENSORS:
+        fig = plot_frf(frf, [fits[s]] if s in fits else [], output=s,
+                       title=f"virtual unitau rig: {s} / Va")
+        h = transfer_function(model, "Va", s)
+        ax = fig.axes[0]
+        fm = frf.f[frf.f > 0]
+        ax.semilogx(fm, 20 * np.log10(np.abs(h(2j * np.pi * fm))), color="0.5", lw=0.8,
+                    ls=":", label="unitau model")
+        ax.legend(fontsize=7)
+        fig_no = {"pot": 5, "acc": 6, "gauge": 7}[s]
+        sec.figures[f"Fig. {fig_no}: measured FRF {s} / Va"
+                    + (f" with the identified model ({IDENT_ORDERS[s][0]} poles, "
+                       f"{IDENT_ORDERS[s][1]} zeros)" if s in fits else
+                       " with the model's transfer function")] = _save(
+            fig, out / f"fig{fig_no}_{s}_frf.png")
+    # the identified mode nearest each of the model's two lowest modes (a fit may add
+    # spurious, wide-interval pairs: they are in identified_modes, not here)
+    ref = [md["f_hz"] for md in transfer_function(model, "Va", "gauge").modes()[:2]]
+    matched = {s: [min(ms, key=lambda md, f=f: abs(md["f_hz"] - f) / f
+                       + (md["f_ci"][1] - md["f_ci"][0]) / f) for f in ref]
+               for s, ms in identified.items() if ms}
+    sec.numbers["identified_modes"] = identified
+    sec.numbers["identification"] = {
+        "rig": "unitau", "fs_hz": fs, "duration_s": duration, "excitation":
+        exc.config(), "sensor_noise_V": IDENT_NOISE_V, "nperseg": 4096, "band_hz": [0.5, 40.0],
+        "orders": {k: list(v) for k, v in IDENT_ORDERS.items()},
+        "fit_percent": {k: f.fit_percent for k, f in fits.items()},
+        "matched": matched, "model_hz": ref,
+    }
+    rows = []
+    for s, modes_ in identified.items():
+        for md in modes_:
+            rows.append([s, md["f_hz"], f"{md['f_ci'][0]:.4g} .. {md['f_ci'][1]:.4g}",
+                         md["zeta"], f"{md['zeta_ci'][0]:.3g} .. {md['zeta_ci'][1]:.3g}"])
+    sec.body += [
+        _p(f"The virtual unitau rig (nonlinear model, velocity servo, sensor chain; "
+           f"fsms.realtime.daq.virtual.VirtualPlant) excited by {duration:g} s of band-limited "
+           "random noise on Va (fsms.realtime.experiments.NoiseExcitation, 1 V rms, 0.5-60 Hz), "
+           f"sampled at {fs:g} Hz with {IDENT_NOISE_V * 1e3:g} mV of sensor noise. H1 FRFs "
+           "(Welch, 4096-sample segments) and rational fits over 0.5-40 Hz (fsms.identify.fit_tf)"
+           "; modes with 90 % intervals:"),
+        _table(["sensor", "f [Hz]", "90 % interval", "zeta", "90 % interval"], rows),
+        _p("The potentiometer FRF is shown with the model's transfer function only: a rational "
+           "fit of pot / Va (a rigid-body integrator carrying a weak 25 Hz pair) does not "
+           "converge reliably yet."),
+    ]
+    return sec
+
+
+DECAY_DURATION = 32.29   # s: the record length of the paper's Figs. 8-9
+DECAY_IMPULSE = 0.15     # N s tap on the beam tip
+DECAY_RATE_HZ = 1000.0
+
+
+def section_decay(out: Path, duration: float = DECAY_DURATION) -> Section:
+    """Sec. 5, Fig. 8: impulse decay of the virtual unitau rig with the controller off."""
+    from .. import load_params
+    from ..identify import damping_from_decay
+    from ..identify.plot import plot_decay
+
+    sec = Section("decay", "Impulse decay of the virtual unitau rig (sec. 5; Fig. 8)")
+    rig = load_params("unitau")
+    plant = _virtual_plant(rig)
+    fs = DECAY_RATE_HZ
+    n = int(round(duration * fs))
+    t_tap = 0.5
+    g = np.zeros(n)
+    for k in range(n):
+        if k == int(t_tap * fs):
+            plant.tap(DECAY_IMPULSE)
+        g[k] = plant.step(1.0 / fs, 0.0)["gauge"]
+    g += IDENT_NOISE_V * np.random.default_rng(2).standard_normal(n)
+    fit = damping_from_decay(g, fs, method="nls")
+    mode = fit.modes[0]
+    fig = plot_decay(g, fs, fit, title=f"controller off: {mode.f_hz:.3g} Hz, zeta = "
+                                       f"{mode.zeta:.4f} (time {duration:g} s)")
+    sec.figures["Fig. 8: disturbance response without the active control (strain gauge)"] = \
+        _save(fig, out / "fig8_decay_open.png")
+    sec.numbers["zeta_open"] = float(mode.zeta)
+    sec.numbers["decay"] = {"rig": "unitau", "duration_s": duration, "fs_hz": fs,
+                            "impulse_Ns": DECAY_IMPULSE, "t_tap_s": t_tap, "signal": "gauge",
+                            "open": {**mode.to_dict(), "method": fit.method}}
+    sec.body += [
+        _p(f"The beam tip of the virtual unitau rig tapped with {DECAY_IMPULSE:g} N s (a "
+           f"half-sine pulse) at {t_tap:g} s, Va = 0 (the velocity servo holds the joint), "
+           f"recorded {duration:g} s at {fs:g} Hz. Damping from a damped-sinusoid fit of the "
+           "strain-gauge signal (fsms.identify.damping_from_decay):"),
+        _table(["run", "f [Hz]", "zeta", "90 % interval"],
+               [["controller off", mode.f_hz, mode.zeta,
+                 f"{mode.zeta_ci[0]:.4g} .. {mode.zeta_ci[1]:.4g}"]]),
     ]
     return sec
 
@@ -392,6 +528,8 @@ SECTIONS: tuple[tuple[str, Callable[[Path], Section]], ...] = (
     ("equations", section_equations),
     ("simulation", section_simulation),
     ("transfer", section_transfer),
+    ("identification", section_identification),
+    ("decay", section_decay),
     ("convergence", section_convergence),
 )
 

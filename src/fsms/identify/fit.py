@@ -153,6 +153,8 @@ class _Model:
         return q, dq
 
     def delay_factor(self, tau):
+        if tau == 0:
+            return 1.0
         if self.discrete:
             return np.exp(-1j * self.w * tau)
         return np.exp(-self.x * tau)
@@ -294,17 +296,18 @@ def _jackknife(groups, gf, f, i, model, p, sig, bounds):
     return (G - 1) / G * d.T @ d
 
 
-def _window_kernel(win: np.ndarray, fs: float, half_bins: float = 4.0, per_bin: int = 6):
+def _window_kernel(win: np.ndarray, fs: float, half_bins: int = 4, per_bin: int = 4):
     """Offsets (Hz) and weights of the spectral window |W(nu)|**2 (normalized to sum 1).
 
     ``E[Gxy](f) = integral |W(f - nu)|**2 G(nu) Suu(nu) dnu`` for a stationary process, so
-    for broadband input the Welch H1 estimates the model smoothed by this kernel.
+    for broadband input the Welch H1 estimates the model smoothed by this kernel.  W is
+    sampled at 1/per_bin of a line by one zero-padded FFT of the window.
     """
     n = win.size
-    u = np.arange(-half_bins * per_bin, half_bins * per_bin + 1) / per_bin  # in bins
-    W = np.exp(-2j * np.pi * np.outer(u, np.arange(n)) / n) @ win
-    c = np.abs(W) ** 2
-    return u * fs / n, c / c.sum()
+    Wf = np.fft.fft(win, n * per_bin)
+    k = np.arange(-half_bins * per_bin, half_bins * per_bin + 1)
+    c = np.abs(Wf[k % Wf.size]) ** 2
+    return k / per_bin * fs / n, c / c.sum()
 
 
 def _sandwich(Jr: np.ndarray, rho: tuple[float, ...], K: int,

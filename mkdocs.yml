@@ -22,6 +22,7 @@ nav:
   - Explanation:
       - The model and its assumptions: model.md
       - The paper and fsms: paper.md
+      - Identification methods: identification.md
       - Convergence of the assumed modes: convergence.md
       - Design decisions: decisions.md
   - Benchmarks: benchmarks.md
@@ -52,6 +53,11 @@ plugins:
           paths: [src]
           options:
             docstring_style: numpy
+            # several modules write a free paragraph after `Parameters`; numpydoc reads it
+            # as more parameters. Rendered as text; not worth a build failure.
+            docstring_options:
+              warn_unknown_params: false
+              warn_missing_types: false
             show_source: false
             show_root_heading: true
             show_root_full_path: true

@@ -87,7 +87,9 @@ def main(argv=None) -> int:
     lines += ["", f"Goal: nls and pencil (pencil is refined by the same multi-mode least "
               f"squares) within 1.5x of the bound — **{'met' if ok else 'NOT met'}**. "
               "logdec and Hilbert use only the peaks / the envelope and are less efficient, "
-              "as expected."]
+              "as expected; on this fixed window, which runs far into the noise, the Hilbert "
+              "envelope is biased (with the automatic decay stop both are within 5 %, "
+              "tests/test_identify_decay.py)."]
     text = "\n".join(lines)
     print(text)
     write_section(a.out, "bench_identify_crb", text)

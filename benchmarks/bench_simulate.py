@@ -21,7 +21,8 @@ Measured (1 link / 4 modes, preset ``table1``, ``full`` formulation, unless stat
 4. numba compile time (empty cache, fresh process) and cached reload, 1 link / 4 modes and
    2 links / 6 modes;
 5. energy drift against step size (fixed step) and tolerance (adaptive);
-6. stiff integration of 6- and 12-mode models with 2 % modal damping.
+6. stiff integration of 6- and 12-mode models with 2 % modal damping: compiled DOP853,
+   compiled ROS34PW2, scipy Radau and LSODA.
 """
 
 from __future__ import annotations
@@ -182,6 +183,7 @@ def run(repeat: int, peer_repeat: int) -> dict:
                                                 atol=atol, t_eval=grid), max(1, repeat // 2))
     sol = solve_ivp(f, (0, T), x0, method="RK45", rtol=rtol, atol=atol, t_eval=grid)
     ad["scipy_rk45_fsms_rhs"] = {"wall_s": wall, "runs_s": runs, "rhs_evaluations": sol.nfev}
+    tip_scipy = np.array([m.outputs(y[:n], y[n:])["tip_displacement"] for y in sol.y.T])
     peer_sol = None
 
     def peer_run():
@@ -195,6 +197,8 @@ def run(repeat: int, peer_repeat: int) -> dict:
         ad[key]["max_tip_difference_to_peer_m"] = float(
             np.max(np.abs(r.outputs["tip_displacement"] - tip_peer)))
         ad[key]["ratio_peer_over_fsms"] = ad["peer_rk45"]["wall_s"] / ad[key]["wall_s"]
+    ad["scipy_rk45_fsms_rhs"]["max_tip_difference_to_peer_m"] = float(
+        np.max(np.abs(tip_scipy - tip_peer)))
     ad["tip_amplitude_m"] = float(np.max(np.abs(tip_peer)))
     res["adaptive"] = ad
 
@@ -257,17 +261,21 @@ def run(repeat: int, peer_repeat: int) -> dict:
         fmax = float(lin_modes(mk, None, "free").frequencies_hz[-1])
         D = modal_damping(mk, 0.02)
         xk = tip_deflection(mk, 0.01)
-        row = {"top_mode_hz": fmax}
-        ref_r = None
-        for method in ("adaptive", "stiff", "lsoda"):
-            simulate(mk, 0.005, x0=xk, method=method, damping=D)
-            r = simulate(mk, 1.0, x0=xk, method=method, rtol=1e-6, damping=D)
-            ref_r = ref_r or r
-            row[method] = {"wall_s": r.metadata["wall_time_s"],
-                           "rhs_evaluations": r.metadata["rhs_evaluations"],
-                           "max_tip_difference_m": float(np.max(np.abs(
-                               r.outputs["tip_displacement"]
-                               - ref_r.outputs["tip_displacement"])))}
+        tight = simulate(mk, 1.0, x0=xk, rtol=1e-12, damping=D)
+        row: dict = {"top_mode_hz": fmax}
+        for tol_name, (rt, at) in {"rtol 1e-6": (1e-6, None),
+                                   "rtol 1e-4, atol 1e-8": (1e-4, 1e-8)}.items():
+            for method in ("adaptive", "stiff", "radau", "lsoda"):
+                simulate(mk, 0.005, x0=xk, method=method, damping=D)
+                walls = []
+                for _ in range(3 if method in ("adaptive", "stiff") else 1):
+                    r = simulate(mk, 1.0, x0=xk, method=method, rtol=rt, atol=at, damping=D)
+                    walls.append(r.metadata["wall_time_s"])
+                row[f"{tol_name}|{method}"] = {
+                    "wall_s": statistics.median(walls), "steps": r.metadata["steps"],
+                    "rhs_evaluations": r.metadata["rhs_evaluations"],
+                    "max_tip_error_m": float(np.max(np.abs(
+                        r.outputs["tip_displacement"] - tight.outputs["tip_displacement"])))}
         st[f"{k} modes"] = row
     res["stiff"] = st
     res["load_end"] = _load()
@@ -384,15 +392,21 @@ def report(r: dict) -> str:
             L.append(f"| {name} | {tol} | {d['drift']:.2g} | {d['steps']} | "
                      f"{d['wall_s']:.3f} |")
     L += ["", "## Stiff models", "",
-          "1 s from a released 1 cm tip deflection, 2 % modal damping, rtol 1e-6; difference "
-          "of the tip displacement to the DOP853 run.", "",
-          "| model | top mode [Hz] | method | wall [s] | rhs evaluations | max tip diff [m] |",
-          "|---|---:|---|---:|---:|---:|"]
+          "1 s from a released 1 cm tip deflection, free joint, 2 % modal damping; error = max "
+          "tip-displacement difference to DOP853 at rtol 1e-12.  `stiff` is fsms's compiled "
+          "ROS34PW2 (Rosenbrock-W, order 3, Jacobian by finite differences refreshed every 10 "
+          "steps); `radau`, `lsoda` are scipy's on the compiled rhs and Jacobian.", "",
+          "| model | top mode [Hz] | tolerances | method | wall [s] | rhs evaluations | "
+          "max tip error [m] |",
+          "|---|---:|---|---|---:|---:|---:|"]
     for name, row in r["stiff"].items():
-        for method in ("adaptive", "stiff", "lsoda"):
-            d = row[method]
-            L.append(f"| {name} | {row['top_mode_hz']:.0f} | {method} | {d['wall_s']:.3g} | "
-                     f"{d['rhs_evaluations']} | {d['max_tip_difference_m']:.2g} |")
+        for key, d in row.items():
+            if key == "top_mode_hz":
+                continue
+            tol, method = key.split("|")
+            L.append(f"| {name} | {row['top_mode_hz']:.0f} | {tol} | {method} | "
+                     f"{d['wall_s']:.3g} | {d['rhs_evaluations']} | "
+                     f"{d['max_tip_error_m']:.2g} |")
     return "\n".join(L) + "\n"
 
 

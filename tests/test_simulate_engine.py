@@ -188,14 +188,16 @@ REF_CASES = {
 }
 
 
-@pytest.mark.parametrize("case", list(REF_CASES))
-def test_trajectory_matches_mechanics_reference(case):
+@pytest.mark.parametrize("case, method", [(c, "adaptive") for c in REF_CASES]
+                         + [(c, "stiff") for c in list(REF_CASES)[:2]])
+def test_trajectory_matches_mechanics_reference(case, method):
     name, modes, jmodes, inputs = REF_CASES[case]
     m = model(name, modes)
     ref = reference(name, modes)
     n, nl = m.n, m.n_links
     x0 = tip_deflection(m, 0.01, q0=[0.2] * nl)
-    res = simulate(m, 1.0, x0=x0, joints=jmodes, rtol=1e-10, dt=5e-3, **inputs)
+    res = simulate(m, 1.0, x0=x0, joints=jmodes, rtol=1e-10, dt=5e-3, method=method,
+                   **inputs)
     assert res.status == "success"
     torque = inputs.get("torque")
     torque = (list(torque) if isinstance(torque, list) else [torque]) if torque else [None] * nl
@@ -213,19 +215,22 @@ def test_trajectory_matches_mechanics_reference(case):
     X = sol.y.T
     scale = np.maximum(np.max(np.abs(X), axis=0), 1e-12)
     err = np.max(np.abs(res.x - X), axis=0) / scale
-    assert np.all(err < 1e-7), dict(zip(list(res.dofs) * 2, err))
+    assert np.all(err < (1e-7 if method == "adaptive" else 1e-6)), dict(zip(list(res.dofs) * 2,
+                                                                             err))
     # the torque every joint needed (locked/prescribed) or got (torque)
     u_ref = np.array([f(t, x)[1] for t, x in zip(sol.t, X)])
     tol = 1e-6 * max(np.max(np.abs(u_ref)), 1e-9)
     assert np.max(np.abs(res.u - u_ref)) < tol
 
 
-def test_stiff_method_matches_reference():
-    """Radau (scipy, compiled rhs and Jacobian) on the same trajectory as the reference."""
+@pytest.mark.parametrize("method", ["stiff", "radau", "lsoda"])
+def test_stiff_methods_match_reference(method):
+    """The compiled ROS34PW2 ('stiff') and scipy's Radau and LSODA on the compiled rhs and
+    Jacobian follow the reference trajectory."""
     m = model("table1", 2)
     ref = reference("table1", 2)
     x0 = tip_impulse(m, 1e-3, joints="free")
-    res = simulate(m, 0.5, x0=x0, method="stiff", rtol=1e-9, dt=5e-3)
+    res = simulate(m, 0.5, x0=x0, method=method, rtol=1e-9, dt=5e-3)
     assert res.status == "success"
     f = _ref_rhs(ref, m.n, 1, ["torque"], [None], [None], None, x0[:1])
     sol = solve_ivp(lambda t, x: f(t, x)[0], (0, 0.5), x0, method="DOP853", rtol=1e-11,
@@ -306,7 +311,7 @@ def test_joint_limit_stop_time_matches_reference_event():
     assert res.t[-1] <= t_ref and "limit 0.5" in res.message
 
 
-@pytest.mark.parametrize("method", ["adaptive", "rk4"])
+@pytest.mark.parametrize("method", ["adaptive", "rk4", "stiff"])
 def test_joint_limit_lock_is_a_plastic_impact(method):
     """After the stop the joint stays at the limit; the kinetic energy lost equals
     1/2 dqd^T M dqd (Carnot's theorem for a perfectly plastic impact)."""

@@ -780,6 +780,317 @@ def run_adaptive(method, cf, ci, x0, t0, t1, t_eval, tstops, rtol, atol, h_init,
     return status, ke, t, nsteps, nrej, nfev, h_abs, n_ev, y
 
 
+# ------------------------------------------------------------------ stiff (ROS34PW2)
+
+# Rang & Angermann (2005) ROS34PW2: 4-stage Rosenbrock-W method of order 3 with an
+# embedded order-2 solution, L-stable and stiffly accurate; as a W-method it keeps its
+# order with an approximate Jacobian, so the finite-difference one is enough.
+RW_G = 0.435866521508459
+RW_A = np.array([[0.0, 0.0, 0.0, 0.0],
+                 [0.87173304301691801, 0.0, 0.0, 0.0],
+                 [0.84457060015369423, -0.11299064236484185, 0.0, 0.0],
+                 [0.0, 0.0, 1.0, 0.0]])
+RW_GM = np.array([[0.0, 0.0, 0.0, 0.0],
+                  [-0.87173304301691801, 0.0, 0.0, 0.0],
+                  [-0.90338057013044082, 0.054180672388095326, 0.0, 0.0],
+                  [0.24212380706095346, -1.2232505839045147, 0.54526025533510214, 0.0]])
+RW_B = np.array([0.24212380706095346, -1.2232505839045147, 1.5452602553351020,
+                 0.435866521508459])
+RW_BH = np.array([0.37810903145819369, -0.096042292212423178, 0.5, 0.2179332607542295])
+RW_JAC_REUSE = 10  # accepted steps between Jacobian refreshes
+
+
+@njit
+def _lu_factor(A, piv, n):
+    """LU with partial pivoting in place (row swaps recorded in piv); False if singular."""
+    for k in range(n):
+        p = k
+        big = abs(A[k, k])
+        for i in range(k + 1, n):
+            if abs(A[i, k]) > big:
+                big = abs(A[i, k])
+                p = i
+        piv[k] = p
+        if big == 0.0:
+            return False
+        if p != k:
+            for j in range(n):
+                tmp = A[k, j]
+                A[k, j] = A[p, j]
+                A[p, j] = tmp
+        inv = 1.0 / A[k, k]
+        A[k, k] = inv
+        for i in range(k + 1, n):
+            A[i, k] *= inv
+            f = A[i, k]
+            if f != 0.0:
+                for j in range(k + 1, n):
+                    A[i, j] -= f * A[k, j]
+    return True
+
+
+@njit
+def _lu_apply(A, piv, b, n):
+    for k in range(n):
+        p = piv[k]
+        if p != k:
+            tmp = b[k]
+            b[k] = b[p]
+            b[p] = tmp
+    for i in range(n):
+        s = b[i]
+        for j in range(i):
+            s -= A[i, j] * b[j]
+        b[i] = s
+    for i in range(n - 1, -1, -1):
+        s = b[i]
+        for j in range(i + 1, n):
+            s -= A[i, j] * b[j]
+        b[i] = s * A[i, i]
+
+
+@njit
+def run_rosenbrock(cf, ci, x0, t0, t1, t_eval, tstops, rtol, atol, h_init, max_step,
+                   max_steps, lim, lim_act, X, ev_t, ev_j):
+    """Linearly implicit ROS34PW2 with error control, for stiff models (many beam modes,
+    strong damping).  The Jacobian is formed by forward differences once per step; dense
+    output and event location use the cubic Hermite interpolant of the step.  Same returns
+    as :func:`run_adaptive`."""
+    wk = np.zeros(W_SIZE)
+    J = np.empty((NX, NX))
+    W = np.empty((NX, NX))
+    piv = np.zeros(NX, dtype=np.int64)
+    kst = np.zeros((4, NX))
+    y = x0.copy()
+    ynew = np.empty(NX)
+    ys = np.empty(NX)
+    yi = np.empty(NX)
+    f = np.empty(NX)
+    fnew = np.empty(NX)
+    fs = np.empty(NX)
+    ft = np.empty(NX)
+    g = np.empty(NX)
+    rhs_ = np.empty(NX)
+    t = t0
+    n_eval = t_eval.shape[0]
+    ke = 0
+    nsteps = 0
+    nrej = 0
+    nfev = 1
+    n_ev = 0
+    status = ST_OK
+    if not accel(t, y, 0, cf, ci, wk, False, wk, wk, f, 0):
+        return ST_SINGULAR, 0, t, 0, 0, nfev, 0.0, 0, y
+    while ke < n_eval and t_eval[ke] <= t:
+        for i in range(NX):
+            X[ke, i] = y[i]
+        ke += 1
+    h_abs = h_init
+    if h_abs <= 0.0:
+        d0 = 0.0
+        d1 = 0.0
+        for i in range(NX):
+            sc = atol[i] + abs(y[i]) * rtol
+            d0 += (y[i] / sc) ** 2
+            d1 += (f[i] / sc) ** 2
+        d0 = math.sqrt(d0 / NX)
+        d1 = math.sqrt(d1 / NX)
+        h_abs = 1e-6 if (d0 < 1e-5 or d1 < 1e-5) else 0.01 * d0 / d1
+    h_abs = min(h_abs, max_step, t1 - t0)
+    ks = 0
+    while ks < tstops.shape[0] and tstops[ks] <= t:
+        ks += 1
+    jac_age = RW_JAC_REUSE
+    while t < t1:
+        if nsteps >= max_steps:
+            status = ST_MAX_STEPS
+            break
+        t_bound = t1
+        at_stop = False
+        if ks < tstops.shape[0] and tstops[ks] < t1:
+            t_bound = tstops[ks]
+            at_stop = True
+        min_step = 10.0 * abs(np.nextafter(t, np.inf) - t)
+        h_abs = max(min(h_abs, max_step), min_step)
+        if jac_age >= RW_JAC_REUSE:
+            # forward differences for J = df/dx; as a W-method the scheme keeps its order
+            # with a Jacobian several steps old, so it is refreshed only every few steps
+            for j in range(NX):
+                step = 1.4901161193847656e-08 * max(1.0, abs(y[j]))
+                for i in range(NX):
+                    ys[i] = y[i]
+                ys[j] += step
+                accel(t, ys, 0, cf, ci, wk, False, wk, wk, fs, 0)
+                for i in range(NX):
+                    J[i, j] = (fs[i] - f[i]) / step
+            nfev += NX
+            jac_age = 0
+        # df/dt of the time-dependent inputs, every step
+        dt_ = 1.4901161193847656e-08 * max(1.0, abs(t))
+        if t + dt_ > t_bound:
+            dt_ = -dt_
+        if ci[CI_NT] > 0:
+            accel(t + dt_, y, 0, cf, ci, wk, False, wk, wk, fs, 0)
+            nfev += 1
+            for i in range(NX):
+                ft[i] = (fs[i] - f[i]) / dt_
+        else:
+            for i in range(NX):
+                ft[i] = 0.0
+        accepted = False
+        singular = False
+        rejected = False
+        h = 0.0
+        tnew = t
+        while not accepted:
+            if h_abs < min_step:
+                break
+            tnew = t + h_abs
+            if tnew >= t_bound:
+                tnew = t_bound
+            h = tnew - t
+            h_abs = h
+            t_left = tnew
+            if at_stop and tnew == t_bound:
+                t_left = np.nextafter(tnew, -np.inf)
+            for i in range(NX):
+                for j in range(NX):
+                    W[i, j] = -h * RW_G * J[i, j]
+                W[i, i] += 1.0
+            if not _lu_factor(W, piv, NX):
+                singular = True
+                break
+            finite = True
+            for s in range(4):
+                # stage state and time
+                for i in range(NX):
+                    acc = 0.0
+                    for jj in range(s):
+                        acc += RW_A[s, jj] * kst[jj, i]
+                    ys[i] = y[i] + acc
+                csum = 0.0
+                gsum = RW_G
+                for jj in range(s):
+                    csum += RW_A[s, jj]
+                    gsum += RW_GM[s, jj]
+                ts = t + csum * h
+                if ts > t_left:
+                    ts = t_left
+                if s == 0:
+                    for i in range(NX):
+                        fs[i] = f[i]
+                else:
+                    if not accel(ts, ys, 0, cf, ci, wk, False, wk, wk, fs, 0):
+                        singular = True
+                    nfev += 1
+                for i in range(NX):
+                    acc = 0.0
+                    for jj in range(s):
+                        acc += RW_GM[s, jj] * kst[jj, i]
+                    g[i] = acc
+                for i in range(NX):
+                    acc = 0.0
+                    for j in range(NX):
+                        acc += J[i, j] * g[j]
+                    rhs_[i] = h * fs[i] + h * acc + h * h * gsum * ft[i]
+                _lu_apply(W, piv, rhs_, NX)
+                for i in range(NX):
+                    kst[s, i] = rhs_[i]
+                    if not math.isfinite(rhs_[i]):
+                        finite = False
+            if singular:
+                break
+            err = 0.0
+            for i in range(NX):
+                acc = 0.0
+                acc_e = 0.0
+                for s in range(4):
+                    acc += RW_B[s] * kst[s, i]
+                    acc_e += (RW_B[s] - RW_BH[s]) * kst[s, i]
+                ynew[i] = y[i] + acc
+                sc = atol[i] + max(abs(y[i]), abs(ynew[i])) * rtol
+                err += (acc_e / sc) ** 2
+            err = math.sqrt(err / NX)
+            if not finite or not math.isfinite(err):
+                h_abs *= MIN_FACTOR
+                rejected = True
+                nrej += 1
+                continue
+            if err < 1.0:
+                factor = MAX_FACTOR if err == 0.0 else min(MAX_FACTOR,
+                                                           SAFETY * err ** (-1.0 / 3.0))
+                if rejected:
+                    factor = min(1.0, factor)
+                h_abs *= factor
+                accepted = True
+            else:
+                h_abs *= max(MIN_FACTOR, SAFETY * err ** (-1.0 / 3.0))
+                rejected = True
+                nrej += 1
+        if singular:
+            status = ST_SINGULAR
+            break
+        if not accepted:
+            status = ST_SMALL_STEP
+            break
+        nsteps += 1
+        jac_age += RW_JAC_REUSE if rejected else 1  # a rejection: fresh Jacobian next step
+        if not accel(t_left, ynew, 0, cf, ci, wk, False, wk, wk, fnew, 0):
+            status = ST_SINGULAR
+            break
+        nfev += 1
+        jev, val = _crossing(lim, lim_act, ci, y, ynew)
+        if jev >= 0:
+            a = 0.0
+            b = 1.0
+            sgn = y[jev] - val
+            for _ in range(60):
+                mid = 0.5 * (a + b)
+                if (_hermite(y, ynew, f, fnew, h, mid, jev) - val > 0.0) == (sgn > 0.0):
+                    a = mid
+                else:
+                    b = mid
+            te = t + b * h
+            while ke < n_eval and t_eval[ke] <= te:
+                sfr = (t_eval[ke] - t) / h
+                for i in range(NX):
+                    X[ke, i] = _hermite(y, ynew, f, fnew, h, sfr, i)
+                ke += 1
+            for i in range(NX):
+                yi[i] = _hermite(y, ynew, f, fnew, h, b, i)
+            yi[jev] = val
+            if n_ev < ev_t.shape[0]:
+                ev_t[n_ev] = te
+                ev_j[n_ev] = 2 * jev + (1 if val == lim[jev, 1] else 0)
+            n_ev += 1
+            for i in range(NX):
+                y[i] = yi[i]
+            t = te
+            if lim_act[jev] == LIM_STOP:
+                status = ST_EVENT
+                break
+            impact(cf, ci, y, jev)
+            ci[jev] = J_LOCKED
+            accel(t, y, 0, cf, ci, wk, False, wk, wk, f, 0)
+            nfev += 1
+            jac_age = RW_JAC_REUSE
+            continue
+        while ke < n_eval and t_eval[ke] <= tnew:
+            sfr = (t_eval[ke] - t) / h
+            for i in range(NX):
+                X[ke, i] = _hermite(y, ynew, f, fnew, h, sfr, i)
+            ke += 1
+        t = tnew
+        for i in range(NX):
+            y[i] = ynew[i]
+            f[i] = fnew[i]
+        if at_stop and tnew == t_bound:
+            ks += 1
+            accel(t, y, 0, cf, ci, wk, False, wk, wk, f, 0)
+            nfev += 1
+    return status, ke, t, nsteps, nrej, nfev, h_abs, n_ev, y
+
+
 # ------------------------------------------------------------------ outputs
 
 

@@ -12,12 +12,13 @@
   joint's initial angle, a callable ``fn(t) -> (s, s', s'')``, or state feedback
   :class:`AccelerationLaw` ``fn(t, x) -> qdd_r`` (the paper's eq. 19).
 
-Methods: ``adaptive`` (= ``dop853``, 8th order with error control) and ``rk45`` run in
-compiled loops; ``rk4`` is fixed-step with the torque held over each step (zero-order
-hold, what a sampled controller's D/A output does); ``stiff`` (= ``radau``), ``bdf`` and
-``lsoda`` use scipy's implicit integrators with the compiled right-hand side and Jacobian.
-Inputs given as Python callables also go through scipy (or a Python RK4 loop); they are
-correct, only slower.
+Methods: ``adaptive`` (= ``dop853``, 8th order with error control), ``rk45`` and
+``stiff`` (ROS34PW2, a linearly implicit, L-stable Rosenbrock-W method for models with
+many or strongly damped beam modes) run in compiled loops; ``rk4`` is fixed-step with the
+torque held over each step (zero-order hold, what a sampled controller's D/A output does);
+``radau``, ``bdf`` and ``lsoda`` use scipy's implicit integrators with the compiled
+right-hand side and Jacobian.  Inputs given as Python callables go through scipy (``stiff``
+then means Radau) or a Python RK4 loop; they are correct, only slower.
 """
 
 from __future__ import annotations
@@ -47,7 +48,7 @@ __all__ = ["JOINT_MODES", "METHODS", "AccelerationLaw", "MotionFunction", "rhs_f
 
 JOINT_MODES = ("free", "locked", "torque", "prescribed")
 METHODS = ("adaptive", "dop853", "rk45", "rk4", "stiff", "radau", "bdf", "lsoda")
-_IMPLICIT = {"stiff": "Radau", "radau": "Radau", "bdf": "BDF", "lsoda": "LSODA"}
+_IMPLICIT = {"radau": "Radau", "bdf": "BDF", "lsoda": "LSODA"}
 _MODE_CODE = {"free": be.J_TORQUE, "torque": be.J_TORQUE, "locked": be.J_LOCKED,
               "prescribed": be.J_PRESCRIBED}
 _STATUS = {0: "ok", 1: "event", -1: "small step", -2: "max steps", -3: "non-finite",
@@ -516,9 +517,12 @@ def _run_adaptive_jit(K, code, cf, ci, x0, grid, tstops, rtol, atol, max_step, m
     for ci_idx, (k0, k1) in enumerate(_chunks(n, prog is not None)):
         te = grid[k0:k1 + 1] if ci_idx == 0 else grid[k0 + 1:k1 + 1]
         Xc = np.zeros((te.size, x.size))
-        st, got, t_stop, ns, nr, nf, h, n_ev, y = K.run_adaptive(
-            code, cf, ci, x, float(t_stop), float(grid[k1]), np.ascontiguousarray(te), tstops,
-            rtol, atol, h, max_step, max_steps - steps, lim, act, Xc, ev_t, ev_j)
+        args = (cf, ci, x, float(t_stop), float(grid[k1]), np.ascontiguousarray(te), tstops,
+                rtol, atol, h, max_step, max_steps - steps, lim, act, Xc, ev_t, ev_j)
+        if code == 2:
+            st, got, t_stop, ns, nr, nf, h, n_ev, y = K.run_rosenbrock(*args)
+        else:
+            st, got, t_stop, ns, nr, nf, h, n_ev, y = K.run_adaptive(code, *args)
         steps += ns
         rej += nr
         nfev += nf
@@ -606,8 +610,8 @@ def _run_python(K, method, cf, ci, x0, grid, tstops, rtol, atol, max_step, max_s
 
     from scipy.integrate import solve_ivp
 
-    scipy_method = {"adaptive": "DOP853", "dop853": "DOP853", "rk45": "RK45"}.get(
-        method, _IMPLICIT.get(method))
+    scipy_method = {"adaptive": "DOP853", "dop853": "DOP853", "rk45": "RK45",
+                    "stiff": "Radau"}.get(method, _IMPLICIT.get(method))
     implicit = scipy_method in ("Radau", "BDF", "LSODA")
     zeros = np.zeros(nl)
 
@@ -730,8 +734,8 @@ def simulate(model: NumericModel, duration: float, *, x0=None, q0=None, qd0=None
     base : :class:`BaseMotion` of the macro manipulator (formulation 'full')
     damping : None (the rig's ``beam.damping_ratio``), modal damping ratio(s) of the beam's
         modes with the arm locked (one, or one per mode), or a full n x n matrix D
-    method : 'adaptive' (= 'dop853'), 'rk45', 'rk4' (fixed step ``dt``, torque held over
-        each step), 'stiff' (= 'radau'), 'bdf', 'lsoda'
+    method : 'adaptive' (= 'dop853'), 'rk45', 'stiff' (compiled ROS34PW2), 'rk4' (fixed
+        step ``dt``, torque held over each step), or scipy's 'radau', 'bdf', 'lsoda'
     dt : s, sample interval of the result; for 'rk4' also the zero-order-hold period
     substeps : RK4 steps per sample; 'auto' keeps omega_max h <= 2.5 (stability) with
         omega_max the highest linear mode at q0
@@ -825,7 +829,7 @@ def simulate(model: NumericModel, duration: float, *, x0=None, q0=None, qd0=None
         elif method == "rk4":
             run = _run_rk4_jit(K, cf, ci, x, grid, dt, n_sub, lim, act, prog)
         else:
-            code = 1 if method == "rk45" else 0
+            code = {"rk45": 1, "stiff": 2}.get(method, 0)
             run = _run_adaptive_jit(K, code, cf, ci, x, grid, tstops, rtol, atol_arr,
                                     max_step, max_steps, lim, act, prog)
     finally:

@@ -341,6 +341,7 @@ def section_simulation(out: Path, zeta: float = SIM_ZETA, deflection: float = SI
         "G_f": g * float(m.mass_matrix(x0[:m.n])[1, 1]),
         "tip_deflection_m": deflection, "duration_s": duration, "dt_s": dt,
         "estimated": est, "q_r_final_rad": float(controlled["q_r1"][-1]),
+        "qd_r_final_rad_s": float(controlled["qd_r1"][-1]),
     }
     plt = _plt()
     t = np.asarray(controlled["t"])
@@ -373,6 +374,10 @@ def section_simulation(out: Path, zeta: float = SIM_ZETA, deflection: float = SI
            "prescribed (a stiff servo), as in the paper's simulation scheme (Fig. 2). Damping "
            "estimated from the simulated q_f (fsms.control.run.decay_metrics):"),
         _table(["run", "f [Hz]", "zeta", "peak joint motion [rad]"], rows),
+        _p("Under eq. 19 the joint keeps the rate it has when the vibration has died out "
+           f"({sec.numbers['simulation']['qd_r_final_rad_s']:.3g} rad/s here, Fig. 4): with "
+           "one joint and one mode the law has no freedom left to bring the arm to rest; a "
+           "slow homing term needs a second joint or a compromise on the damping."),
     ]
     return sec
 

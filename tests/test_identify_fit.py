@@ -11,6 +11,7 @@ from fsms.identify import (
     estimate_frf,
     fit_tf,
     frf_from_record,
+    paper_structure,
     read_record,
     simulation_fit,
     stabilization,
@@ -41,6 +42,22 @@ def test_exact_continuous_recovery():
     assert [m.f_hz for m in fit.modes] == pytest.approx([2 * np.sqrt(1), 26.0], rel=1e-8)
     assert [m.zeta for m in fit.modes] == pytest.approx([0.018, 0.018], rel=1e-6)
     assert fit.fit_percent > 99.9999
+
+
+def test_paper_eq13_structure_zero_at_origin():
+    # eq. 13 shape: s K a(s) / ([s a(s) + k b(s)] c(s)); exact data, the zero at s = 0 kept
+    a, b, c = [1.0, 2.0, 900.0], [1.0, 30.0, 400.0], [1.0, 0.45, 158.0]
+    num = np.polymul([5.0, 0.0], a)
+    den = np.polymul(np.polyadd(np.polymul([1.0, 0.0], a), np.polymul([50.0], b)), c)
+    f = np.linspace(0.1, 20, 600)
+    _, H = sg.freqs(num, den, 2 * np.pi * f)
+    fit = fit_tf(_exact_frf(H, f, 100.0), **paper_structure("eq13"))
+    np.testing.assert_allclose(np.sort_complex(fit.poles), np.sort_complex(np.roots(den)),
+                               rtol=1e-6)
+    assert fit.num[-1] == 0.0 and len(fit.num) == 4
+    assert fit.modes[0].f_hz == pytest.approx(np.sqrt(158.0) / 2 / np.pi, rel=1e-7)
+    with pytest.raises(ValueError, match="structure must be one of"):
+        paper_structure("eq15")
 
 
 def test_exact_discrete_recovery_and_delay():

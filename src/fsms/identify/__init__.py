@@ -25,7 +25,7 @@ Frequencies are rad/s in the API; ``fs`` and anything named ``*_hz`` are in Hz.
 
 from .data import DataError, Record, read_frf, read_record, write_frf, write_record
 from .decay import DECAY_METHODS, DecayFit, damping_from_decay, detect_decay_start
-from .fit import TFFit, fit_tf, simulate, simulation_fit
+from .fit import PAPER_STRUCTURES, TFFit, fit_tf, paper_structure, simulate, simulation_fit
 from .frf import ESTIMATORS, FRF, detect_period, estimate_frf, frf_from_record
 from .greybox import GreyBoxFit, fit_greybox
 from .modal import Mode, StabilizationChart, modes_from_poles, stabilization
@@ -39,6 +39,7 @@ __all__ = [
     "FRF",
     "GreyBoxFit",
     "Mode",
+    "PAPER_STRUCTURES",
     "Record",
     "StabilizationChart",
     "TFFit",
@@ -53,6 +54,7 @@ __all__ = [
     "frf_from_record",
     "identify_file",
     "modes_from_poles",
+    "paper_structure",
     "simulate",
     "simulation_fit",
     "stabilization",

@@ -30,9 +30,26 @@ from scipy.optimize import least_squares
 
 from .modal import Mode
 
-__all__ = ["TFFit", "fit_tf", "simulation_fit", "simulate"]
+__all__ = ["PAPER_STRUCTURES", "TFFit", "fit_tf", "paper_structure", "simulation_fit",
+           "simulate"]
 
 _METHODS = ("ml", "sk", "levy")
+
+#: Orders of the paper's analytic transfer functions (sec. 3): eq. 13, strain/modal
+#: coordinate over the servo reference, ``s K_v K_f a(s) / ([s a(s) + K_v K_b b(s)] c(s))``
+#: (a, b, c quadratics): 5 poles, 3 zeros of which one at s = 0; eq. 14, joint velocity
+#: ``eta K_v b(s) / (s a(s) + K_v K_b b(s))``: 3 poles, 2 zeros.  (The factor a(s) shared by
+#: numerator and denominator of eq. 13 is a physical constraint for the grey-box fit.)
+PAPER_STRUCTURES = {"eq13": {"n_poles": 5, "n_zeros": 3, "zeros_at_origin": 1},
+                    "eq14": {"n_poles": 3, "n_zeros": 2, "zeros_at_origin": 0}}
+
+
+def paper_structure(name: str) -> dict:
+    """Keyword arguments of :func:`fit_tf` for paper eq. 13 or 14 (``'eq13'``/``'eq14'``)."""
+    if name not in PAPER_STRUCTURES:
+        raise ValueError(f"structure must be one of {', '.join(PAPER_STRUCTURES)} "
+                         f"(got {name!r})")
+    return dict(PAPER_STRUCTURES[name])
 
 
 @dataclass(frozen=True)

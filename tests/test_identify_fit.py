@@ -104,9 +104,10 @@ def test_coverage_small_seed_study():
     for seed in range(4):
         rng = np.random.default_rng(100 + seed)
         u = rng.standard_normal(t.size)
-        y = sg.lsim((num, den), u, t)[1]
+        y = sg.lsim((num, den), u, t, interp=False)[1]  # input held: exact discrete model
         y = y + rng.standard_normal(t.size) * np.std(y) / 10  # 20 dB SNR
-        fit = fit_tf(estimate_frf(u, y, fs, nperseg=int(50 * fs)), 4, 2, fmin=0.3, fmax=40)
+        fit = fit_tf(estimate_frf(u, y, fs, nperseg=int(50 * fs)), 4, 4, fmin=0.3, fmax=40,
+                     discrete=True)
         m1, m2 = fit.modes
         est = [m1.f_hz, m1.zeta, m2.f_hz, m2.zeta]
         cis = [m1.f_ci, m1.zeta_ci, m2.f_ci, m2.zeta_ci]

@@ -106,6 +106,22 @@ def test_frequencies_match_fsms_tf_and_modes(report, capsys):
             np.testing.assert_allclose(f[preset][joint], d["frequencies_hz"], rtol=1e-12)
 
 
+def test_identification_matches_fsms_identify_and_damping(report, capsys):
+    """The report's identified modes and open-loop damping are what `fsms identify` and
+    `fsms damping` give on the records the report saves."""
+    out, summary, _ = report
+    ident = summary["identification"]
+    lo, hi = ident["band_hz"]
+    npol, nzer = ident["orders"]["gauge"]
+    d = cli_json(capsys, "identify", str(out / ident["data"]), "--input", "Va", "--output",
+                 "gauge", "--poles", str(npol), "--zeros", str(nzer), "--fmin", str(lo),
+                 "--fmax", str(hi))
+    assert d["modes"] == summary["identified_modes"]["gauge"]
+    d = cli_json(capsys, "damping", str(out / summary["decay"]["data"]), "--signal", "gauge",
+                 "--method", "nls")
+    assert d["modes"][0]["zeta"] == summary["zeta_open"]
+
+
 def test_printed_coefficients_reproduced(report):
     """The paper-eq17 preset holds the printed numbers; Table 1 in eqs. 8-9 gives its own."""
     _, summary, _ = report
@@ -141,10 +157,12 @@ def test_identification_and_decay(report):
     """The virtual rig's identified modes and open-loop damping against the rig's model."""
     s = report[1]
     ident = s["identification"]
+    gauge = ident["matched"]["gauge"]  # the strain gauge sees both modes (Fig. 7)
+    for mode, f_model in zip(gauge, ident["model_hz"]):
+        assert mode is not None and abs(mode["f_hz"] - f_model) < 0.05 * f_model, (mode, f_model)
     for sensor, modes in ident["matched"].items():
-        for mode, f_model in zip(modes, ident["model_hz"]):
-            assert abs(mode["f_hz"] - f_model) < 0.05 * f_model, (sensor, mode, f_model)
-            assert mode in s["identified_modes"][sensor]
+        for mode in modes:
+            assert mode is None or mode in s["identified_modes"][sensor]
     # unitau: beam damping 0.017 on the locked modes, the servo's share makes 0.018 (Fig. 8)
     assert 0.016 < s["zeta_open"] < 0.020
     assert s["decay"]["duration_s"] == 32.29

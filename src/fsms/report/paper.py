@@ -385,7 +385,8 @@ def section_simulation(out: Path, zeta: float = SIM_ZETA, deflection: float = SI
 IDENT_RATE_HZ = 500.0     # sampling rate of the identification record
 IDENT_DURATION = 60.0     # s of random-noise excitation
 IDENT_NOISE_V = 1e-3      # V rms of white noise added to each sensor record
-IDENT_ORDERS = {"acc": (6, 5), "gauge": (6, 4)}  # (poles, zeros) fitted over 0.5-40 Hz
+IDENT_ORDERS = {"acc": (6, 5), "gauge": (6, 4)}  # (poles, zeros) of the fits
+IDENT_BAND_HZ = (0.5, 40.0)  # Hz, the lines fitted
 PLANT_SUBSTEP_HZ = 5000.0  # RK4 rate of the virtual rig (h |lambda_max| = 1 for unitau)
 
 
@@ -401,8 +402,7 @@ def section_identification(out: Path, duration: float = IDENT_DURATION,
     import warnings
 
     from .. import build_model, load_params
-    from ..identify import Record, fit_tf, frf_from_record
-    from ..identify.plot import plot_frf
+    from ..identify import Record, frf_file, identify_file, write_record
     from ..linear import transfer_function
     from ..realtime.experiments import NoiseExcitation
 
@@ -424,44 +424,49 @@ def section_identification(out: Path, duration: float = IDENT_DURATION,
     y += IDENT_NOISE_V * np.random.default_rng(seed).standard_normal(y.shape)
     rec = Record(fs, {"Va": u, **{s: y[i] for i, s in enumerate(SENSORS)}},
                  units={"Va": "V", **{s: "V" for s in SENSORS}}, source="virtual unitau rig")
-    frf = frf_from_record(rec, "Va", list(SENSORS), nperseg=4096)
-    model = build_model(rig)
+    data = write_record(rec, out / "identification.h5")
+    # the same calls as `fsms frf` and `fsms identify` on that file
     identified: dict[str, list[dict]] = {}
-    fits = {}
-    for s, (npol, nzer) in IDENT_ORDERS.items():
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore", RuntimeWarning)
-            fit = fit_tf(frf, npol, nzer, output=s, fmin=0.5, fmax=40.0)
-        fits[s] = fit
-        identified[s] = [md.to_dict() for md in fit.modes]
+    fit_percent = {}
     for s in SENSORS:
-        fig = plot_frf(frf, [fits[s]] if s in fits else [], output=s,
-                       title=f"virtual unitau rig: {s} / Va")
-        h = transfer_function(model, "Va", s)
-        ax = fig.axes[0]
-        fm = frf.f[frf.f > 0]
-        ax.semilogx(fm, 20 * np.log10(np.abs(h(2j * np.pi * fm))), color="0.5", lw=0.8,
-                    ls=":", label="unitau model")
-        ax.legend(fontsize=7)
         fig_no = {"pot": 5, "acc": 6, "gauge": 7}[s]
-        sec.figures[f"Fig. {fig_no}: measured FRF {s} / Va"
-                    + (f" with the identified model ({IDENT_ORDERS[s][0]} poles, "
-                       f"{IDENT_ORDERS[s][1]} zeros)" if s in fits else
-                       " with the model's transfer function")] = _save(
-            fig, out / f"fig{fig_no}_{s}_frf.png")
-    # the identified mode nearest each of the model's two lowest modes (a fit may add
-    # spurious, wide-interval pairs: they are in identified_modes, not here)
+        png = out / f"fig{fig_no}_{s}_frf.png"
+        if s in IDENT_ORDERS:
+            npol, nzer = IDENT_ORDERS[s]
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore", RuntimeWarning)
+                d = identify_file(data, "Va", s, npol, nzer, fmin=IDENT_BAND_HZ[0],
+                                  fmax=IDENT_BAND_HZ[1], plot=png)
+            identified[s] = d["modes"]
+            fit_percent[s] = d["fit_percent"]
+            lo, hi = IDENT_BAND_HZ
+            caption = (f"Fig. {fig_no}: measured FRF {s} / Va with the identified model "
+                       f"({npol} poles, {nzer} zeros, {lo:g}-{hi:g} Hz)")
+        else:
+            frf_file(data, "Va", [s], plot=png)
+            caption = f"Fig. {fig_no}: measured FRF {s} / Va"
+        sec.figures[caption] = png
+        _plt().close("all")
+    # the identified mode nearest each of the model's two lowest modes, if one is within
+    # 20 % (a fit may add spare pole pairs: they stay in identified_modes only)
+    model = build_model(rig)
     ref = [md["f_hz"] for md in transfer_function(model, "Va", "gauge").modes()[:2]]
-    matched = {s: [min(ms, key=lambda md, f=f: abs(md["f_hz"] - f) / f
-                       + (md["f_ci"][1] - md["f_ci"][0]) / f) for f in ref]
-               for s, ms in identified.items() if ms}
+
+    def nearest(ms, f):
+        ok = [md for md in ms if abs(md["f_hz"] - f) < 0.2 * f]
+        return min(ok, key=lambda md: abs(md["f_hz"] - f), default=None)
+
+    matched = {s: [nearest(ms, f) for f in ref] for s, ms in identified.items()}
     sec.numbers["identified_modes"] = identified
     sec.numbers["identification"] = {
-        "rig": "unitau", "fs_hz": fs, "duration_s": duration, "excitation":
-        exc.config(), "sensor_noise_V": IDENT_NOISE_V, "nperseg": 4096, "band_hz": [0.5, 40.0],
-        "orders": {k: list(v) for k, v in IDENT_ORDERS.items()},
-        "fit_percent": {k: f.fit_percent for k, f in fits.items()},
-        "matched": matched, "model_hz": ref,
+        "rig": "unitau", "data": data.name, "fs_hz": fs, "duration_s": duration,
+        "excitation": exc.config(), "sensor_noise_V": IDENT_NOISE_V,
+        "band_hz": list(IDENT_BAND_HZ), "orders": {k: list(v) for k, v in IDENT_ORDERS.items()},
+        "fit_percent": fit_percent, "matched": matched, "model_hz": ref,
+        "commands": {s: f"fsms identify {data.name} --input Va --output {s} --poles "
+                        f"{IDENT_ORDERS[s][0]} --zeros {IDENT_ORDERS[s][1]} --fmin "
+                        f"{IDENT_BAND_HZ[0]:g} --fmax {IDENT_BAND_HZ[1]:g}"
+                     for s in IDENT_ORDERS},
     }
     rows = []
     for s, modes_ in identified.items():
@@ -472,13 +477,14 @@ def section_identification(out: Path, duration: float = IDENT_DURATION,
         _p(f"The virtual unitau rig (nonlinear model, velocity servo, sensor chain; "
            f"fsms.realtime.daq.virtual.VirtualPlant) excited by {duration:g} s of band-limited "
            "random noise on Va (fsms.realtime.experiments.NoiseExcitation, 1 V rms, 0.5-60 Hz), "
-           f"sampled at {fs:g} Hz with {IDENT_NOISE_V * 1e3:g} mV of sensor noise. H1 FRFs "
-           "(Welch, 4096-sample segments) and rational fits over 0.5-40 Hz (fsms.identify.fit_tf)"
-           "; modes with 90 % intervals:"),
+           f"sampled at {fs:g} Hz with {IDENT_NOISE_V * 1e3:g} mV of sensor noise, saved as "
+           f"{data.name}. FRFs and rational fits are what `fsms frf` and `fsms identify` give "
+           "on that file (fsms.identify.frf_file, identify_file); modes with 90 % intervals:"),
         _table(["sensor", "f [Hz]", "90 % interval", "zeta", "90 % interval"], rows),
-        _p("The potentiometer FRF is shown with the model's transfer function only: a rational "
-           "fit of pot / Va (a rigid-body integrator carrying a weak 25 Hz pair) does not "
-           "converge reliably yet."),
+        _p("A pole pair far from the model's modes, or with an interval reaching zero "
+           "damping, is the fit's spare order. The potentiometer FRF (a rigid-body integrator "
+           "carrying a weak 25 Hz pair) is shown without a fit: a rational fit of pot / Va "
+           "does not converge reliably yet."),
     ]
     return sec
 
@@ -491,8 +497,7 @@ DECAY_RATE_HZ = 1000.0
 def section_decay(out: Path, duration: float = DECAY_DURATION) -> Section:
     """Sec. 5, Fig. 8: impulse decay of the virtual unitau rig with the controller off."""
     from .. import load_params
-    from ..identify import damping_from_decay
-    from ..identify.plot import plot_decay
+    from ..identify import Record, damping_file, write_record
 
     sec = Section("decay", "Impulse decay of the virtual unitau rig (sec. 5; Fig. 8)")
     rig = load_params("unitau")
@@ -506,24 +511,27 @@ def section_decay(out: Path, duration: float = DECAY_DURATION) -> Section:
             plant.tap(DECAY_IMPULSE)
         g[k] = plant.step(1.0 / fs, 0.0)["gauge"]
     g += IDENT_NOISE_V * np.random.default_rng(2).standard_normal(n)
-    fit = damping_from_decay(g, fs, method="nls")
-    mode = fit.modes[0]
-    fig = plot_decay(g, fs, fit, title=f"controller off: {mode.f_hz:.3g} Hz, zeta = "
-                                       f"{mode.zeta:.4f} (time {duration:g} s)")
-    sec.figures["Fig. 8: disturbance response without the active control (strain gauge)"] = \
-        _save(fig, out / "fig8_decay_open.png")
-    sec.numbers["zeta_open"] = float(mode.zeta)
+    data = write_record(Record(fs, {"gauge": g}, units={"gauge": "V"},
+                               source="virtual unitau rig"), out / "decay_open.h5")
+    png = out / "fig8_decay_open.png"
+    d = damping_file(data, "gauge", method="nls", plot=png)  # what `fsms damping` does
+    _plt().close("all")
+    mode = d["modes"][0]
+    sec.figures["Fig. 8: disturbance response without the active control (strain gauge)"] = png
+    sec.numbers["zeta_open"] = float(mode["zeta"])
     sec.numbers["decay"] = {"rig": "unitau", "duration_s": duration, "fs_hz": fs,
                             "impulse_Ns": DECAY_IMPULSE, "t_tap_s": t_tap, "signal": "gauge",
-                            "open": {**mode.to_dict(), "method": fit.method}}
+                            "data": data.name, "open": {**mode, "method": d["method"]},
+                            "command": f"fsms damping {data.name} --signal gauge --method nls"}
     sec.body += [
         _p(f"The beam tip of the virtual unitau rig tapped with {DECAY_IMPULSE:g} N s (a "
            f"half-sine pulse) at {t_tap:g} s, Va = 0 (the velocity servo holds the joint), "
-           f"recorded {duration:g} s at {fs:g} Hz. Damping from a damped-sinusoid fit of the "
-           "strain-gauge signal (fsms.identify.damping_from_decay):"),
+           f"recorded {duration:g} s at {fs:g} Hz (saved as decay_open.h5). Damping from a "
+           "damped-sinusoid fit of the strain-gauge signal, as `fsms damping` gives it "
+           "(fsms.identify.damping_file):"),
         _table(["run", "f [Hz]", "zeta", "90 % interval"],
-               [["controller off", mode.f_hz, mode.zeta,
-                 f"{mode.zeta_ci[0]:.4g} .. {mode.zeta_ci[1]:.4g}"]]),
+               [["controller off", mode["f_hz"], mode["zeta"],
+                 f"{mode['zeta_ci'][0]:.4g} .. {mode['zeta_ci'][1]:.4g}"]]),
     ]
     return sec
 

@@ -90,3 +90,27 @@ def test_bad_input_exit_2_one_line(capsys, tmp_path, make, args, fragment):
     assert code == 2, (out, err)
     assert err.startswith("error: ") and err.count("\n") == 1, err
     assert fragment in err
+
+
+def test_identify_random_excitation_csv(capsys, tmp_path):
+    # Welch path: white noise through 1/(s^2 + 2 zeta w s + w^2), 5 Hz, zeta 0.05
+    import scipy.signal as sg
+
+    fs, wn, z = 100.0, 2 * np.pi * 5.0, 0.05
+    t = np.arange(40_000) / fs
+    rng = np.random.default_rng(7)
+    u = rng.standard_normal(t.size)
+    y = sg.lsim(([wn**2], [1, 2 * z * wn, wn**2]), u, t)[1]
+    y += rng.standard_normal(t.size) * np.std(y) / 10
+    p = tmp_path / "rand.csv"
+    np.savetxt(p, np.column_stack([t, u, y]), delimiter=",", header="t,v_a,eps", comments="")
+    code, out, err = run(capsys, "identify", p, "--input", "v_a", "--output", "eps",
+                         "--poles", "2", "--zeros", "0", "--fmax", "20", "--json")
+    assert code == 0, err
+    d = json.loads(out)
+    (m,) = d["modes"]
+    assert not d["periodic"]
+    assert m["f_hz"] == pytest.approx(5.0, rel=0.005) and m["zeta"] == pytest.approx(z, rel=0.1)
+    # lsim of the model from rest vs the noisy output: the noise alone caps the fit at
+    # 100 (1 - 0.1 / sqrt(1.01)) = 90.05 % for 20 dB SNR
+    assert d["fit_percent"] == pytest.approx(100 * (1 - 0.1 / np.sqrt(1.01)), abs=0.5)

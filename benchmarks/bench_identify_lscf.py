@@ -91,6 +91,13 @@ def main(argv=None) -> int:
             lines.append(f"| {k} | {n} | {rel[:, j].mean():+.2e} | {rel[:, j].std(ddof=1):.2e} "
                          f"| {np.abs(rel[:, j]).max():.2e} | "
                          f"{1e3 * np.median(tm[k]):.0f} ms |")
+    rz = {k: np.abs(np.mean((np.array(v) - TRUTH) / TRUTH, axis=0)) for k, v in R.items()}
+    lines += ["", f"Largest damping bias: fsms {100 * max(rz['fsms fit_tf (ML)'][[1, 3]]):.2f} %, "
+              f"LSCF {100 * max(rz['sdypy-EMA LSCF'][[1, 3]]):.2f} % — LSCF fits the Welch FRF "
+              "as it is, so the window's leakage (which widens the 2 Hz peak, 0.072 Hz wide, "
+              "seen with 0.02 Hz lines) goes into its damping; fsms fits the window-smoothed "
+              "model (docs/identification.md). fsms is slower per fit (leakage kernel, ML "
+              "iterations, jackknife intervals); LSCF gives no intervals."]
     text = "\n".join(lines)
     print(text)
     write_section(a.out, "bench_identify_lscf", text)

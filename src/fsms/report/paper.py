@@ -387,7 +387,7 @@ IDENT_DURATION = 60.0     # s of random-noise excitation
 IDENT_NOISE_V = 1e-3      # V rms of white noise added to each sensor record
 IDENT_ORDERS = {"acc": (6, 5), "gauge": (6, 4)}  # (poles, zeros) of the fits
 IDENT_BAND_HZ = (0.5, 40.0)  # Hz, the lines fitted
-PLANT_SUBSTEP_HZ = 5000.0  # RK4 rate of the virtual rig (h |lambda_max| = 1 for unitau)
+PLANT_SUBSTEP_HZ = 5000.0  # RK4 rate of the virtual rig (h |lambda_max| < 1 for unitau)
 
 
 def _virtual_plant(rig):

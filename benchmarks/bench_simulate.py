@@ -148,10 +148,17 @@ def run(repeat: int, peer_repeat: int) -> dict:
     assert np.allclose(f(0.0, x_probe), f_peer(0.0, x_probe), rtol=1e-9, atol=1e-9)
 
     # 1. rhs per call ------------------------------------------------------------------
-    rhs = {"fsms_numba_us": _per_call_us(lambda: f(0.0, x_probe), 100_000),
-           "model_python_numpy_us": _per_call_us(
-               lambda: m.accelerations(x_probe[:n], x_probe[n:]), 5_000),
-           "peer_us": _per_call_us(lambda: f_peer(0.0, x_probe), 5_000)}
+    # interleaved rounds, so that load changes hit both sides alike
+    ours, peers, models = [], [], []
+    for _ in range(7):
+        ours.append(_per_call_us(lambda: f(0.0, x_probe), 100_000, repeat=1))
+        peers.append(_per_call_us(lambda: f_peer(0.0, x_probe), 3_000, repeat=1))
+        models.append(_per_call_us(lambda: m.accelerations(x_probe[:n], x_probe[n:]), 3_000,
+                                   repeat=1))
+    rhs = {"fsms_numba_us": statistics.median(ours), "fsms_numba_min_us": min(ours),
+           "peer_us": statistics.median(peers), "peer_min_us": min(peers),
+           "model_python_numpy_us": statistics.median(models),
+           "ratios": [p / o for p, o in zip(peers, ours)]}
     # the pure-Python kernels (the fallback), in a fresh process with FSMS_JIT=0
     code = ("import timeit,numpy as np\nfrom fsms import build_model,load_params\n"
             "from fsms.simulate import rhs_function\nm=build_model(load_params('table1'))\n"
@@ -160,7 +167,7 @@ def run(repeat: int, peer_repeat: int) -> dict:
     out = subprocess.run([sys.executable, "-c", code], env=dict(os.environ, FSMS_JIT="0"),
                          capture_output=True, text=True, check=True)
     rhs["kernels_python_fallback_us"] = float(out.stdout.strip().splitlines()[-1])
-    rhs["ratio_peer_over_fsms"] = rhs["peer_us"] / rhs["fsms_numba_us"]
+    rhs["ratio_peer_over_fsms"] = statistics.median(rhs["ratios"])
     res["rhs"] = rhs
 
     # 2. adaptive, 10 s ----------------------------------------------------------------
@@ -243,7 +250,7 @@ def run(repeat: int, peer_repeat: int) -> dict:
         for dt in (2e-3, 1e-3, 5e-4, 2.5e-4, 1e-4):
             r = simulate(m, T, x0=xs, method="rk4", dt=dt, substeps=1)
             drift["rk4"][name][f"{dt * 1e3:g} ms"] = (r.energy_drift if r.success
-                                                     else f"failed: {r.message[:40]}")
+                                                     else "unstable (run fails)")
         drift["adaptive"][name] = {}
         for tol in (1e-6, 1e-8, 1e-10, 1e-12):
             r = simulate(m, T, x0=xs, rtol=tol)
@@ -309,14 +316,18 @@ def report(r: dict) -> str:
         "",
         "| implementation | us / call |",
         "|---|---:|",
-        f"| fsms `rhs_function` (numba, chosen) | {rhs['fsms_numba_us']:.2f} |",
+        f"| fsms `rhs_function` (numba, chosen) | {rhs['fsms_numba_us']:.2f} (min "
+        f"{rhs['fsms_numba_min_us']:.2f}) |",
         f"| fsms kernels as plain Python (fallback without numba) | "
         f"{rhs['kernels_python_fallback_us']:.0f} |",
         f"| fsms generated model functions + numpy solve (`NumericModel.accelerations`) | "
         f"{rhs['model_python_numpy_us']:.1f} |",
-        f"| peer (lambdify + numpy solve) | {rhs['peer_us']:.1f} |",
+        f"| peer (lambdify + numpy solve) | {rhs['peer_us']:.1f} (min {rhs['peer_min_us']:.1f}) "
+        "|",
         "",
-        f"Ratio peer / fsms: **{rhs['ratio_peer_over_fsms']:.0f}x** (goal >= "
+        "Medians of 7 interleaved rounds (min in brackets).  "
+        f"Ratio peer / fsms (median of the per-round ratios): "
+        f"**{rhs['ratio_peer_over_fsms']:.0f}x** (goal >= "
         f"{GOAL_RHS_RATIO:g}x: {_ok(rhs['ratio_peer_over_fsms'] >= GOAL_RHS_RATIO)}); "
         f"fsms {rhs['fsms_numba_us']:.2f} us (goal <= {GOAL_RHS_US:g} us: "
         f"{_ok(rhs['fsms_numba_us'] <= GOAL_RHS_US)}).  Most of the fsms time is numba's "
@@ -337,9 +348,10 @@ def report(r: dict) -> str:
                        ("fsms_dop853", "fsms compiled DOP853 (default `adaptive`)")):
         d = ad[key]
         ratio = ad["peer_rk45"]["wall_s"] / d["wall_s"]
+        diff = d.get("max_tip_difference_to_peer_m")
         L.append(f"| {label} | {d['wall_s']:.3g} | {d.get('steps', '-')} | "
                  f"{d['rhs_evaluations']} | {ratio:.0f}x | "
-                 f"{d.get('max_tip_difference_to_peer_m', float('nan')):.2g} |")
+                 f"{'-' if diff is None else format(diff, '.2g')} |")
     best = ad["fsms_dop853"]["ratio_peer_over_fsms"]
     L += ["",
           f"Tip amplitude {ad['tip_amplitude_m']:.3g} m.  Goal >= {GOAL_ADAPTIVE_RATIO:g}x: "

@@ -27,6 +27,7 @@ FLAG_DAMPED = 2
 
 _MODULES: dict[str, ModuleType] = {}
 _MODEL_DECORATOR = "@njit(inline='always')"
+_CALLED_DECORATOR = '@njit(signature="int64(float64[::1], float64[::1])")'
 LOAD_TIMES: dict[str, float] = {}
 
 
@@ -136,8 +137,13 @@ def kernel_source(model: NumericModel) -> str:
         _tableaus(),
         "",
     ])
-    flat = flat_functions(_model_source(model), model.n)
-    flat = "\n\n\n".join(_MODEL_DECORATOR + "\n" + f for f in flat.split("\n\n\n"))
+    funcs = flat_functions(_model_source(model), model.n).split("\n\n\n")
+    # each model function twice: inlined into the right-hand side (the hot path), and as a
+    # called function (suffix _c) for the cold paths, which would otherwise each carry
+    # another inlined copy for LLVM to optimise
+    called = [f.replace("_w(cf, wk):", "_c(cf, wk):", 1) for f in funcs]
+    flat = "\n\n\n".join([_MODEL_DECORATOR + "\n" + f for f in funcs]
+                         + [_CALLED_DECORATOR + "\n" + f for f in called])
     marker = "# @@MODEL_FUNCTIONS@@"
     if marker not in template:  # pragma: no cover - a broken template
         raise RuntimeError("kernel template lacks the model-functions marker")

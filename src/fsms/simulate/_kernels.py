@@ -95,7 +95,8 @@ SAFETY = 0.9
 MIN_FACTOR = 0.2
 MAX_FACTOR = 10.0
 
-# the flat model functions mm_w, vt_w, bf_w, out_w are inserted at the next line
+# the flat model functions mm_w, vt_w, bf_w, out_w (inlined) and mm_c, vt_c, bf_c, out_c
+# (called) are inserted at the next line
 # @@MODEL_FUNCTIONS@@
 
 
@@ -248,7 +249,7 @@ def accel(t, x, x0, cf, ci, wk, hold, u_ext, a_ext, out, o0):
     if nknown == 0:
         ok = _chol_solve(wk, W_M, W_R, N)
         if not ok:  # not positive definite (should not happen): retry with pivoting
-            mm_w(cf, wk)
+            mm_c(cf, wk)
             ok = _lu_solve(wk, W_M, W_R, N)
     else:
         for i in range(N):
@@ -337,7 +338,7 @@ def impact(cf, ci, x, joint):
     wk = np.zeros(W_SIZE)
     for i in range(N):
         wk[W_QS + i] = x[i]
-    mm_w(cf, wk)
+    mm_c(cf, wk)
     target = x[N:].copy()
     target[joint] = 0.0
     for i in range(N):
@@ -1120,10 +1121,10 @@ def post(cf, ci, T, X, U, Aext, ext, Q, QD, QDD, TAU, BASE, Y, E, P):
             TAU[k, j] = wk[W_TAU + j]
         for i in range(5):
             BASE[k, i] = wk[W_BASE + i]
-        out_w(cf, wk)
+        out_c(cf, wk)
         for i in range(NOUT):
             Y[k, i] = wk[W_Y + i]
-        mm_w(cf, wk)
+        mm_c(cf, wk)
         e = 0.0
         for i in range(N):
             s = 0.0

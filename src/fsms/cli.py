@@ -634,6 +634,48 @@ def paper_cmd(out: Path = typer.Option(Path("fsms-paper"), "--out", "-o",
         typer.echo(f"  not yet in the report: {key} ({why.split(' -> ')[0][:70]}...)")
 
 
+@app.command("control")
+def control_cmd(params: str = typer.Option("unitau", "--params", "-p", help=PARAMS_HELP),
+                law: str = typer.Option("coupling", "--law", help="coupling (eqs. 10, 19, 20) "
+                                        "| velocity | rns | place | lqr."),
+                gain: float = typer.Option(None, "--gain", help="Modal damping gain g, 1/s "
+                                           "(coupling laws)."),
+                zeta: float = typer.Option(None, "--zeta", help="Target damping ratio of the "
+                                           "damped mode (instead of --gain)."),
+                poles: list[str] = typer.Option(None, "--poles", help="Closed-loop poles, "
+                                                "rad/s, e.g. -2+13j (place; pairs)."),
+                q: float = typer.Option(None, "--q", help="LQR weight on vibration energy."),
+                r: float = typer.Option(None, "--r", help="LQR weight on the command."),
+                design_params: str = typer.Option(None, "--design-params", help="Rig the "
+                                                  "controller is designed on (mismatch)."),
+                q0: list[str] = Q0Opt,
+                duration: float = typer.Option(8.0, "--duration", help="s"),
+                tip_impulse: float = typer.Option(0.005, "--tip-impulse", help="N s"),
+                rate: float = typer.Option(1000.0, "--rate", help="Controller rate, Hz."),
+                out: Path = typer.Option(None, "--out", help="Run CSV."),
+                plot: Path = typer.Option(None, "--plot", help="Decay plot (PNG)."),
+                as_json: bool = JsonOpt) -> None:
+    """Closed-loop vibration damping from a tip impulse, against the same impulse open loop."""
+    from .control.workflow import control_run
+
+    try:
+        pole_list = [complex(p.replace(" ", "")) for p in (poles or [])]
+    except ValueError:
+        raise UserError(f"--poles: cannot read {poles!r} as complex numbers (e.g. -2+13j)") \
+            from None
+    rig = load_rig(params)
+    design = load_rig(design_params) if design_params else None
+    res = control_run(rig, law, design_params=design, gain=gain, zeta=zeta, poles=pole_list,
+                      q=q, r=r, q0=parse_q0(q0), duration=duration, tip_impulse=tip_impulse,
+                      rate=rate, out=out, plot=plot)
+    if as_json:
+        emit_json(res)
+        return
+    typer.echo(f"{res['law']} on {res['params']} (designed on {res['design_params']}): "
+               f"zeta {res['zeta_open']:.4f} -> {res['zeta_closed']:.4f}, "
+               f"f {res['f_closed_hz']:.3f} Hz, peak joint {res['peak_joint_rad']:.3g} rad")
+
+
 @app.callback(invoke_without_command=True)
 def _root(version: bool = typer.Option(False, "--version", help="Print the version.")) -> None:
     if version:

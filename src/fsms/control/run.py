@@ -90,12 +90,68 @@ def closed_loop(plant: NumericModel, controller: Controller, duration: float, *,
         sim = simulate(plant, duration, x0=x0, q0=None if x0 is not None else q0,
                        joints="prescribed", prescribed=AccelerationLaw(command),
                        method="rk4", dt=controller.dt, progress=progress)
+    elif outs[0] == "Va":
+        sim = _servo_loop(plant, controller, duration, x0, tip_impulse)
+        t_cmd[:] = sim.t.tolist()
+        cmds[:] = [[v] for v in sim["Va"]]
+        if controller.status:
+            statuses.add(controller.status)
     else:
-        raise ValueError(f"closed-loop runs with {outs[0]!r} commands need the servo in the "
-                         "simulation engine (joint mode 'servo')")
+        raise ValueError(f"closed-loop runs cannot drive {outs[0]!r} commands")
     arr = np.asarray(cmds, float).reshape(-1, len(outs))
     return ClosedLoopResult(sim, np.asarray(t_cmd), {k: arr[:, i] for i, k in enumerate(outs)},
                             tuple(sorted(statuses)))
+
+
+class ServoRun:
+    """Samples of a run of the servo-driven plant: ``run['q_f1']``, ``run.t`` ..."""
+
+    def __init__(self, t: np.ndarray, signals: dict[str, np.ndarray]):
+        self.t = t
+        self.signals = signals
+        self.q = np.column_stack([v for k, v in signals.items() if k.startswith("q_")])
+
+    def __getitem__(self, name: str) -> np.ndarray:
+        return self.signals[name]
+
+
+def _servo_loop(plant: NumericModel, controller: Controller, duration: float, x0,
+                tip_impulse: float) -> ServoRun:
+    """The velocity-servoed rig (servo states, reflected rotor inertia, sensor chain: the
+    virtual rig's compiled plant) with ``Va`` held over each controller sample."""
+    from ..realtime.daq.virtual import VirtualPlant
+
+    vp = VirtualPlant(plant.params, plant)
+    if x0 is not None:
+        vp.reset(np.asarray(x0, float)[: plant.n])
+        vp.x[plant.n:2 * plant.n] = np.asarray(x0, float)[plant.n:2 * plant.n]
+    if tip_impulse:
+        vp.tap(tip_impulse, duration=0.0)
+    dt = controller.dt
+    n = int(round(duration / dt)) + 1
+    names = list(plant.dofs)
+    sig = {k: np.zeros(n) for k in names + ["Va", "pot", "acc", "gauge", "torque"]}
+    from ..actuators import servo_derivatives
+
+    servo, ns = plant.params.servo, vp.ns
+    for k in range(n):
+        y = vp.sample()
+        meas = {"pot": float(y[0]), "acc": float(y[1]), "gauge": float(y[2])}
+        x = vp.x[: 2 * plant.n]
+        for i, d in enumerate(names):
+            sig[d][k] = x[i]
+            meas[d], meas["d" + d] = float(x[i]), float(x[plant.n + i])
+        u = controller.update(k * dt, meas)
+        va = float(u.get("Va", 0.0))
+        if not math.isfinite(va):
+            va = 0.0
+        sig["Va"][k] = va
+        xs = vp.x[2 * plant.n: 2 * plant.n + ns]
+        sig["torque"][k] = servo_derivatives(servo, xs, va, float(x[plant.n]))[0]
+        for s_ in ("pot", "acc", "gauge"):
+            sig[s_][k] = meas[s_]
+        vp.advance(dt, va)
+    return ServoRun(np.arange(n) * dt, sig)
 
 
 def decay_metrics(res: ClosedLoopResult, *, signal: str = "q_f1", method: str = "nls"

@@ -1,0 +1,141 @@
+"""What ``fsms control`` does: design a law on one rig, run it on another, report the decay."""
+
+from __future__ import annotations
+
+import csv
+import math
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from ..model.compile import build_model
+from ..params import Params
+from .base import ZeroController
+from .design import check_poles, lqr, place
+from .laws import CouplingDamping, ReactionNullSpace
+from .run import closed_loop, decay_metrics
+
+__all__ = ["LAWS", "control_run"]
+
+LAWS = ("coupling", "velocity", "rns", "place", "lqr")
+
+
+def _controller(law: str, design, dt: float, *, gain, zeta, poles, q, r, q0):
+    servo = design.params.servo is not None
+    if law in ("coupling", "velocity", "rns"):
+        if gain is None and zeta is None:
+            zeta = 0.05
+        if gain is not None and gain < 0:
+            raise ValueError(f"--gain must be >= 0 (got {gain:g})")
+        if zeta is not None and zeta < 0:
+            raise ValueError(f"--zeta must be >= 0 (got {zeta:g})")
+        if law == "velocity" and not servo:
+            raise ValueError("law 'velocity' needs a rig with a [servo] (use --law coupling)")
+        if law == "rns":
+            return ReactionNullSpace(design, dt, gain, zeta=zeta, q_home=q0)
+        form = "velocity" if servo else "acceleration"
+        return CouplingDamping(design, dt, gain, zeta=zeta, form=form, q_home=q0,
+                               estimator="kalman" if servo else "ideal")
+    command = "Va" if servo else "torque"
+    if law == "place":
+        if not poles:
+            raise ValueError("law 'place' needs --poles (rad/s, conjugate pairs)")
+        return place(design, dt, check_poles(poles), q0=q0, command=command,
+                     estimator="kalman" if servo else "ideal")
+    if law == "lqr":
+        return lqr(design, dt, q if q is not None else 1e3, r if r is not None else 1.0,
+                   q0=q0, command=command, estimator="kalman" if servo else "ideal")
+    raise ValueError(f"unknown law {law!r}; expected one of {', '.join(LAWS)}")
+
+
+def control_run(plant_params: Params, law: str, *, design_params: Params | None = None,
+                gain: float | None = None, zeta: float | None = None, poles=None,
+                q: float | None = None, r: float | None = None, q0=None,
+                duration: float = 8.0, tip_impulse: float = 0.005, rate: float = 1000.0,
+                out: Path | None = None, plot: Path | None = None) -> dict[str, Any]:
+    """Run the closed loop and the same impulse open loop; the numbers of Figs. 8-9."""
+    if law not in LAWS:
+        raise ValueError(f"unknown law {law!r}; expected one of {', '.join(LAWS)}")
+    if not (rate > 0 and math.isfinite(rate)):
+        raise ValueError(f"--rate must be > 0 Hz (got {rate})")
+    if not (duration > 0 and math.isfinite(duration)):
+        raise ValueError(f"--duration must be > 0 s (got {duration})")
+    plant = build_model(plant_params)
+    design = build_model(design_params) if design_params is not None else plant
+    dt = 1.0 / rate
+    ctrl = _controller(law, design, dt, gain=gain, zeta=zeta, poles=poles, q=q, r=r, q0=q0)
+    closed = closed_loop(plant, ctrl, duration, q0=q0, tip_impulse=tip_impulse)
+    opened = closed_loop(plant, ZeroController(dt, ctrl.outputs), duration, q0=q0,
+                         tip_impulse=tip_impulse)
+    mc, mo = decay_metrics(closed), decay_metrics(opened)
+    cmd = next(iter(closed.commands.values()))
+    limit = plant_params.servo.voltage_limit if (plant_params.servo is not None
+                                                 and ctrl.outputs[0] == "Va") else math.inf
+    torque = np.asarray(closed.sim["torque"] if "torque" in getattr(closed.sim, "signals", {})
+                        else cmd)
+    summary = {
+        "law": law, "params": plant_params.name,
+        "design_params": (design_params or plant_params).name,
+        "zeta_open": mo["zeta"], "zeta_closed": mc["zeta"], "f_open_hz": mo["f_hz"],
+        "f_closed_hz": mc["f_hz"], "peak_joint_rad": mc["peak_joint_rad"],
+        "peak_joint_rate": mc["peak_joint_rate"],
+        "peak_torque": float(np.max(np.abs(torque))) if torque.size else 0.0,
+        "peak_command": float(np.max(np.abs(cmd))) if cmd.size else 0.0,
+        "saturated_fraction": float(np.mean(np.abs(cmd) >= limit * (1 - 1e-9)))
+        if math.isfinite(limit) and cmd.size else 0.0,
+        "rate_hz": rate, "statuses": list(closed.statuses),
+        "controller": ctrl.config(),
+    }
+    if out is not None:
+        _write_csv(out, plant, closed)
+    if plot is not None:
+        _plot(plot, closed, opened, summary)
+    return summary
+
+
+def _write_csv(path: Path, plant, res) -> None:
+    sim = res.sim
+    cols: dict[str, np.ndarray] = {"t": np.asarray(sim.t)}
+    if hasattr(sim, "columns"):
+        cols.update(sim.columns())
+    else:
+        cols.update(sim.signals)
+    n = cols["t"].size
+    for k, v in res.commands.items():
+        v = np.asarray(v)
+        cols[f"cmd_{k}"] = v[:n] if v.size >= n else np.concatenate([v, np.zeros(n - v.size)])
+    path = Path(path)
+    try:
+        with open(path, "w", newline="") as fh:
+            w = csv.writer(fh)
+            w.writerow(list(cols))
+            w.writerows(np.column_stack([np.asarray(c, float)[:n] for c in cols.values()]))
+    except OSError as exc:
+        raise ValueError(f"cannot write {path}: {exc}") from None
+
+
+def _plot(path: Path, closed, opened, summary) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(2, 1, sharex=True, figsize=(8, 5.5))
+    for res, lab in ((opened, f"open loop, zeta = {summary['zeta_open']:.3f}"),
+                     (closed, f"{summary['law']}, zeta = {summary['zeta_closed']:.3f}")):
+        ax[0].plot(res.sim.t, res.sim["q_f1"], lw=0.8, label=lab)
+    ax[0].set_ylabel("q_f1 [m]")
+    ax[0].legend()
+    ax[1].plot(closed.sim.t, closed.sim["q_r1"], lw=0.8)
+    ax[1].set_ylabel("q_r1 [rad]")
+    ax[1].set_xlabel("t [s]")
+    for a in ax:
+        a.grid(alpha=0.3)
+    fig.tight_layout()
+    try:
+        fig.savefig(path, dpi=110)
+    except OSError as exc:
+        raise ValueError(f"cannot write {path}: {exc}") from None
+    finally:
+        plt.close(fig)

@@ -144,10 +144,15 @@ def main(argv=None) -> int:
                   for k in runs if k != "fsms")
     speed = cmed["pyFRF (sdypy-FRF)"] / cmed["fsms"]
     warm = med["pyFRF (sdypy-FRF)"] / med["fsms"]
+    per_rep = [p / f for p, f in zip(times["pyFRF (sdypy-FRF)"], times["fsms"])]
+    per_cold = [p / f for p, f in zip(cold_t["pyFRF (sdypy-FRF)"], cold_t["fsms"])]
     lines += ["", f"Goal: identical (1e-10) — **{'met' if ok_same else 'NOT met'}**; "
               f">= 3x faster than pyFRF — first call **{speed:.1f}x "
               f"({'met' if speed >= 3 else 'NOT met'})**, warm in-process **{warm:.1f}x "
-              f"({'met' if warm >= 3 else 'NOT met'})**.",
+              f"({'met' if warm >= 3 else 'NOT met'})**. Per-repetition pyFRF/fsms ratios: first "
+              f"call {min(per_cold):.1f}-{max(per_cold):.1f}x, warm {min(per_rep):.1f}-"
+              f"{max(per_rep):.1f}x (shared machine; pyFRF's warm time depends on whether its "
+              "~130 MB of segment arrays are still mapped from the previous call).",
               "", "fsms computes each channel's segment FFTs once, in cache-sized blocks of "
               "segments, and forms all auto/cross spectra from them (the input's FFTs are "
               "shared by every output); pyFRF materializes all detrended, windowed segments "

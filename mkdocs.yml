@@ -24,6 +24,7 @@ nav:
       - The paper and fsms: paper.md
       - Identification methods: identification.md
       - Convergence of the assumed modes: convergence.md
+      - "Vibration control: matched vs mismatched": control.md
       - Design decisions: decisions.md
   - Benchmarks: benchmarks.md
   - API reference: api.md

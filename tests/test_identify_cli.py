@@ -1,13 +1,18 @@
 """fsms frf / identify / damping: JSON outputs and one-line errors with exit code 2."""
 
 import json
+from pathlib import Path
 
 import numpy as np
 import pytest
 
 from fsms.cli import main
 
-DAISY = "/work/shared/data/daisy-96-009-robot-arm.csv"
+# the DaISy record lives in shared/ beside the repository (as in CI)
+DAISY = str(Path(__file__).resolve().parents[2] / "shared" / "data"
+            / "daisy-96-009-robot-arm.csv")
+needs_daisy = pytest.mark.skipif(not Path(DAISY).is_file(),
+                                 reason="shared/data/ (DaISy record) not beside the repo")
 
 
 def run(capsys, *args):
@@ -16,6 +21,7 @@ def run(capsys, *args):
     return code, out.out, out.err
 
 
+@needs_daisy
 def test_identify_daisy_json(capsys, tmp_path):
     png = tmp_path / "fit.png"
     code, out, err = run(capsys, "identify", DAISY, "--input", "u", "--output", "y",
@@ -30,6 +36,7 @@ def test_identify_daisy_json(capsys, tmp_path):
     assert png.read_bytes()[:4] == b"\x89PNG"
 
 
+@needs_daisy
 def test_frf_json_and_uff_out(capsys, tmp_path):
     out_uff = tmp_path / "frf.uff"
     code, out, err = run(capsys, "frf", DAISY, "--input", "u", "--output", "y", "--fs", "1",
@@ -57,6 +64,12 @@ def test_damping_json(capsys, tmp_path):
     assert m["zeta_ci"][0] < m["zeta"] < m["zeta_ci"][1]
 
 
+def _ok(tmp_path):
+    rng = np.random.default_rng(0)
+    rows = "\n".join(f"{a:.6f},{b:.6f}" for a, b in rng.standard_normal((300, 2)))
+    return _csv(tmp_path, "ok.csv", "u,y\n" + rows + "\n")
+
+
 def _csv(tmp_path, name, text):
     p = tmp_path / name
     p.write_text(text)
@@ -73,15 +86,15 @@ def _csv(tmp_path, name, text):
     (lambda d: _csv(d, "s.csv", "u,y\n" + "1,2\n2,3\n" * 20),
      ["frf", "--input", "u", "--output", "y", "--fs", "1", "--nperseg", "256"],
      "fewer than one segment"),
-    (lambda d: DAISY, ["frf", "--input", "u", "--output", "acc", "--fs", "1"],
+    (_ok, ["frf", "--input", "u", "--output", "acc", "--fs", "1"],
      "column 'acc' not found"),
     (lambda d: _csv(d, "bad.uff", "    -1\n    58\nthis is not a uff file\n"),
      ["frf", "--input", "u", "--output", "y"], "UFF"),
-    (lambda d: DAISY, ["identify", "--input", "u", "--output", "y", "--poles", "2",
+    (_ok, ["identify", "--input", "u", "--output", "y", "--poles", "2",
                        "--zeros", "5", "--fs", "1"], "n_zeros must be between"),
-    (lambda d: DAISY, ["damping", "--signal", "y", "--fs", "1", "--method", "prony"],
+    (_ok, ["damping", "--signal", "y", "--fs", "1", "--method", "prony"],
      "method must be one of"),
-    (lambda d: DAISY, ["frf", "--input", "u", "--output", "y", "--fs", "1",
+    (_ok, ["frf", "--input", "u", "--output", "y", "--fs", "1",
                        "--estimator", "H5"], "estimator must be one of"),
 ])
 def test_bad_input_exit_2_one_line(capsys, tmp_path, make, args, fragment):

@@ -1,5 +1,7 @@
 """Measured-data readers/writers: round trips through each format and one-line errors."""
 
+from pathlib import Path
+
 import h5py
 import numpy as np
 import pytest
@@ -8,7 +10,11 @@ from scipy.io import savemat
 from fsms.identify import DataError, Record, read_frf, read_record, write_frf, write_record
 from fsms.identify.frf import estimate_frf
 
-DAISY = "/work/shared/data/daisy-96-009-robot-arm.csv"
+# the DaISy record lives in shared/ beside the repository (as in CI)
+DAISY = str(Path(__file__).resolve().parents[2] / "shared" / "data"
+            / "daisy-96-009-robot-arm.csv")
+needs_daisy = pytest.mark.skipif(not Path(DAISY).is_file(),
+                                 reason="shared/data/ (DaISy record) not beside the repo")
 
 
 def _rec():
@@ -17,6 +23,7 @@ def _rec():
                   units={"u": "V", "acc": "m/s^2"}, gains={"acc": 2.5})
 
 
+@needs_daisy
 def test_daisy_csv_reads_with_fs():
     rec = read_record(DAISY, fs=1.0)
     assert rec.names == ("u", "y") and rec.n_samples == 1024 and rec.fs == 1.0
@@ -101,8 +108,8 @@ def test_bad_csv(tmp_path, content, fs, fragment):
 
 
 def test_missing_column_and_corrupted_uff(tmp_path):
-    with pytest.raises(DataError, match="column 'z' not found; available: u, y"):
-        read_record(DAISY, fs=1.0).signal("z")
+    with pytest.raises(DataError, match="column 'z' not found; available: u, acc"):
+        _rec().signal("z")
     p = tmp_path / "bad.uff"
     write_record(_rec(), p)
     raw = p.read_bytes()

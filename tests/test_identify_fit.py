@@ -1,6 +1,7 @@
 """Rational fits: exact recovery, DaISy 96-009, interval coverage (few seeds), warnings."""
 
 import warnings
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -17,7 +18,11 @@ from fsms.identify import (
     stabilization,
 )
 
-DAISY = "/work/shared/data/daisy-96-009-robot-arm.csv"
+# the DaISy record lives in shared/ beside the repository (as in CI)
+DAISY = str(Path(__file__).resolve().parents[2] / "shared" / "data"
+            / "daisy-96-009-robot-arm.csv")
+needs_daisy = pytest.mark.skipif(not Path(DAISY).is_file(),
+                                 reason="shared/data/ (DaISy record) not beside the repo")
 
 
 def _two_mode(f1=2.0, f2=26.0, z1=0.018, z2=0.018):
@@ -77,6 +82,7 @@ def test_exact_discrete_recovery_and_delay():
     assert fd.delay == pytest.approx(0.007, rel=1e-6)
 
 
+@needs_daisy
 def test_daisy_four_poles_two_resonances_fit_90():
     # acceptance 3: DaISy 96-009, one whole period (odd-line excitation), 4-pole model
     rec = read_record(DAISY, fs=1.0)

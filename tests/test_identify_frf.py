@@ -1,12 +1,18 @@
 """FRF estimation against scipy.signal.csd, exact DTFTs, closed-form coherence, B&P errors."""
 
+from pathlib import Path
+
 import numpy as np
 import pytest
 import scipy.signal as sg
 
 from fsms.identify import detect_period, estimate_frf, read_record
 
-DAISY = "/work/shared/data/daisy-96-009-robot-arm.csv"
+# the DaISy record lives in shared/ beside the repository (as in CI)
+DAISY = str(Path(__file__).resolve().parents[2] / "shared" / "data"
+            / "daisy-96-009-robot-arm.csv")
+needs_daisy = pytest.mark.skipif(not Path(DAISY).is_file(),
+                                 reason="shared/data/ (DaISy record) not beside the repo")
 
 
 def test_h1_matches_scipy_csd_three_outputs():
@@ -75,6 +81,7 @@ def test_periodic_is_leakage_free():
     np.testing.assert_allclose(frf.H[0], Hx, rtol=1e-6)  # transient decayed to < 1e-6
 
 
+@needs_daisy
 def test_daisy_period_is_the_whole_record():
     rec = read_record(DAISY, fs=1.0)
     assert detect_period(rec.signal("u")) == (1024, 1)

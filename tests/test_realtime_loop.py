@@ -74,10 +74,11 @@ def test_decay_run_log_format_timing_and_damping(tmp_path):
     assert np.all(np.isfinite(log["period"]))
     assert log.config["controller"]["law"] == "strain"
     assert log.config["rig"]["name"] == "unitau"
-    # measured read times track the nominal ones (catch-up after any stall)
-    assert np.median(np.abs(log["t_read"] - log.t)) < 200e-6
+    # measured read times track the nominal ones, plus the deadlines skipped after stalls
+    skipped = np.cumsum(log["missed"]) / RATE
+    assert np.median(np.abs(log["t_read"] - log.t - skipped)) < 200e-6
     s = res.summary
-    assert s["jitter_p99_us"] == res.jitter_p99_us and res.overruns == s["overruns"]
+    assert s["jitter_p99_us"] == res.jitter_p99_us and res.overruns == s["deadlines_missed"]
     assert res.jitter_p99_us < 1000.0  # loose here: the 200 µs figure is a benchmark
     assert s["overrun_fraction"] < 0.02
     _assert_stopped_at_zero(res, log)
@@ -122,7 +123,7 @@ def test_noise_run_feeds_the_frf(tmp_path):
     ("dropout:gauge@0.5", "gauge delivered no data (dropout)"),
     ("stuck:pot@0.5", "pot stuck"),
     ("spike:gauge@0.5", "gauge jumped"),
-    ("late@0.5=0.03", "timing: cycle started"),
+    ("late@0.5=0.12", "timing: cycle started"),  # 0.1 s lateness limit < 0.2 s watchdog
 ])
 def test_injected_faults_stop_with_outputs_at_zero(tmp_path, spec, reason):
     res = _run(tmp_path, duration=3.0, faults=[parse_fault(spec)],

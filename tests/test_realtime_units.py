@@ -15,7 +15,7 @@ import pytest
 from scipy.integrate import solve_ivp
 
 from fsms import load_params
-from fsms.actuators import joint_additions, servo_derivatives
+from fsms.actuators import joint_additions, servo_derivatives, servo_state_names
 from fsms.realtime.daq import DAQConfigError
 from fsms.realtime.daq.virtual import Fault, VirtualPlant, parse_fault
 from fsms.realtime.estimate import Estimator
@@ -52,12 +52,13 @@ def test_plant_matches_the_python_model_and_servo(rig, plant):
     n = m.n
     A, B, C, _ = acc_filter(rig.sensors)
     ja, ba = joint_additions(rig.servo)
+    ns, na = len(servo_state_names(rig.servo)), A.shape[0]
 
     def va_of(t):  # a step into saturation (K_v = 100) on a sine
         return 2.0 * math.sin(2 * math.pi * 3 * t) + (3.0 if 0.2 <= t < 0.25 else 0.0)
 
     def f(t, x):
-        q, qd, xs, xa = x[:n], x[n:2 * n], x[2 * n:2 * n + 1], x[2 * n + 1:]
+        q, qd, xs, xa = x[:n], x[n:2 * n], x[2 * n:2 * n + ns], x[2 * n + ns:]
         tau, dxs, _ = servo_derivatives(rig.servo, xs, va_of(t), qd[0])
         M = m.mass_matrix(q)
         M[0, 0] += ja
@@ -68,7 +69,7 @@ def test_plant_matches_the_python_model_and_servo(rig, plant):
             "tip_acceleration"]])
 
     ts = np.arange(0, 0.4 + 1e-12, 1e-3)
-    sol = solve_ivp(f, (0, 0.4), np.zeros(2 * n + 3), t_eval=ts, rtol=1e-9, atol=1e-12,
+    sol = solve_ivp(f, (0, 0.4), np.zeros(2 * n + ns + na), t_eval=ts, rtol=1e-9, atol=1e-12,
                     method="DOP853")
     plant.reset()
     xs = []
@@ -77,8 +78,8 @@ def test_plant_matches_the_python_model_and_servo(rig, plant):
             plant.advance(1e-4, va_of(ts[k - 1] + (j + 0.5) * 1e-4))
         xs.append(plant.x.copy())
     xs, ref = np.array(xs), sol.y.T[1:]
-    assert np.max(np.abs(ref[:, n])) > 2.0  # the joint moved fast (servo saturated)
-    for i in list(range(n)) + [2 * n, 2 * n + 1, 2 * n + 2]:  # q, servo current, acc chain
+    assert np.max(np.abs(ref[:, n])) > 1.5  # the joint moved fast (servo saturated)
+    for i in list(range(n)) + list(range(2 * n, 2 * n + ns + na)):  # q, servo, acc chain
         scale = np.max(np.abs(ref[:, i]))
         assert np.max(np.abs(xs[:, i] - ref[:, i])) <= 1e-3 * scale, i
     # sensor voltages from the same state, by the documented formulas
@@ -87,7 +88,7 @@ def test_plant_matches_the_python_model_and_servo(rig, plant):
     assert y[0] == pytest.approx(rig.sensors.pot_gain * q[0] + rig.sensors.pot_offset)
     assert y[2] == pytest.approx(rig.sensors.gauge_gain * m.outputs(q, plant.x[n:2 * n])[
         "strain"], rel=1e-12)
-    assert y[1] == pytest.approx(float((C @ plant.x[-2:])[0]), rel=1e-12)
+    assert y[1] == pytest.approx(float((C @ plant.x[-na:])[0]), rel=1e-12)
 
 
 def test_ideal_tap_matches_fsms_simulate_tip_impulse(rig):
@@ -240,7 +241,7 @@ def test_timing_summary_by_hand():
     period = np.array([np.nan, 1.0e-3, 1.1e-3, 0.9e-3, 1.0e-3, 1.5e-3])
     s = timing_summary(period, np.full(6, 2e-4), np.array([0, 0, 1e-4, 0, 0, 5e-4]),
                        np.array([0, 0, 0, 0, 0, 1]), 1 / T)
-    assert s["overruns"] == 1 and s["cycles"] == 6
+    assert s["overruns"] == 1 and s["cycles"] == 6 and s["deadlines_missed"] == 1
     assert s["jitter_max_us"] == pytest.approx(500.0)
     assert s["jitter_p50_us"] == pytest.approx(100.0)
     assert s["compute_p99_us"] == pytest.approx(200.0)

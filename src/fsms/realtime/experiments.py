@@ -59,7 +59,7 @@ class NoiseExcitation(Experiment):
 
     name = "noise"
 
-    def __init__(self, rms: float = 1.0, f_lo: float = 0.5, f_hi: float = 60.0,
+    def __init__(self, rms: float = 0.5, f_lo: float = 0.5, f_hi: float = 60.0,
                  centering: float = 0.5, seed: int | None = None,
                  controller: bool = True):
         problems = []

@@ -129,12 +129,14 @@ def _attach_ring(names, capacity, shm_name):
 
 
 def timing_summary(period: np.ndarray, compute: np.ndarray, lateness: np.ndarray,
-                   overrun: np.ndarray, rate_hz: float) -> dict[str, Any]:
+                   overrun: np.ndarray, rate_hz: float, missed=None) -> dict[str, Any]:
     """Per-run timing statistics (µs) from the per-cycle records.
 
     Period jitter is ``|period - 1/rate|`` over every cycle after the first; lateness is
     how long after its deadline a cycle started; an overrun is a cycle that finished after
-    the next deadline.
+    the next deadline; ``missed`` counts the deadlines skipped after long stalls.
+    ``deadlines_missed`` = overruns + missed is what ``fsms rt run --json`` reports as
+    ``overruns``.
     """
     T = 1.0 / rate_hz
     per = np.asarray(period, float)[1:]
@@ -148,9 +150,11 @@ def timing_summary(period: np.ndarray, compute: np.ndarray, lateness: np.ndarray
         return float(np.percentile(a, q)) if np.size(a) else 0.0
 
     ov = int(np.nansum(np.asarray(overrun, float)))
+    ms = int(np.nansum(np.asarray(missed, float))) if missed is not None else 0
     return {
         "cycles": n, "rate_hz": float(rate_hz), "period_us": T * 1e6,
-        "overruns": ov, "overrun_fraction": ov / n if n else 0.0,
+        "overruns": ov, "missed_periods": ms, "deadlines_missed": ov + ms,
+        "overrun_fraction": (ov + ms) / (n + ms) if n else 0.0,
         "jitter_p50_us": pct(jit, 50), "jitter_p99_us": pct(jit, 99),
         "jitter_p999_us": pct(jit, 99.9), "jitter_max_us": float(np.max(jit)) if jit.size
         else 0.0,
@@ -299,7 +303,8 @@ def logger_main(path: str, ring: SampleRing, meta: Mapping[str, Mapping], rate_h
     w = _Writer(Path(path), names, meta, rate_hz, config,
                 chunk=max(256, min(65536, int(rate_hz))))
     cols = {n: i for i, n in enumerate(names)}
-    keep = {k: [] for k in ("period", "compute", "lateness", "overrun") if k in cols}
+    keep = {k: [] for k in ("period", "compute", "lateness", "overrun", "missed", "stale")
+            if k in cols}
     cursor = 0
     lost = 0
     last_flush = time.monotonic()
@@ -336,9 +341,12 @@ def logger_main(path: str, ring: SampleRing, meta: Mapping[str, Mapping], rate_h
         summary = timing_summary(arrays.get("period", np.zeros(0)),
                                  arrays.get("compute", np.zeros(0)),
                                  arrays.get("lateness", np.zeros(0)),
-                                 arrays.get("overrun", np.zeros(0)), rate_hz)
+                                 arrays.get("overrun", np.zeros(0)), rate_hz,
+                                 arrays.get("missed"))
         summary["samples"] = w.n
         summary["lost_samples"] = lost
+        if "stale" in arrays:
+            summary["stale_samples"] = int(np.nansum(arrays["stale"]))
         summary.update(finish[2] if len(finish) > 2 else {})
         w.finish(finish[1], summary)
         try:

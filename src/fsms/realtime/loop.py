@@ -80,6 +80,8 @@ class RealtimeSettings:
     plant_cpu: int | None = None  # default: the first allowed CPU
     spin_us: float | None = None  # spin before each deadline; default 150 (RT) / 400 µs
     lock_memory: bool = True
+    max_catchup: int = 5         # a cycle starting later than this many periods skips the
+                                 # deadlines it missed instead of catching up on them
 
     def __post_init__(self):
         if self.mode not in ("auto", "on", "off"):
@@ -88,6 +90,8 @@ class RealtimeSettings:
             raise ValueError("real-time priorities must be 1..99")
         if self.spin_us is not None and not (0 <= self.spin_us <= 1e5):
             raise ValueError(f"spin_us must be 0..100000 (got {self.spin_us})")
+        if not (isinstance(self.max_catchup, int) and self.max_catchup >= 1):
+            raise ValueError(f"max_catchup must be an integer >= 1 (got {self.max_catchup})")
 
     def for_process(self, role: str) -> dict[str, Any] | None:
         if self.mode == "off":
@@ -100,7 +104,7 @@ class RealtimeSettings:
             cpu = self.plant_cpu if self.plant_cpu is not None else (cpus[0] if cpus else None)
             prio = self.plant_priority
         return {"mode": self.mode, "priority": prio, "cpu": cpu, "n_cpus": len(cpus),
-                "lock_memory": self.lock_memory and role == "loop"}
+                "lock_memory": self.lock_memory}
 
 
 def realtime_setup(rt: Mapping[str, Any] | None, *, name: str) -> dict[str, Any]:
@@ -183,6 +187,7 @@ class _LoopSpec:
     tip_ratio: float
     rt: dict | None
     spin_us: float | None
+    max_catchup: int
     preflight: float
     stuck_check: bool
     names: tuple[str, ...]
@@ -336,7 +341,10 @@ def _loop_body(spec: _LoopSpec, daq, ring, ctl, conn, report) -> None:
     ctrl.reset()
     est.reset()
     safety.reset()
-    t0_ns = deadline
+    t0_ns = deadline   # the deadline grid (moves when deadlines are skipped)
+    start_ns = t0_ns   # the run's start (measured run time counts from here)
+    skip_ns = spec.max_catchup * T_ns
+    missed_total = 0
     ctl[C_T0_NS] = t0_ns
     if hasattr(daq, "set_run_start"):
         daq.set_run_start((t0_ns - epoch) * 1e-9)
@@ -346,9 +354,9 @@ def _loop_body(spec: _LoopSpec, daq, ring, ctl, conn, report) -> None:
     inputs = daq.inputs
     i_in = [ix[c] for c in inputs]
     i_est = [ix[c] for c in est.names]
-    i_t, i_tr, i_per, i_late, i_comp, i_ov, i_state = (
+    i_t, i_tr, i_per, i_late, i_comp, i_ov, i_miss, i_state = (
         ix["t"], ix["t_read"], ix["period"], ix["lateness"], ix["compute"], ix["overrun"],
-        ix["state"])
+        ix["missed"], ix["state"])
     i_uc, i_ex, i_va, i_on, i_tap = (ix["u_ctrl"], ix["excitation"], ix["Va"],
                                      ix["controller_on"], ix["tap"])
     state = RUN
@@ -378,8 +386,13 @@ def _loop_body(spec: _LoopSpec, daq, ring, ctl, conn, report) -> None:
         now = mono()
         t = (now - epoch) * 1e-9
         tn = kr * T
-        tr = (now - t0_ns) * 1e-9  # measured run time: the stop ramp runs on it
+        tr = (now - start_ns) * 1e-9  # measured run time: the stop ramp runs on it
         lateness = (now - deadline) * 1e-9
+        missed = 0
+        if now - deadline > skip_ns:  # a long stall: skip its deadlines, keep the samples
+            missed = int((now - deadline) // T_ns)
+            t0_ns += int(round(missed * T_ns))
+            missed_total += missed
         try:
             y = daq.read(t)
         except DAQError as exc:
@@ -439,7 +452,8 @@ def _loop_body(spec: _LoopSpec, daq, ring, ctl, conn, report) -> None:
         end = mono()
         overrun = end > nxt
         row[i_t] = tn
-        row[i_tr] = (now - t0_ns) * 1e-9
+        row[i_tr] = tr
+        row[i_miss] = float(missed)
         row[i_per] = (now - prev) * 1e-9 if prev is not None else math.nan
         row[i_late] = lateness
         row[i_comp] = (end - now) * 1e-9
@@ -456,7 +470,7 @@ def _loop_body(spec: _LoopSpec, daq, ring, ctl, conn, report) -> None:
         row[i_tap] = tap
         ring.push(row)
         ctl[C_HEART] = kr
-        ctl[C_LAST_NS] = now
+        ctl[C_LAST_NS] = end  # alive at the end of the cycle (the watchdog's heartbeat)
         if state == DONE:
             break
         prev = now
@@ -470,7 +484,7 @@ def _loop_body(spec: _LoopSpec, daq, ring, ctl, conn, report) -> None:
     ctl[C_STATE] = S_DONE
     out = daq.last_output() if hasattr(daq, "last_output") else {"Va": 0.0 if zero_ok else None}
     conn.send(("stopped", {"reason": reason, "cycles": kr + 1, "outputs": out,
-                           "zeroed_by_loop": zero_ok}))
+                           "zeroed_by_loop": zero_ok, "missed_periods": missed_total}))
 
 
 # ---------------------------------------------------------------- the supervisor
@@ -511,7 +525,11 @@ def _signal_meta(inputs, units) -> tuple[tuple[str, ...], dict[str, dict]]:
         "lateness": ("s", "start of the cycle minus its deadline"),
         "compute": ("s", "read + estimate + control + write time of the cycle"),
         "overrun": ("-", "1 when the cycle ended after the next deadline"),
+        "missed": ("-", "deadlines skipped just before this cycle (after a stall longer "
+                        "than max_catchup periods)"),
         "state": ("-", "0 running, 1 ramping the outputs to zero, 2 stopped (outputs 0)"),
+        "stale": ("-", "1 when the virtual rig served an extrapolated sample (its plant "
+                       "process was late)"),
         "pot": ("V", "potentiometer (ADC)"), "acc": ("V", "accelerometer chain (ADC)"),
         "gauge": ("V", "strain-gauge bridge (ADC)"), "enc": ("counts", "joint encoder"),
         "q_r1": ("rad", "joint angle estimate"), "qd_r1": ("rad/s", "joint rate estimate"),
@@ -523,7 +541,7 @@ def _signal_meta(inputs, units) -> tuple[tuple[str, ...], dict[str, dict]]:
         "controller_on": ("-", "1 when the controller's command was applied"),
         "tap": ("N s", "impulse requested on the beam this cycle"),
     }
-    names = ("t", "t_read", "period", "lateness", "compute", "overrun", "state") \
+    names = ("t", "t_read", "period", "lateness", "compute", "overrun", "missed", "state") \
         + tuple(inputs) + ("q_r1", "qd_r1", "strain", "q_f") \
         + ("u_ctrl", "excitation", "Va", "controller_on", "tap")
     out = {}
@@ -604,7 +622,15 @@ def run(*, backend: str = "virtual", rig: Any = "unitau", controller=None,
     from .estimate import tip_per_strain
     from .experiments import Experiment
     from .laws import check_controller
-    from .log import SampleRing, _json, check_log_path, logger_main, read_log
+    from .log import (
+        SampleRing,
+        _json,
+        check_log_path,
+        logger_main,
+        read_log,
+        repair_log,
+        timing_summary,
+    )
     from .safety import Limits, limits_from_dict
 
     # ---------------- validation: nothing is started before all of this passed
@@ -647,6 +673,7 @@ def run(*, backend: str = "virtual", rig: Any = "unitau", controller=None,
         stuck = False  # a noiseless virtual ADC repeats values at rest: no stuck detection
 
     lock = _machine_lock(lock_timeout, on_event) if rt.mode != "off" else None
+    zeroed = False
     ctx = mp_context()
     procs: dict[str, Any] = {}
     ring = None
@@ -682,6 +709,7 @@ def run(*, backend: str = "virtual", rig: Any = "unitau", controller=None,
         spec = _LoopSpec(daq=daq, controller=controller, experiment=experiment, limits=limits,
                          rate_hz=float(rate_hz), duration=float(duration), rig=params,
                          tip_ratio=tip_ratio, rt=loop_rt, spin_us=rt.spin_us,
+                         max_catchup=rt.max_catchup,
                          preflight=preflight, stuck_check=stuck, names=names)
         loop_p = ctx.Process(target=_loop_main, args=(spec, ring, ctl, loop_conn),
                              name="fsms-rt-loop", daemon=True)
@@ -762,7 +790,7 @@ def run(*, backend: str = "virtual", rig: Any = "unitau", controller=None,
                         kind, data = "eof", None
                     if kind == "event":
                         events.append(data)
-                        log_sup.send(("event", data))
+                        _send(log_sup, ("event", data))
                         if monitor_srv:
                             monitor_srv.event(data)
                         if on_event:
@@ -782,7 +810,7 @@ def run(*, backend: str = "virtual", rig: Any = "unitau", controller=None,
                         stall = (now_ns - last) * 1e-9
                         ev = {"t": None, "kind": "watchdog", "stalled_s": stall}
                         events.append(ev)
-                        log_sup.send(("event", ev))
+                        _send(log_sup, ("event", ev))
                         if ctl[C_STOP] == 0:
                             ctl[C_STOP] = 3
                     elif time.monotonic() - watchdog_at > limits.ramp_time + 1.0:
@@ -816,29 +844,36 @@ def run(*, backend: str = "virtual", rig: Any = "unitau", controller=None,
                     break
                 if kind == "event":
                     events.append(data)
-                    log_sup.send(("event", data))
+                    _send(log_sup, ("event", data))
             reason = stopped.get("reason") or "stopped"
             # outputs to zero whatever happened in the loop process
             final = daq.emergency_zero()
+            zeroed = True
             if final is None:
                 final = stopped.get("outputs")
             extra = {"stop_reason": reason, "outputs_at_stop": final,
                      "zeroed_by_loop": stopped.get("zeroed_by_loop", False),
                      "plant": daq.status() if hasattr(daq, "status") else None}
             summary = {}
-            if logger_p.is_alive():
-                log_sup.send(("finish", reason, extra))
-                if log_sup.poll(60.0):
-                    kind, data = log_sup.recv()
-                    summary = data if kind == "done" else {"logger_error": data}
+            if logger_p.is_alive() and _send(log_sup, ("finish", reason, extra)):
+                try:
+                    if log_sup.poll(60.0):
+                        kind, data = log_sup.recv()
+                        summary = data if kind == "done" else {"logger_error": data}
+                except (EOFError, OSError):
+                    pass
                 logger_p.join(10.0)
-            else:
-                from .log import repair_log
-
+            if not summary:  # the logger died: cut the file to its flushed samples
+                logger_p.join(5.0)
                 try:
                     repair_log(log_path, reason)
-                except OSError:
-                    pass
+                    data = read_log(log_path)
+                    summary = timing_summary(data["period"], data["compute"],
+                                             data["lateness"], data["overrun"], rate_hz,
+                                             data.samples.get("missed"))
+                    summary.update(samples=int(data.t.size), **extra)
+                except (OSError, ValueError, KeyError):
+                    summary = dict(extra)
         analysis = {}
         try:
             data = read_log(log_path)
@@ -853,7 +888,9 @@ def run(*, backend: str = "virtual", rig: Any = "unitau", controller=None,
         if monitor_srv:
             monitor_srv.finish(reason)
         return RunResult(log=log_path, samples=int(summary.get("samples", 0)),
-                         rate_hz=float(rate_hz), overruns=int(summary.get("overruns", 0)),
+                         rate_hz=float(rate_hz),
+                         overruns=int(summary.get("deadlines_missed",
+                                                  summary.get("overruns", 0))),
                          jitter_p99_us=float(summary.get("jitter_p99_us", 0.0)),
                          jitter_max_us=float(summary.get("jitter_max_us", 0.0)),
                          stop_reason=reason, summary=summary, outputs_at_stop=final,
@@ -863,6 +900,11 @@ def run(*, backend: str = "virtual", rig: Any = "unitau", controller=None,
             if p.is_alive():
                 p.kill()
                 p.join(2.0)
+        if procs and not zeroed:  # the supervisor itself failed: outputs to zero anyway
+            try:
+                daq.emergency_zero()
+            except Exception:  # noqa: BLE001
+                pass
         try:
             daq.shutdown()
         except Exception:  # noqa: BLE001
@@ -926,6 +968,15 @@ def _release(lock) -> None:
     except (ImportError, OSError):
         pass
     lock.close()
+
+
+def _send(conn, msg) -> bool:
+    """Send to a helper process that may have died; False if it has."""
+    try:
+        conn.send(msg)
+        return True
+    except (OSError, EOFError):
+        return False
 
 
 def _request_stop(ctl, code: int) -> None:

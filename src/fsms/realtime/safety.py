@@ -15,7 +15,8 @@ Checks (0 disables a numeric one):
   which real 16-bit boards and the virtual one have), a jump faster than ``max_slew`` V/s
   between two samples (``spike``);
 * timing: a cycle starting more than ``max_lateness`` s after its deadline, or
-  ``max_overruns`` consecutive overruns;
+  ``max_overruns`` consecutive overruns (the defaults let the loop ride out and catch up
+  after a stall of the machine of a few tens of ms, and stop it when it cannot keep up);
 * the supervisor's watchdog stops a loop whose heartbeat is older than ``watchdog`` s, and
   kills it (outputs zeroed by the supervisor) if it does not stop by itself.
 """
@@ -41,8 +42,8 @@ class Limits:
     command_trip: bool = False
     stuck_time: float = 0.25
     max_slew: float = 2000.0
-    max_lateness: float = 0.02
-    max_overruns: int = 50
+    max_lateness: float = 0.1
+    max_overruns: int = 500
     watchdog: float = 0.2
     ramp_time: float = 0.2
 

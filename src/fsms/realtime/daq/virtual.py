@@ -27,6 +27,9 @@ shared-memory mailbox (samples):
 * faults can be injected: ``dropout`` (NaN: no data), ``stuck`` (value frozen), ``spike``
   (one sample offset by ``value`` V, default full scale), ``late`` (reads delivered
   ``value`` s late, default 5 periods);
+* a read returns within ``stale_after`` periods like a board would: if the plant process
+  is late (a hiccup of the simulation, e.g. its CPU stalled), the newest sample is
+  extrapolated instead and the input ``stale`` is 1 for that sample;
 * like a real board with an output watchdog, the plant zeroes its output when no write
   arrived for ``ao_watchdog`` s of wall-clock time.
 """
@@ -423,6 +426,8 @@ _OPTIONS = {
     "encoder_counts_per_rev": (0, "joint encoder (counter input 'enc', counts) resolution; "
                                   "0: no encoder"),
     "reply_timeout": (0.5, "s to wait for the plant before the read fails"),
+    "stale_after": (0.3, "periods a read waits for a late plant process before it returns "
+                         "the newest sample, extrapolated, flagged in the input 'stale'"),
     "seed": (None, "noise seed (default: random)"),
     "faults": ([], "[[virtual.faults]] tables: kind, t, channel, duration, value"),
 }
@@ -441,6 +446,11 @@ def _serve(plant: VirtualPlant, loop_conn, sup_conn, mailbox, opts: dict,
     except RuntimeError as exc:
         report = {"error": str(exc)}
     sup_conn.send(("rt", report))
+    import gc
+
+    gc.collect()  # a full collection of the heap inherited through fork takes ~6 ms:
+    gc.freeze()   # keep it out of the way of the replies (steady state allocates only
+    gc.disable()  # short-lived objects that reference counting frees)
     mb = np.ndarray((_MB,), dtype=np.float64, buffer=mailbox.buf)
     sens = plant.params.sensors
     lsb = 2 * sens.adc_range / 2**sens.adc_bits if sens.adc_range > 0 and sens.adc_bits else 0.0
@@ -492,6 +502,7 @@ def _serve(plant: VirtualPlant, loop_conn, sup_conn, mailbox, opts: dict,
 
     def publish(ident: int, ts: float) -> None:
         y = value_at(ts)
+        mb[_MB_ID] = -2  # being written (the client never takes a half-written sample)
         mb[_MB_T] = ts
         mb[_MB_Y:_MB_Y + 3] = y[:3]
         mb[_MB_YD:_MB_YD + 3] = y[3:6]
@@ -623,8 +634,8 @@ class VirtualDAQ(DAQ):
         self.faults = tuple(fault_list)
         self.rate_hz = float(rate_hz)
         self.cpr = int(opts["encoder_counts_per_rev"])
-        self.inputs = SENSORS + (("enc",) if self.cpr > 0 else ())
-        self.units = {"pot": "V", "acc": "V", "gauge": "V", "Va": "V",
+        self.inputs = SENSORS + (("enc",) if self.cpr > 0 else ()) + ("stale",)
+        self.units = {"pot": "V", "acc": "V", "gauge": "V", "Va": "V", "stale": "-",
                       **({"enc": "counts"} if self.cpr > 0 else {})}
         sens = self.rig.sensors
         self._rng = sens.adc_range
@@ -727,6 +738,10 @@ class VirtualDAQ(DAQ):
         self._period = 1.0 / self.rate_hz
         self._exact = float(self.options["exact_after"]) * self._period
         self._timeout_ns = int(float(self.options["reply_timeout"]) * 1e9)
+        self._stale_ns = int(float(self.options["stale_after"]) * self._period * 1e9)
+        self._have_sample = False
+        self.stale = 0.0
+        self.stale_count = 0
         self._va = 0.0
         self._held: dict[str, float] = {}
         self._faults = sorted(self.faults, key=lambda f: f.t)
@@ -743,23 +758,55 @@ class VirtualDAQ(DAQ):
         """Loop time at which the run (fault schedule) starts."""
         self._run_t0 = float(t0)
 
-    def _wait(self, ident: int) -> None:
+    def _wait(self, ident: int) -> np.ndarray:
+        """The mailbox once it holds sample ``ident``: spin briefly, then sleep in 20 µs
+        steps (the plant may share this CPU at a lower priority: spinning would starve
+        it).  A board answers in bounded time, so when the plant process is late by more
+        than ``stale_after`` periods (a hiccup of the simulation, not of the rig) the
+        newest complete sample is returned instead and counted as stale; the plant catches
+        up with the queued messages, which carry their own times."""
         mb = self._mb
-        limit = time.monotonic_ns() + self._timeout_ns
+        now = time.monotonic_ns()
+        spin_until = now + 30_000
+        stale_at = now + self._stale_ns
+        limit = now + self._timeout_ns
         while mb[_MB_ID] != ident:
-            if mb[_MB_ERR]:
-                raise DAQError("virtual rig: the plant process failed")
-            if time.monotonic_ns() > limit:
-                raise DAQError("virtual rig: no sample from the plant process within "
-                               f"{self._timeout_ns / 1e9:g} s (plant process dead?)")
+            now = time.monotonic_ns()
+            if now > spin_until:
+                if mb[_MB_ERR]:
+                    raise DAQError("virtual rig: the plant process failed")
+                if now > stale_at and self._have_sample:
+                    snap = self._snapshot()
+                    if snap is not None:
+                        self.stale = 1.0
+                        self.stale_count += 1
+                        return snap
+                if now > limit:
+                    raise DAQError("virtual rig: no sample from the plant process within "
+                                   f"{self._timeout_ns / 1e9:g} s (plant process dead?)")
+                time.sleep(20e-6)
+        self.stale = 0.0
+        self._have_sample = True
+        return mb.copy()
+
+    def _snapshot(self) -> np.ndarray | None:
+        """A consistent copy of the mailbox (None while the plant is writing it)."""
+        mb = self._mb
+        for _ in range(100):
+            before = mb[_MB_ID]
+            if before >= 0:
+                snap = mb.copy()
+                if mb[_MB_ID] == before:
+                    return snap
+            time.sleep(5e-6)
+        return None
 
     def read(self, t: float) -> dict[str, float]:
         ident = self._next_id
         self._next_id += 1
         if self._next_t is None or t - self._next_t > self._exact:
             self._conn.send_bytes(_R.pack(b"R", ident, t))
-        self._wait(ident)
-        mb = self._mb
+        mb = self._wait(ident)
         dt = t - mb[_MB_T]
         rng_v, lsb = self._rng, self._lsb
         out = {}
@@ -769,6 +816,7 @@ class VirtualDAQ(DAQ):
         if self.cpr > 0:
             # counts of the true joint angle at the plant's time (an encoder has no noise)
             out["enc"] = float(round(mb[_MB_TRUTH] * self.cpr / (2 * math.pi)))
+        out["stale"] = self.stale
         if self._faults and t >= self._run_t0:
             out = self._apply_faults(t - self._run_t0, out)
         return out

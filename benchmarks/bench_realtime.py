@@ -1,0 +1,364 @@
+"""Real-time loop benchmark: timing, closed-loop decay, crash safety, identification.
+
+    python benchmarks/bench_realtime.py [--duration 60] [--rates 1000,2000,5000]
+                                        [--out docs/bench-realtime.md] [--json FILE]
+
+Everything runs on the virtual rig (preset ``unitau``) on this machine, in one go:
+
+1. Timing.  ``fsms.realtime.run`` for ``--duration`` s at each rate (strain law G = 0.3, a
+   tap at 1 s): period jitter |period - T| p50/p99/p99.9/max, lateness, computation time,
+   overruns, stale virtual-rig samples, and the hypervisor's *steal* time on each CPU
+   during the run (from /proc/stat: time the VM's CPUs were runnable but not running).
+   Peers at 1 kHz, in the same run: the loop a user would write without fsms (absolute
+   deadlines, ``time.sleep``, normal priority, the same computation time emulated by a
+   busy wait), and fsms with ``realtime="off"`` (the documented fallback).
+2. Closed-loop decay (paper Figs. 8-9).  Impulse-decay runs with the controller off, with
+   the placeholder ``strain`` law (G = 0.3) and with ``fsms.control``'s coupling-momentum
+   law (g = 1.0 1/s).  zeta of the 2 Hz mode from the real-time log (quick log-decrement
+   of q_f, and ``fsms.identify.damping_from_decay`` NLS) against (a) the linear prediction
+   (python-control: the ZOH-sampled loop around ``fsms.linear.plant``; strain law only)
+   and (b) the same controller object run offline against the same ``VirtualPlant`` with
+   ideal timing (no real time, no processes).
+3. SIGKILL.  ``fsms rt run --duration 12`` with the loop process (``fsms-rt-loop``) killed
+   by SIGKILL after 10 s of run time; then the same with the logger process killed.
+4. Identification.  A 60 s random-noise run, then ``fsms identify LOG --input Va --output
+   gauge --poles 4 --zeros 3 --fmax 50``; modes against the rig's linear modes.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import os
+import platform
+import signal
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parent.parent
+RIG = "unitau"
+
+
+def steal() -> dict[str, int]:
+    """Steal jiffies per CPU (10 ms each on Linux)."""
+    try:
+        with open("/proc/stat") as fh:
+            rows = [ln.split() for ln in fh if ln.startswith("cpu")]
+        return {r[0]: int(r[8]) for r in rows}
+    except OSError:
+        return {}
+
+
+def steal_ms(a, b) -> dict[str, float]:
+    return {k: (b[k] - a[k]) * 10.0 for k in a if k != "cpu"}
+
+
+# ---------------------------------------------------------------- 1. timing
+
+
+def timing_run(rate: float, duration: float, tmp: Path, realtime="auto") -> dict:
+    from fsms.realtime import DecayTest, builtin_controller, run
+
+    s0 = steal()
+    load0 = os.getloadavg()[0]
+    res = run(rig=RIG, controller=builtin_controller("strain", 0.3, 1 / rate), rate_hz=rate,
+              duration=duration, log=tmp / f"timing_{int(rate)}_{realtime}.h5",
+              experiment=DecayTest(impulse=0.15, t_tap=1.0), realtime=realtime)
+    s = dict(res.summary)
+    s.update(stop_reason=res.stop_reason, steal_ms=steal_ms(s0, steal()),
+             load=[round(load0, 2), round(os.getloadavg()[0], 2)],
+             policy=res.realtime["loop"].get("policy"))
+    return s
+
+
+def naive_peer(rate: float, duration: float, work_s: float) -> dict:
+    """The loop without fsms: absolute deadlines, time.sleep, normal priority."""
+    from fsms.realtime.log import timing_summary
+
+    T = 1.0 / rate
+    n = int(duration * rate)
+    per, comp, late, over = (np.zeros(n) for _ in range(4))
+    t0 = time.monotonic() + T
+    prev = math.nan
+    s0 = steal()
+    for k in range(n):
+        deadline = t0 + k * T
+        d = deadline - time.monotonic()
+        if d > 0:
+            time.sleep(d)
+        start = time.monotonic()
+        while time.monotonic() - start < work_s:  # the cycle's computation
+            pass
+        end = time.monotonic()
+        per[k], comp[k], late[k] = start - prev, end - start, start - deadline
+        over[k] = end > deadline + T
+        prev = start
+    s = timing_summary(per, comp, late, over, rate)
+    s["steal_ms"] = steal_ms(s0, steal())
+    return s
+
+
+# ---------------------------------------------------------------- 2. decay
+
+
+def linear_zeta(gain: float, rate: float) -> float:
+    """zeta of the ~2 Hz pole of Va = gain * gauge around fsms.linear.plant, ZOH at rate."""
+    import control as ct
+
+    from fsms import build_model, load_params
+    from fsms.linear import plant
+
+    P = plant(build_model(load_params(RIG)))
+    ig = P.output_labels.index("gauge")
+    Pd = ct.c2d(ct.ss(P.A, P.B[:, [0]], P.C[[ig], :], P.D[[ig], [0]]), 1 / rate)
+    s = np.log(ct.feedback(Pd, ct.tf([-gain], [1], 1 / rate)).poles().astype(complex)) * rate
+    s = s[(s.imag > 0) & (np.abs(s) / (2 * np.pi) < 5)]
+    return float(-s[0].real / abs(s[0]))
+
+
+def offline_zeta(ctrl, rate: float, duration: float, t_tap: float, impulse: float,
+                 delay: float) -> tuple[float, float]:
+    """The same controller against the same VirtualPlant, ideal timing, in-process: sample
+    at k T, the command takes effect ``delay`` later (the loop's median read-to-write)."""
+    from fsms import load_params
+    from fsms.realtime.daq.virtual import VirtualPlant
+    from fsms.realtime.estimate import Estimator, tip_per_strain
+    from fsms.realtime.experiments import decay_damping
+    from fsms.sensors import adc
+
+    rig = load_params(RIG)
+    plant = VirtualPlant(rig)
+    est = Estimator(rig.sensors, rate, tip_per_strain(plant.model))
+    ctrl.reset()
+    T = 1.0 / rate
+    n = int(duration * rate)
+    k_tap = int(math.ceil(t_tap * rate - 1e-9))
+    u, qf = 0.0, np.zeros(n)
+    for k in range(n):
+        if k == k_tap:
+            plant.tap(impulse)
+        v = adc(plant.sample()[:3], rig.sensors)
+        y = {"pot": float(v[0]), "acc": float(v[1]), "gauge": float(v[2])}
+        e = est.update(y)
+        cmd = float(np.clip(ctrl.update(k * T, {**y, **e})["Va"], -5.0, 5.0))
+        plant.advance(delay, u)
+        plant.advance(T - delay, cmd)
+        u = cmd
+        qf[k] = e["q_f"]
+    t = np.arange(n) * T
+    f, z, _ = decay_damping(t, qf, t_tap, rate)
+    return f, z
+
+
+def decay_runs(rate: float, tmp: Path, duration: float = 16.0) -> list[dict]:
+    from fsms import build_model, load_params
+    from fsms.identify.decay import damping_from_decay
+    from fsms.realtime import DecayTest, builtin_controller, read_log, run
+    from fsms.realtime.experiments import decay_damping
+
+    model = build_model(load_params(RIG))
+    rows = []
+    for label, law, gain in (("off", "off", None), ("strain G=0.3", "strain", 0.3),
+                             ("coupling g=1.0", "coupling", 1.0)):
+        ctrl = builtin_controller(law, gain, 1 / rate, model=model if law == "coupling"
+                                  else None)
+        path = tmp / f"decay_{law}.h5"
+        res = run(rig=RIG, controller=ctrl, rate_hz=rate, duration=duration, log=path,
+                  experiment=DecayTest(impulse=0.15, t_tap=1.0))
+        log = read_log(path)
+        f_rt, z_rt, _ = decay_damping(log.t, log["q_f"], 1.0, rate)
+        sel = log.t > 1.0
+        try:
+            fit = damping_from_decay(np.asarray(log["q_f"])[sel], rate, method="nls")
+            z_nls = float(fit.modes[0].zeta)
+        except Exception as exc:  # noqa: BLE001 - report, do not stop the benchmark
+            z_nls = f"failed: {exc}"
+        delay = float(np.median(log["compute"]))
+        ctrl2 = builtin_controller(law, gain, 1 / rate, model=model if law == "coupling"
+                                   else None)
+        f_off, z_off = offline_zeta(ctrl2, rate, duration, 1.0, 0.15, delay)
+        rows.append({"controller": label, "stop_reason": res.stop_reason,
+                     "f_hz": f_rt, "zeta_rt": z_rt, "zeta_rt_nls": z_nls,
+                     "zeta_offline": z_off, "zeta_linear": linear_zeta(gain, rate)
+                     if law == "strain" else (linear_zeta(0.0, rate) if law == "off"
+                                              else None),
+                     "overruns": res.overruns, "jitter_p99_us": res.jitter_p99_us})
+    return rows
+
+
+# ---------------------------------------------------------------- 3. SIGKILL
+
+
+def _children(pid: int) -> dict[str, int]:
+    out = {}
+    for d in os.listdir("/proc"):
+        if not d.isdigit():
+            continue
+        try:
+            with open(f"/proc/{d}/stat") as fh:
+                st = fh.read()
+        except OSError:
+            continue
+        comm = st[st.index("(") + 1: st.rindex(")")]
+        ppid = int(st[st.rindex(")") + 2:].split()[1])
+        if ppid == pid:
+            out[comm] = int(d)
+    return out
+
+
+def sigkill_run(tmp: Path, victim: str, after: float = 10.0, duration: float = 12.0) -> dict:
+    from fsms.realtime import read_log
+
+    log = tmp / f"kill_{victim}.h5"
+    p = subprocess.Popen([sys.executable, "-m", "fsms.cli", "rt", "run", "--duration",
+                          str(duration), "--log", str(log), "--law", "strain", "--gain", "0.3",
+                          "--experiment", "decay", "--json"], stdout=subprocess.PIPE,
+                         stderr=subprocess.PIPE, text=True)
+    t_end = time.monotonic() + 120
+    while not log.exists() and time.monotonic() < t_end:
+        time.sleep(0.01)
+    t_start = time.monotonic()
+    time.sleep(after)
+    kids = _children(p.pid)
+    os.kill(kids[victim], signal.SIGKILL)
+    out, err = p.communicate(timeout=120)
+    d = read_log(log)
+    return {"victim": victim, "killed_after_s": time.monotonic() - t_start,
+            "exit_code": p.returncode, "samples": int(d.t.size),
+            "seconds_logged": d.t.size / d.fs, "stop_reason": d.stop_reason,
+            "status": d.attrs.get("status"),
+            "cli_json": json.loads(out) if out.strip() else None, "stderr": err.strip()}
+
+
+# ---------------------------------------------------------------- 4. identification
+
+
+def noise_identify(tmp: Path, duration: float = 60.0) -> dict:
+    from fsms import build_model, load_params
+    from fsms.linear import transfer_function
+    from fsms.realtime import NoiseExcitation, run
+
+    log = tmp / "noise.h5"
+    res = run(rig=RIG, rate_hz=1000.0, duration=duration, log=log,
+              experiment=NoiseExcitation(rms=0.5, f_lo=0.5, f_hi=60.0, seed=1))
+    r = subprocess.run([sys.executable, "-m", "fsms.cli", "identify", str(log), "--input",
+                        "Va", "--output", "gauge", "--poles", "4", "--zeros", "3", "--fmax",
+                        "50", "--json"], capture_output=True, text=True, timeout=600)
+    ident = json.loads(r.stdout) if r.returncode == 0 else {"error": r.stderr}
+    h = transfer_function(build_model(load_params(RIG)), "Va", "gauge")
+    truth = [m["f_hz"] for m in h.modes()][:2]
+    found = [m["f_hz"] for m in ident.get("modes", [])]
+    errs = [min(abs(f - t) / t for f in found) if found else None for t in truth]
+    return {"stop_reason": res.stop_reason, "overruns": res.overruns,
+            "identified_hz": found, "identified_zeta": [m["zeta"] for m in
+                                                       ident.get("modes", [])],
+            "rig_hz": truth, "rel_error": errs, "fit_percent": ident.get("fit_percent")}
+
+
+# ---------------------------------------------------------------- report
+
+
+def fmt_us(v) -> str:
+    return "–" if v is None else (f"{v:.0f}" if v >= 100 else f"{v:.1f}")
+
+
+def report(data: dict) -> str:
+    L = ["# Real-time loop", "",
+         "## Real-time loop benchmark (`benchmarks/bench_realtime.py`)", "",
+         f"Run on {data['host']} ({data['cpus']} CPUs), {data['date']}; virtual rig "
+         f"`{RIG}`; load average at the start {data['load_start']}.  Other jobs shared the "
+         "machine; *steal* is the time the hypervisor kept the VM's CPUs from running "
+         "during each run (from /proc/stat), which is where the long stalls come from.", "",
+         f"### 1. Timing, {data['duration']:g} s per run", "",
+         "| loop | rate | policy | jitter p50 / p99 / p99.9 / max [µs] | lateness p99 / "
+         "max [µs] | compute p50 / p99 [µs] | overruns | stale | steal cpu0 / cpu1 [ms] "
+         "| stop |", "|---|---|---|---|---|---|---|---|---|---|"]
+    for name, s in data["timing"]:
+        st = s.get("steal_ms", {})
+        L.append(f"| {name} | {s['rate_hz']:g} Hz | {s.get('policy', '–')} | "
+                 f"{fmt_us(s['jitter_p50_us'])} / {fmt_us(s['jitter_p99_us'])} / "
+                 f"{fmt_us(s['jitter_p999_us'])} / {fmt_us(s['jitter_max_us'])} | "
+                 f"{fmt_us(s['lateness_p99_us'])} / {fmt_us(s['lateness_max_us'])} | "
+                 f"{fmt_us(s['compute_p50_us'])} / {fmt_us(s['compute_p99_us'])} | "
+                 f"{s['overruns']} ({100 * s['overrun_fraction']:.3f} %) | "
+                 f"{s.get('stale_samples', '–')} | {st.get('cpu0', 0):.0f} / "
+                 f"{st.get('cpu1', 0):.0f} | {s.get('stop_reason', '–')} |")
+    L += ["", "Jitter is |period - T| of consecutive cycle starts; an overrun is a cycle that "
+          "ended after the next deadline (after a stall the loop catches up, so one stall of "
+          "L ms costs about L/T overruns); *stale* counts virtual-rig samples served "
+          "extrapolated because the plant process was late.", "",
+          "### 2. Closed-loop decay of the 2 Hz mode (Figs. 8-9), 1 kHz", "",
+          "| controller | f [Hz] | zeta real-time (log-dec) | zeta real-time (NLS) | "
+          "zeta offline, same controller | zeta linear theory | real-time / offline |",
+          "|---|---|---|---|---|---|---|"]
+    for r in data["decay"]:
+        nls = r["zeta_rt_nls"]
+        nls = nls if isinstance(nls, str) else f"{nls:.4f}"
+        lin = "–" if r["zeta_linear"] is None else f"{r['zeta_linear']:.4f}"
+        ratio = r["zeta_rt"] / r["zeta_offline"]
+        L.append(f"| {r['controller']} | {r['f_hz']:.4f} | {r['zeta_rt']:.4f} | {nls} | "
+                 f"{r['zeta_offline']:.4f} | {lin} | {ratio:.3f} |")
+    L += ["", "### 3. SIGKILL during a 12 s run, 10 s after it started", "",
+          "| process killed | samples in the log | seconds logged | stop reason | "
+          "CLI exit |", "|---|---|---|---|---|"]
+    for r in data["sigkill"]:
+        L.append(f"| {r['victim']} | {r['samples']} | {r['seconds_logged']:.3f} | "
+                 f"{r['stop_reason']} | {r['exit_code']} |")
+    n = data["identify"]
+    L += ["", "### 4. Identification from a 60 s random-noise run", "",
+          f"`fsms identify LOG --input Va --output gauge --poles 4 --zeros 3 --fmax 50`: "
+          f"modes {', '.join(f'{f:.4f}' for f in n['identified_hz'])} Hz (zeta "
+          f"{', '.join(f'{z:.4f}' for z in n['identified_zeta'])}); the rig's linear modes "
+          f"{', '.join(f'{f:.4f}' for f in n['rig_hz'])} Hz; relative errors "
+          f"{', '.join(f'{100 * e:.2f} %' for e in n['rel_error'] if e is not None)}; "
+          f"simulation fit {n['fit_percent']:.1f} %.", ""]
+    return "\n".join(L)
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--duration", type=float, default=60.0)
+    ap.add_argument("--rates", default="1000,2000,5000")
+    ap.add_argument("--out", default=str(ROOT / "docs" / "bench-realtime.md"))
+    ap.add_argument("--json", default=None)
+    args = ap.parse_args()
+    rates = [float(r) for r in args.rates.split(",")]
+    tmp = Path(tempfile.mkdtemp(prefix="fsms-bench-rt-"))
+    data = {"host": platform.node() or "?", "cpus": os.cpu_count(),
+            "date": time.strftime("%Y-%m-%d %H:%M"), "duration": args.duration,
+            "load_start": round(os.getloadavg()[0], 2), "timing": []}
+    for rate in rates:
+        s = timing_run(rate, args.duration, tmp)
+        data["timing"].append(("fsms", s))
+        print(f"fsms {rate:g} Hz: p99 {s['jitter_p99_us']:.1f} µs, overruns {s['overruns']}"
+              f" ({100 * s['overrun_fraction']:.3f} %), stop {s['stop_reason']}", flush=True)
+    s = timing_run(1000.0, args.duration, tmp, realtime="off")
+    data["timing"].append(("fsms, realtime off", s))
+    print(f"fsms realtime off: p99 {s['jitter_p99_us']:.1f} µs", flush=True)
+    work = float(np.median([t[1]["compute_p50_us"] for t in data["timing"][:1]])) * 1e-6
+    s = naive_peer(1000.0, args.duration, work)
+    data["timing"].append(("peer: time.sleep loop", s))
+    print(f"peer: p99 {s['jitter_p99_us']:.1f} µs", flush=True)
+    data["decay"] = decay_runs(1000.0, tmp)
+    for r in data["decay"]:
+        print(r, flush=True)
+    data["sigkill"] = [sigkill_run(tmp, "fsms-rt-loop"), sigkill_run(tmp, "fsms-rt-log")]
+    for r in data["sigkill"]:
+        print({k: v for k, v in r.items() if k != "cli_json"}, flush=True)
+    data["identify"] = noise_identify(tmp)
+    print(data["identify"], flush=True)
+    text = report(data)
+    Path(args.out).write_text(text + "\n")
+    if args.json:
+        Path(args.json).write_text(json.dumps(data, indent=1, default=str))
+    print(text)
+
+
+if __name__ == "__main__":
+    main()

@@ -89,6 +89,20 @@ def test_daisy_period_is_the_whole_record():
         detect_period(np.random.default_rng(0).standard_normal(1024))
 
 
+def test_output_subset_keeps_segment_groups_consistent():
+    # the jackknife of a fit on output 1 of a 2-output FRF must use output 1's segments
+    rng = np.random.default_rng(6)
+    u = rng.standard_normal(40_000)
+    Y = np.vstack([rng.standard_normal(u.size), sg.lfilter([0.2], [1, -1.5, 0.8], u)])
+    frf = estimate_frf(u, Y, 100.0, nperseg=1024)
+    from fsms.identify import fit_tf
+
+    a = fit_tf(frf, 2, 0, output=1, fmax=30)
+    b = fit_tf(frf.select(outputs=[1]), 2, 0, fmax=30)
+    assert b.modes[0].zeta_std == pytest.approx(a.modes[0].zeta_std, rel=1e-9)
+    np.testing.assert_allclose(b.params, a.params, rtol=1e-9)
+
+
 def test_select_and_to_frd():
     rng = np.random.default_rng(5)
     frf = estimate_frf(rng.standard_normal(4096), rng.standard_normal(4096), 100.0,

@@ -161,7 +161,15 @@ class FRF:
                              f"{self.f[0]:.6g} to {self.f[-1]:.6g} Hz)")
         rows = (list(range(self.n_outputs)) if outputs is None
                 else [self.output_index(o) for o in outputs])
-        return replace(self, f=self.f[keep], H=self.H[np.ix_(rows, keep)],
+        info = dict(self.info)
+        if "groups" in info and rows != list(range(self.n_outputs)):
+            g = dict(info["groups"])
+            g["Gyy"], g["Gxy"] = g["Gyy"][:, rows], g["Gxy"][:, rows]
+            info["groups"] = g
+        for key in ("Gyy", "Gxy"):
+            if key in info and np.ndim(info[key]) == 2:
+                info[key] = info[key][rows]
+        return replace(self, f=self.f[keep], H=self.H[np.ix_(rows, keep)], info=info,
                        coherence=self.coherence[np.ix_(rows, keep)],
                        variance=self.variance[np.ix_(rows, keep)],
                        Gxx=None if self.Gxx is None else self.Gxx[keep],

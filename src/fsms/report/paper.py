@@ -56,12 +56,7 @@ __all__ = ["PENDING", "SECTIONS", "Section", "paper_report", "section_convergenc
            "section_equations", "section_simulation", "section_transfer"]
 
 #: Sections not in the report yet, and what each needs.
-PENDING: dict[str, str] = {
-    "closed-loop decays": "impulse decays of the virtual unitau rig with the control law (Fig. "
-                          "9), designed on a mismatched model (the paper's case) and on the "
-                          "rig itself -> zeta_closed_mismatched, zeta_closed_matched; needs the "
-                          "closed-loop run with the velocity servo (fsms control)",
-}
+PENDING: dict[str, str] = {}
 
 CONVERGENCE_NS = (1, 2, 3, 4, 6, 8)
 SIM_ZETA = 0.1           # damping ratio the eq. 19 gain is designed for (G_f is not printed)
@@ -536,6 +531,70 @@ def section_decay(out: Path, duration: float = DECAY_DURATION) -> Section:
     return sec
 
 
+CONTROL_TARGET = 0.025   # design damping ratio of the law (the paper's gain is not printed)
+CONTROL_TARGET_HIGH = 0.3
+CONTROL_DURATION = 8.0
+
+
+def mismatched_unitau():
+    """The paper's kind of mismatch: the controller's model has +15 % beam stiffness, a
+    tachometer gain 20 % low and a velocity-loop gain 20 % high."""
+    import dataclasses as dc
+
+    from .. import load_params
+    from ..params import replace_beam
+
+    rig = load_params("unitau")
+    return dc.replace(replace_beam(rig, E=rig.beam.E * 1.15), name="unitau-mismatched",
+                      servo=dc.replace(rig.servo, tach_gain=rig.servo.tach_gain * 0.8,
+                                       velocity_gain=rig.servo.velocity_gain * 1.2))
+
+
+def section_control(out: Path, duration: float = CONTROL_DURATION) -> Section:
+    """Sec. 5, Fig. 9: impulse decays with the coupling-momentum law (velocity-servo form)."""
+    from .. import load_params
+    from ..control.workflow import control_run
+
+    sec = Section("closed-loop decays", "Impulse decays with the active control (sec. 5; "
+                  "Fig. 9)")
+    rig = load_params("unitau")
+    runs = {}
+    for label, design, target in (("mismatched", mismatched_unitau(), CONTROL_TARGET),
+                                  ("matched", rig, CONTROL_TARGET),
+                                  ("matched, high gain", rig, CONTROL_TARGET_HIGH)):
+        png = out / f"fig9_{label.replace(', ', '_').replace(' ', '_')}.png"
+        runs[label] = control_run(rig, "coupling", design_params=design, zeta=target,
+                                  duration=duration, plot=png)
+        runs[label]["figure"] = png.name
+        sec.figures[f"Fig. 9 ({label} design, target zeta {target:g}): q_f1 and q_r1"] = png
+    _plt().close("all")
+    sec.numbers["zeta_closed_mismatched"] = runs["mismatched"]["zeta_closed"]
+    sec.numbers["zeta_closed_matched"] = runs["matched"]["zeta_closed"]
+    sec.numbers["zeta_closed_matched_high_gain"] = runs["matched, high gain"]["zeta_closed"]
+    sec.numbers["decay_closed"] = {
+        "duration_s": duration, "law": "coupling (velocity-servo form)",
+        "runs": {k: {kk: v[kk] for kk in ("zeta_open", "zeta_closed", "f_closed_hz",
+                                           "peak_command", "design_params")}
+                 for k, v in runs.items()},
+        "command": "fsms control --params unitau --design-params MISMATCHED.toml --zeta "
+                   f"{CONTROL_TARGET:g} --duration {duration:g} --json"}
+    sec.body += [
+        _p("The coupling-momentum law in its velocity-servo form (the re-derived eq. 20: "
+           "V_a = K_tach C^+ g eta, fsms.control.laws.CouplingDamping), run at 1 kHz on the "
+           "nonlinear unitau plant with its servo and sensors, from a 5 mN s tip impulse; "
+           "the state comes from a Kalman filter on the potentiometer and strain gauge of "
+           "the design model; damping from the decay of q_f1 (fsms control):"),
+        _table(["design", "target zeta", "zeta open", "zeta closed", "f [Hz]"],
+               [[k, CONTROL_TARGET_HIGH if "high" in k else CONTROL_TARGET, v["zeta_open"],
+                 v["zeta_closed"], v["f_closed_hz"]] for k, v in runs.items()]),
+        _p("As in the paper, a modest gain on a mismatched model raises the damping from "
+           "0.018 to about 0.035-0.04; the matched model reaches far more (see "
+           "docs/control.md for the gain sweep and where spillover into the 25 Hz mode "
+           "limits the single-joint law)."),
+    ]
+    return sec
+
+
 #: The sections in report order: (key, function).
 SECTIONS: tuple[tuple[str, Callable[[Path], Section]], ...] = (
     ("equations", section_equations),
@@ -543,6 +602,7 @@ SECTIONS: tuple[tuple[str, Callable[[Path], Section]], ...] = (
     ("transfer", section_transfer),
     ("identification", section_identification),
     ("decay", section_decay),
+    ("closed-loop decays", section_control),
     ("convergence", section_convergence),
 )
 

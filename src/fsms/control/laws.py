@@ -254,6 +254,13 @@ class ReactionNullSpace(CouplingDamping):
             raise ValueError(f"unknown task coordinate(s) {bad}; use end_effector_x/_y")
         self.task, self.k_task, self.project = tuple(task), float(k_task), bool(project)
         self.trajectory = trajectory  # callable t -> (x_des, xd_des) arrays, or None: hold
+        self._t = 0.0
+        self._x_hold = None  # task position held when there is no trajectory
+
+    def reset(self):
+        super().reset()
+        self._t = 0.0
+        self._x_hold = None
 
     def _task(self, q):
         m = self.model
@@ -276,11 +283,18 @@ class ReactionNullSpace(CouplingDamping):
         eta = self.phi_d.T @ M[nl:, nl:] @ q[nl:]
         damp = Cinv @ (self.g * eta)
         x, J = self._task(q)
-        xd_des = np.zeros(len(self.task))
-        x_des = x if self.trajectory is None else None
-        if self.trajectory is not None:
+        if self.trajectory is None:  # hold the task position of the first sample
+            if self._x_hold is None:
+                self._x_hold = x.copy()
+            x_des, xd_des = self._x_hold, np.zeros(len(self.task))
+        else:
             x_des, xd_des = self.trajectory(self._t)
-        v = xd_des + self.k_task * (np.asarray(x_des) - x)
+        x_des = np.atleast_1d(np.asarray(x_des, float)).ravel()
+        xd_des = np.atleast_1d(np.asarray(xd_des, float)).ravel()
+        if x_des.size != len(self.task) or xd_des.size != len(self.task):
+            raise ValueError(f"trajectory must return (x_des, xd_des) with {len(self.task)} "
+                             f"value(s) each, one per task coordinate {self.task}")
+        v = xd_des + self.k_task * (x_des - x)
         if self.project:
             N = np.eye(nl) - Cinv @ C
             JN = J @ N

@@ -53,8 +53,14 @@ def closed_loop(plant: NumericModel, controller: Controller, duration: float, *,
 
     Torque commands (``torque``, ``torque1``..) drive the joints in torque mode;
     joint-acceleration commands (``qdd_r1``..) prescribe the joints (the paper's eq. 19
-    scheme of Fig. 2).  Velocity-servo commands (``Va``) need the servo in the simulation
-    engine.
+    scheme of Fig. 2).  Velocity-servo commands (``Va``) run the virtual rig's servo plant.
+
+    Joint-rate commands (``qd_r1``.., a velocity-form law on a rig without a servo) drive
+    the joints through an ideal stiff velocity loop at acceleration level, ``qdd_r = K_V
+    (qd_cmd - qd_r)`` with ``K_V`` = :data:`VELOCITY_LOOP_GAIN` (2000 1/s, a 0.5 ms lag,
+    far above the beam modes).  The command is *sampled*: the controller is called once
+    per sample ``k dt`` with the true state at that instant and its output is held over
+    the sample (ZOH, as a D/A would), while the loop itself acts continuously.
     """
     from ..simulate import AccelerationLaw, simulate
     from ..simulate import tip_impulse as impulse_state
@@ -62,7 +68,7 @@ def closed_loop(plant: NumericModel, controller: Controller, duration: float, *,
     outs = tuple(controller.outputs)
     nl = plant.n_links
     if x0 is None:
-        joints = "locked" if outs[0].startswith("qdd") else "free"
+        joints = "locked" if outs[0].startswith(("qdd", "qd_r")) else "free"
         x0 = impulse_state(plant, tip_impulse, q0=q0, joints=joints) if tip_impulse else None
     controller.reset()
     t_cmd: list[float] = []
@@ -90,6 +96,9 @@ def closed_loop(plant: NumericModel, controller: Controller, duration: float, *,
         sim = simulate(plant, duration, x0=x0, q0=None if x0 is not None else q0,
                        joints="prescribed", prescribed=AccelerationLaw(command),
                        method="rk4", dt=controller.dt, progress=progress)
+    elif outs[0].startswith("qd_r"):
+        sim = _velocity_loop(plant, controller, duration, x0, q0, progress, command,
+                             t_cmd, cmds)
     elif outs[0] == "Va":
         sim = _servo_loop(plant, controller, duration, x0, tip_impulse)
         t_cmd[:] = sim.t.tolist()
@@ -101,6 +110,57 @@ def closed_loop(plant: NumericModel, controller: Controller, duration: float, *,
     arr = np.asarray(cmds, float).reshape(-1, len(outs))
     return ClosedLoopResult(sim, np.asarray(t_cmd), {k: arr[:, i] for i, k in enumerate(outs)},
                             tuple(sorted(statuses)))
+
+
+#: bandwidth (1/s) of the ideal joint velocity loop used for ``qd_r`` commands
+VELOCITY_LOOP_GAIN = 2000.0
+
+
+def _velocity_loop(plant: NumericModel, controller: Controller, duration: float, x0, q0,
+                   progress, command, t_cmd: list, cmds: list):
+    """Joint-rate commands through a stiff ideal velocity loop (see :func:`closed_loop`).
+
+    Runs RK4 with the sample period ``controller.dt``.  The controller is sampled once per
+    instant ``t_k = k dt``: the integrator's first call at ``t_k`` (the last stage of the
+    step that ends there, a trial state) still uses the command held from ``t_{k-1}``; the
+    next call at ``t_k`` (the first stage of the new step, the true state) samples the
+    controller.  The samples are kept, so the engine's post-processing at the grid times
+    sees the same held commands.
+    """
+    from ..simulate import AccelerationLaw, simulate
+
+    nl, dt = plant.n_links, controller.dt
+    kv = VELOCITY_LOOP_GAIN
+    holds: dict[int, np.ndarray] = {}
+    seen: set[int] = set()
+    tol = 1e-6 * dt
+
+    def held(k: int) -> np.ndarray:
+        if k in holds:
+            return holds[k]
+        return holds[max(i for i in holds if i <= k)] if holds else np.zeros(nl)
+
+    def law(t: float, x: np.ndarray) -> np.ndarray:
+        x = np.asarray(x, float)
+        r = t / dt
+        k = int(round(r))
+        if abs(r - k) * dt < tol and k not in holds:
+            if k == 0 or k in seen:
+                t_cmd_k = len(t_cmd)
+                holds[k] = command(k * dt, x)
+                if len(t_cmd) > t_cmd_k:
+                    t_cmd[-1] = k * dt
+                cmd = holds[k]
+            else:
+                seen.add(k)
+                cmd = held(k - 1)
+        else:
+            cmd = held(int(math.floor(r + tol / dt)))
+        return kv * (cmd - x[plant.n: plant.n + nl])
+
+    return simulate(plant, duration, x0=x0, q0=None if x0 is not None else q0,
+                    joints="prescribed", prescribed=AccelerationLaw(law, "velocity loop"),
+                    method="rk4", dt=dt, progress=progress)
 
 
 class ServoRun:

@@ -31,7 +31,7 @@ def _quintic(x0, dx, T):
     return traj
 
 
-def _move(model, *, project, zeta=ZETA, duration=3.0, tip_impulse=0.0):
+def _move(model, *, project, zeta=ZETA, duration=2.0, tip_impulse=0.0):
     q = np.concatenate([Q_HOME, np.zeros(model.n_modes)])
     x0 = float(model.outputs(q, np.zeros(model.n))["end_effector_x"])
     c = ReactionNullSpace(model, 1e-3, zeta=zeta, estimator="ideal", q_home=Q_HOME,
@@ -59,7 +59,7 @@ def test_null_space_move_barely_excites_the_beam(two_link):
 def test_damping_acts_during_the_move(two_link):
     z = {}
     for zeta in (ZETA, 0.0):
-        res = _move(two_link, project=True, zeta=zeta, duration=T_MOVE, tip_impulse=0.01)
+        res = _move(two_link, project=True, zeta=zeta, duration=1.2, tip_impulse=0.01)
         z[zeta] = decay_metrics(res, signal="tip_displacement")["zeta"]
     assert z[0.0] < 0.01
     assert z[ZETA] > z[0.0] + 0.05

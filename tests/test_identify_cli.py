@@ -45,6 +45,12 @@ def test_frf_json_and_uff_out(capsys, tmp_path):
     d = json.loads(out)
     assert d["method"] == "periodic" and d["info"]["period_samples"] == 1024
     assert out_uff.stat().st_size > 1000
+    # a given period overrides the detection (blocks of 256 samples, 4 of them)
+    code, out, err = run(capsys, "frf", DAISY, "--input", "u", "--output", "y", "--fs", "1",
+                         "--period", "256", "--json")
+    assert code == 0, err
+    d = json.loads(out)
+    assert d["info"]["period_samples"] == 256 and d["info"]["n_periods"] == 4
 
 
 def test_damping_json(capsys, tmp_path):

@@ -279,6 +279,8 @@ def frf_cmd(data: Path = typer.Argument(..., help=DATA_HELP),
                                         "samples (default min(n, 1024))."),
             periodic: bool = typer.Option(False, "--periodic", help="Whole-period DFTs of a "
                                           "periodic/multisine input (period detected)."),
+            period: int = typer.Option(None, "--period", help="Period in samples (implies "
+                                       "--periodic; default: detected)."),
             out: Path = typer.Option(None, "--out", help="Write the FRF: .uff or .h5."),
             plot: Path = typer.Option(None, "--plot", help="Write a PNG (magnitude, phase, "
                                       "coherence)."),
@@ -287,7 +289,7 @@ def frf_cmd(data: Path = typer.Argument(..., help=DATA_HELP),
     from .identify import frf_file
 
     d = frf_file(data, input, output, fs=fs, estimator=estimator, nperseg=nperseg,
-                 periodic=periodic, out=out, plot=plot)
+                 periodic=periodic, period=period, out=out, plot=plot)
     if as_json:
         emit_json(d)
         return

@@ -69,8 +69,22 @@ def main() -> None:
         "(spillover) and the decay fit locks on it: that, not the mismatch, is the limit of",
         "the single-joint law on this rig.",
     ]
-    (ROOT / "docs" / "control.md").write_text("\n".join(lines) + "\n")
-    print("wrote docs/control.md")
+    # only this script's block: other scripts own other marked sections of the page
+    path = ROOT / "docs" / "control.md"
+    block = "<!-- control-mismatch -->\n" + "\n".join(lines) + "\n<!-- /control-mismatch -->"
+    old = path.read_text() if path.exists() else ""
+    if "<!-- control-mismatch -->" in old:
+        head, rest = old.split("<!-- control-mismatch -->", 1)
+        tail = rest.split("<!-- /control-mismatch -->", 1)[1]
+        text = head + block + tail
+    elif old.startswith("# Vibration control on the unitau rig"):
+        # first run after the markers were introduced: the block is the page's start
+        cut = old.find("<!-- ")
+        text = block + ("\n\n" + old[cut:] if cut >= 0 else "\n")
+    else:
+        text = block + "\n\n" + old
+    path.write_text(text)
+    print("wrote the matched/mismatched section of docs/control.md")
 
 
 if __name__ == "__main__":

@@ -52,7 +52,8 @@ def main() -> None:
         "",
         f"Open loop: zeta = {op['zeta']:.4f} at {op['f_hz']:.3f} Hz (paper: 0.018).",
         "",
-        "| design target zeta | designed on | zeta closed | f [Hz] | residual (last 2 s / peak) | peak Va [V] |",
+        "| design target zeta | designed on | zeta closed | f [Hz] "
+        "| residual (last 2 s / peak) | peak Va [V] |",
         "|---|---|---|---|---|---|",
     ]
     for t, lab, z, f, tail, va in rows:

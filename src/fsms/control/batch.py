@@ -1,0 +1,370 @@
+"""Batch closed-loop simulation: many 1-link systems under the coupling-momentum law at once.
+
+One numba kernel (``@njit(parallel=True, fastmath=True)``, generated per model structure
+from the model's own flat functions, see :func:`fsms.simulate._backend.flat_functions`)
+advances B systems with fixed-step RK4 at the controller rate.  Each system has its own
+plant parameter vector (a Monte-Carlo draw), its own damping gain, and the law evaluated at
+every RK stage in the acceleration form (eq. 19), exactly as
+:func:`fsms.control.run.closed_loop` runs ``CouplingDamping(form='acceleration',
+estimator='ideal')``: the joint acceleration is prescribed by the law (computed on the
+*design* model), the flexible coordinates of the *plant* follow
+``M_ff qdd_f = -(M_fr qdd_r + h_f) - D qd_f - K q_f``.
+
+Nothing but summary numbers leaves the kernel (the batch would not fit in memory
+otherwise): peaks of joint travel, rate, acceleration and the torque that realises it, the
+energy of the first locked mode at start and end, and a log-linear fit of that energy's
+decay (zeta = -slope / (2 omega_1)).  The full state of the first ``record`` systems can be
+kept for checks.  Systems are independent: ``prange`` over systems, each system's state in
+registers (measured faster than a structure-of-arrays sweep for 3-dof models; see
+docs/decisions.md).
+"""
+
+from __future__ import annotations
+
+import hashlib
+import importlib.util
+import sys
+from dataclasses import dataclass, replace
+from types import ModuleType
+
+import numpy as np
+
+from ..model.compile import NumericModel, generate_source
+from ..params import Params
+
+__all__ = ["BatchResult", "BatchSystems", "batch_systems", "simulate_batch"]
+
+_MODULES: dict[str, ModuleType] = {}
+
+_KERNEL = '''
+@njit(cache=True, fastmath=True)
+def _rhs(x, dx, pp, pc, K, D, phc, lam, g, kh, qh, wp, wc, r):
+    for i in range(N):
+        wc[W_QS + i] = x[i]
+        wc[W_QDS + i] = x[N + i]
+        wp[W_QS + i] = x[i]
+        wp[W_QDS + i] = x[N + i]
+    mm_w(pc, wc)
+    vt_w(pc, wc)
+    # the law on the design model (CouplingDamping.joint_command, one link, one mode)
+    c = 0.0
+    etad = 0.0
+    phf = 0.0
+    for k in range(NM):
+        c += phc[k] * wc[W_M + (1 + k) * N]
+        s = 0.0
+        for j in range(NM):
+            s += wc[W_M + (1 + k) * N + 1 + j] * x[N + 1 + j]
+        etad += phc[k] * s
+        phf += phc[k] * wc[W_HV + 1 + k]
+    lam2 = 0.0
+    if abs(c) < lam:
+        lam2 = lam * lam * (1.0 - (c / lam) ** 2)
+    ci = c / (c * c + lam2)
+    P = 1.0 - ci * c
+    if abs(P) <= 1e-9:
+        P = 1.0
+    a = ci * (g * etad - phf) + P * (-(kh * kh) * (x[0] - qh) - 2.0 * kh * x[N])
+    # the plant's flexible coordinates
+    mm_w(pp, wp)
+    vt_w(pp, wp)
+    for i in range(NM):
+        v = -wp[W_HV + 1 + i] - wp[W_M + (1 + i) * N] * a
+        for j in range(N):
+            v -= D[(1 + i) * N + j] * x[N + j] + K[(1 + i) * N + j] * x[j]
+        r[i] = v
+    # solve M_ff y = r (Gaussian elimination, M_ff symmetric positive definite)
+    for i in range(NM):
+        for j in range(NM):
+            wp[W_A + i * NM + j] = wp[W_M + (1 + i) * N + 1 + j]
+    for i in range(NM):
+        piv = wp[W_A + i * NM + i]
+        for k in range(i + 1, NM):
+            f = wp[W_A + k * NM + i] / piv
+            for j in range(i, NM):
+                wp[W_A + k * NM + j] -= f * wp[W_A + i * NM + j]
+            r[k] -= f * r[i]
+    for i in range(NM - 1, -1, -1):
+        v = r[i]
+        for j in range(i + 1, NM):
+            v -= wp[W_A + i * NM + j] * r[j]
+        r[i] = v / wp[W_A + i * NM + i]
+    for i in range(N):
+        dx[i] = x[N + i]
+    dx[N] = a
+    for i in range(NM):
+        dx[N + 1 + i] = r[i]
+    return a
+
+
+@njit(cache=True, fastmath=True)
+def _mode_energy(x, php, w1, wp):
+    eta = 0.0
+    etad = 0.0
+    for k in range(NM):
+        s = 0.0
+        sd = 0.0
+        for j in range(NM):
+            s += wp[W_M + (1 + k) * N + 1 + j] * x[1 + j]
+            sd += wp[W_M + (1 + k) * N + 1 + j] * x[N + 1 + j]
+        eta += php[k] * s
+        etad += php[k] * sd
+    return 0.5 * (etad * etad + w1 * w1 * eta * eta)
+
+
+@njit(parallel=True, fastmath=True, cache=True)
+def run_batch(draw, gains, PP, PC, KK, DD, BB, PHC, LAM, PHP, W1, X0, QH, kh, dt, nsteps,
+              every, out, rec):
+    nb = gains.shape[0]
+    nrec = rec.shape[0]
+    for b in prange(nb):
+        d = draw[b]
+        pp = PP[d]
+        pc = PC[d]
+        K = KK[d]
+        D = DD[d]
+        phc = PHC[d]
+        php = PHP[d]
+        lam = LAM[d]
+        w1 = W1[d]
+        g = gains[b]
+        qh = QH[d]
+        wp = np.empty(NW)
+        wc = np.empty(NW)
+        r = np.empty(NM)
+        x = np.empty(2 * N)
+        xs = np.empty(2 * N)
+        k1 = np.empty(2 * N)
+        k2 = np.empty(2 * N)
+        k3 = np.empty(2 * N)
+        k4 = np.empty(2 * N)
+        for i in range(2 * N):
+            x[i] = X0[d, i]
+        q0 = x[0]
+        pj = 0.0
+        pr = 0.0
+        pa = 0.0
+        pt = 0.0
+        e0 = 0.0
+        e1 = 0.0
+        st = 0.0
+        sy = 0.0
+        stt = 0.0
+        sty = 0.0
+        ns = 0.0
+        ok = 1.0
+        for n in range(nsteps + 1):
+            a = _rhs(x, k1, pp, pc, K, D, phc, lam, g, kh, qh, wp, wc, r)
+            if b < nrec:
+                for i in range(2 * N):
+                    rec[b, n, i] = x[i]
+            # torque realising the prescribed motion: joint row of the plant's equations
+            tau = wp[W_M] * a + wp[W_HV]
+            for j in range(NM):
+                tau += wp[W_M + 1 + j] * k1[N + 1 + j]
+            for j in range(N):
+                tau += DD[d, j] * x[N + j] + KK[d, j] * x[j]
+            tau /= BB[d]
+            pj = max(pj, abs(x[0] - q0))
+            pr = max(pr, abs(x[N]))
+            pa = max(pa, abs(a))
+            pt = max(pt, abs(tau))
+            if n % every == 0 or n == nsteps:
+                e = _mode_energy(x, php, w1, wp)
+                if n == 0:
+                    e0 = e
+                e1 = e
+                if e > 0.0:
+                    t = n * dt
+                    y = np.log(e)
+                    st += t
+                    sy += y
+                    stt += t * t
+                    sty += t * y
+                    ns += 1.0
+            if n == nsteps:
+                break
+            for i in range(2 * N):
+                xs[i] = x[i] + 0.5 * dt * k1[i]
+            _rhs(xs, k2, pp, pc, K, D, phc, lam, g, kh, qh, wp, wc, r)
+            for i in range(2 * N):
+                xs[i] = x[i] + 0.5 * dt * k2[i]
+            _rhs(xs, k3, pp, pc, K, D, phc, lam, g, kh, qh, wp, wc, r)
+            for i in range(2 * N):
+                xs[i] = x[i] + dt * k3[i]
+            _rhs(xs, k4, pp, pc, K, D, phc, lam, g, kh, qh, wp, wc, r)
+            for i in range(2 * N):
+                x[i] += dt / 6.0 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i])
+            if not np.isfinite(x[0] + x[N] + x[1] + x[N + 1]):
+                ok = 0.0
+                break
+        slope = 0.0
+        den = ns * stt - st * st
+        if ns > 1.0 and den > 0.0:
+            slope = (ns * sty - st * sy) / den
+        out[b, 0] = -slope / (2.0 * w1) if ok > 0.0 else np.nan
+        out[b, 1] = e1 / e0 if (e0 > 0.0 and ok > 0.0) else np.nan
+        out[b, 2] = pj
+        out[b, 3] = pr
+        out[b, 4] = pa
+        out[b, 5] = pt
+        out[b, 6] = ok
+    return 0
+'''
+
+METRICS = ("zeta", "energy_ratio", "peak_joint_rad", "peak_joint_rate", "peak_accel",
+           "peak_torque", "finite")
+
+
+def _kernel_module(model: NumericModel) -> ModuleType:
+    from ..simulate._backend import flat_functions
+
+    if model.n_links != 1:
+        raise ValueError(f"the batch simulator handles 1-link rigs (got {model.n_links} links)")
+    src = model._ns.get("__source__") or generate_source(model.symbolic)
+    n, nm = model.n, model.n_modes
+    flat = flat_functions(src, n).split("\n\n\n")
+    body = "\n\n\n".join("@njit(cache=True, fastmath=True)\n" + f for f in flat[:2])
+    header = "\n".join([
+        "# generated by fsms.control.batch; do not edit", "import math", "",
+        "import numpy as np", "from numba import njit, prange", "",
+        f"N = {n}", f"NM = {nm}", "W_QS = 0", f"W_QDS = {n}", f"W_QDD = {2 * n}",
+        f"W_BASE = {3 * n}", f"W_M = {3 * n + 5}", f"W_HV = {3 * n + 5 + n * n}",
+        f"W_FB = {4 * n + 5 + n * n}", f"W_Y = {5 * n + 5 + n * n}",
+        f"W_A = {5 * n + 5 + n * n + len(model.output_names)}",
+        f"NW = {5 * n + 5 + n * n + len(model.output_names) + nm * nm}", ""])
+    source = header + "\n\n" + body + "\n\n" + _KERNEL
+    key = hashlib.sha1(source.encode()).hexdigest()[:16]
+    mod = _MODULES.get(key)
+    if mod is not None:
+        return mod
+    from ..model.jit import jit_dir
+
+    path = jit_dir() / f"fsms_batch_{key}.py"
+    if not path.exists():
+        tmp = path.with_suffix(f".tmp{id(source)}")
+        tmp.write_text(source, encoding="utf-8")
+        tmp.replace(path)
+    name = f"fsms_batch_{key}"
+    spec = importlib.util.spec_from_file_location(name, path)
+    mod = importlib.util.module_from_spec(spec)
+    sys.modules[name] = mod
+    spec.loader.exec_module(mod)
+    _MODULES[key] = mod
+    return mod
+
+
+@dataclass
+class BatchSystems:
+    """Packed per-draw arrays (index ``d``) of a batch; systems pick a draw and a gain."""
+
+    model: NumericModel  # the design model (structure shared by every draw)
+    p_plant: np.ndarray  # (ND, NP)
+    p_design: np.ndarray  # (ND, NP)
+    K: np.ndarray  # (ND, N*N)
+    D: np.ndarray  # (ND, N*N)
+    B: np.ndarray  # (ND,)
+    phi_design: np.ndarray  # (ND, NM) damped locked mode of the design model
+    lam: np.ndarray  # (ND,)
+    phi_plant: np.ndarray  # (ND, NM) first locked mode of the plant
+    omega1: np.ndarray  # (ND,) rad/s
+    x0: np.ndarray  # (ND, 2N)
+    q_home: np.ndarray  # (ND,)
+    k_home: float = 0.3
+
+    @property
+    def n_draws(self) -> int:
+        return self.p_plant.shape[0]
+
+
+def batch_systems(design: NumericModel, plants: list[Params] | None = None, *,
+                  tip_impulse: float = 0.005, q_home: float = 0.0, k_home: float = 0.3,
+                  singular_fraction: float = 0.1) -> BatchSystems:
+    """Pack the plant draws ``plants`` (default: the design rig itself) for the kernel."""
+    from ..simulate import tip_impulse as impulse_state
+    from .laws import locked_modes
+
+    if design.n_links != 1:
+        raise ValueError(f"the batch simulator handles 1-link rigs (got {design.n_links} links)")
+    n, nm = design.n, design.n_modes
+    qh = np.array([float(q_home)])
+    _, phi_c, _ = locked_modes(design, qh)
+    q = np.concatenate([qh, np.zeros(nm)])
+    C0 = phi_c[:, :1].T @ design.mass_matrix(q)[1:, :1]
+    lam = singular_fraction * float(np.linalg.norm(C0, 2))
+    plants = [design.params] if plants is None else list(plants)
+    rows = []
+    for pr in plants:
+        m = design if pr is design.params else NumericModel(pr, design._ns)
+        if m.n != n:
+            raise ValueError("every plant draw must have the design model's structure")
+        w, phi_p, _ = locked_modes(m, qh)
+        x0 = impulse_state(m, tip_impulse, q0=[float(q_home)], joints="locked")
+        rows.append((m.p, np.asarray(m.K).ravel(), np.asarray(m.D).ravel(),
+                     float(np.asarray(m.B)[0, 0]), phi_p[:, 0], w[0], x0))
+    nd = len(rows)
+    st = lambda i: np.ascontiguousarray(np.array([r[i] for r in rows], float))  # noqa: E731
+    return BatchSystems(design, st(0), np.repeat(design.p[None, :], nd, 0), st(1), st(2),
+                        st(3), np.repeat(phi_c[None, :, 0], nd, 0), np.full(nd, lam),
+                        st(4), st(5), st(6), np.full(nd, float(q_home)), float(k_home))
+
+
+@dataclass
+class BatchResult:
+    """Summary numbers per system (``metrics[name]`` arrays of length B), recorded states."""
+
+    metrics: dict[str, np.ndarray]
+    draw: np.ndarray
+    gain: np.ndarray
+    t: np.ndarray
+    states: np.ndarray  # (record, nsteps + 1, 2N)
+
+
+def simulate_batch(sys_: BatchSystems, gains, draw=None, *, duration: float = 10.0,
+                   dt: float = 1e-3, energy_every: int = 10, record: int = 0) -> BatchResult:
+    """Run every system (gain ``gains[b]`` on draw ``draw[b]``) for ``duration`` s."""
+    gains = np.ascontiguousarray(np.atleast_1d(np.asarray(gains, float)))
+    if np.any(~np.isfinite(gains)) or np.any(gains < 0):
+        raise ValueError("damping gains must be finite and >= 0")
+    draw = np.zeros(gains.size, np.int64) if draw is None else \
+        np.ascontiguousarray(np.asarray(draw, np.int64))
+    if draw.shape != gains.shape or (draw.size and (draw.min() < 0
+                                                    or draw.max() >= sys_.n_draws)):
+        raise ValueError("draw indices must match the gains and lie in 0..n_draws-1")
+    if not (dt > 0 and duration > 0):
+        raise ValueError("dt and duration must be > 0")
+    nsteps = int(round(duration / dt))
+    mod = _kernel_module(sys_.model)
+    n = sys_.model.n
+    out = np.zeros((gains.size, len(METRICS)))
+    rec = np.zeros((min(int(record), gains.size), nsteps + 1, 2 * n))
+    mod.run_batch(draw, gains, sys_.p_plant, sys_.p_design, sys_.K, sys_.D, sys_.B,
+                  sys_.phi_design, sys_.lam, sys_.phi_plant, sys_.omega1, sys_.x0,
+                  sys_.q_home, float(sys_.k_home), float(dt), nsteps, int(energy_every),
+                  out, rec)
+    return BatchResult({k: out[:, i] for i, k in enumerate(METRICS)}, draw, gains,
+                       np.arange(nsteps + 1) * dt, rec)
+
+
+def perturbed(params: Params, path: str, factor: float) -> Params:
+    """Copy of ``params`` with the number at ``path`` ('beam.E', 'links.0.mass',
+    'lumped.K_ff') multiplied by ``factor``."""
+    parts = path.split(".")
+    if parts[0] == "links" and len(parts) == 3:
+        try:
+            j = int(parts[1])
+            link = params.links[j]
+            v = getattr(link, parts[2])
+        except (ValueError, IndexError, AttributeError):
+            raise ValueError(f"unknown parameter {path!r}") from None
+        links = list(params.links)
+        links[j] = replace(link, **{parts[2]: float(v) * factor})
+        return replace(params, links=tuple(links))
+    if len(parts) == 2 and parts[0] in ("beam", "lumped", "macro", "servo", "sensors"):
+        sec = getattr(params, parts[0], None)
+        if sec is None or not hasattr(sec, parts[1]) or \
+                not isinstance(getattr(sec, parts[1]), (int, float)):
+            raise ValueError(f"unknown parameter {path!r}")
+        return replace(params, **{parts[0]: replace(sec, **{parts[1]: float(
+            getattr(sec, parts[1])) * factor})})
+    raise ValueError(f"unknown parameter {path!r} (use e.g. beam.E or links.0.mass)")

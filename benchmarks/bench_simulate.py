@@ -149,13 +149,17 @@ def run(repeat: int, peer_repeat: int) -> dict:
 
     # 1. rhs per call ------------------------------------------------------------------
     # interleaved rounds, so that load changes hit both sides alike
-    ours, peers, models = [], [], []
+    ours, into, peers, models = [], [], [], []
+    out_buf = np.empty(2 * n)
+    f.into(0.0, x_probe, out_buf)
     for _ in range(7):
         ours.append(_per_call_us(lambda: f(0.0, x_probe), 100_000, repeat=1))
+        into.append(_per_call_us(lambda: f.into(0.0, x_probe, out_buf), 100_000, repeat=1))
         peers.append(_per_call_us(lambda: f_peer(0.0, x_probe), 3_000, repeat=1))
         models.append(_per_call_us(lambda: m.accelerations(x_probe[:n], x_probe[n:]), 3_000,
                                    repeat=1))
     rhs = {"fsms_numba_us": statistics.median(ours), "fsms_numba_min_us": min(ours),
+           "fsms_into_us": statistics.median(into), "fsms_into_min_us": min(into),
            "peer_us": statistics.median(peers), "peer_min_us": min(peers),
            "model_python_numpy_us": statistics.median(models),
            "ratios": [p / o for p, o in zip(peers, ours)]}
@@ -316,8 +320,10 @@ def report(r: dict) -> str:
         "",
         "| implementation | us / call |",
         "|---|---:|",
-        f"| fsms `rhs_function` (numba, chosen) | {rhs['fsms_numba_us']:.2f} (min "
+        f"| fsms `rhs_function` (numba, chosen): `f(t, x)` | {rhs['fsms_numba_us']:.2f} (min "
         f"{rhs['fsms_numba_min_us']:.2f}) |",
+        f"| fsms `f.into(t, x, out)` (no new array) | {rhs['fsms_into_us']:.2f} (min "
+        f"{rhs['fsms_into_min_us']:.2f}) |",
         f"| fsms kernels as plain Python (fallback without numba) | "
         f"{rhs['kernels_python_fallback_us']:.0f} |",
         f"| fsms generated model functions + numpy solve (`NumericModel.accelerations`) | "
@@ -329,9 +335,12 @@ def report(r: dict) -> str:
         f"Ratio peer / fsms (median of the per-round ratios): "
         f"**{rhs['ratio_peer_over_fsms']:.0f}x** (goal >= "
         f"{GOAL_RHS_RATIO:g}x: {_ok(rhs['ratio_peer_over_fsms'] >= GOAL_RHS_RATIO)}); "
-        f"fsms {rhs['fsms_numba_us']:.2f} us (goal <= {GOAL_RHS_US:g} us: "
-        f"{_ok(rhs['fsms_numba_us'] <= GOAL_RHS_US)}).  Most of the fsms time is numba's "
-        "call overhead (about 0.6 us for four array/float arguments and a returned array); "
+        f"`f(t, x)` {rhs['fsms_numba_us']:.2f} us (goal <= {GOAL_RHS_US:g} us: "
+        f"{_ok(rhs['fsms_numba_us'] <= GOAL_RHS_US)} as a median, "
+        f"{_ok(rhs['fsms_numba_min_us'] <= GOAL_RHS_US)} in the best round; `f.into` "
+        f"{rhs['fsms_into_us']:.2f} us: {_ok(rhs['fsms_into_us'] <= GOAL_RHS_US)}).  "
+        "Most of the fsms time is numba's "
+        "call overhead (argument checks and, for `f(t, x)`, boxing the returned array); "
         "inside the compiled loops one evaluation costs about 0.27 us.",
         "",
         "## 10 s of simulated time, rtol 1e-8, atol 1e-10",

@@ -153,3 +153,18 @@ def test_modal_damping_gives_each_locked_mode_its_ratio():
     np.testing.assert_allclose(-ev.real / np.abs(ev), zeta, rtol=1e-9)
     rig = build_model(replace_beam(load_params("table1"), damping_ratio=0.03))
     np.testing.assert_allclose(modal_damping(rig, 0.03), rig.D, rtol=1e-12, atol=1e-15)
+
+
+def test_rhs_function_variants_and_checks():
+    m = model("table1")
+    f = rhs_function(m)
+    x = np.linspace(-0.01, 0.02, 2 * m.n)
+    out = np.empty(2 * m.n)
+    f.into(0.0, x, out)
+    np.testing.assert_array_equal(out, f(0.0, x))
+    with pytest.raises(ValueError, match="wrong size"):
+        f(0.0, x[:-1])
+    with pytest.raises(ValueError, match="2 n entries"):
+        f.into(0.0, x, out[:-1])
+    with pytest.raises(ValueError, match="Python callables"):
+        rhs_function(m, torque=lambda t: 0.0)

@@ -285,6 +285,15 @@ def rhs(cf, ci, t, x):
 
 
 @njit
+def rhs_into(cf, ci, t, x, out):
+    """As :func:`rhs`, writing into ``out`` (no array to box for Python: the cheapest call)."""
+    if x.shape[0] != NX or out.shape[0] != NX:
+        raise ValueError("x and out must have 2 n entries")
+    wk = np.empty(W_SIZE)
+    accel(t, x, 0, cf, ci, wk, False, wk, wk, out, 0)
+
+
+@njit
 def rhs_ext(cf, ci, t, x, u_ext, a_ext, hold):
     """x' = f(t, x) with torques / accelerations given from outside (Python callables)."""
     if x.shape[0] != NX:

@@ -690,9 +690,11 @@ def rhs_function(model: NumericModel, *, joints=None, torque=None, prescribed=No
                  base: BaseMotion | None = None, damping=None, q0=None) -> Callable:
     """The compiled right-hand side ``f(t, x) -> x'`` with the inputs bound.
 
-    A plain callable (about a microsecond per call from Python with numba) that also
-    carries ``f.jacobian(t, x)`` (central differences of the compiled function), for use
-    with any integrator.  Inputs must be :class:`Signal` objects (no Python callables).
+    A plain callable (about a microsecond per call from Python with numba) for use with any
+    integrator; ``f.into(t, x, out)`` writes into a preallocated ``out`` instead (cheaper:
+    no new array), and ``f.jacobian(t, x)`` returns df/dx (central differences of the
+    compiled function).  ``x`` must be a float64 array of 2n entries; inputs must be
+    :class:`Signal` objects (no Python callables).
     """
     inp = _inputs(model, joints, torque, prescribed, base)
     if inp.python:
@@ -703,6 +705,7 @@ def rhs_function(model: NumericModel, *, joints=None, torque=None, prescribed=No
     cf, ci = be.pack(model, inp.codes, inp.terms, q[:model.n_links], _damping(model, damping),
                      base is not None and base.moving)
     f = functools.partial(K.rhs, cf, ci)
+    f.into = functools.partial(K.rhs_into, cf, ci)
     zeros = np.zeros(model.n_links)
     f.jacobian = lambda t, x: K.jacobian(cf, ci, float(t), np.ascontiguousarray(x, float),
                                          zeros, zeros, False)

@@ -37,7 +37,7 @@ __all__ = ["BatchResult", "BatchSystems", "batch_systems", "simulate_batch"]
 _MODULES: dict[str, ModuleType] = {}
 
 _KERNEL = '''
-@njit(cache=True, fastmath=True)
+@njit(inline="always")
 def _rhs(x, dx, pp, pc, K, D, phc, lam, g, kh, qh, wp, wc, r):
     for i in range(N):
         wc[W_QS + i] = x[i]
@@ -97,7 +97,7 @@ def _rhs(x, dx, pp, pc, K, D, phc, lam, g, kh, qh, wp, wc, r):
     return a
 
 
-@njit(cache=True, fastmath=True)
+@njit(inline="always")
 def _mode_energy(x, php, w1, wp):
     eta = 0.0
     etad = 0.0
@@ -134,12 +134,10 @@ def run_batch(draw, gains, PP, PC, KK, DD, BB, PHC, LAM, PHP, W1, X0, QH, kh, dt
         r = np.empty(NM)
         x = np.empty(2 * N)
         xs = np.empty(2 * N)
-        k1 = np.empty(2 * N)
-        k2 = np.empty(2 * N)
-        k3 = np.empty(2 * N)
-        k4 = np.empty(2 * N)
+        kk = np.empty((4, 2 * N))
         for i in range(2 * N):
             x[i] = X0[d, i]
+            xs[i] = x[i]
         q0 = x[0]
         pj = 0.0
         pr = 0.0
@@ -153,51 +151,61 @@ def run_batch(draw, gains, PP, PC, KK, DD, BB, PHC, LAM, PHP, W1, X0, QH, kh, dt
         sty = 0.0
         ns = 0.0
         ok = 1.0
-        for n in range(nsteps + 1):
-            a = _rhs(x, k1, pp, pc, K, D, phc, lam, g, kh, qh, wp, wc, r)
-            if b < nrec:
+        n = 0
+        s = 0
+        # one call site of the right-hand side (the RK4 stages in a loop): one inlined copy
+        while True:
+            a = _rhs(xs, kk[s], pp, pc, K, D, phc, lam, g, kh, qh, wp, wc, r)
+            if s == 0:
+                if b < nrec:
+                    for i in range(2 * N):
+                        rec[b, n, i] = x[i]
+                # torque realising the prescribed motion: joint row of the plant's equations
+                tau = wp[W_M] * a + wp[W_HV]
+                for j in range(NM):
+                    tau += wp[W_M + 1 + j] * kk[0, N + 1 + j]
+                for j in range(N):
+                    tau += D[j] * x[N + j] + K[j] * x[j]
+                tau /= BB[d]
+                pj = max(pj, abs(x[0] - q0))
+                pr = max(pr, abs(x[N]))
+                pa = max(pa, abs(a))
+                pt = max(pt, abs(tau))
+                if n % every == 0 or n == nsteps:
+                    e = _mode_energy(x, php, w1, wp)
+                    if n == 0:
+                        e0 = e
+                    e1 = e
+                    if e > 0.0:
+                        t = n * dt
+                        y = np.log(e)
+                        st += t
+                        sy += y
+                        stt += t * t
+                        sty += t * y
+                        ns += 1.0
+                if n == nsteps:
+                    break
                 for i in range(2 * N):
-                    rec[b, n, i] = x[i]
-            # torque realising the prescribed motion: joint row of the plant's equations
-            tau = wp[W_M] * a + wp[W_HV]
-            for j in range(NM):
-                tau += wp[W_M + 1 + j] * k1[N + 1 + j]
-            for j in range(N):
-                tau += DD[d, j] * x[N + j] + KK[d, j] * x[j]
-            tau /= BB[d]
-            pj = max(pj, abs(x[0] - q0))
-            pr = max(pr, abs(x[N]))
-            pa = max(pa, abs(a))
-            pt = max(pt, abs(tau))
-            if n % every == 0 or n == nsteps:
-                e = _mode_energy(x, php, w1, wp)
-                if n == 0:
-                    e0 = e
-                e1 = e
-                if e > 0.0:
-                    t = n * dt
-                    y = np.log(e)
-                    st += t
-                    sy += y
-                    stt += t * t
-                    sty += t * y
-                    ns += 1.0
-            if n == nsteps:
-                break
-            for i in range(2 * N):
-                xs[i] = x[i] + 0.5 * dt * k1[i]
-            _rhs(xs, k2, pp, pc, K, D, phc, lam, g, kh, qh, wp, wc, r)
-            for i in range(2 * N):
-                xs[i] = x[i] + 0.5 * dt * k2[i]
-            _rhs(xs, k3, pp, pc, K, D, phc, lam, g, kh, qh, wp, wc, r)
-            for i in range(2 * N):
-                xs[i] = x[i] + dt * k3[i]
-            _rhs(xs, k4, pp, pc, K, D, phc, lam, g, kh, qh, wp, wc, r)
-            for i in range(2 * N):
-                x[i] += dt / 6.0 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i])
-            if not np.isfinite(x[0] + x[N] + x[1] + x[N + 1]):
-                ok = 0.0
-                break
+                    xs[i] = x[i] + 0.5 * dt * kk[0, i]
+                s = 1
+            elif s == 1:
+                for i in range(2 * N):
+                    xs[i] = x[i] + 0.5 * dt * kk[1, i]
+                s = 2
+            elif s == 2:
+                for i in range(2 * N):
+                    xs[i] = x[i] + dt * kk[2, i]
+                s = 3
+            else:
+                for i in range(2 * N):
+                    x[i] += dt / 6.0 * (kk[0, i] + 2.0 * kk[1, i] + 2.0 * kk[2, i] + kk[3, i])
+                    xs[i] = x[i]
+                s = 0
+                n += 1
+                if not np.isfinite(x[0] + x[N] + x[1] + x[N + 1]):
+                    ok = 0.0
+                    break
         slope = 0.0
         den = ns * stt - st * st
         if ns > 1.0 and den > 0.0:
@@ -224,7 +232,7 @@ def _kernel_module(model: NumericModel) -> ModuleType:
     src = model._ns.get("__source__") or generate_source(model.symbolic)
     n, nm = model.n, model.n_modes
     flat = flat_functions(src, n).split("\n\n\n")
-    body = "\n\n\n".join("@njit(cache=True, fastmath=True)\n" + f for f in flat[:2])
+    body = "\n\n\n".join('@njit(inline="always")\n' + f for f in flat[:2])
     header = "\n".join([
         "# generated by fsms.control.batch; do not edit", "import math", "",
         "import numpy as np", "from numba import njit, prange", "",

@@ -1,0 +1,286 @@
+"""Gain tuning of the coupling-momentum law over Monte-Carlo parameter draws.
+
+Every candidate gain runs on every plant draw (the rig's parameters perturbed by
+``--uncertainty``) with the batch simulator of :mod:`fsms.control.batch`; the law is always
+designed on the nominal rig (the controller does not know the draw).  Per gain the draws
+are summarised -- median and worst damping ratio, the ``robust_percentile`` percentile (the
+score), worst peaks of joint travel, rate, acceleration and torque -- and the best feasible
+gain (all ``constraints`` met by the worst draw) is reported.
+
+The batch is cut into chunks; chunks run on the local cores (numba threads) or, with a
+scheduler address, as tasks on an existing Dask cluster.
+"""
+
+from __future__ import annotations
+
+import csv
+import math
+import re
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from ..params import Params
+from .batch import METRICS, BatchSystems, batch_systems, perturbed, simulate_batch
+
+__all__ = ["parse_constraints", "parse_grid", "parse_uncertainty", "tune"]
+
+_NUM = r"[-+]?(?:\d+\.?\d*|\.\d+)(?:[eE][-+]?\d+)?"
+
+
+def parse_grid(text: str) -> np.ndarray:
+    """``gain=0:200:11`` (start:stop:count, inclusive) or ``gain=1,5,20`` -> gains."""
+    m = re.fullmatch(r"\s*gain\s*=\s*(.+)", text or "")
+    if m is None:
+        raise ValueError(f"--grid: cannot read {text!r} (use gain=START:STOP:COUNT or "
+                         "gain=G1,G2,..)")
+    body = m.group(1).strip()
+    try:
+        if ":" in body:
+            a, b, n = body.split(":")
+            if int(n) < 1:
+                raise ValueError
+            g = np.linspace(float(a), float(b), int(n))
+        else:
+            g = np.array([float(v) for v in body.split(",")])
+    except ValueError:
+        raise ValueError(f"--grid: cannot read {text!r} (use gain=START:STOP:COUNT)") from None
+    _check_gains(g)
+    return g
+
+
+def _check_gains(g: np.ndarray) -> None:
+    if g.size == 0 or not np.all(np.isfinite(g)):
+        raise ValueError("gains must be finite numbers")
+    if np.any(g < 0):
+        raise ValueError(f"gains must be >= 0 (got {float(g.min()):g})")
+
+
+def parse_uncertainty(text: str | None) -> list[tuple[str, float, str]]:
+    """``beam.E=15%,links.0.mass=10%:normal`` -> [(path, relative size, distribution)].
+
+    Uniform draws lie in [1 - s, 1 + s]; normal draws have standard deviation s (clipped
+    at 3 s)."""
+    if not text:
+        return []
+    out = []
+    for item in text.split(","):
+        m = re.fullmatch(rf"\s*([\w.]+)\s*=\s*({_NUM})\s*(%?)\s*(?::\s*(uniform|normal))?\s*",
+                         item)
+        if m is None:
+            raise ValueError(f"--uncertainty: cannot read {item!r} (use e.g. beam.E=15% or "
+                             "links.0.mass=10%:normal)")
+        s = float(m.group(2)) / (100.0 if m.group(3) else 1.0)
+        if not (0 <= s < 1):
+            raise ValueError(f"--uncertainty: {m.group(1)} must be 0..<100% (got {item!r})")
+        out.append((m.group(1), s, m.group(4) or "uniform"))
+    return out
+
+
+def parse_constraints(text: str | None) -> list[tuple[str, str, float]]:
+    """``peak_joint_rad<=0.2,peak_torque<=0.5`` -> [(metric, op, bound)] on the worst draw."""
+    if not text:
+        return []
+    out = []
+    for item in text.split(","):
+        m = re.fullmatch(rf"\s*(\w+)\s*(<=|>=)\s*({_NUM})\s*", item)
+        if m is None or m.group(1) not in METRICS[:6]:
+            raise ValueError(f"--constraints: cannot read {item!r} (use e.g. "
+                             f"peak_joint_rad<=0.2; metrics: {', '.join(METRICS[:6])})")
+        out.append((m.group(1), m.group(2), float(m.group(3))))
+    return out
+
+
+def draws(params: Params, spec: list[tuple[str, float, str]], n: int,
+          seed: int = 0) -> list[Params]:
+    """``n`` perturbed copies of ``params`` (the first is the nominal rig)."""
+    rng = np.random.default_rng(seed)
+    out = [params]
+    for _ in range(max(n, 1) - 1):
+        p = params
+        for path, s, dist in spec:
+            f = 1.0 + (rng.uniform(-s, s) if dist == "uniform"
+                       else float(np.clip(rng.normal(0.0, s), -3 * s, 3 * s)))
+            p = perturbed(p, path, max(f, 1e-6))
+        out.append(p)
+    if spec:  # check the paths once even when n == 1
+        for path, _, _ in spec:
+            perturbed(params, path, 1.0)
+    return out
+
+
+# ------------------------------------------------------------------ execution
+
+_WORKER_SYSTEMS: dict[int, Any] = {}
+
+
+def _arrays(s: BatchSystems) -> dict[str, Any]:
+    return {k: getattr(s, k) for k in ("p_plant", "p_design", "K", "D", "B", "phi_design",
+                                       "lam", "phi_plant", "omega1", "x0", "q_home",
+                                       "k_home")}
+
+
+def run_chunk(design: Params, arrays: dict[str, Any], gains: np.ndarray, draw: np.ndarray,
+              duration: float, dt: float) -> np.ndarray:
+    """One chunk of systems (a Dask task): metrics as a (len(gains), len(METRICS)) array."""
+    from ..model.compile import build_model
+
+    model = build_model(design)
+    sys_ = BatchSystems(model, **arrays)
+    res = simulate_batch(sys_, gains, draw, duration=duration, dt=dt)
+    return np.column_stack([res.metrics[k] for k in METRICS])
+
+
+def _connect(address: str, timeout: float = 5.0):
+    try:
+        from dask.distributed import Client
+    except ImportError:
+        raise ValueError("--scheduler needs dask[distributed] (pip install fsms[distributed])") \
+            from None
+    if not re.fullmatch(r"(tcp://|tls://|inproc://)?[\w.\-]+(:\d+)?(/[\w\-/]*)?", address):
+        raise ValueError(f"cannot reach scheduler {address} (not an address)")
+    try:
+        return Client(address, timeout=timeout)
+    except Exception:  # noqa: BLE001 - OSError, TimeoutError, ValueError from comm
+        raise ValueError(f"cannot reach scheduler {address}") from None
+
+
+def tune(params: Params, *, gains, n_draws: int = 1, uncertainty: str | None = None,
+         constraints: str | None = None, duration: float = 10.0, rate: float = 1000.0,
+         tip_impulse: float = 0.005, robust_percentile: float = 10.0, seed: int = 0,
+         workers: int | None = None, scheduler: str | None = None, client=None,
+         chunk: int = 2048, out: Path | None = None, plot: Path | None = None,
+         progress: Callable[[int, int], None] | None = None) -> dict[str, Any]:
+    """Evaluate every gain on every draw; the table per gain and the best gain."""
+    from ..model.compile import build_model
+
+    gains = np.atleast_1d(np.asarray(gains, float))
+    _check_gains(gains)
+    if not (rate > 0 and math.isfinite(rate)):
+        raise ValueError(f"--rate must be > 0 (got {rate})")
+    if not (duration > 0 and math.isfinite(duration)):
+        raise ValueError(f"--duration must be > 0 (got {duration})")
+    if n_draws < 1:
+        raise ValueError(f"number of draws must be >= 1 (got {n_draws})")
+    if workers is not None and workers < 1:
+        raise ValueError(f"--workers must be >= 1 (got {workers})")
+    spec = parse_uncertainty(uncertainty)
+    cons = parse_constraints(constraints)
+    if n_draws > 1 and not spec:
+        n_draws = 1  # no uncertainty: every draw would be the nominal rig
+    plants = draws(params, spec, n_draws, seed)
+    own_client = None
+    if scheduler is not None and client is None:
+        own_client = client = _connect(scheduler)
+    design = build_model(params)
+    sys_ = batch_systems(design, plants, tip_impulse=tip_impulse)
+    ng, nd = gains.size, len(plants)
+    g_all = np.repeat(gains, nd)
+    d_all = np.tile(np.arange(nd, dtype=np.int64), ng)
+    dt = 1.0 / rate
+    bounds = list(range(0, g_all.size, max(int(chunk), 1))) + [g_all.size]
+    pieces = list(zip(bounds[:-1], bounds[1:]))
+    results = np.zeros((g_all.size, len(METRICS)))
+    try:
+        if client is not None:
+            arrays = _arrays(sys_)
+            [a_f] = client.scatter([arrays], broadcast=True)
+            futs = {client.submit(run_chunk, params, a_f, g_all[a:b], d_all[a:b], duration,
+                                  dt, pure=False): (a, b) for a, b in pieces}
+            from dask.distributed import as_completed
+
+            for k, fut in enumerate(as_completed(list(futs)), 1):
+                a, b = futs[fut]
+                results[a:b] = fut.result()
+                if progress:
+                    progress(k, len(pieces))
+        else:
+            import numba
+
+            old = numba.get_num_threads()
+            if workers:
+                numba.set_num_threads(min(int(workers), numba.config.NUMBA_NUM_THREADS))
+            try:
+                for k, (a, b) in enumerate(pieces, 1):
+                    res = simulate_batch(sys_, g_all[a:b], d_all[a:b], duration=duration,
+                                         dt=dt)
+                    results[a:b] = np.column_stack([res.metrics[m] for m in METRICS])
+                    if progress:
+                        progress(k, len(pieces))
+            finally:
+                numba.set_num_threads(old)
+    finally:
+        if own_client is not None:
+            own_client.close()
+    table = _summarise(gains, results.reshape(ng, nd, len(METRICS)), cons, robust_percentile)
+    feas = [r for r in table if r["feasible"]]
+    best = max(feas, key=lambda r: r["score"]) if feas else None
+    if out is not None:
+        _write_csv(out, table)
+    if plot is not None:
+        _plot(plot, table, params.name)
+    return {"params": params.name, "n_gains": ng, "n_draws": nd,
+            "systems": int(g_all.size), "simulated_s": float(g_all.size * duration),
+            "uncertainty": uncertainty or "", "constraints": constraints or "",
+            "best": best, "table": table, "out": str(out) if out else None,
+            "plot": str(plot) if plot else None}
+
+
+def _summarise(gains, r, cons, pct) -> list[dict[str, Any]]:
+    idx = {k: i for i, k in enumerate(METRICS)}
+    rows = []
+    for i, g in enumerate(gains):
+        m = r[i]
+        z = m[:, idx["zeta"]]
+        finite = bool(np.all(m[:, idx["finite"]] > 0))
+        zz = np.where(np.isfinite(z), z, -np.inf)
+        row = {"gain": float(g), "zeta_median": float(np.median(zz)),
+               "zeta_worst": float(np.min(zz)), f"zeta_p{pct:g}": float(np.percentile(zz, pct)),
+               "energy_ratio_worst": float(np.nanmax(m[:, idx["energy_ratio"]]))
+               if finite else math.inf}
+        for k in ("peak_joint_rad", "peak_joint_rate", "peak_accel", "peak_torque"):
+            row[k] = float(np.max(m[:, idx[k]]))
+        ok = finite
+        for name, op, bound in cons:
+            v = row[name] if name != "zeta" else row["zeta_worst"]
+            if name == "energy_ratio":
+                v = row["energy_ratio_worst"]
+            ok = ok and (v <= bound if op == "<=" else v >= bound)
+        row["stable"] = finite
+        row["feasible"] = bool(ok)
+        row["score"] = row[f"zeta_p{pct:g}"] if finite else -math.inf
+        rows.append(row)
+    return rows
+
+
+def _write_csv(path: Path, table) -> None:
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    with path.open("w", newline="") as fh:
+        w = csv.DictWriter(fh, fieldnames=list(table[0]))
+        w.writeheader()
+        for row in table:
+            w.writerow(row)
+
+
+def _plot(path: Path, table, name: str) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    g = [r["gain"] for r in table]
+    fig, ax = plt.subplots(figsize=(6, 3.5))
+    ax.plot(g, [r["zeta_median"] for r in table], "o-", label="median over draws")
+    ax.plot(g, [r["zeta_worst"] for r in table], "s--", label="worst draw")
+    ax.set_xlabel("gain g (1/s)")
+    ax.set_ylabel("damping ratio of mode 1")
+    ax.set_title(f"gain tuning on {name}")
+    ax.grid(True, alpha=0.3)
+    ax.legend()
+    fig.tight_layout()
+    Path(path).parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=110)
+    plt.close(fig)

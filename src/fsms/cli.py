@@ -678,6 +678,74 @@ def control_cmd(params: str = typer.Option("unitau", "--params", "-p", help=PARA
                f"f {res['f_closed_hz']:.3f} Hz, peak joint {res['peak_joint_rad']:.3g} rad")
 
 
+@app.command("tune")
+def tune_cmd(params: str = typer.Option("table1", "--params", "-p", help=PARAMS_HELP),
+             modes: int = ModesOpt, formulation: str = FormOpt,
+             law: str = typer.Option("coupling", "--law", help="coupling (eq. 19, "
+                                     "acceleration form; the only law tuned so far)."),
+             grid: str = typer.Option(None, "--grid", help="Gains, e.g. gain=0:200:11 "
+                                      "(start:stop:count) or gain=1,5,20."),
+             random: int = typer.Option(None, "--random", help="N random gains, uniform in "
+                                        "the --grid range (default 0..200)."),
+             uncertainty: str = typer.Option(None, "--uncertainty", help="Relative "
+                                             "perturbations, e.g. beam.E=15%,links.0.mass="
+                                             "10%:normal (uniform by default)."),
+             draws: int = typer.Option(32, "--draws", help="Monte-Carlo draws per gain "
+                                       "(with --uncertainty)."),
+             constraints: str = typer.Option(None, "--constraints", help="On the worst draw, "
+                                             "e.g. peak_joint_rad<=0.2,peak_torque<=0.5."),
+             duration: float = typer.Option(10.0, "--duration", help="s"),
+             rate: float = typer.Option(1000.0, "--rate", help="Controller rate (fixed "
+                                        "RK4 step), Hz."),
+             tip_impulse: float = typer.Option(0.005, "--tip-impulse", help="N s"),
+             workers: int = typer.Option(None, "--workers", help="Local threads."),
+             scheduler: str = typer.Option(None, "--scheduler", help="Address of a running "
+                                           "Dask scheduler, e.g. tcp://127.0.0.1:8786."),
+             seed: int = typer.Option(0, "--seed"),
+             out: Path = typer.Option(None, "--out", help="Table CSV (one row per gain)."),
+             plot: Path = typer.Option(None, "--plot", help="Damping vs gain (PNG)."),
+             as_json: bool = JsonOpt) -> None:
+    """Tune the damping gain over gains x parameter draws (batch simulator, local or Dask)."""
+    import numpy as np
+
+    from .control.tune import parse_grid, tune
+
+    if law != "coupling":
+        raise UserError(f"--law: tune supports 'coupling' only (got {law!r})")
+    if grid is None and random is None:
+        grid = "gain=0:200:11"
+    gains = parse_grid(grid) if grid else np.array([0.0, 200.0])
+    if random is not None:
+        if random < 1:
+            raise UserError(f"--random must be >= 1 (got {random})")
+        lo, hi = float(gains.min()), float(gains.max())
+        gains = np.sort(np.random.default_rng(seed).uniform(lo, hi, int(random)))
+    rig = load_rig(params, modes=modes, formulation=formulation)
+    from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
+
+    with Progress(TextColumn("fsms tune"), BarColumn(), TextColumn(
+            "{task.completed}/{task.total} chunks"), TimeElapsedColumn(),
+            transient=True, disable=as_json) as bar:
+        task = bar.add_task("tune", total=1)
+        res = tune(rig, gains=gains, n_draws=draws, uncertainty=uncertainty,
+                   constraints=constraints, duration=duration, rate=rate,
+                   tip_impulse=tip_impulse, workers=workers, scheduler=scheduler, seed=seed,
+                   out=out, plot=plot,
+                   progress=lambda k, n: bar.update(task, completed=k, total=n))
+    if as_json:
+        emit_json({k: v for k, v in res.items()} | {"table": res["table"]})
+        return
+    b = res["best"]
+    typer.echo(f"{res['systems']} systems ({res['n_gains']} gains x {res['n_draws']} draws) "
+               f"on {res['params']}")
+    if b is None:
+        typer.echo("no gain meets the constraints")
+        return
+    typer.echo(f"best gain {b['gain']:.4g} 1/s: zeta median {b['zeta_median']:.4f}, "
+               f"worst {b['zeta_worst']:.4f}, peak joint {b['peak_joint_rad']:.3g} rad, "
+               f"peak torque {b['peak_torque']:.3g} N m")
+
+
 @app.callback(invoke_without_command=True)
 def _root(version: bool = typer.Option(False, "--version", help="Print the version.")) -> None:
     if version:

@@ -133,7 +133,7 @@ def run_chunk(design: Params, arrays: dict[str, Any], gains: np.ndarray, draw: n
     return np.column_stack([res.metrics[k] for k in METRICS])
 
 
-def _connect(address: str, timeout: float = 5.0):
+def _connect(address: str, timeout: float = 3.0):
     try:
         from dask.distributed import Client
     except ImportError:

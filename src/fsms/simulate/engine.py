@@ -661,7 +661,7 @@ def _run_python(K, method, cf, ci, x0, grid, tstops, rtol, atol, max_step, max_s
             filled += got
             if sol.status == -1:
                 t_fail = float(sol.t[-1]) if sol.t.size else t
-                return _Run(X, filled, -1, t_fail, steps=steps, nfev=nfev, events=events)
+                return _Run(X, filled, -1, t_fail, steps=-1, nfev=nfev, events=events)
             if sol.status == 1:  # a joint limit
                 hit = [(ev, te_[0], ye_[0]) for ev, te_, ye_ in
                        zip(evs, sol.t_events, sol.y_events) if te_.size]
@@ -672,7 +672,7 @@ def _run_python(K, method, cf, ci, x0, grid, tstops, rtol, atol, max_step, max_s
                 x[j] = ev.value
                 t = float(t_e)
                 if act[j] == be.LIM_STOP:
-                    return _Run(X, filled, 1, t, steps=steps, nfev=nfev, events=events)
+                    return _Run(X, filled, 1, t, steps=-1, nfev=nfev, events=events)
                 K.impact(cf, ci, x, j)
                 ci[j] = be.J_LOCKED
                 continue
@@ -680,7 +680,7 @@ def _run_python(K, method, cf, ci, x0, grid, tstops, rtol, atol, max_step, max_s
             t = seg_end
             if prog is not None:
                 prog.update((t - grid[0]) / max(t_end - grid[0], 1e-300))
-    return _Run(X, filled, 0, t_end, steps=steps, nfev=nfev, events=events)
+    return _Run(X, filled, 0, t_end, steps=-1, nfev=nfev, events=events)
 
 
 # ------------------------------------------------------------------ public API
@@ -937,7 +937,9 @@ def _metadata(model, inp, method, rtol, atol, dt, n_sub, x0, t0, duration, dampi
         "method": method, "dt": dt, "t0": t0, "duration": duration, "x0": x0.tolist(),
         "joints": list(inp.modes), "inputs": inp.described or {},
         "damping": "model" if damping is None else np.asarray(damping).tolist(),
-        "steps": int(run.steps), "rejected_steps": int(run.rejected),
+        # steps of scipy's integrators are not reported by solve_ivp: None
+        "steps": int(run.steps) if run.steps >= 0 else None,
+        "rejected_steps": int(run.rejected) if run.steps >= 0 else None,
         "rhs_evaluations": int(run.nfev), "wall_time_s": wall,
         "integration_time_s": integ_time,
     }

@@ -19,6 +19,7 @@ nav:
       - Identify your rig from a CSV file: howto/identify-csv.md
       - Export to python-control: howto/python-control.md
       - Run on NI hardware: howto/ni-hardware.md
+      - Real-time control (virtual rig, NI boards): realtime.md
   - Explanation:
       - The model and its assumptions: model.md
       - The paper and fsms: paper.md

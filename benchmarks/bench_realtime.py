@@ -231,7 +231,8 @@ def sigkill_run(tmp: Path, victim: str, after: float = 10.0, duration: float = 1
     d = read_log(log)
     return {"victim": victim, "killed_after_s": time.monotonic() - t_start,
             "exit_code": p.returncode, "samples": int(d.t.size),
-            "seconds_logged": d.t.size / d.fs, "stop_reason": d.stop_reason,
+            "seconds_logged": float(d["t_read"][-1]) if d.t.size else 0.0,
+            "missed": int(np.sum(d["missed"])), "stop_reason": d.stop_reason,
             "status": d.attrs.get("status"),
             "cli_json": json.loads(out) if out.strip() else None, "stderr": err.strip()}
 
@@ -277,8 +278,8 @@ def report(data: dict) -> str:
          "during each run (from /proc/stat), which is where the long stalls come from.", "",
          f"### 1. Timing, {data['duration']:g} s per run", "",
          "| loop | rate | policy | jitter p50 / p99 / p99.9 / max [µs] | lateness p99 / "
-         "max [µs] | compute p50 / p99 [µs] | overruns | stale | steal cpu0 / cpu1 [ms] "
-         "| stop |", "|---|---|---|---|---|---|---|---|---|---|"]
+         "max [µs] | compute p50 / p99 [µs] | deadlines missed (late + skipped) | stale "
+         "| steal cpu0 / cpu1 [ms] | stop |", "|---|---|---|---|---|---|---|---|---|---|"]
     for name, s in data["timing"]:
         st = s.get("steal_ms", {})
         L.append(f"| {name} | {s['rate_hz']:g} Hz | {s.get('policy', '–')} | "
@@ -286,7 +287,9 @@ def report(data: dict) -> str:
                  f"{fmt_us(s['jitter_p999_us'])} / {fmt_us(s['jitter_max_us'])} | "
                  f"{fmt_us(s['lateness_p99_us'])} / {fmt_us(s['lateness_max_us'])} | "
                  f"{fmt_us(s['compute_p50_us'])} / {fmt_us(s['compute_p99_us'])} | "
-                 f"{s['overruns']} ({100 * s['overrun_fraction']:.3f} %) | "
+                 f"{s.get('deadlines_missed', s['overruns'])} "
+                 f"({100 * s['overrun_fraction']:.3f} %: {s['overruns']} + "
+                 f"{s.get('missed_periods', 0)}) | "
                  f"{s.get('stale_samples', '–')} | {st.get('cpu0', 0):.0f} / "
                  f"{st.get('cpu1', 0):.0f} | {s.get('stop_reason', '–')} |")
     L += ["", "Jitter is |period - T| of consecutive cycle starts; an overrun is a cycle that "
@@ -305,11 +308,12 @@ def report(data: dict) -> str:
         L.append(f"| {r['controller']} | {r['f_hz']:.4f} | {r['zeta_rt']:.4f} | {nls} | "
                  f"{r['zeta_offline']:.4f} | {lin} | {ratio:.3f} |")
     L += ["", "### 3. SIGKILL during a 12 s run, 10 s after it started", "",
-          "| process killed | samples in the log | seconds logged | stop reason | "
-          "CLI exit |", "|---|---|---|---|---|"]
+          "*seconds logged* is the measured time (`t_read`) of the last sample in the file.",
+          "", "| process killed | samples in the log | deadlines skipped | seconds logged | "
+          "stop reason | CLI exit |", "|---|---|---|---|---|---|"]
     for r in data["sigkill"]:
-        L.append(f"| {r['victim']} | {r['samples']} | {r['seconds_logged']:.3f} | "
-                 f"{r['stop_reason']} | {r['exit_code']} |")
+        L.append(f"| {r['victim']} | {r['samples']} | {r.get('missed', 0)} | "
+                 f"{r['seconds_logged']:.3f} | {r['stop_reason']} | {r['exit_code']} |")
     n = data["identify"]
     L += ["", "### 4. Identification from a 60 s random-noise run", "",
           f"`fsms identify LOG --input Va --output gauge --poles 4 --zeros 3 --fmax 50`: "
@@ -336,8 +340,9 @@ def main() -> None:
     for rate in rates:
         s = timing_run(rate, args.duration, tmp)
         data["timing"].append(("fsms", s))
-        print(f"fsms {rate:g} Hz: p99 {s['jitter_p99_us']:.1f} µs, overruns {s['overruns']}"
-              f" ({100 * s['overrun_fraction']:.3f} %), stop {s['stop_reason']}", flush=True)
+        print(f"fsms {rate:g} Hz: p99 {s['jitter_p99_us']:.1f} µs, deadlines missed "
+              f"{s['deadlines_missed']} ({100 * s['overrun_fraction']:.3f} %), stop "
+              f"{s['stop_reason']}", flush=True)
     s = timing_run(1000.0, args.duration, tmp, realtime="off")
     data["timing"].append(("fsms, realtime off", s))
     print(f"fsms realtime off: p99 {s['jitter_p99_us']:.1f} µs", flush=True)

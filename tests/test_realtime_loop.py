@@ -79,8 +79,9 @@ def test_decay_run_log_format_timing_and_damping(tmp_path):
     assert np.median(np.abs(log["t_read"] - log.t - skipped)) < 200e-6
     s = res.summary
     assert s["jitter_p99_us"] == res.jitter_p99_us and res.overruns == s["deadlines_missed"]
-    assert res.jitter_p99_us < 1000.0  # loose here: the 200 µs figure is a benchmark
-    assert s["overrun_fraction"] < 0.02
+    if res.realtime["loop"]["policy"] == "SCHED_FIFO":  # loose: the 200 µs is a benchmark
+        assert res.jitter_p99_us < 1000.0
+        assert s["overrun_fraction"] < 0.02
     _assert_stopped_at_zero(res, log)
     # the ramp: linear in (measured) time from the last command to 0 over 0.2 s
     ramping = log["state"] == 1
@@ -192,7 +193,10 @@ def test_sigkill_of_the_loop_process(tmp_path):
                experiment=DecayTest(impulse=0.15, t_tap=0.5))
     assert res.stop_reason == "loop process killed by signal SIGKILL"
     log = read_log(tmp_path / "run.h5")
-    assert log.t.size >= 0.98 * 2.0 * RATE
+    # the samples cover >= 98 % of the 2 s (measured time; deadlines skipped after a stall
+    # of the machine are counted in 'missed' and leave no sample)
+    assert log["t_read"][-1] >= 0.98 * 2.0
+    assert log.t.size + np.sum(log["missed"]) >= 0.98 * 2.0 * RATE
     assert log.t.size < 2.5 * RATE
     assert res.outputs_at_stop["Va"] == 0.0 and res.summary["plant"]["Va"] == 0.0
     assert log.stop_reason == res.stop_reason

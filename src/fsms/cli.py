@@ -500,7 +500,8 @@ def rt_run_cmd(
     rig: str = typer.Option("unitau", "--rig", help=PARAMS_HELP + " The virtual plant, and "
                             "the sensor gains the estimates use."),
     controller: Path = typer.Option(None, "--controller", help="Controller TOML file "
-                                    "([controller] law/gain or class; see docs/realtime.md)."),
+                                    "(table 'controller': law and gain, or class; see "
+                                    "docs/realtime.md)."),
     law: str = typer.Option(None, "--law", help="off | strain | strain-rate (built-in "
                             "placeholders) | coupling (fsms.control's coupling-momentum "
                             "damping). Default off."),
@@ -512,8 +513,9 @@ def rt_run_cmd(
     log: Path = typer.Option(..., "--log", help="Run log to write (HDF5, .h5)."),
     experiment: str = typer.Option(None, "--experiment", help="decay (tap, free/controlled "
                                    "decay) | noise (random excitation for identification)."),
-    daq_config: Path = typer.Option(None, "--daq-config", help="DAQ TOML: [daq] channels "
-                                    "(nidaqmx), [safety] limits, [virtual] rig options."),
+    daq_config: Path = typer.Option(None, "--daq-config", help="DAQ TOML: tables 'daq' "
+                                    "(nidaqmx channels), 'safety' (limits), 'virtual' "
+                                    "(simulated board)."),
     fault: list[str] = typer.Option(None, "--fault", help="Inject a fault (virtual): "
                                     "KIND[:CHANNEL]@T[+DUR][=VALUE], KIND dropout|stuck|spike|"
                                     "late; repeat."),

@@ -78,7 +78,8 @@ class RealtimeSettings:
     plant_priority: int = 70     # ... and of the virtual plant
     loop_cpu: int | None = None  # default: the last allowed CPU
     plant_cpu: int | None = None  # default: the first allowed CPU
-    spin_us: float | None = None  # spin before each deadline; default 150 (RT) / 400 µs
+    spin_us: float | None = None  # spin before each deadline; default min(150 µs, T/4)
+                                  # with SCHED_FIFO, min(400 µs, T/2) without
     lock_memory: bool = True
     max_catchup: int = 5         # a cycle starting later than this many periods skips the
                                  # deadlines it missed instead of catching up on them
@@ -250,7 +251,10 @@ def _loop_body(spec: _LoopSpec, daq, ring, ctl, conn, report) -> None:
     T = 1.0 / rate
     T_ns = 1e9 / rate
     fifo = report["policy"] == "SCHED_FIFO"
-    spin_us = spec.spin_us if spec.spin_us is not None else (150.0 if fifo else 400.0)
+    # spin the last 150 µs before a deadline (400 without SCHED_FIFO), at most a quarter
+    # (half) period: a loop that never sleeps starves the kernel's work on its CPU
+    spin_us = spec.spin_us if spec.spin_us is not None else (
+        min(150.0, 0.25e6 * T) if fifo else min(400.0, 0.5e6 * T))
     spin_ns = int(min(spin_us * 1e3, T_ns))
     mono = time.monotonic_ns
     ctrl = spec.controller
@@ -932,7 +936,13 @@ def _machine_lock(timeout: float, on_event=None):
     except ImportError:  # pragma: no cover - not POSIX
         return None
     path = os.path.join(tempfile.gettempdir(), "fsms-realtime.lock")
-    fh = open(path, "a+")
+    try:
+        fh = open(path, "a+")
+    except OSError:
+        try:  # another user's lock file: flock works on a read-only descriptor too
+            fh = open(path)
+        except OSError:
+            return None
     t_end = time.monotonic() + timeout
     told = False
     while True:
@@ -951,10 +961,13 @@ def _machine_lock(timeout: float, on_event=None):
                           "reason": "another real-time run is active; waiting for it"})
                 told = True
             time.sleep(0.1)
-    fh.seek(0)
-    fh.truncate()
-    fh.write(str(os.getpid()))
-    fh.flush()
+    try:
+        fh.seek(0)
+        fh.truncate()
+        fh.write(str(os.getpid()))
+        fh.flush()
+    except OSError:
+        pass
     return fh
 
 

@@ -81,7 +81,7 @@ def test_decay_run_log_format_timing_and_damping(tmp_path):
     assert s["jitter_p99_us"] == res.jitter_p99_us and res.overruns == s["deadlines_missed"]
     if res.realtime["loop"]["policy"] == "SCHED_FIFO":  # loose: the 200 µs is a benchmark
         assert res.jitter_p99_us < 1000.0
-        assert s["overrun_fraction"] < 0.02
+        assert s["overrun_fraction"] < 0.1  # one 100 ms stall of the VM is 2.5 % of 4 s
     _assert_stopped_at_zero(res, log)
     # the ramp: linear in (measured) time from the last command to 0 over 0.2 s
     ramping = log["state"] == 1

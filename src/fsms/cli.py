@@ -555,11 +555,16 @@ def rt_run_cmd(
             last[0] = t
             typer.echo(f"\r  {t:7.1f} / {total:g} s", err=True, nl=False)
 
-    res = rt_run(backend=backend, rig=rig, controller=controller, law=law, gain=gain,
-                 rate=rate, duration=duration, log=log, experiment=experiment,
-                 daq_config=daq_config, faults=fault or (), monitor=monitor,
-                 monitor_host=monitor_host, monitor_port=monitor_port, realtime=realtime,
-                 seed=seed, on_event=on_event, on_progress=on_progress, on_start=on_start)
+    try:
+        res = rt_run(backend=backend, rig=rig, controller=controller, law=law, gain=gain,
+                     rate=rate, duration=duration, log=log, experiment=experiment,
+                     daq_config=daq_config, faults=fault or (), monitor=monitor,
+                     monitor_host=monitor_host, monitor_port=monitor_port,
+                     realtime=realtime, seed=seed, on_event=on_event,
+                     on_progress=on_progress, on_start=on_start)
+    except KeyboardInterrupt:
+        typer.echo("error: interrupted before the run started (nothing was driven)", err=True)
+        raise typer.Exit(code=130) from None
     data = res.to_json()
     if as_json:
         emit_json(data)

@@ -724,7 +724,11 @@ def run(*, backend: str = "virtual", rig: Any = "unitau", controller=None,
         # ---------------- dry run: refuse before any output is driven
         rt_report, pre = {}, None
         limit = time.monotonic() + 60.0 + preflight
+        early = _Interrupt(ctl).__enter__()  # Ctrl-C now: abort before anything moves
         while pre is None:
+            if ctl[C_STOP]:
+                early.__exit__()
+                raise KeyboardInterrupt("interrupted before the run started")
             if not sup_conn.poll(0.05):
                 if not loop_p.is_alive():
                     raise RuntimeError("the loop process died during start-up (exit code "
@@ -743,6 +747,10 @@ def run(*, backend: str = "virtual", rig: Any = "unitau", controller=None,
                 raise ValueError(msg)
             elif kind == "stopped":
                 raise RuntimeError(data.get("reason", "loop stopped"))
+
+        early.__exit__()
+        if ctl[C_STOP]:
+            raise KeyboardInterrupt("interrupted before the run started")
 
         # ---------------- the log, then go
         config = {

@@ -95,3 +95,10 @@ def test_cli_tune_writes_table(tmp_path, capsys):
     assert rc == 0
     assert "best gain" in capsys.readouterr().out
     assert out.read_text().count("\n") == 4
+
+
+def test_unstable_gain_is_flagged_not_chosen(rig):
+    p, _ = rig
+    res = tune(p, gains=[5.0, 1e6], duration=0.5)
+    assert res["table"][1]["stable"] is False and res["table"][1]["score"] is None
+    assert res["best"]["gain"] == 5.0

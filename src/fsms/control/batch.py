@@ -112,7 +112,8 @@ def _mode_energy(x, php, w1, wp):
     return 0.5 * (etad * etad + w1 * w1 * eta * eta)
 
 
-@njit(parallel=True, fastmath=True, cache=True)
+# fastmath without nnan/ninf: the kernel must see a diverging system's NaN/inf
+@njit(parallel=True, fastmath={"nsz", "arcp", "contract", "afn", "reassoc"}, cache=True)
 def run_batch(draw, gains, PP, PC, KK, DD, BB, PHC, LAM, PHP, W1, X0, QH, kh, dt, nsteps,
               every, out, rec):
     nb = gains.shape[0]
@@ -173,6 +174,9 @@ def run_batch(draw, gains, PP, PC, KK, DD, BB, PHC, LAM, PHP, W1, X0, QH, kh, dt
                 pt = max(pt, abs(tau))
                 if n % every == 0 or n == nsteps:
                     e = _mode_energy(x, php, w1, wp)
+                    if not (e < np.inf and abs(tau) < np.inf):
+                        ok = 0.0
+                        break
                     if n == 0:
                         e0 = e
                     e1 = e

@@ -215,12 +215,16 @@ def tune(params: Params, *, gains, n_draws: int = 1, uncertainty: str | None = N
         if own_client is not None:
             own_client.close()
     table = _summarise(gains, results.reshape(ng, nd, len(METRICS)), cons, robust_percentile)
-    feas = [r for r in table if r["feasible"]]
-    best = max(feas, key=lambda r: r["score"]) if feas else None
+    feas = [i for i, r in enumerate(table) if r["feasible"]]
+    i_best = max(feas, key=lambda i: table[i]["score"]) if feas else None
     if out is not None:
         _write_csv(out, table)
     if plot is not None:
         _plot(plot, table, params.name)
+    # plain data: unstable gains' infinities become None (JSON has no inf)
+    table = [{k: (None if isinstance(v, float) and not math.isfinite(v) else v)
+              for k, v in row.items()} for row in table]
+    best = table[i_best] if i_best is not None else None
     return {"params": params.name, "n_gains": ng, "n_draws": nd,
             "systems": int(g_all.size), "simulated_s": float(g_all.size * duration),
             "uncertainty": uncertainty or "", "constraints": constraints or "",
@@ -237,7 +241,8 @@ def _summarise(gains, r, cons, pct) -> list[dict[str, Any]]:
         finite = bool(np.all(m[:, idx["finite"]] > 0))
         zz = np.where(np.isfinite(z), z, -np.inf)
         row = {"gain": float(g), "zeta_median": float(np.median(zz)),
-               "zeta_worst": float(np.min(zz)), f"zeta_p{pct:g}": float(np.percentile(zz, pct)),
+               "zeta_worst": float(np.min(zz)), f"zeta_p{pct:g}": float(np.percentile(zz, pct))
+               if np.all(np.isfinite(zz)) else -math.inf,
                "energy_ratio_worst": float(np.nanmax(m[:, idx["energy_ratio"]]))
                if finite else math.inf}
         for k in ("peak_joint_rad", "peak_joint_rate", "peak_accel", "peak_torque"):

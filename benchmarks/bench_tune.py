@@ -21,6 +21,7 @@ from __future__ import annotations
 import argparse
 import os
 import platform
+import resource
 import statistics
 import time
 
@@ -32,8 +33,8 @@ LIMITS = """## What limits it
 per right-hand side per core on 2 cores.  Each right-hand side evaluates the law on the
 design model and the flexible equations on the plant draw: two 3x3 mass matrices and two
 velocity-term vectors from the generated code (~200 flops and 4 sin/cos), the coupling
-inverse and a 2x2 solve.  Measured here: ~470 ns per step, ~120 ns per right-hand side
-(loaded machine); the goal needs ~20x more, beyond what SIMD across systems can give
+inverse and a 2x2 solve.  Measured here in CPU time: ~230 ns per step, ~60 ns per
+right-hand side; the goal needs ~12x less, beyond what SIMD across systems can give
 (4 doubles per AVX2 lane; the sin/cos calls do not vectorise without SVML).
 The shared machine (load average well above the 2 cores during the run) also takes the
 second thread's gain away.  The batch
@@ -72,15 +73,19 @@ def main() -> None:
     gains = np.linspace(0.0, 50.0, a.systems)
     sim_s = a.systems * a.duration
     nthreads = numba.config.NUMBA_NUM_THREADS
-    rows = {}
+    rows, cpu = {}, {}
     for th in sorted({1, nthreads}):
         numba.set_num_threads(th)
-        walls = []
+        walls, cpus = [], []
         for _ in range(a.repeat):
+            r0 = resource.getrusage(resource.RUSAGE_SELF)
             t0 = time.perf_counter()
             res = simulate_batch(S, gains, duration=a.duration, dt=1e-3)
             walls.append(time.perf_counter() - t0)
+            r1 = resource.getrusage(resource.RUSAGE_SELF)
+            cpus.append(r1.ru_utime - r0.ru_utime + r1.ru_stime - r0.ru_stime)
         rows[th] = statistics.median(walls)
+        cpu[th] = statistics.median(cpus)
         assert np.all(res.metrics["finite"] == 1)
     numba.set_num_threads(nthreads)
 
@@ -110,22 +115,26 @@ def main() -> None:
         "Rig `table1`, 2 modes (1 link, full formulation), coupling law at acceleration level,"
         " fixed-step RK4 at 1 kHz, law and plant evaluated at every RK stage.",
         "",
-        "| run | systems x s | wall s | simulated s / wall s |",
-        "|---|---|---|---|",
+        "| run | systems x s | wall s | CPU s | simulated s / wall s |",
+        "|---|---|---|---|---|",
     ]
     for th, w in rows.items():
         lines.append(f"| batch kernel, {th} thread(s) | {a.systems} x {a.duration:g} | "
-                     f"{w:.2f} | {sim_s / w:,.0f} |")
+                     f"{w:.2f} | {cpu[th]:.2f} | {sim_s / w:,.0f} |")
     lines.append(f"| peer: loop of closed_loop (fsms.simulate + Python law) | "
-                 f"{a.peer_runs} x {a.peer_duration:g} | {peer_wall:.2f} | "
+                 f"{a.peer_runs} x {a.peer_duration:g} | {peer_wall:.2f} | - | "
                  f"{peer_rate:,.1f} |")
     lines += [
         "",
         f"- batch / peer: **{rate / peer_rate:,.0f}x**; goal 1e5 simulated s per wall s: "
         f"**{'met' if rate >= 1e5 else 'not met'}** ({rate:,.0f}).",
-        f"- cost per system-step (4 right-hand sides, each the law on the design model and "
-        f"the plant: two mass matrices and two velocity-term vectors): "
-        f"{best / steps * 1e9 * min(rows, key=rows.get):.0f} ns per core.",
+        f"- wall time per system-step x threads (4 right-hand sides, each the law on the "
+        f"design model and the plant: two mass matrices and two velocity-term vectors): "
+        f"{best / steps * 1e9 * min(rows, key=rows.get):.0f} ns.",
+        f"- CPU time actually received: {sim_s / min(cpu.values()):,.0f} simulated s per CPU s "
+        f"({min(cpu.values()) / steps * 1e9:.0f} ns per system-step); with both cores to "
+        f"itself the machine would give at most ~{2 * sim_s / min(cpu.values()):,.0f} "
+        "simulated s per wall s.",
         f"- kernel load (cached compile) {load_s:.2f} s.",
         "",
         LIMITS,

@@ -123,7 +123,7 @@ def linear_zeta(gain: float, rate: float) -> float:
 
 
 def offline_zeta(ctrl, rate: float, duration: float, t_tap: float, impulse: float,
-                 delay: float) -> tuple[float, float]:
+                 delay: float) -> tuple[float, float, np.ndarray]:
     """The same controller against the same VirtualPlant, ideal timing, in-process: sample
     at k T, the command takes effect ``delay`` later (the loop's median read-to-write)."""
     from fsms import load_params
@@ -153,7 +153,7 @@ def offline_zeta(ctrl, rate: float, duration: float, t_tap: float, impulse: floa
         qf[k] = e["q_f"]
     t = np.arange(n) * T
     f, z, _ = decay_damping(t, qf, t_tap, rate)
-    return f, z
+    return f, z, qf[t > t_tap]
 
 
 def decay_runs(rate: float, tmp: Path, duration: float = 16.0) -> list[dict]:
@@ -182,10 +182,15 @@ def decay_runs(rate: float, tmp: Path, duration: float = 16.0) -> list[dict]:
         delay = float(np.median(log["compute"]))
         ctrl2 = builtin_controller(law, gain, 1 / rate, model=model if law == "coupling"
                                    else None)
-        f_off, z_off = offline_zeta(ctrl2, rate, duration, 1.0, 0.15, delay)
+        f_off, z_off, qf_off = offline_zeta(ctrl2, rate, duration, 1.0, 0.15, delay)
+        try:
+            z_off_nls = float(damping_from_decay(qf_off, rate, method="nls").modes[0].zeta)
+        except Exception as exc:  # noqa: BLE001
+            z_off_nls = f"failed: {exc}"
         rows.append({"controller": label, "stop_reason": res.stop_reason,
                      "f_hz": f_rt, "zeta_rt": z_rt, "zeta_rt_nls": z_nls,
-                     "zeta_offline": z_off, "zeta_linear": linear_zeta(gain, rate)
+                     "zeta_offline": z_off, "zeta_offline_nls": z_off_nls,
+                     "zeta_linear": linear_zeta(gain, rate)
                      if law == "strain" else (linear_zeta(0.0, rate) if law == "off"
                                               else None),
                      "overruns": res.overruns, "jitter_p99_us": res.jitter_p99_us})
@@ -297,16 +302,23 @@ def report(data: dict) -> str:
           "L ms costs about L/T overruns); *stale* counts virtual-rig samples served "
           "extrapolated because the plant process was late.", "",
           "### 2. Closed-loop decay of the 2 Hz mode (Figs. 8-9), 1 kHz", "",
-          "| controller | f [Hz] | zeta real-time (log-dec) | zeta real-time (NLS) | "
-          "zeta offline, same controller | zeta linear theory | real-time / offline |",
-          "|---|---|---|---|---|---|---|"]
+          "zeta of q_f after the tap, by `fsms.identify.damping_from_decay` (NLS, what "
+          "`fsms damping LOG --signal q_f` computes) and by a quick log-decrement, for the "
+          "real-time run and for the same controller offline; the ratio is real-time / "
+          "offline (NLS).", "",
+          "| controller | f [Hz] | zeta real-time NLS (log-dec) | zeta offline NLS "
+          "(log-dec) | zeta linear theory | real-time / offline |",
+          "|---|---|---|---|---|---|"]
+
+    def num(v):
+        return v if isinstance(v, str) else f"{v:.4f}"
+
     for r in data["decay"]:
-        nls = r["zeta_rt_nls"]
-        nls = nls if isinstance(nls, str) else f"{nls:.4f}"
         lin = "–" if r["zeta_linear"] is None else f"{r['zeta_linear']:.4f}"
-        ratio = r["zeta_rt"] / r["zeta_offline"]
-        L.append(f"| {r['controller']} | {r['f_hz']:.4f} | {r['zeta_rt']:.4f} | {nls} | "
-                 f"{r['zeta_offline']:.4f} | {lin} | {ratio:.3f} |")
+        a, b = r["zeta_rt_nls"], r.get("zeta_offline_nls", r["zeta_offline"])
+        ratio = f"{a / b:.3f}" if not isinstance(a, str) and not isinstance(b, str) else "–"
+        L.append(f"| {r['controller']} | {r['f_hz']:.4f} | {num(a)} ({r['zeta_rt']:.4f}) | "
+                 f"{num(b)} ({r['zeta_offline']:.4f}) | {lin} | {ratio} |")
     L += ["", "### 3. SIGKILL during a 12 s run, 10 s after it started", "",
           "*seconds logged* is the measured time (`t_read`) of the last sample in the file.",
           "", "| process killed | samples in the log | deadlines skipped | seconds logged | "

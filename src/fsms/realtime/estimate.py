@@ -45,7 +45,8 @@ class Estimator:
         self.pot_offset = sensors.pot_offset
         self.gauge_gain = sensors.gauge_gain
         self.dt = 1.0 / rate_hz
-        self.a = math.exp(-2 * math.pi * rate_cutoff_hz * self.dt)
+        self._log_a = -2 * math.pi * rate_cutoff_hz * self.dt
+        self.a = math.exp(self._log_a)
         self.tip_ratio = tip_ratio
         self.cpr = int(counts_per_rev)
         self.reset()
@@ -54,7 +55,9 @@ class Estimator:
         self._q = None
         self._qd = 0.0
 
-    def update(self, y: Mapping[str, float]) -> dict[str, float]:
+    def update(self, y: Mapping[str, float], elapsed: float | None = None) -> dict[str, float]:
+        """Estimates from this cycle's inputs; ``elapsed`` is the measured time since the
+        previous sample (default: one period) — after a stall the rate stays right."""
         if self.cpr > 0 and "enc" in y:
             q = y["enc"] * 2 * math.pi / self.cpr
         else:
@@ -62,7 +65,9 @@ class Estimator:
         if self._q is None or not math.isfinite(self._q):
             qd = 0.0
         else:
-            qd = self.a * self._qd + (1 - self.a) * (q - self._q) / self.dt
+            h = self.dt if elapsed is None else max(elapsed, 0.5 * self.dt)
+            a = self.a if h == self.dt else math.exp(self._log_a * h / self.dt)
+            qd = a * self._qd + (1 - a) * (q - self._q) / h
         if math.isfinite(q):
             self._q, self._qd = q, qd
         strain = y["gauge"] / self.gauge_gain if self.gauge_gain else math.nan

@@ -32,6 +32,7 @@ reported (and trip the loop after ``safety.max_overruns`` in a row).
 from __future__ import annotations
 
 import gc
+import json
 import math
 import multiprocessing as mp
 import os
@@ -402,7 +403,7 @@ def _loop_body(spec: _LoopSpec, daq, ring, ctl, conn, report) -> None:
         except DAQError as exc:
             reason = reason or f"DAQ error: {exc}"
             break
-        e = est.update(y)
+        e = est.update(y, (now - prev) * 1e-9 if prev is not None else None)
         u_ctrl = exc_v = 0.0
         on = False
         tap = 0.0
@@ -512,6 +513,12 @@ class RunResult:
     events: tuple = ()
 
     def to_json(self) -> dict[str, Any]:
+        """The run's JSON summary (non-finite numbers become null)."""
+        from .log import _json
+
+        return json.loads(_json(self._json_dict()))
+
+    def _json_dict(self) -> dict[str, Any]:
         d = {"samples": self.samples, "rate_hz": self.rate_hz, "overruns": self.overruns,
              "jitter_p99_us": round(self.jitter_p99_us, 3),
              "jitter_max_us": round(self.jitter_max_us, 3), "stop_reason": self.stop_reason,

@@ -65,3 +65,21 @@ def test_tf_equals_frf_of_nonlinear_simulation(experiment, sensor):
     w = 2 * np.pi * f[sel][lo]
     hold = np.exp(-1j * w / (2 * fs)) * np.sinc(w / (2 * np.pi * fs)) * np.exp(1j * w / fs)
     assert np.max(np.abs(H[lo] / (h(1j * w) * hold) - 1)) < 0.02
+
+
+def test_simulate_servo_cli_writes_sensor_columns(tmp_path, capsys):
+    # fsms simulate --joint servo --excite random: the CSV has V_a and the sensor voltages
+    from fsms.cli import main
+
+    out = tmp_path / "servo.csv"
+    assert main(["simulate", "--params", "unitau", "--joint", "servo", "--excite", "random",
+                 "--amplitude", "0.05", "--duration", "1", "--out", str(out)]) == 0
+    header = [ln for ln in out.read_text().splitlines() if not ln.startswith("#")][0]
+    cols = header.split(",")
+    for c in ("t", "q_r1", "q_f1", "tip_displacement", "strain", "tip_acceleration", "energy",
+              "Va", "pot", "acc", "gauge"):
+        assert c in cols, c
+    capsys.readouterr()
+    assert main(["simulate", "--params", "table1", "--joint", "servo", "--duration", "1",
+                 "--out", str(out)]) == 2
+    assert "needs a [servo] section" in capsys.readouterr().err

@@ -360,8 +360,9 @@ def simulate_cmd(
         modes: int = ModesOpt, basis: str = BasisOpt, formulation: str = FormOpt,
         q0: list[str] = Q0Opt,
         joint: str = typer.Option(None, "--joint", help="free | locked | torque | prescribed "
-                                  "(all joints; default torque with --excite/--torque, "
-                                  "prescribed with --motion, else free)."),
+                                  "| servo (all joints; servo: joint 1 driven by the rig's "
+                                  "velocity servo, --excite drives V_a; default torque with "
+                                  "--excite/--torque, prescribed with --motion, else free)."),
         tip_impulse: float = typer.Option(None, "--tip-impulse", help="Impulse struck sideways "
                                           "at the beam tip at t = 0, N s."),
         tip_deflection: float = typer.Option(None, "--tip-deflection", help="Initial static "
@@ -429,6 +430,24 @@ def simulate_cmd(
     rig = load_rig(params, modes, basis, formulation)
     m = build_model(rig)
     q = parse_q0(q0)
+    if joint == "servo":
+        from .simulate.servo import simulate_servo
+
+        if torque_csv is not None or motion_csv is not None or base_slew is not None:
+            raise UserError("--joint servo is driven by V_a: use --excite (not --torque, "
+                            "--motion or --base-slew)")
+        va_sig = None
+        if excite is not None:
+            amp = amplitude if amplitude is not None else 0.1
+            va_sig = (sim.sweep(amp, lo, hi, duration) if excite == "sweep" else
+                      sim.random_signal(amp, (lo, hi), duration, 1.0 / dt, seed=seed,
+                                        interp="zoh"))
+        x0 = sim.tip_deflection(m, tip_deflection, q0=q) if tip_deflection is not None \
+            else None
+        res = simulate_servo(m, duration, va_sig, dt=dt, x0=x0, q0=q,
+                             tip_impulse=tip_impulse or 0.0, label=rig.name)
+        _finish_simulation(res, rig, out, plot, joint, as_json, t_start)
+        return
     kw: dict[str, Any] = {"joints": joint}
     if tip_impulse is not None:
         kw["x0"] = sim.tip_impulse(m, tip_impulse, q0=q, joints=joint)
@@ -466,6 +485,14 @@ def simulate_cmd(
         kw["damping"] = damping
     res = sim.simulate(m, duration, method=method, dt=dt, substeps=substeps, rtol=rtol,
                        progress=True, label=f"simulating {rig.name}", **kw)
+    _finish_simulation(res, rig, out, plot, joint, as_json, t_start)
+
+
+def _finish_simulation(res, rig, out: Path, plot: Path | None, joint: str, as_json: bool,
+                       t_start: float) -> None:
+    """Save a simulation result, plot it, print the summary; exit 1 after a failed run."""
+    import time
+
     try:
         res.save(out)
         if plot is not None:

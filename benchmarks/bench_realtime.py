@@ -104,6 +104,62 @@ def naive_peer(rate: float, duration: float, work_s: float) -> dict:
     return s
 
 
+_FLOOR = r"""
+import ctypes, gc, json, os, sys, time
+rate, duration, cpu = float(sys.argv[1]), float(sys.argv[2]), int(sys.argv[3])
+libc = ctypes.CDLL(None)
+libc.prctl(29, 1, 0, 0, 0)
+os.sched_setaffinity(0, {cpu})
+try:
+    os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(80))
+    policy = "SCHED_FIFO"
+except OSError:
+    policy = "SCHED_OTHER"
+libc.mlockall(3)
+gc.disable()
+T = int(1e9 / rate)
+spin = min(150_000, T // 4)
+n = int(duration * rate)
+mono = time.monotonic_ns
+t0 = mono() + T
+late, missed = [], 0
+k = 0
+while k < n:
+    d = t0 + k * T
+    rem = d - mono()
+    if rem > spin:
+        time.sleep((rem - spin) * 1e-9)
+    while mono() < d:
+        pass
+    lt = mono() - d
+    if lt > 5 * T:  # the same skip rule as the loop
+        skip = lt // T
+        missed += skip
+        t0 += skip * T
+    late.append(lt)
+    k += 1
+late.sort()
+over = sum(1 for x in late if T < x <= 5 * T)
+print(json.dumps({"policy": policy, "late_p99_us": late[int(0.99 * len(late))] / 1e3,
+                  "late_max_us": late[-1] / 1e3, "missed": missed, "late_cycles": over,
+                  "cycles": len(late)}))
+"""
+
+
+def machine_floor(rate: float, duration: float) -> dict:
+    """What this machine does to a bare SCHED_FIFO sleep/spin loop with no work (no I/O,
+    no Python beyond the timing), pinned like the fsms loop: the floor under any loop."""
+    cpu = max(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else 0
+    s0 = steal()
+    r = subprocess.run([sys.executable, "-c", _FLOOR, str(rate), str(duration), str(cpu)],
+                       capture_output=True, text=True, timeout=duration * 3 + 60)
+    d = json.loads(r.stdout)
+    d["steal_ms"] = steal_ms(s0, steal())
+    d["deadlines_missed"] = d["missed"] + d["late_cycles"]
+    d["fraction"] = d["deadlines_missed"] / (d["cycles"] + d["missed"])
+    return d
+
+
 # ---------------------------------------------------------------- 2. decay
 
 
@@ -297,6 +353,20 @@ def report(data: dict) -> str:
                  f"{s.get('missed_periods', 0)}) | "
                  f"{s.get('stale_samples', '–')} | {st.get('cpu0', 0):.0f} / "
                  f"{st.get('cpu1', 0):.0f} | {s.get('stop_reason', '–')} |")
+    if data.get("refused_off"):
+        L += ["", f"*fsms, realtime off* (the fallback without SCHED_FIFO or pinning) at "
+              f"1 kHz was refused by the dry run: {data['refused_off']}."]
+    fl = data.get("floor")
+    if fl:
+        L += ["", f"*Machine floor*, measured in the same run: a bare {fl['policy']} sleep/spin "
+              "loop with no work at all (no I/O, no plant, no log), pinned and locked like "
+              f"the fsms loop, 1 kHz for {data['duration']:g} s: lateness p99 "
+              f"{fl['late_p99_us']:.1f} µs, max {fl['late_max_us']:.0f} µs; "
+              f"{fl['deadlines_missed']} deadlines missed ({100 * fl['fraction']:.3f} %; "
+              f"steal cpu0 / cpu1 {fl['steal_ms'].get('cpu0', 0):.0f} / "
+              f"{fl['steal_ms'].get('cpu1', 0):.0f} ms): what the VM does to a loop that "
+              "does nothing, a minute apart from the fsms runs (stalls of 1-250 ms come and "
+              "go with the host's load, so single minutes differ by 10x)."]
     L += ["", "Jitter is |period - T| of consecutive cycle starts; an overrun is a cycle that "
           "ended after the next deadline (after a stall the loop catches up, so one stall of "
           "L ms costs about L/T overruns); *stale* counts virtual-rig samples served "
@@ -355,9 +425,15 @@ def main() -> None:
         print(f"fsms {rate:g} Hz: p99 {s['jitter_p99_us']:.1f} µs, deadlines missed "
               f"{s['deadlines_missed']} ({100 * s['overrun_fraction']:.3f} %), stop "
               f"{s['stop_reason']}", flush=True)
-    s = timing_run(1000.0, args.duration, tmp, realtime="off")
-    data["timing"].append(("fsms, realtime off", s))
-    print(f"fsms realtime off: p99 {s['jitter_p99_us']:.1f} µs", flush=True)
+    data["floor"] = machine_floor(1000.0, args.duration)
+    print(f"machine floor 1 kHz: {data['floor']}", flush=True)
+    try:
+        s = timing_run(1000.0, args.duration, tmp, realtime="off")
+        data["timing"].append(("fsms, realtime off", s))
+        print(f"fsms realtime off: p99 {s['jitter_p99_us']:.1f} µs", flush=True)
+    except ValueError as exc:  # the dry run refused the rate: that is the result
+        data["refused_off"] = str(exc)
+        print(f"fsms realtime off: refused: {exc}", flush=True)
     work = float(np.median([t[1]["compute_p50_us"] for t in data["timing"][:1]])) * 1e-6
     s = naive_peer(1000.0, args.duration, work)
     data["timing"].append(("peer: time.sleep loop", s))

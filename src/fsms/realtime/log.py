@@ -293,6 +293,7 @@ def logger_main(path: str, ring: SampleRing, meta: Mapping[str, Mapping], rate_h
     import signal
 
     signal.signal(signal.SIGINT, signal.SIG_IGN)
+    signal.signal(signal.SIGTERM, signal.SIG_DFL)  # not the supervisor's handler
     _set_name("fsms-rt-log")
     if cpus:  # off the loop's CPU: file I/O there would delay the loop's wake-ups
         try:

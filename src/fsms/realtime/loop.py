@@ -621,7 +621,7 @@ def run(*, backend: str = "virtual", rig: Any = "unitau", controller=None,
     on_event, on_progress, on_start : callbacks (events as dicts; run time and duration;
         ``{"loop_pid", "logger_pid", "plant_pid", "monitor_url"}`` once running).
     lock_timeout : s to wait while another real-time run holds the machine (one run at a
-        time when real-time scheduling is asked for).
+        time: a second loop would starve, or be starved by, the first).
 
     Every check of the input happens before any process starts or output is driven, and
     raises ``ValueError`` (one line).  After that the run always ends with the outputs at
@@ -683,8 +683,9 @@ def run(*, backend: str = "virtual", rig: Any = "unitau", controller=None,
             (params.sensors.noise_pot, params.sensors.noise_acc, params.sensors.noise_gauge)):
         stuck = False  # a noiseless virtual ADC repeats values at rest: no stuck detection
 
-    lock = _machine_lock(lock_timeout, on_event) if rt.mode != "off" else None
+    lock = _machine_lock(lock_timeout, on_event)
     zeroed = False
+    early = None
     ctx = mp_context()
     procs: dict[str, Any] = {}
     ring = None
@@ -734,7 +735,6 @@ def run(*, backend: str = "virtual", rig: Any = "unitau", controller=None,
         early = _Interrupt(ctl).__enter__()  # Ctrl-C now: abort before anything moves
         while pre is None:
             if ctl[C_STOP]:
-                early.__exit__()
                 raise KeyboardInterrupt("interrupted before the run started")
             if not sup_conn.poll(0.05):
                 if not loop_p.is_alive():
@@ -755,7 +755,6 @@ def run(*, backend: str = "virtual", rig: Any = "unitau", controller=None,
             elif kind == "stopped":
                 raise RuntimeError(data.get("reason", "loop stopped"))
 
-        early.__exit__()
         if ctl[C_STOP]:
             raise KeyboardInterrupt("interrupted before the run started")
 
@@ -915,6 +914,8 @@ def run(*, backend: str = "virtual", rig: Any = "unitau", controller=None,
                          stop_reason=reason, summary=summary, outputs_at_stop=final,
                          analysis=analysis, realtime={"loop": rt_report}, events=tuple(events))
     finally:
+        if early is not None:  # the caller's signal handlers back
+            early.__exit__()
         for p in procs.values():
             if p.is_alive():
                 p.kill()

@@ -434,11 +434,22 @@ _OPTIONS = {
 
 
 def _serve(plant: VirtualPlant, loop_conn, sup_conn, mailbox, opts: dict,
-           rt: dict | None) -> None:
+           rt: dict | None, parent_ends=(), parent_pid: int | None = None) -> None:
     """Main of the plant process."""
     import signal
 
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C is the supervisor's business
+    for c in parent_ends:  # copies inherited through fork: without closing them the
+        try:               # pipes never report the supervisor's death
+            c.close()
+        except OSError:
+            pass
+    try:  # die with the supervisor (Linux)
+        import ctypes
+
+        ctypes.CDLL(None).prctl(1, signal.SIGKILL, 0, 0, 0)  # PR_SET_PDEATHSIG
+    except Exception:  # noqa: BLE001
+        pass
     from ..loop import realtime_setup
 
     try:
@@ -522,6 +533,8 @@ def _serve(plant: VirtualPlant, loop_conn, sup_conn, mailbox, opts: dict,
     try:
         while running:
             ready = wait(conns, timeout=0.02)
+            if parent_pid is not None and os.getppid() != parent_pid:
+                break  # the supervisor is gone
             if not ready:
                 if wd > 0 and u != 0.0 and time.monotonic() - last_write > wd:
                     u = 0.0  # output watchdog expired
@@ -670,9 +683,12 @@ class VirtualDAQ(DAQ):
         self._mb[_MB_ID] = -1
         self._loop_end, plant_loop = ctx.Pipe(duplex=True)
         self._sup_end, plant_sup = ctx.Pipe(duplex=True)
+        fork = ctx.get_start_method() == "fork"
         self._proc = ctx.Process(target=_serve, name="fsms-rt-plant", daemon=True,
                                  args=(self._plant, plant_loop, plant_sup, self._mailbox,
-                                       dict(self.options), rt))
+                                       dict(self.options), rt,
+                                       (self._loop_end, self._sup_end) if fork else (),
+                                       os.getpid()))
         self._proc.start()
         plant_loop.close()
         plant_sup.close()

@@ -139,8 +139,8 @@ class DecayTest(Experiment):
     def analyse(self, log):
         try:
             f, z, n = decay_damping(log.t, log["q_f"], self.t_tap, log.fs)
-        except ValueError as exc:
-            return {"error": str(exc)}
+        except ValueError as exc:  # e.g. a run too short to see the decay
+            return {"not_analysed": str(exc)}
         return {"f_hz": f, "zeta": z, "peaks": n}
 
 

@@ -17,6 +17,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ..linear import _check_q0 as _q0  # one place validates a configuration
 from ..model.compile import NumericModel
 from .signals import Signal
 
@@ -49,20 +50,6 @@ class BaseMotion:
     def describe(self) -> dict[str, str]:
         return {k: getattr(self, k).describe() for k in ("slew", "radial")
                 if getattr(self, k) is not None}
-
-
-def _q0(model: NumericModel, q0) -> np.ndarray:
-    if q0 is None:
-        return np.zeros(model.n)
-    q = np.atleast_1d(np.asarray(q0, dtype=float))
-    if q.size == model.n_links:
-        q = np.concatenate([q, np.zeros(model.n_modes)])
-    if q.shape != (model.n,):
-        raise ValueError(f"q0 has the wrong size; expected {model.n_links} joint angles or "
-                         f"{model.n} coordinates, got {q.size}")
-    if not np.all(np.isfinite(q)):
-        raise ValueError("q0 must be finite")
-    return q
 
 
 def tip_gradient(model: NumericModel, q0=None) -> np.ndarray:

@@ -97,7 +97,7 @@ def test_decay_run_log_format_timing_and_damping(tmp_path):
     # identify's reader takes the log as it is
     identify = pytest.importorskip("fsms.identify")
     rec = identify.read_record(tmp_path / "run.h5")
-    assert rec.fs == pytest.approx(RATE) and rec.n_samples == n
+    assert rec.fs == pytest.approx(RATE) and rec.n_samples == res.samples  # the whole log
 
 
 def test_noise_run_feeds_the_frf(tmp_path):

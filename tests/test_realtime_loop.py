@@ -224,6 +224,38 @@ def test_ctrl_c(tmp_path):
     assert 0.8 * RATE < rl.t.size < 10 * RATE
 
 
+class _SlowStart(Controller):
+    """Stalls once, at its first dry-run sample, as a start-up transient would."""
+
+    def __init__(self, dt):
+        super().__init__(dt)
+        self.stalled = False
+
+    def update(self, t, y):
+        if not self.stalled:
+            self.stalled = True
+            time.sleep(0.15)
+        return {"Va": 0.0}
+
+
+def test_a_start_up_stall_does_not_refuse_the_run(tmp_path):
+    """One 150 ms stall leaves the first dry-run window's lateness far above half a period
+    for ~150 cycles; the dry run takes a fresh window instead of refusing the rate."""
+    res = _run(tmp_path, controller=_SlowStart(1 / RATE), duration=0.5)
+    assert res.stop_reason == "completed", res.stop_reason
+    pre = read_log(tmp_path / "run.h5").config["preflight"]
+    assert pre["windows"] >= 2 and pre["lateness_p90_us"] < 500.0
+
+
+def test_refusal_names_the_cause():
+    from fsms.realtime.loop import _refusal
+
+    slow = _refusal(1000.0, 1e-3, 900e-6, 1e-6, 3)
+    assert "cannot hold 1000 Hz" in slow and "try at most about 700 Hz" in slow
+    busy = _refusal(1000.0, 1e-3, 50e-6, 3e-3, 3)
+    assert "kept waiting by other load" in busy and "try at most" not in busy
+
+
 # ---------------------------------------------------------------- bad input: exit 2
 
 

@@ -195,6 +195,23 @@ class _LoopSpec:
     names: tuple[str, ...]
 
 
+PREFLIGHT_WINDOWS = 3
+
+
+def _refusal(rate: float, T: float, c90: float, l90: float, windows: int) -> str:
+    """The one-line reason a dry run refuses ``rate``, with what to try instead."""
+    what = (f"the machine cannot hold {rate:g} Hz: the dry run's cycles took {c90 * 1e6:.0f} µs "
+            f"and started {l90 * 1e6:.0f} µs late (90th percentiles in the last of {windows} "
+            f"dry-run windows; period {T * 1e6:.0f} µs)")
+    if c90 > 0.8 * T:
+        best = max(math.floor(0.7 / c90 / 100.0) * 100.0, 100.0)
+        return f"{what}; try at most about {best:.0f} Hz"
+    # the cycles themselves fit: the loop is kept off the CPU by other load
+    return (f"{what}; the cycles fit in the period but the loop is kept waiting by other "
+            "load on the machine: stop other programs, or give the loop real-time priority "
+            "(see docs/realtime.md)")
+
+
 def _loop_main(spec: _LoopSpec, ring, ctl, conn) -> None:
     """Main of the loop process (see module docstring)."""
     signal.signal(signal.SIGINT, signal.SIG_IGN)
@@ -278,11 +295,20 @@ def _loop_body(spec: _LoopSpec, daq, ring, ctl, conn, report) -> None:
     daq.start(epoch)
     ctl[C_STATE] = S_PREFLIGHT
     n_pre = max(100, int(spec.preflight * rate))
+    # A start-up transient (the logger and monitor processes importing, page faults) can
+    # stall the first window; lateness then decays over many cycles and dominates its 90th
+    # percentile although the machine holds the rate.  So the dry run takes up to
+    # PREFLIGHT_WINDOWS windows, each on a fresh deadline grid, and passes on the first
+    # window that holds; it refuses only when every window fails.
     comp, late = [], []
     k = 0
+    k_pre = 0        # cycles in the current window
+    windows = 0
     deadline = epoch + int(2 * T_ns)
     base = deadline
+    k_base = 0       # the cycle the current deadline grid starts at
     go = False
+    pre = None
     try:
         ctrl.reset()
         while True:
@@ -292,34 +318,37 @@ def _loop_body(spec: _LoopSpec, daq, ring, ctl, conn, report) -> None:
             t = (now - epoch) * 1e-9
             y = daq.read(t)
             e = est.update(y)
-            if k < n_pre:
+            if pre is None:
                 ctrl.update(k * T, {**y, **e})
-            nxt = base + int(round((k + 1) * T_ns))
+            nxt = base + int(round((k - k_base + 1) * T_ns))
             daq.write(t, {"Va": 0.0}, next_read=(nxt - epoch) * 1e-9)
             end = mono()
-            if k < n_pre:
+            if pre is None:
                 comp.append((end - now) * 1e-9)
                 late.append((now - deadline) * 1e-9)
+                k_pre += 1
             k += 1
             deadline = nxt
-            if k == n_pre:
+            if pre is None and k_pre == n_pre:
+                windows += 1
                 c90, l90 = float(np.percentile(comp, 90)), float(np.percentile(late, 90))
-                pre = {"cycles": n_pre, "compute_p90_us": c90 * 1e6,
-                       "lateness_p90_us": l90 * 1e6, "spin_us": spin_us,
-                       "compute_max_us": max(comp) * 1e6}
-                refuse = c90 > 0.8 * T or l90 > 0.5 * T
-                if refuse:
-                    best = math.floor(0.7 / c90 / 100.0) * 100.0
-                    pre["reason"] = (f"the machine cannot hold {rate:g} Hz: the dry run's "
-                                     f"cycles took {c90 * 1e6:.0f} µs and started "
-                                     f"{l90 * 1e6:.0f} µs late (90th percentiles; period "
-                                     f"{T * 1e6:.0f} µs); try at most about "
-                                     f"{max(best, 100.0):.0f} Hz")
-                    conn.send(("refused", pre))
+                window = {"cycles": n_pre, "compute_p90_us": c90 * 1e6,
+                          "lateness_p90_us": l90 * 1e6, "spin_us": spin_us,
+                          "compute_max_us": max(comp) * 1e6, "windows": windows}
+                if c90 <= 0.8 * T and l90 <= 0.5 * T:
+                    pre = window
+                    conn.send(("preflight", pre))
+                elif windows < PREFLIGHT_WINDOWS:
+                    comp, late, k_pre = [], [], 0
+                    base = deadline = mono() + int(T_ns)  # a fresh grid: no inherited lag
+                    k_base = k
+                    continue
+                else:
+                    window["reason"] = _refusal(rate, T, c90, l90, windows)
+                    conn.send(("refused", window))
                     daq.zero()
                     return
-                conn.send(("preflight", pre))
-            if k > n_pre and conn.poll():
+            if pre is not None and conn.poll():
                 msg = conn.recv()
                 if msg == "go":
                     go = True
@@ -327,7 +356,7 @@ def _loop_body(spec: _LoopSpec, daq, ring, ctl, conn, report) -> None:
                 conn.send(("stopped", {"reason": "aborted before the run started"}))
                 daq.zero()
                 return
-            if k > n_pre + 30 * rate:
+            if pre is not None and (now - epoch) * 1e-9 > 30.0 + windows * n_pre * T:
                 conn.send(("stopped", {"reason": "supervisor never started the run"}))
                 daq.zero()
                 return

@@ -122,6 +122,29 @@ def test_identification_matches_fsms_identify_and_damping(report, capsys):
     assert d["modes"][0]["zeta"] == summary["zeta_open"]
 
 
+def test_closed_loop_decays_match_fsms_control(report, capsys):
+    """Fig. 9: every closed-loop row of the report is what `fsms control` gives for the same
+    plant, design rig (the mismatched one saved beside the report) and target damping."""
+    out, summary, _ = report
+    dec = summary["decay_closed"]
+    design = {"mismatched": str(out / dec["design_file"]), "matched": "unitau",
+              "matched, high gain": "unitau"}
+    keys = {"mismatched": "zeta_closed_mismatched", "matched": "zeta_closed_matched",
+            "matched, high gain": "zeta_closed_matched_high_gain"}
+    for label, run in dec["runs"].items():
+        target = "0.3" if "high" in label else "0.025"
+        d = cli_json(capsys, "control", "--params", "unitau", "--law", "coupling",
+                     "--design-params", design[label], "--zeta", target,
+                     "--duration", str(dec["duration_s"]))
+        for k in ("zeta_open", "zeta_closed", "f_closed_hz"):
+            assert d[k] == run[k], (label, k)
+        assert summary[keys[label]] == d["zeta_closed"]
+    # the paper's picture (Fig. 9): mismatch limits the gain, matched control reaches more
+    assert 0.016 < dec["runs"]["mismatched"]["zeta_open"] < 0.020
+    assert summary["zeta_closed_mismatched"] > 0.03
+    assert summary["zeta_closed_matched_high_gain"] > 2 * summary["zeta_closed_mismatched"]
+
+
 def test_printed_coefficients_reproduced(report):
     """The paper-eq17 preset holds the printed numbers; Table 1 in eqs. 8-9 gives its own."""
     _, summary, _ = report

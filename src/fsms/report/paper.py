@@ -557,9 +557,14 @@ def section_control(out: Path, duration: float = CONTROL_DURATION) -> Section:
 
     sec = Section("closed-loop decays", "Impulse decays with the active control (sec. 5; "
                   "Fig. 9)")
+    from ..params import to_toml
+
     rig = load_params("unitau")
+    mismatched = mismatched_unitau()
+    design_file = out / "design_mismatched.toml"  # so `fsms control` can redo the row
+    design_file.write_text(to_toml(mismatched))
     runs = {}
-    for label, design, target in (("mismatched", mismatched_unitau(), CONTROL_TARGET),
+    for label, design, target in (("mismatched", mismatched, CONTROL_TARGET),
                                   ("matched", rig, CONTROL_TARGET),
                                   ("matched, high gain", rig, CONTROL_TARGET_HIGH)):
         png = out / f"fig9_{label.replace(', ', '_').replace(' ', '_')}.png"
@@ -576,8 +581,9 @@ def section_control(out: Path, duration: float = CONTROL_DURATION) -> Section:
         "runs": {k: {kk: v[kk] for kk in ("zeta_open", "zeta_closed", "f_closed_hz",
                                            "peak_command", "design_params")}
                  for k, v in runs.items()},
-        "command": "fsms control --params unitau --design-params MISMATCHED.toml --zeta "
-                   f"{CONTROL_TARGET:g} --duration {duration:g} --json"}
+        "design_file": design_file.name,
+        "command": f"fsms control --params unitau --design-params {design_file.name} "
+                   f"--zeta {CONTROL_TARGET:g} --duration {duration:g} --json"}
     sec.body += [
         _p("The coupling-momentum law in its velocity-servo form (the re-derived eq. 20: "
            "V_a = K_tach C^+ g eta, fsms.control.laws.CouplingDamping), run at 1 kHz on the "

@@ -12,8 +12,8 @@ from _common import out_dir
 
 import fsms
 from fsms.identify import Record, frf_from_record, write_record
-from fsms.realtime.daq.virtual import VirtualPlant
 from fsms.realtime.experiments import NoiseExcitation
+from fsms.simulate.plant import VirtualPlant
 
 out = out_dir()
 rig = fsms.load_params("unitau")

@@ -17,7 +17,7 @@ from scipy.integrate import solve_ivp
 from fsms import load_params
 from fsms.actuators import joint_additions, servo_derivatives, servo_state_names
 from fsms.realtime.daq import DAQConfigError
-from fsms.realtime.daq.virtual import Fault, VirtualPlant, parse_fault
+from fsms.realtime.daq.virtual import Fault, VirtualDAQ, parse_fault
 from fsms.realtime.estimate import Estimator
 from fsms.realtime.experiments import NoiseExcitation, decay_damping, make_experiment
 from fsms.realtime.laws import (
@@ -30,6 +30,7 @@ from fsms.realtime.laws import (
 from fsms.realtime.log import SampleRing, logger_main, read_log, repair_log, timing_summary
 from fsms.realtime.safety import Limits, Ramp, SafetyMonitor, limits_from_dict
 from fsms.sensors import acc_filter
+from fsms.simulate.plant import VirtualPlant
 
 
 @pytest.fixture(scope="module")
@@ -126,8 +127,10 @@ def test_plant_step_interface_and_no_servo(rig, plant):
     out = plant.step(0.01, 1.0)
     assert set(out) == {"pot", "acc", "gauge"} and out["pot"] > 0  # the joint moves
     assert plant.t == pytest.approx(0.01)
-    with pytest.raises(DAQConfigError, match="no \\[servo\\]"):
+    with pytest.raises(ValueError, match="no \\[servo\\]"):
         VirtualPlant(load_params("table1"))
+    with pytest.raises(DAQConfigError, match="no \\[servo\\]"):  # the board says so too
+        VirtualDAQ(load_params("table1")).prepare()
 
 
 # ---------------------------------------------------------------- faults, safety

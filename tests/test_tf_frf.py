@@ -13,7 +13,7 @@ from fsms.linear import plant
 
 @pytest.fixture(scope="module")
 def experiment():
-    from fsms.realtime.daq.virtual import VirtualPlant
+    from fsms.simulate.plant import VirtualPlant
 
     rig = fsms.load_params("unitau")
     m = fsms.build_model(rig)

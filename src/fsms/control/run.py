@@ -179,7 +179,7 @@ def _servo_loop(plant: NumericModel, controller: Controller, duration: float, x0
                 tip_impulse: float) -> ServoRun:
     """The velocity-servoed rig (servo states, reflected rotor inertia, sensor chain: the
     virtual rig's compiled plant) with ``Va`` held over each controller sample."""
-    from ..realtime.daq.virtual import VirtualPlant
+    from ..simulate.plant import VirtualPlant
 
     vp = VirtualPlant(plant.params, plant)
     if x0 is not None:

@@ -386,7 +386,7 @@ PLANT_SUBSTEP_HZ = 5000.0  # RK4 rate of the virtual rig (h |lambda_max| < 1 for
 
 
 def _virtual_plant(rig):
-    from ..realtime.daq.virtual import VirtualPlant
+    from ..simulate.plant import VirtualPlant
 
     return VirtualPlant(rig, substep_hz=PLANT_SUBSTEP_HZ)
 

@@ -26,7 +26,7 @@ def simulate_servo(model: NumericModel, duration: float, va: Signal | float | No
                    substep_hz: float = 10000.0, label: str = "") -> SimulationResult:
     """Simulate the servo-driven rig for ``duration`` s; ``va`` is the servo reference (V)."""
     from ..actuators import servo_derivatives
-    from ..realtime.daq.virtual import VirtualPlant
+    from .plant import VirtualPlant
 
     wall0 = time.perf_counter()
     if model.params.servo is None:

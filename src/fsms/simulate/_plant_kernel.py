@@ -1,6 +1,6 @@
-"""Integration kernel of the virtual rig (template; see :mod:`fsms.realtime.daq.virtual`).
+"""Integration kernel of the virtual rig (template; see :mod:`fsms.simulate.plant`).
 
-This file is not used as it stands: :func:`fsms.realtime.daq.virtual.plant_kernels` writes
+This file is not used as it stands: :func:`fsms.simulate.plant.plant_kernels` writes
 it, followed by the model's generated source (which defines ``mass_matrix``,
 ``velocity_terms`` and ``outputs``), into one module file in the model cache and compiles
 every function with ``numba.njit(cache=True)`` (plain Python without numba).

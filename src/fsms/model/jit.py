@@ -22,8 +22,8 @@ import tempfile
 from pathlib import Path
 from types import ModuleType
 
-__all__ = ["available", "backend", "jit_dir", "load_module", "njit", "numba_version",
-           "write_module"]
+__all__ = ["available", "backend", "jit_dir", "load_module", "njit", "numba_module",
+           "numba_version", "write_module"]
 
 
 def _import_numba():
@@ -44,6 +44,11 @@ _OPTIONS_TAG = "nogil fastmath=contract,arcp,nsz"  # part of the kernel file nam
 def available() -> bool:
     """True when the numba back end is in use."""
     return _NUMBA is not None
+
+
+def numba_module():
+    """The numba module in use, or None (not installed, broken, or ``FSMS_JIT=0``)."""
+    return _NUMBA
 
 
 def numba_version() -> str | None:

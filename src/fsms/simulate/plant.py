@@ -36,16 +36,6 @@ _KERNEL_FUNCS = ("solve_spd", "servo_torque", "derivative", "advance", "sensor_v
 _KERNELS: dict[str, Any] = {}
 
 
-def _numba():
-    if os.environ.get("FSMS_JIT", "1").strip().lower() in ("0", "off", "no", "false"):
-        return None
-    try:
-        import numba
-    except Exception:  # noqa: BLE001 - any failure to import means: no JIT
-        return None
-    return numba
-
-
 def plant_kernels(model) -> Any:
     """The integration kernels of the virtual rig for ``model``'s structure.
 
@@ -55,8 +45,9 @@ def plant_kernels(model) -> Any:
     Python without numba, or with ``FSMS_JIT=0``: same numbers, too slow for real time).
     """
     from ..model.derive import cache_dir
+    from ..model.jit import numba_module
 
-    numba = _numba()
+    numba = numba_module()
     template = (resources.files(__package__) / "_plant_kernel.py").read_text("utf-8")
     generated = model._ns.get("__source__")
     if generated is None:  # pragma: no cover - models built by build_model carry it

@@ -470,7 +470,7 @@ def section_identification(out: Path, duration: float = IDENT_DURATION,
                          md["zeta"], f"{md['zeta_ci'][0]:.3g} .. {md['zeta_ci'][1]:.3g}"])
     sec.body += [
         _p(f"The virtual unitau rig (nonlinear model, velocity servo, sensor chain; "
-           f"fsms.realtime.daq.virtual.VirtualPlant) excited by {duration:g} s of band-limited "
+           f"fsms.simulate.plant.VirtualPlant) excited by {duration:g} s of band-limited "
            "random noise on Va (fsms.realtime.experiments.NoiseExcitation, 1 V rms, 0.5-60 Hz), "
            f"sampled at {fs:g} Hz with {IDENT_NOISE_V * 1e3:g} mV of sensor noise, saved as "
            f"{data.name}. FRFs and rational fits are what `fsms frf` and `fsms identify` give "

@@ -2,8 +2,8 @@
 amplifier; ``[servo]`` of the rig), the servo reference V_a(t) held over each sample, the
 sensor chain (potentiometer, accelerometer, strain gauge) in the loop.
 
-The plant is the virtual rig's compiled plant (:class:`fsms.realtime.daq.virtual.
-VirtualPlant`: nonlinear mechanism + servo states + reflected rotor inertia + sensor
+The plant is the virtual rig's compiled plant (:class:`fsms.simulate.plant.VirtualPlant`:
+nonlinear mechanism + servo states + reflected rotor inertia + sensor
 filters, RK4 sub-steps of 0.1 ms), stepped sample by sample, so a simulation and the virtual
 rig see the same physics.  Accelerations are central differences of the sampled rates.
 """

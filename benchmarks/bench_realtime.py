@@ -243,7 +243,19 @@ def decay_runs(rate: float, tmp: Path, duration: float = 16.0) -> list[dict]:
             z_off_nls = float(damping_from_decay(qf_off, rate, method="nls").modes[0].zeta)
         except Exception as exc:  # noqa: BLE001
             z_off_nls = f"failed: {exc}"
+        # the acceptance's reference: the same law and gain in `fsms control` (closed_loop
+        # on the servoed plant, its own Kalman estimate and decay analysis of the true q_f1).
+        # Its tap is an ideal impulse: 0.15 N s would saturate the servo (joint ~6 rad), so
+        # it runs at its default 5 mN s, in the linear regime like the loop's 8 ms tap.
+        z_ctl = "–"
+        if law in ("off", "coupling"):
+            from fsms.control.workflow import control_run
+
+            c = control_run(load_params(RIG), "coupling", gain=1.0 if law == "coupling"
+                            else 0.0, duration=duration - 1.0, rate=rate)
+            z_ctl = c["zeta_closed"] if law == "coupling" else c["zeta_open"]
         rows.append({"controller": label, "stop_reason": res.stop_reason,
+                     "zeta_fsms_control": z_ctl,
                      "f_hz": f_rt, "zeta_rt": z_rt, "zeta_rt_nls": z_nls,
                      "zeta_offline": z_off, "zeta_offline_nls": z_off_nls,
                      "zeta_linear": linear_zeta(gain, rate)
@@ -374,11 +386,14 @@ def report(data: dict) -> str:
           "### 2. Closed-loop decay of the 2 Hz mode (Figs. 8-9), 1 kHz", "",
           "zeta of q_f after the tap, by `fsms.identify.damping_from_decay` (NLS, what "
           "`fsms damping LOG --signal q_f` computes) and by a quick log-decrement, for the "
-          "real-time run and for the same controller offline; the ratio is real-time / "
-          "offline (NLS).", "",
+          "real-time run and for the same controller offline (the loop's timing, in "
+          "process); *fsms control* is `fsms control --law coupling --gain 1` (its open-loop "
+          "run for *off*; an ideal 5 mN s tap: linear regime, as the loop's 0.15 N s "
+          "half-sine tap of 8 ms is); the ratios are real-time NLS over each.", "",
           "| controller | f [Hz] | zeta real-time NLS (log-dec) | zeta offline NLS "
-          "(log-dec) | zeta linear theory | real-time / offline |",
-          "|---|---|---|---|---|---|"]
+          "(log-dec) | zeta fsms control | zeta linear theory | real-time / offline | "
+          "real-time / fsms control |",
+          "|---|---|---|---|---|---|---|---|"]
 
     def num(v):
         return v if isinstance(v, str) else f"{v:.4f}"
@@ -386,9 +401,14 @@ def report(data: dict) -> str:
     for r in data["decay"]:
         lin = "–" if r["zeta_linear"] is None else f"{r['zeta_linear']:.4f}"
         a, b = r["zeta_rt_nls"], r.get("zeta_offline_nls", r["zeta_offline"])
-        ratio = f"{a / b:.3f}" if not isinstance(a, str) and not isinstance(b, str) else "–"
+        c = r.get("zeta_fsms_control", "–")
+
+        def ratio(x, y):
+            return f"{x / y:.3f}" if not isinstance(x, str) and not isinstance(y, str) else "–"
+
         L.append(f"| {r['controller']} | {r['f_hz']:.4f} | {num(a)} ({r['zeta_rt']:.4f}) | "
-                 f"{num(b)} ({r['zeta_offline']:.4f}) | {lin} | {ratio} |")
+                 f"{num(b)} ({r['zeta_offline']:.4f}) | {num(c)} | {lin} | {ratio(a, b)} | "
+                 f"{ratio(a, c)} |")
     L += ["", "### 3. SIGKILL during a 12 s run, 10 s after it started", "",
           "*seconds logged* is the measured time (`t_read`) of the last sample in the file.",
           "", "| process killed | samples in the log | deadlines skipped | seconds logged | "

@@ -18,9 +18,24 @@ def test_control_coupling_on_unitau(capsys, tmp_path):
     for key in ("f_closed_hz", "peak_joint_rad", "peak_joint_rate", "peak_torque",
                 "saturated_fraction"):
         assert key in res
+    # 5 mN s: the amplifier saturates only for the few ms the servo brakes the kicked joint
+    assert res["servo_saturated_fraction"] < 0.002 and not res["statuses"]
     header = out.read_text().splitlines()[0].split(",")
     assert {"t", "q_r1", "q_f1", "Va", "pot", "gauge", "cmd_Va"} <= set(header)
     assert png.read_bytes()[:4] == b"\x89PNG"
+
+
+def test_a_tap_that_saturates_the_servo_is_reported():
+    """An ideal 0.15 N s tip impulse kicks the light joint hard enough to drive the servo
+    amplifier to its voltage limit: the run says so instead of passing the decay off as
+    the linear one."""
+    from fsms import load_params
+    from fsms.control.workflow import control_run
+
+    res = control_run(load_params("unitau"), "coupling", gain=1.0, duration=2.0,
+                      tip_impulse=0.15)
+    assert res["servo_saturated_fraction"] > 0.005
+    assert any("servo amplifier saturated" in s for s in res["statuses"])
 
 
 @pytest.mark.parametrize("args, fragment", [

@@ -190,7 +190,8 @@ def _servo_loop(plant: NumericModel, controller: Controller, duration: float, x0
     dt = controller.dt
     n = int(round(duration / dt)) + 1
     names = list(plant.dofs)
-    sig = {k: np.zeros(n) for k in names + ["Va", "pot", "acc", "gauge", "torque"]}
+    sig = {k: np.zeros(n) for k in names + ["Va", "pot", "acc", "gauge", "torque",
+                                            "servo_voltage"]}
     from ..actuators import servo_derivatives
 
     servo, ns = plant.params.servo, vp.ns
@@ -207,7 +208,8 @@ def _servo_loop(plant: NumericModel, controller: Controller, duration: float, x0
             va = 0.0
         sig["Va"][k] = va
         xs = vp.x[2 * plant.n: 2 * plant.n + ns]
-        sig["torque"][k] = servo_derivatives(servo, xs, va, float(x[plant.n]))[0]
+        sig["torque"][k], _, sig["servo_voltage"][k] = servo_derivatives(
+            servo, xs, va, float(x[plant.n]))
         for s_ in ("pot", "acc", "gauge"):
             sig[s_][k] = meas[s_]
         vp.advance(dt, va)

@@ -84,14 +84,35 @@ def control_run(plant_params: Params, law: str, *, design_params: Params | None 
         "peak_command": float(np.max(np.abs(cmd))) if cmd.size else 0.0,
         "saturated_fraction": float(np.mean(np.abs(cmd) >= limit * (1 - 1e-9)))
         if math.isfinite(limit) and cmd.size else 0.0,
+        "servo_saturated_fraction": _servo_saturation(plant_params, closed),
         "rate_hz": rate, "statuses": list(closed.statuses),
         "controller": ctrl.config(),
     }
+    if summary["servo_saturated_fraction"] > SERVO_SATURATION_NOTE:
+        # an ideal tap always saturates the amplifier for a few ms while the servo brakes
+        # the kicked joint; beyond that the joint drifts far and the decay is no longer the
+        # linear regime's: say so rather than report it silently
+        summary["statuses"].append(
+            f"the servo amplifier saturated in {100 * summary['servo_saturated_fraction']:.1f}"
+            " % of the samples (a tip impulse this large drives the rig out of its linear "
+            "range: the damping found is amplitude-dependent)")
     if out is not None:
         _write_csv(out, plant, closed)
     if plot is not None:
         _plot(plot, closed, opened, summary)
     return summary
+
+
+SERVO_SATURATION_NOTE = 0.005  # fraction of samples above which a run says so
+
+
+def _servo_saturation(params: Params, res) -> float:
+    """Fraction of the samples with the servo amplifier at its voltage limit (servo runs)."""
+    sig = getattr(res.sim, "signals", {})
+    if params.servo is None or "servo_voltage" not in sig:
+        return 0.0
+    e = np.abs(np.asarray(sig["servo_voltage"]))
+    return float(np.mean(e >= params.servo.voltage_limit * (1 - 1e-9))) if e.size else 0.0
 
 
 def _write_csv(path: Path, plant, res) -> None:

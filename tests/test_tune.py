@@ -80,6 +80,10 @@ def test_tune_local_and_dask_agree(rig):
     (["--uncertainty", "beam.X=10%"], "unknown parameter"),
     (["--law", "lqr"], "coupling"),
     (["--random", "0"], "--random"),
+    (["--engine", "fast"], "--engine must be one of nonlinear, linear, linear-sampled"),
+    (["--limits", "rate=fast"], "--limits: cannot read"),
+    (["--limits", "rate=0"], "--limits: joint limits must be > 0"),
+    (["--constraints", "saturated=0.1"], "--constraints"),
 ])
 def test_cli_bad_input(args, msg, capsys):
     rc = main(["tune", "--duration", "0.1"] + args)
@@ -97,8 +101,11 @@ def test_cli_tune_writes_table(tmp_path, capsys):
     assert out.read_text().count("\n") == 4
 
 
-def test_unstable_gain_is_flagged_not_chosen(rig):
+# g = 1e6 diverges under RK4 at 1 kHz and under the sampled law; the 'linear' engine
+# discretises the continuous law exactly, for which such a gain is stable (overdamped)
+@pytest.mark.parametrize("engine", ["nonlinear", "linear-sampled"])
+def test_unstable_gain_is_flagged_not_chosen(rig, engine):
     p, _ = rig
-    res = tune(p, gains=[5.0, 1e6], duration=0.5)
+    res = tune(p, gains=[5.0, 1e6], duration=0.5, engine=engine)
     assert res["table"][1]["stable"] is False and res["table"][1]["score"] is None
     assert res["best"]["gain"] == 5.0

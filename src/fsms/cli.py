@@ -729,9 +729,16 @@ def tune_cmd(params: str = typer.Option("table1", "--params", "-p", help=PARAMS_
              constraints: str = typer.Option(None, "--constraints", help="On the worst draw, "
                                              "e.g. peak_joint_rad<=0.2,peak_torque<=0.5."),
              duration: float = typer.Option(10.0, "--duration", help="s"),
-             rate: float = typer.Option(1000.0, "--rate", help="Controller rate (fixed "
-                                        "RK4 step), Hz."),
+             rate: float = typer.Option(1000.0, "--rate", help="Controller rate (the "
+                                        "engines' fixed step), Hz."),
              tip_impulse: float = typer.Option(0.005, "--tip-impulse", help="N s"),
+             engine: str = typer.Option("linear", "--engine", help="Batch engine: linear "
+                                        "(closed loop linearised about home, exact "
+                                        "discretisation; fast), nonlinear (the model's "
+                                        "equations, RK4) or linear-sampled (law sampled "
+                                        "and held)."),
+             limits: str = typer.Option(None, "--limits", help="Joint limits, e.g. rate=3,"
+                                        "accel=200,torque=0.5 (rad/s, rad/s^2, N m)."),
              workers: int = typer.Option(None, "--workers", help="Local threads."),
              scheduler: str = typer.Option(None, "--scheduler", help="Address of a running "
                                            "Dask scheduler, e.g. tcp://127.0.0.1:8786."),
@@ -763,15 +770,15 @@ def tune_cmd(params: str = typer.Option("table1", "--params", "-p", help=PARAMS_
         task = bar.add_task("tune", total=1)
         res = tune(rig, gains=gains, n_draws=draws, uncertainty=uncertainty,
                    constraints=constraints, duration=duration, rate=rate,
-                   tip_impulse=tip_impulse, workers=workers, scheduler=scheduler, seed=seed,
-                   out=out, plot=plot,
+                   tip_impulse=tip_impulse, engine=engine, limits=limits, workers=workers,
+                   scheduler=scheduler, seed=seed, out=out, plot=plot,
                    progress=lambda k, n: bar.update(task, completed=k, total=n))
     if as_json:
         emit_json({k: v for k, v in res.items()} | {"table": res["table"]})
         return
     b = res["best"]
     typer.echo(f"{res['systems']} systems ({res['n_gains']} gains x {res['n_draws']} draws) "
-               f"on {res['params']}")
+               f"on {res['params']}, {res['engine']} engine")
     if b is None:
         typer.echo("no gain meets the constraints")
         return

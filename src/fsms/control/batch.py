@@ -32,13 +32,14 @@ import numpy as np
 from ..model.compile import NumericModel, generate_source
 from ..params import Params
 
-__all__ = ["BatchResult", "BatchSystems", "batch_systems", "simulate_batch"]
+__all__ = ["ENGINES", "LIMITS", "METRICS", "BatchResult", "BatchSystems", "batch_limits",
+           "batch_systems", "simulate_batch"]
 
 _MODULES: dict[str, ModuleType] = {}
 
 _KERNEL = '''
 @njit(inline="always")
-def _rhs(x, dx, pp, pc, K, D, phc, lam, g, kh, qh, wp, wc, r):
+def _rhs(x, dx, pp, pc, K, D, bb, phc, lam, g, kh, qh, lim, dt, wp, wc, r, r1):
     for i in range(N):
         wc[W_QS + i] = x[i]
         wc[W_QDS + i] = x[N + i]
@@ -65,15 +66,17 @@ def _rhs(x, dx, pp, pc, K, D, phc, lam, g, kh, qh, wp, wc, r):
     if abs(P) <= 1e-9:
         P = 1.0
     a = ci * (g * etad - phf) + P * (-(kh * kh) * (x[0] - qh) - 2.0 * kh * x[N])
-    # the plant's flexible coordinates
+    # the plant's flexible coordinates, qdd_f = r + r1 a (M_ff r = -(h_f + D qd + K q)_f,
+    # M_ff r1 = -M_fr), and the joint torque tau0 + taua a that realises a
     mm_w(pp, wp)
     vt_w(pp, wp)
     for i in range(NM):
-        v = -wp[W_HV + 1 + i] - wp[W_M + (1 + i) * N] * a
+        v = -wp[W_HV + 1 + i]
         for j in range(N):
             v -= D[(1 + i) * N + j] * x[N + j] + K[(1 + i) * N + j] * x[j]
         r[i] = v
-    # solve M_ff y = r (Gaussian elimination, M_ff symmetric positive definite)
+        r1[i] = -wp[W_M + (1 + i) * N]
+    # solve M_ff [r r1] (Gaussian elimination, M_ff symmetric positive definite)
     for i in range(NM):
         for j in range(NM):
             wp[W_A + i * NM + j] = wp[W_M + (1 + i) * N + 1 + j]
@@ -84,17 +87,31 @@ def _rhs(x, dx, pp, pc, K, D, phc, lam, g, kh, qh, wp, wc, r):
             for j in range(i, NM):
                 wp[W_A + k * NM + j] -= f * wp[W_A + i * NM + j]
             r[k] -= f * r[i]
+            r1[k] -= f * r1[i]
     for i in range(NM - 1, -1, -1):
         v = r[i]
+        v1 = r1[i]
         for j in range(i + 1, NM):
             v -= wp[W_A + i * NM + j] * r[j]
+            v1 -= wp[W_A + i * NM + j] * r1[j]
         r[i] = v / wp[W_A + i * NM + i]
+        r1[i] = v1 / wp[W_A + i * NM + i]
+    tau0 = wp[W_HV]
+    taua = wp[W_M]
+    for j in range(NM):
+        tau0 += wp[W_M + 1 + j] * r[j]
+        taua += wp[W_M + 1 + j] * r1[j]
+    for j in range(N):
+        tau0 += D[j] * x[N + j] + K[j] * x[j]
+    tau0 /= bb
+    taua /= bb
+    u, tau = torque_limit(saturate(a, x[N], lim, dt), tau0, taua, lim[2])
     for i in range(N):
         dx[i] = x[N + i]
-    dx[N] = a
+    dx[N] = u
     for i in range(NM):
-        dx[N + 1 + i] = r[i]
-    return a
+        dx[N + 1 + i] = r[i] + r1[i] * u
+    return u, tau, u != a
 
 
 @njit(inline="always")
@@ -115,7 +132,7 @@ def _mode_energy(x, php, w1, wp):
 # fastmath without nnan/ninf: the kernel must see a diverging system's NaN/inf
 @njit(parallel=True, fastmath={"nsz", "arcp", "contract", "afn", "reassoc"}, cache=True)
 def run_batch(draw, gains, PP, PC, KK, DD, BB, PHC, LAM, PHP, W1, X0, QH, kh, dt, nsteps,
-              every, out, rec):
+              every, lim, out, rec):
     nb = gains.shape[0]
     nrec = rec.shape[0]
     for b in prange(nb):
@@ -124,6 +141,7 @@ def run_batch(draw, gains, PP, PC, KK, DD, BB, PHC, LAM, PHP, W1, X0, QH, kh, dt
         pc = PC[d]
         K = KK[d]
         D = DD[d]
+        bb = BB[d]
         phc = PHC[d]
         php = PHP[d]
         lam = LAM[d]
@@ -133,6 +151,7 @@ def run_batch(draw, gains, PP, PC, KK, DD, BB, PHC, LAM, PHP, W1, X0, QH, kh, dt
         wp = np.empty(NW)
         wc = np.empty(NW)
         r = np.empty(NM)
+        r1 = np.empty(NM)
         x = np.empty(2 * N)
         xs = np.empty(2 * N)
         kk = np.empty((4, 2 * N))
@@ -151,23 +170,20 @@ def run_batch(draw, gains, PP, PC, KK, DD, BB, PHC, LAM, PHP, W1, X0, QH, kh, dt
         stt = 0.0
         sty = 0.0
         ns = 0.0
+        nsat = 0.0
         ok = 1.0
         n = 0
         s = 0
         # one call site of the right-hand side (the RK4 stages in a loop): one inlined copy
         while True:
-            a = _rhs(xs, kk[s], pp, pc, K, D, phc, lam, g, kh, qh, wp, wc, r)
+            a, tau, sat = _rhs(xs, kk[s], pp, pc, K, D, bb, phc, lam, g, kh, qh, lim, dt, wp,
+                               wc, r, r1)
             if s == 0:
                 if b < nrec:
                     for i in range(2 * N):
                         rec[b, n, i] = x[i]
-                # torque realising the prescribed motion: joint row of the plant's equations
-                tau = wp[W_M] * a + wp[W_HV]
-                for j in range(NM):
-                    tau += wp[W_M + 1 + j] * kk[0, N + 1 + j]
-                for j in range(N):
-                    tau += D[j] * x[N + j] + K[j] * x[j]
-                tau /= BB[d]
+                if sat:
+                    nsat += 1.0
                 pj = max(pj, abs(x[0] - q0))
                 pr = max(pr, abs(x[N]))
                 pa = max(pa, abs(a))
@@ -180,14 +196,7 @@ def run_batch(draw, gains, PP, PC, KK, DD, BB, PHC, LAM, PHP, W1, X0, QH, kh, dt
                     if n == 0:
                         e0 = e
                     e1 = e
-                    if e > 0.0:
-                        t = n * dt
-                        y = np.log(e)
-                        st += t
-                        sy += y
-                        stt += t * t
-                        sty += t * y
-                        ns += 1.0
+                    st, sy, stt, sty, ns = fit_add(st, sy, stt, sty, ns, n * dt, e)
                 if n == nsteps:
                     break
                 for i in range(2 * N):
@@ -210,22 +219,98 @@ def run_batch(draw, gains, PP, PC, KK, DD, BB, PHC, LAM, PHP, W1, X0, QH, kh, dt
                 if not np.isfinite(x[0] + x[N] + x[1] + x[N + 1]):
                     ok = 0.0
                     break
-        slope = 0.0
-        den = ns * stt - st * st
-        if ns > 1.0 and den > 0.0:
-            slope = (ns * sty - st * sy) / den
-        out[b, 0] = -slope / (2.0 * w1) if ok > 0.0 else np.nan
-        out[b, 1] = e1 / e0 if (e0 > 0.0 and ok > 0.0) else np.nan
-        out[b, 2] = pj
-        out[b, 3] = pr
-        out[b, 4] = pa
-        out[b, 5] = pt
-        out[b, 6] = ok
+        summary(out[b], ok, fit_zeta(st, sy, stt, sty, ns, w1), e0, e1, pj, pr, pa, pt,
+                nsat / (n + 1.0))
     return 0
 '''
 
 METRICS = ("zeta", "energy_ratio", "peak_joint_rad", "peak_joint_rate", "peak_accel",
-           "peak_torque", "finite")
+           "peak_torque", "finite", "saturated_fraction")
+
+#: the joint limits every engine applies to the law's acceleration, in this order (the
+#: actuator's torque limit has the last word, so a rate or acceleration the torque cannot
+#: give is not reached): joint rate (rad/s), acceleration (rad/s^2), torque (N m);
+#: infinite by default (no saturation, as ``closed_loop`` runs the law)
+LIMITS = ("rate", "accel", "torque")
+
+#: engines of :func:`simulate_batch`
+ENGINES = ("nonlinear", "linear", "linear-sampled")
+
+# Numba helpers shared by the nonlinear and the linear kernel (pasted into both modules).
+SHARED_SOURCE = '''
+@njit(inline="always")
+def saturate(a, qdr, lim, dt):
+    """The law's joint acceleration a after the rate limit (the rate one sample ahead
+    within +-lim[0]: a stiff 1/dt rate loop where a continuous law is integrated) and the
+    acceleration limit +-lim[1]."""
+    u = min(max(a, (-lim[0] - qdr) / dt), (lim[0] - qdr) / dt)
+    return min(max(u, -lim[1]), lim[1])
+
+
+@njit(inline="always")
+def torque_limit(a, tau0, taua, tmax):
+    """(a, tau): the torque tau0 + taua a that realises a, clipped to +-tmax; past the
+    limit the joint is driven by the limit torque and a follows from it."""
+    tau = tau0 + taua * a
+    ts = min(max(tau, -tmax), tmax)
+    if ts != tau:
+        return (ts - tau0) / taua, ts
+    return a, tau
+
+
+@njit(inline="always")
+def fit_add(st, sy, stt, sty, ns, t, e):
+    """One point (t, log e) of the log-linear fit of the mode energy's decay."""
+    if e > 0.0:
+        y = np.log(e)
+        return st + t, sy + y, stt + t * t, sty + t * y, ns + 1.0
+    return st, sy, stt, sty, ns
+
+
+@njit(inline="always")
+def fit_zeta(st, sy, stt, sty, ns, w1):
+    slope = 0.0
+    den = ns * stt - st * st
+    if ns > 1.0 and den > 0.0:
+        slope = (ns * sty - st * sy) / den
+    return -slope / (2.0 * w1)
+
+
+@njit(inline="always")
+def summary(o, ok, zeta, e0, e1, pj, pr, pa, pt, fsat):
+    """One row of METRICS."""
+    o[0] = zeta if ok > 0.0 else np.nan
+    o[1] = e1 / e0 if (e0 > 0.0 and ok > 0.0) else np.nan
+    o[2] = pj
+    o[3] = pr
+    o[4] = pa
+    o[5] = pt
+    o[6] = ok
+    o[7] = fsat
+'''
+
+
+def load_kernel(source: str, prefix: str) -> ModuleType:
+    """Import generated kernel ``source`` (written once to the JIT cache directory, so
+    numba's ``cache=True`` works), keyed by its hash."""
+    key = hashlib.sha1(source.encode()).hexdigest()[:16]
+    mod = _MODULES.get(key)
+    if mod is not None:
+        return mod
+    from ..model.jit import jit_dir
+
+    name = f"{prefix}_{key}"
+    path = jit_dir() / f"{name}.py"
+    if not path.exists():
+        tmp = path.with_suffix(f".tmp{id(source)}")
+        tmp.write_text(source, encoding="utf-8")
+        tmp.replace(path)
+    spec = importlib.util.spec_from_file_location(name, path)
+    mod = importlib.util.module_from_spec(spec)
+    sys.modules[name] = mod
+    spec.loader.exec_module(mod)
+    _MODULES[key] = mod
+    return mod
 
 
 def _kernel_module(model: NumericModel) -> ModuleType:
@@ -245,25 +330,8 @@ def _kernel_module(model: NumericModel) -> ModuleType:
         f"W_FB = {4 * n + 5 + n * n}", f"W_Y = {5 * n + 5 + n * n}",
         f"W_A = {5 * n + 5 + n * n + len(model.output_names)}",
         f"NW = {5 * n + 5 + n * n + len(model.output_names) + nm * nm}", ""])
-    source = header + "\n\n" + body + "\n\n" + _KERNEL
-    key = hashlib.sha1(source.encode()).hexdigest()[:16]
-    mod = _MODULES.get(key)
-    if mod is not None:
-        return mod
-    from ..model.jit import jit_dir
-
-    path = jit_dir() / f"fsms_batch_{key}.py"
-    if not path.exists():
-        tmp = path.with_suffix(f".tmp{id(source)}")
-        tmp.write_text(source, encoding="utf-8")
-        tmp.replace(path)
-    name = f"fsms_batch_{key}"
-    spec = importlib.util.spec_from_file_location(name, path)
-    mod = importlib.util.module_from_spec(spec)
-    sys.modules[name] = mod
-    spec.loader.exec_module(mod)
-    _MODULES[key] = mod
-    return mod
+    return load_kernel(header + "\n\n" + body + "\n\n" + SHARED_SOURCE + "\n\n" + _KERNEL,
+                       "fsms_batch")
 
 
 @dataclass
@@ -283,6 +351,9 @@ class BatchSystems:
     x0: np.ndarray  # (ND, 2N)
     q_home: np.ndarray  # (ND,)
     k_home: float = 0.3
+    # mass matrices at home (fsms.linear.linearize), for the linear engine
+    M_plant: np.ndarray | None = None  # (ND, N*N)
+    M_design: np.ndarray | None = None  # (ND, N*N)
 
     @property
     def n_draws(self) -> int:
@@ -292,17 +363,18 @@ class BatchSystems:
 def batch_systems(design: NumericModel, plants: list[Params] | None = None, *,
                   tip_impulse: float = 0.005, q_home: float = 0.0, k_home: float = 0.3,
                   singular_fraction: float = 0.1) -> BatchSystems:
-    """Pack the plant draws ``plants`` (default: the design rig itself) for the kernel."""
+    """Pack the plant draws ``plants`` (default: the design rig itself) for the kernels."""
+    from ..linear import linearize
     from ..simulate import tip_impulse as impulse_state
     from .laws import locked_modes
 
     if design.n_links != 1:
         raise ValueError(f"the batch simulator handles 1-link rigs (got {design.n_links} links)")
-    n, nm = design.n, design.n_modes
+    n = design.n
     qh = np.array([float(q_home)])
     _, phi_c, _ = locked_modes(design, qh)
-    q = np.concatenate([qh, np.zeros(nm)])
-    C0 = phi_c[:, :1].T @ design.mass_matrix(q)[1:, :1]
+    M_c = np.asarray(linearize(design, qh).M)
+    C0 = phi_c[:, :1].T @ M_c[1:, :1]
     lam = singular_fraction * float(np.linalg.norm(C0, 2))
     plants = [design.params] if plants is None else list(plants)
     rows = []
@@ -312,13 +384,15 @@ def batch_systems(design: NumericModel, plants: list[Params] | None = None, *,
             raise ValueError("every plant draw must have the design model's structure")
         w, phi_p, _ = locked_modes(m, qh)
         x0 = impulse_state(m, tip_impulse, q0=[float(q_home)], joints="locked")
-        rows.append((m.p, np.asarray(m.K).ravel(), np.asarray(m.D).ravel(),
-                     float(np.asarray(m.B)[0, 0]), phi_p[:, 0], w[0], x0))
+        lin = linearize(m, qh)
+        rows.append((m.p, lin.K.ravel(), lin.D.ravel(), float(lin.B[0, 0]), phi_p[:, 0], w[0],
+                     x0, lin.M.ravel()))
     nd = len(rows)
     st = lambda i: np.ascontiguousarray(np.array([r[i] for r in rows], float))  # noqa: E731
     return BatchSystems(design, st(0), np.repeat(design.p[None, :], nd, 0), st(1), st(2),
                         st(3), np.repeat(phi_c[None, :, 0], nd, 0), np.full(nd, lam),
-                        st(4), st(5), st(6), np.full(nd, float(q_home)), float(k_home))
+                        st(4), st(5), st(6), np.full(nd, float(q_home)), float(k_home),
+                        st(7), np.repeat(M_c.ravel()[None, :], nd, 0))
 
 
 @dataclass
@@ -332,9 +406,33 @@ class BatchResult:
     states: np.ndarray  # (record, nsteps + 1, 2N)
 
 
+def batch_limits(limits=None) -> np.ndarray:
+    """``{'rate': .., 'accel': .., 'torque': ..}`` (any subset; missing = no limit) ->
+    the kernels' (rate, accel, torque) array."""
+    limits = dict(limits or {})
+    bad = sorted(set(limits) - set(LIMITS))
+    if bad:
+        raise ValueError(f"unknown limit(s) {', '.join(bad)}; expected {', '.join(LIMITS)}")
+    out = np.array([float(limits.get(k, np.inf)) for k in LIMITS])
+    if np.any(np.isnan(out)) or np.any(out <= 0):
+        raise ValueError("joint limits must be > 0 (rate rad/s, accel rad/s^2, torque N m)")
+    return out
+
+
 def simulate_batch(sys_: BatchSystems, gains, draw=None, *, duration: float = 10.0,
-                   dt: float = 1e-3, energy_every: int = 10, record: int = 0) -> BatchResult:
-    """Run every system (gain ``gains[b]`` on draw ``draw[b]``) for ``duration`` s."""
+                   dt: float = 1e-3, energy_every: int = 10, record: int = 0,
+                   engine: str = "nonlinear", limits=None) -> BatchResult:
+    """Run every system (gain ``gains[b]`` on draw ``draw[b]``) for ``duration`` s.
+
+    ``engine='nonlinear'``: the model's equations and the law at every RK4 stage (the law
+    acts continuously, as :func:`fsms.control.run.closed_loop` runs it).  ``'linear'``: the
+    same closed loop linearised about home and discretised exactly at ``dt``
+    (:mod:`fsms.control.batch_linear`), ~30x faster; ``'linear-sampled'``: the linearised
+    plant under the law sampled every ``dt`` and held (a digital controller, ZOH).
+    ``limits`` (see :func:`batch_limits`) saturate the joint acceleration in every engine.
+    """
+    if engine not in ENGINES:
+        raise ValueError(f"engine must be one of {', '.join(ENGINES)} (got {engine!r})")
     gains = np.ascontiguousarray(np.atleast_1d(np.asarray(gains, float)))
     if np.any(~np.isfinite(gains)) or np.any(gains < 0):
         raise ValueError("damping gains must be finite and >= 0")
@@ -345,15 +443,24 @@ def simulate_batch(sys_: BatchSystems, gains, draw=None, *, duration: float = 10
         raise ValueError("draw indices must match the gains and lie in 0..n_draws-1")
     if not (dt > 0 and duration > 0):
         raise ValueError("dt and duration must be > 0")
+    if int(energy_every) < 1:
+        raise ValueError("energy_every must be >= 1")
+    lim = batch_limits(limits)
     nsteps = int(round(duration / dt))
-    mod = _kernel_module(sys_.model)
     n = sys_.model.n
     out = np.zeros((gains.size, len(METRICS)))
     rec = np.zeros((min(int(record), gains.size), nsteps + 1, 2 * n))
-    mod.run_batch(draw, gains, sys_.p_plant, sys_.p_design, sys_.K, sys_.D, sys_.B,
-                  sys_.phi_design, sys_.lam, sys_.phi_plant, sys_.omega1, sys_.x0,
-                  sys_.q_home, float(sys_.k_home), float(dt), nsteps, int(energy_every),
-                  out, rec)
+    if engine != "nonlinear":
+        from .batch_linear import run_linear
+
+        run_linear(sys_, gains, draw, float(dt), nsteps, int(energy_every), lim, out, rec,
+                   sampled=engine == "linear-sampled")
+    else:
+        mod = _kernel_module(sys_.model)
+        mod.run_batch(draw, gains, sys_.p_plant, sys_.p_design, sys_.K, sys_.D, sys_.B,
+                      sys_.phi_design, sys_.lam, sys_.phi_plant, sys_.omega1, sys_.x0,
+                      sys_.q_home, float(sys_.k_home), float(dt), nsteps, int(energy_every),
+                      lim, out, rec)
     return BatchResult({k: out[:, i] for i, k in enumerate(METRICS)}, draw, gains,
                        np.arange(nsteps + 1) * dt, rec)
 

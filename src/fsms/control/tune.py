@@ -2,10 +2,14 @@
 
 Every candidate gain runs on every plant draw (the rig's parameters perturbed by
 ``--uncertainty``) with the batch simulator of :mod:`fsms.control.batch`; the law is always
-designed on the nominal rig (the controller does not know the draw).  Per gain the draws
-are summarised -- median and worst damping ratio, the ``robust_percentile`` percentile (the
-score), worst peaks of joint travel, rate, acceleration and torque -- and the best feasible
-gain (all ``constraints`` met by the worst draw) is reported.
+designed on the nominal rig (the controller does not know the draw).  ``engine`` picks the
+batch engine: ``linear`` (default: the closed loop linearised about home and discretised
+exactly, ~40x faster), ``nonlinear`` (the model's equations at every RK4 stage) or
+``linear-sampled`` (the law sampled and held, a digital controller); ``limits`` saturate
+the joint (rate, acceleration, torque) in every engine.  Per gain the draws are summarised
+-- median and worst damping ratio, the ``robust_percentile`` percentile (the score), worst
+peaks of joint travel, rate, acceleration and torque, the largest saturated fraction --
+and the best feasible gain (all ``constraints`` met by the worst draw) is reported.
 
 The batch is cut into chunks; chunks run on the local cores (numba threads) or, with a
 scheduler address, as tasks on an existing Dask cluster.
@@ -23,9 +27,21 @@ from typing import Any
 import numpy as np
 
 from ..params import Params
-from .batch import METRICS, BatchSystems, batch_systems, perturbed, simulate_batch
+from .batch import (
+    ENGINES,
+    LIMITS,
+    METRICS,
+    BatchSystems,
+    batch_limits,
+    batch_systems,
+    perturbed,
+    simulate_batch,
+)
 
-__all__ = ["parse_constraints", "parse_grid", "parse_uncertainty", "tune"]
+__all__ = ["parse_constraints", "parse_grid", "parse_limits", "parse_uncertainty", "tune"]
+
+#: metrics a constraint can bound (on the worst draw)
+CONSTRAINED = METRICS[:6] + ("saturated_fraction",)
 
 _NUM = r"[-+]?(?:\d+\.?\d*|\.\d+)(?:[eE][-+]?\d+)?"
 
@@ -86,10 +102,28 @@ def parse_constraints(text: str | None) -> list[tuple[str, str, float]]:
     out = []
     for item in text.split(","):
         m = re.fullmatch(rf"\s*(\w+)\s*(<=|>=)\s*({_NUM})\s*", item)
-        if m is None or m.group(1) not in METRICS[:6]:
+        if m is None or m.group(1) not in CONSTRAINED:
             raise ValueError(f"--constraints: cannot read {item!r} (use e.g. "
-                             f"peak_joint_rad<=0.2; metrics: {', '.join(METRICS[:6])})")
+                             f"peak_joint_rad<=0.2; metrics: {', '.join(CONSTRAINED)})")
         out.append((m.group(1), m.group(2), float(m.group(3))))
+    return out
+
+
+def parse_limits(text: str | None) -> dict[str, float]:
+    """``rate=3,accel=200,torque=0.5`` (rad/s, rad/s^2, N m) -> joint limits."""
+    if not text:
+        return {}
+    out = {}
+    for item in text.split(","):
+        m = re.fullmatch(rf"\s*(\w+)\s*=\s*({_NUM})\s*", item)
+        if m is None or m.group(1) not in LIMITS:
+            raise ValueError(f"--limits: cannot read {item!r} (use e.g. rate=3,accel=200,"
+                             f"torque=0.5; limits: {', '.join(LIMITS)})")
+        out[m.group(1)] = float(m.group(2))
+    try:
+        batch_limits(out)
+    except ValueError as exc:
+        raise ValueError(f"--limits: {exc}") from None
     return out
 
 
@@ -119,17 +153,18 @@ _WORKER_SYSTEMS: dict[int, Any] = {}
 def _arrays(s: BatchSystems) -> dict[str, Any]:
     return {k: getattr(s, k) for k in ("p_plant", "p_design", "K", "D", "B", "phi_design",
                                        "lam", "phi_plant", "omega1", "x0", "q_home",
-                                       "k_home")}
+                                       "k_home", "M_plant", "M_design")}
 
 
 def run_chunk(design: Params, arrays: dict[str, Any], gains: np.ndarray, draw: np.ndarray,
-              duration: float, dt: float) -> np.ndarray:
+              duration: float, dt: float, engine: str = "nonlinear", limits=None) -> np.ndarray:
     """One chunk of systems (a Dask task): metrics as a (len(gains), len(METRICS)) array."""
     from ..model.compile import build_model
 
     model = build_model(design)
     sys_ = BatchSystems(model, **arrays)
-    res = simulate_batch(sys_, gains, draw, duration=duration, dt=dt)
+    res = simulate_batch(sys_, gains, draw, duration=duration, dt=dt, engine=engine,
+                         limits=limits)
     return np.column_stack([res.metrics[k] for k in METRICS])
 
 
@@ -150,6 +185,7 @@ def _connect(address: str, timeout: float = 3.0):
 def tune(params: Params, *, gains, n_draws: int = 1, uncertainty: str | None = None,
          constraints: str | None = None, duration: float = 10.0, rate: float = 1000.0,
          tip_impulse: float = 0.005, robust_percentile: float = 10.0, seed: int = 0,
+         engine: str = "linear", limits: str | dict | None = None,
          workers: int | None = None, scheduler: str | None = None, client=None,
          chunk: int = 2048, out: Path | None = None, plot: Path | None = None,
          progress: Callable[[int, int], None] | None = None) -> dict[str, Any]:
@@ -166,6 +202,11 @@ def tune(params: Params, *, gains, n_draws: int = 1, uncertainty: str | None = N
         raise ValueError(f"number of draws must be >= 1 (got {n_draws})")
     if workers is not None and workers < 1:
         raise ValueError(f"--workers must be >= 1 (got {workers})")
+    if engine not in ENGINES:
+        raise ValueError(f"--engine must be one of {', '.join(ENGINES)} (got {engine!r})")
+    lims = parse_limits(limits) if isinstance(limits, str) or limits is None else \
+        dict(limits)
+    batch_limits(lims)
     spec = parse_uncertainty(uncertainty)
     cons = parse_constraints(constraints)
     if n_draws > 1 and not spec:
@@ -188,7 +229,7 @@ def tune(params: Params, *, gains, n_draws: int = 1, uncertainty: str | None = N
             arrays = _arrays(sys_)
             [a_f] = client.scatter([arrays], broadcast=True)
             futs = {client.submit(run_chunk, params, a_f, g_all[a:b], d_all[a:b], duration,
-                                  dt, pure=False): (a, b) for a, b in pieces}
+                                  dt, engine, lims, pure=False): (a, b) for a, b in pieces}
             from dask.distributed import as_completed
 
             for k, fut in enumerate(as_completed(list(futs)), 1):
@@ -205,7 +246,7 @@ def tune(params: Params, *, gains, n_draws: int = 1, uncertainty: str | None = N
             try:
                 for k, (a, b) in enumerate(pieces, 1):
                     res = simulate_batch(sys_, g_all[a:b], d_all[a:b], duration=duration,
-                                         dt=dt)
+                                         dt=dt, engine=engine, limits=lims)
                     results[a:b] = np.column_stack([res.metrics[m] for m in METRICS])
                     if progress:
                         progress(k, len(pieces))
@@ -227,6 +268,8 @@ def tune(params: Params, *, gains, n_draws: int = 1, uncertainty: str | None = N
     best = table[i_best] if i_best is not None else None
     return {"params": params.name, "n_gains": ng, "n_draws": nd,
             "systems": int(g_all.size), "simulated_s": float(g_all.size * duration),
+            "engine": engine,
+            "limits": {k: (float(v) if math.isfinite(v) else None) for k, v in lims.items()},
             "uncertainty": uncertainty or "", "constraints": constraints or "",
             "best": best, "table": table, "out": str(out) if out else None,
             "plot": str(plot) if plot else None}
@@ -245,7 +288,8 @@ def _summarise(gains, r, cons, pct) -> list[dict[str, Any]]:
                if np.all(np.isfinite(zz)) else -math.inf,
                "energy_ratio_worst": float(np.nanmax(m[:, idx["energy_ratio"]]))
                if finite else math.inf}
-        for k in ("peak_joint_rad", "peak_joint_rate", "peak_accel", "peak_torque"):
+        for k in ("peak_joint_rad", "peak_joint_rate", "peak_accel", "peak_torque",
+                  "saturated_fraction"):
             row[k] = float(np.max(m[:, idx[k]]))
         ok = finite
         for name, op, bound in cons:

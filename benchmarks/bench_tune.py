@@ -182,8 +182,8 @@ def main() -> None:
         "- linear vs nonlinear on the same "
         f"{a.nl_systems} systems, largest relative difference: "
         + ", ".join(f"{k} {v:.1e}" for k, v in agree.items())
-        + f" (zeta: past g ~ 3 1/s mode 1 has decayed within {T:g} s and the energy fit"
-        " sees mostly the slow home-regulation tail, where the engines differ most).",
+        + " (zeta: the fit of the mode's energy down to 40 dB, where the law's"
+        " linearisation about home matters most).",
         "- first call in the process (kernel load; a compile when the on-disk cache is "
         "cold): " + ", ".join(f"{k} {v:.2f} s"
                                                     for k, v in loads.items()) + ".",

@@ -36,12 +36,15 @@ def rig():
 
 def energy_zeta(model, q, qd, every=10):
     """The batch metric recomputed from a trajectory: log-linear fit of the energy of the
-    plant's first locked mode, sampled every ``every`` steps and at the end."""
+    plant's first locked mode, sampled every ``every`` steps and at the end, up to the
+    first sample 40 dB below the start."""
     w, phi, M_ff = locked_modes(model, [0.0])
     v = phi[:, 0] @ M_ff
     eta, etad = q[:, 1:] @ v, qd[:, 1:] @ v
     e = 0.5 * (etad**2 + w[0] ** 2 * eta**2)
     idx = np.unique(np.r_[np.arange(0, e.size, every), e.size - 1])
+    low = np.nonzero(e[idx] < 1e-4 * e[0])[0]
+    idx = idx[: low[0]] if low.size else idx
     return -np.polyfit(idx * DT, np.log(e[idx]), 1)[0] / (2 * w[0])
 
 
@@ -148,6 +151,25 @@ def test_zeta_matches_closed_loop_eigenvalues(rig, engine):
         w1 = locked_modes(model, [0.0])[0][0]
         s1 = s[np.argmin(np.abs(np.abs(s.imag) - w1) + (s.imag < 0) * 1e9)]
         assert abs(res.metrics["zeta"][b] / (-s1.real / w1) - 1) < 5e-3, (b, s1)
+
+
+@pytest.mark.parametrize("engine", ("nonlinear",) + LINEAR)
+def test_zeta_of_a_mode_that_dies_early(rig, engine):
+    """Gains 5 and 10 1/s damp mode 1 (zeta ~0.2, ~0.4) within ~1 s of a 10 s run; the
+    fit stops 40 dB down, so the slow home-regulation tail left after the mode is gone
+    (energy 1e-13 of the start at 10 s) does not flatten it: the eigenvalues' zeta within
+    3 % (it read 0.098 and 0.073 when the fit ran over the whole window)."""
+    p, m, _, _ = rig
+    S = batch_systems(m, [p], tip_impulse=0.005)
+    gains = np.array([5.0, 10.0])
+    res = simulate_batch(S, gains, np.zeros(2, int), duration=10.0, engine=engine)
+    w1 = locked_modes(m, [0.0])[0][0]
+    for b, g in enumerate(gains):
+        Phi, _, _ = reference_loop(m, m, g, engine == "linear-sampled")
+        s = np.log(np.linalg.eigvals(Phi).astype(complex)) / DT
+        s1 = s[np.argmin(np.abs(np.abs(s.imag) - w1) + (s.imag < 0) * 1e9)]
+        assert abs(res.metrics["zeta"][b] / (-s1.real / w1) - 1) < 0.03, (g, s1)
+        assert res.metrics["energy_ratio"][b] < 1e-10
 
 
 @pytest.mark.parametrize("engine", LINEAR)

@@ -170,6 +170,7 @@ def run_batch(draw, gains, PP, PC, KK, DD, BB, PHC, LAM, PHP, W1, X0, QH, kh, dt
         stt = 0.0
         sty = 0.0
         ns = 0.0
+        fon = 1.0
         nsat = 0.0
         ok = 1.0
         n = 0
@@ -196,7 +197,8 @@ def run_batch(draw, gains, PP, PC, KK, DD, BB, PHC, LAM, PHP, W1, X0, QH, kh, dt
                     if n == 0:
                         e0 = e
                     e1 = e
-                    st, sy, stt, sty, ns = fit_add(st, sy, stt, sty, ns, n * dt, e)
+                    st, sy, stt, sty, ns, fon = fit_add(st, sy, stt, sty, ns, fon, n * dt,
+                                                        e, e0)
                 if n == nsteps:
                     break
                 for i in range(2 * N):
@@ -236,8 +238,14 @@ LIMITS = ("rate", "accel", "torque")
 #: engines of :func:`simulate_batch`
 ENGINES = ("nonlinear", "linear", "linear-sampled")
 
+#: the zeta fit of the first locked mode's energy uses the decay down to this fraction of
+#: its initial energy (40 dB), see ``fit_add``
+FIT_FLOOR = 1e-4
+
 # Numba helpers shared by the nonlinear and the linear kernel (pasted into both modules).
-SHARED_SOURCE = '''
+SHARED_SOURCE = f'''
+FIT_FLOOR = {FIT_FLOOR!r}
+
 @njit(inline="always")
 def saturate(a, qdr, lim, dt):
     """The law's joint acceleration a after the rate limit (the rate one sample ahead
@@ -259,12 +267,17 @@ def torque_limit(a, tau0, taua, tmax):
 
 
 @njit(inline="always")
-def fit_add(st, sy, stt, sty, ns, t, e):
-    """One point (t, log e) of the log-linear fit of the mode energy's decay."""
-    if e > 0.0:
+def fit_add(st, sy, stt, sty, ns, on, t, e, e0):
+    """One point (t, log e) of the log-linear fit of the mode energy's decay, while ``on``.
+    The fit ends for good once e falls below FIT_FLOOR e0: past that the mode is gone and
+    what is left of its energy is the slow home-regulation tail, which would flatten the
+    slope (a strongly damped mode would score less than a weakly damped one)."""
+    if on > 0.0 and e > 0.0:
+        if e < FIT_FLOOR * e0:
+            return st, sy, stt, sty, ns, 0.0
         y = np.log(e)
-        return st + t, sy + y, stt + t * t, sty + t * y, ns + 1.0
-    return st, sy, stt, sty, ns
+        return st + t, sy + y, stt + t * t, sty + t * y, ns + 1.0, on
+    return st, sy, stt, sty, ns, on
 
 
 @njit(inline="always")

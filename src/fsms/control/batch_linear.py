@@ -22,8 +22,8 @@ exponentials, ZOH) and both stepped sample by sample, never with powers of a mat
 * ``engine='linear-sampled'``: a digital controller: ``a_k = sat(F x_k)`` held over the
   sample, ``x_{k+1} = Ad x_k + Bd a_k`` with the plant's ZOH pair per draw.  The held
   first sample after the impulse kicks the joint: peaks ~1-4 % above the continuous law's
-  at 1 kHz, and the mode-energy zeta fit (which sees the slow home-regulation tail) up to
-  ~10 % off; the eigenvalues of mode 1 move by ~g dt / 2 relative.
+  at 1 kHz, and the mode-energy zeta fit up to ~10 % off; the eigenvalues of mode 1 move
+  by ~g dt / 2 relative.
 
 Every sample the law's acceleration goes through the joint limits
 (:func:`fsms.control.batch.batch_limits`; the nonlinear kernel's ``saturate`` and
@@ -283,6 +283,7 @@ def run_linear(draw, mat, gains, AD, BD, AF, BF, F0, F1, TX, TU, EQ, W1, X0, QH,
                 W[RTU * L + l] = TU[d]
                 W[RW1 * L + l] = W1[d]
                 W[ROK * L + l] = 1.0
+                W[RFON * L + l] = 1.0
                 W[RNE * L + l] = nsteps
         ce = 1
         for n in range(nsteps + 1):
@@ -307,13 +308,12 @@ def run_linear(draw, mat, gains, AD, BD, AF, BF, F0, F1, TX, TU, EQ, W1, X0, QH,
                             if n == 0:
                                 W[RE0 * L + l] = e
                             W[RE1 * L + l] = e
-                            if e > 0.0:
-                                y = np.log(e)
-                                W[RFIT * L + l] += t
-                                W[(RFIT + 1) * L + l] += y
-                                W[(RFIT + 2) * L + l] += t * t
-                                W[(RFIT + 3) * L + l] += t * y
-                                W[(RFIT + 4) * L + l] += 1.0
+                            (W[RFIT * L + l], W[(RFIT + 1) * L + l], W[(RFIT + 2) * L + l],
+                             W[(RFIT + 3) * L + l], W[(RFIT + 4) * L + l],
+                             W[RFON * L + l]) = fit_add(
+                                W[RFIT * L + l], W[(RFIT + 1) * L + l], W[(RFIT + 2) * L + l],
+                                W[(RFIT + 3) * L + l], W[(RFIT + 4) * L + l], W[RFON * L + l],
+                                t, e, W[RE0 * L + l])
                         else:  # stop the system: its state frozen at zero
                             W[ROK * L + l] = 0.0
                             W[RNE * L + l] = n
@@ -362,7 +362,7 @@ def _source(n: int, lanes: int = LANES) -> str:
     at = S * S  # rows 0..S*S-1: Ad
     for name, size in (("RAF", S * S), ("RB", S), ("RBF", S), ("RF", S), ("RT", S), ("RX", S),
                        ("RQ", nm), ("RTU", 1), ("RW1", 1), ("ROK", 1), ("RNE", 1), ("RE0", 1),
-                       ("RE1", 1), ("RFIT", 5), ("RNS", 1), ("RPK", 4)):
+                       ("RE1", 1), ("RFIT", 5), ("RFON", 1), ("RNS", 1), ("RPK", 4)):
         rows[name] = at
         at += size
     ind = " " * 20

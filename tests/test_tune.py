@@ -84,6 +84,7 @@ def test_tune_local_and_dask_agree(rig):
     (["--limits", "rate=fast"], "--limits: cannot read"),
     (["--limits", "rate=0"], "--limits: joint limits must be > 0"),
     (["--constraints", "saturated=0.1"], "--constraints"),
+    (["--params", "paper"], "formulation 'paper' has B_f != 0"),
 ])
 def test_cli_bad_input(args, msg, capsys):
     rc = main(["tune", "--duration", "0.1"] + args)

@@ -395,6 +395,12 @@ def batch_systems(design: NumericModel, plants: list[Params] | None = None, *,
         m = design if pr is design.params else NumericModel(pr, design._ns)
         if m.n != n:
             raise ValueError("every plant draw must have the design model's structure")
+        if np.any(np.asarray(m.B)[1:, 0] != 0.0):
+            # the kernels drive the beam through the joint's acceleration only
+            raise ValueError(f"the batch simulator needs a model whose joint torque does not "
+                             f"act on the beam coordinates directly (rig '{pr.name}', "
+                             f"formulation '{pr.model.formulation}' has B_f != 0; use the "
+                             "'full' formulation)")
         w, phi_p, _ = locked_modes(m, qh)
         x0 = impulse_state(m, tip_impulse, q0=[float(q_home)], joints="locked")
         lin = linearize(m, qh)

@@ -350,6 +350,59 @@ def damping_cmd(data: Path = typer.Argument(..., help=DATA_HELP),
     _print_modes(d["modes"], f"{signal}: {method}, decay {d['start_s']:.3g}..{d['stop_s']:.3g} s")
 
 
+@app.command("greybox")
+def greybox_cmd(data: Path = typer.Argument(..., help=DATA_HELP),
+                params: str = typer.Option("unitau", "--params", "-p", help=PARAMS_HELP),
+                input: str = typer.Option("Va", "--input", help="Input column, named as the "
+                                          "plant input (Va, torque, ...) or COLUMN=INPUT."),
+                output: list[str] = typer.Option(..., "--output", help="Sensor column named "
+                                                 "as the plant output (pot, acc, gauge, ...) "
+                                                 "or COLUMN=SENSOR; repeat."),
+                free: list[str] = typer.Option(..., "--free", help="Parameter to fit, a "
+                                               "dotted path of the rig file (beam.EI, "
+                                               "servo.tach_gain, micro.links[0].mass), "
+                                               "optionally =LO:HI (default: a decade either "
+                                               "way); repeat."),
+                fs: float = typer.Option(None, "--fs", help=FS_HELP),
+                nperseg: int = typer.Option(None, "--nperseg", help="Welch segment length "
+                                            "in samples."),
+                periodic: bool = typer.Option(False, "--periodic", help="Whole-period DFTs "
+                                              "of a periodic/multisine input."),
+                fmin: float = typer.Option(None, "--fmin", help="Lowest line to fit, Hz."),
+                fmax: float = typer.Option(None, "--fmax", help="Highest line to fit, Hz."),
+                sampling: str = typer.Option("zoh", "--sampling", help="zoh (input held "
+                                             "between samples, as a DAQ does) | continuous."),
+                out: Path = typer.Option(None, "--out", help="Write the fitted rig (TOML)."),
+                as_json: bool = JsonOpt) -> None:
+    """Fit physical rig parameters jointly to several sensors' FRFs, with 90 % intervals."""
+    from .identify.physical import greybox_file
+
+    d = greybox_file(data, params, input, output, free, fs=fs, nperseg=nperseg,
+                     periodic=periodic, fmin=fmin, fmax=fmax, sampling=sampling, out=out)
+    if as_json:
+        emit_json(d)
+        return
+    from rich.console import Console
+    from rich.table import Table
+
+    t = Table(title=f"{d['rig']}: {', '.join(d['sensors'])} / {d['input']}, "
+                    f"{d['n_lines']} lines, {d['covariance']} intervals")
+    for col in ("parameter", "initial", "estimate", "90% CI", "change"):
+        t.add_column(col, justify="right")
+    for name, p in d["parameters"].items():
+        lo, hi = (("-" if v is None else f"{v:.5g}") for v in p["ci"])
+        t.add_row(name, f"{p['initial']:.5g}", f"{p['value']:.5g}", f"{lo} .. {hi}",
+                  f"{100 * (p['value'] / p['initial'] - 1):+.2f} %")
+    Console().print(t)
+    typer.echo("fit: " + ", ".join(f"{s} NRMSE {v['nrmse']:.3g}"
+                                   for s, v in d["sensors"].items())
+               + f"; chi2 {d['chi2_reduced']:.3g}")
+    for w in d["warnings"]:
+        typer.echo(f"warning: {w}")
+    if out is not None:
+        typer.echo(f"fitted rig written to {out}")
+
+
 # ------------------------------------------------------------------ simulation (sec. 4)
 
 

@@ -9,7 +9,9 @@ Non-parametric FRFs
 Parametric fits
     :func:`fit_tf` (Levy -> Sanathanan-Koerner -> weighted NLS/ML, continuous or discrete,
     stable poles, optional delay) -> :class:`TFFit`; :func:`simulation_fit`;
-    :func:`fit_greybox` (any ``params -> LTI`` callable, several FRFs) -> :class:`GreyBoxFit`.
+    :func:`fit_greybox` (any ``params -> LTI`` callable, several FRFs) -> :class:`GreyBoxFit`;
+    :func:`fit_physical` (an fsms rig's parameters by dotted path, several sensors)
+    -> :class:`PhysicalFit`.
 Modes
     :class:`Mode`, :func:`stabilization` -> :class:`StabilizationChart`.
 Workflows (CLI)
@@ -29,6 +31,7 @@ from .fit import PAPER_STRUCTURES, TFFit, fit_tf, paper_structure, simulate, sim
 from .frf import ESTIMATORS, FRF, detect_period, estimate_frf, frf_from_record
 from .greybox import GreyBoxFit, fit_greybox
 from .modal import Mode, StabilizationChart, modes_from_poles, stabilization
+from .physical import PhysicalFit, fit_physical, parameter_paths
 from .run import damping_file, frf_file, identify_file
 
 __all__ = [
@@ -40,6 +43,7 @@ __all__ = [
     "GreyBoxFit",
     "Mode",
     "PAPER_STRUCTURES",
+    "PhysicalFit",
     "Record",
     "StabilizationChart",
     "TFFit",
@@ -49,12 +53,14 @@ __all__ = [
     "detect_period",
     "estimate_frf",
     "fit_greybox",
+    "fit_physical",
     "fit_tf",
     "frf_file",
     "frf_from_record",
     "identify_file",
     "modes_from_poles",
     "paper_structure",
+    "parameter_paths",
     "simulate",
     "simulation_fit",
     "stabilization",

@@ -5,8 +5,9 @@ responses for a parameter vector -- python-control systems (one per FRF output, 
 SIMO system whose outputs follow the FRFs' outputs), or callables ``f(s)`` -- and minimizes
 ``sum |G(i w) - H|**2 / sigma**2`` over all FRFs and outputs with bounds.  The covariance
 ``s**2 (J'J)^-1`` (finite-difference Jacobian in log-parameters for positive parameters)
-gives intervals on every parameter.  The fsms-model-backed wrapper (beam stiffness, servo
-gains, sensor gains from ``fsms.params``) plugs in here.
+gives intervals on every parameter; strongly correlated pairs are warned about.  The
+fsms-model-backed wrapper (beam stiffness, servo gains, sensor gains from ``fsms.params``)
+is :func:`fsms.identify.physical.fit_physical`, which shares the helpers below.
 """
 
 from __future__ import annotations
@@ -127,17 +128,8 @@ def fit_greybox(model: Callable[[np.ndarray], object], frfs: FRF | Sequence[FRF]
                 raise ValueError(f"weighting must be 'variance' or 'none' (got {weighting!r})")
             sig_rows.append(sd)
             s_rows.append(s)
-    logp = lo > 0  # positive parameters are searched in log scale
-
-    def to_theta(q):
-        th = q.copy()
-        th[logp] = np.exp(q[logp])
-        return th
-
-    q0 = x0.copy()
-    q0[logp] = np.log(x0[logp])
-    qlo, qhi = lo.copy(), hi.copy()
-    qlo[logp], qhi[logp] = np.log(lo[logp]), np.log(hi[logp])
+    sp = _Search(x0, lo, hi)  # positive parameters are searched in log scale
+    to_theta = sp.theta
 
     def resid(q):
         th = to_theta(q)
@@ -160,7 +152,7 @@ def fit_greybox(model: Callable[[np.ndarray], object], frfs: FRF | Sequence[FRF]
                             for g, h, sd in zip(rows, H_rows, sig_rows)])
         return np.concatenate([e.real, e.imag])
 
-    sol = least_squares(resid, q0, bounds=(qlo, qhi), x_scale="jac", method="trf",
+    sol = least_squares(resid, sp.q0, bounds=(sp.qlo, sp.qhi), x_scale="jac", method="trf",
                         jac="3-point", max_nfev=max_nfev or 100 * n_p, ftol=1e-12,
                         xtol=1e-12, gtol=1e-12)
     converged = bool(sol.status > 0)
@@ -172,11 +164,15 @@ def fit_greybox(model: Callable[[np.ndarray], object], frfs: FRF | Sequence[FRF]
     r = sol.fun
     dof = max(1, r.size - n_p)
     chi2 = float(r @ r / dof)
-    J = sol.jac
-    cov_q = np.linalg.pinv(J.T @ J) * chi2
-    D = np.where(logp, th, 1.0)  # d theta / d q
-    cov = cov_q * np.outer(D, D)
+    cov_q, insensitive, _ = _conditioned_covariance(np.asarray(sol.jac))
+    D = sp.dtheta(q)  # d theta / d q
+    cov = cov_q * chi2 * np.outer(D, D)
     std = np.sqrt(np.clip(np.diag(cov), 0, None))
+    std[insensitive] = np.inf
+    with np.errstate(invalid="ignore", divide="ignore"):
+        corr = cov / np.outer(std, std)
+    for msg in _strong_correlations(corr, names, 0.999):
+        warnings.warn(f"fit_greybox: {msg}", RuntimeWarning, stacklevel=2)
     e_all = resid(q)
     n = e_all.size // 2
     e = (e_all[:n] + 1j * e_all[n:])
@@ -188,3 +184,78 @@ def fit_greybox(model: Callable[[np.ndarray], object], frfs: FRF | Sequence[FRF]
         fits.append(float(100 * (1 - np.linalg.norm(ek) / np.linalg.norm(h - h.mean()))))
     return GreyBoxFit(names, th, std, cov, level, tuple(fits), chi2,
                       converged and math.isfinite(chi2), int(sol.nfev))
+
+
+# ------------------------------------------------- helpers shared with physical.py
+
+
+class _Search:
+    """Search variables for bounded parameters: ``q = log(theta / x0)`` where the lower
+    bound and the start are positive (intervals stay positive), ``q = (theta - x0) /
+    scale`` otherwise (scale |x0|, half the bound span, or 1)."""
+
+    def __init__(self, x0: np.ndarray, lo: np.ndarray, hi: np.ndarray):
+        self.x0 = np.asarray(x0, float)
+        self.logp = (lo > 0) & (self.x0 > 0)
+        span = np.where(np.isfinite(hi - lo), (hi - lo) / 2, 1.0)
+        self.lin = np.where(self.x0 != 0, np.abs(self.x0), np.where(span > 0, span, 1.0))
+        self.q0, self.qlo, self.qhi = self.to_q(self.x0), self.to_q(lo), self.to_q(hi)
+
+    def to_q(self, th) -> np.ndarray:
+        th = np.asarray(th, float)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            return np.where(self.logp, np.log(np.where(self.logp, th / self.x0, 1.0)),
+                            (th - self.x0) / self.lin)
+
+    def theta(self, q) -> np.ndarray:
+        return np.where(self.logp, self.x0 * np.exp(np.where(self.logp, q, 0.0)),
+                        self.x0 + np.asarray(q) * self.lin)
+
+    def dtheta(self, q) -> np.ndarray:
+        """d theta / d q per parameter."""
+        return np.where(self.logp, self.theta(q), self.lin)
+
+
+def _conditioned_covariance(J: np.ndarray, mid: np.ndarray | None = None):
+    """``(J'J)^-1 mid (J'J)^-1`` (``mid = J'J``: ``(J'J)^-1``) through an SVD of the
+    column-scaled Jacobian, positive semi-definite by construction; columns without
+    influence are flagged (their rows NaN).  Returns (cov, insensitive, null) with
+    ``null`` the near-null directions of the scaled Jacobian (rows, over all columns).
+
+    A (near) null direction of J -- parameters that act only in combination -- keeps its
+    huge variance and a correlation of +-1 instead of being cut off as ``pinv`` would.
+    """
+    n = J.shape[1]
+    cn = np.linalg.norm(J, axis=0)
+    insensitive = ~(cn > 1e-12 * max(float(cn.max(initial=0.0)), 1e-300))
+    ok = ~insensitive
+    cov = np.full((n, n), np.nan)
+    null = np.zeros((0, n))
+    if ok.any():
+        Js = J[:, ok] / cn[ok]
+        _, S, Vt = np.linalg.svd(Js, full_matrices=False)
+        S = np.maximum(S, S[0] * 1e-14)
+        L = (Vt.T / S) / cn[ok, None]  # (J'J)^-1 = L L'
+        if mid is None:
+            C = L
+        else:  # L L' mid L L' = (L L' R)(L L' R)' with mid = R R'
+            lam, U = np.linalg.eigh(mid[np.ix_(ok, ok)])
+            C = (L @ L.T) @ (U * np.sqrt(np.clip(lam, 0, None)))
+        cov[np.ix_(ok, ok)] = C @ C.T
+        weak = S < 1e-4 * S[0]
+        null = np.zeros((int(weak.sum()), n))
+        null[:, ok] = Vt[weak]
+    return cov, insensitive, null
+
+
+def _strong_correlations(corr: np.ndarray, names, threshold: float) -> list[str]:
+    """One message per parameter pair whose estimates correlate beyond ``threshold``."""
+    out = []
+    n = len(names)
+    for i in range(n):
+        for j in range(i + 1, n):
+            r = corr[i, j]
+            if np.isfinite(r) and abs(r) > threshold:
+                out.append(f"{names[i]} and {names[j]} are strongly correlated (r = {r:+.4f}):"
+                           f" the data fix a combination of them, not each; fix one of them")
+    return out

@@ -763,6 +763,8 @@ def control_cmd(params: str = typer.Option("unitau", "--params", "-p", help=PARA
     typer.echo(f"{res['law']} on {res['params']} (designed on {res['design_params']}): "
                f"zeta {res['zeta_open']:.4f} -> {res['zeta_closed']:.4f}, "
                f"f {res['f_closed_hz']:.3f} Hz, peak joint {res['peak_joint_rad']:.3g} rad")
+    for note in dict.fromkeys(res["statuses"]):  # each once, in order
+        typer.echo(f"note: {note}")
 
 
 @app.command("tune")

@@ -134,7 +134,11 @@ def test_injected_faults_stop_with_outputs_at_zero(tmp_path, spec, reason):
     _assert_stopped_at_zero(res, log)
     stop = next(e for e in log.events if e["kind"] == "stop")
     limit = 0.5 + 0.26 if "stuck" in spec else 0.5 + 0.05  # stuck needs stuck_time = 0.25 s
-    assert 0.5 <= stop["t"] <= limit
+    if spec.startswith("late"):
+        limit += 0.12  # the read that comes 0.12 s late is the one that trips the loop
+    # faults act on measured run time; after skipped deadlines (a stall on a loaded
+    # machine) the sample time t lags it
+    assert 0.5 <= stop["t_read"] <= limit and stop["t"] <= stop["t_read"] + 1e-9
     i0 = int(np.argmax(log["state"] == 1))
     assert abs(log["Va"][i0]) > 0  # it ramped down from a live command
 

@@ -413,7 +413,10 @@ def _loop_body(spec: _LoopSpec, daq, ring, ctl, conn, report) -> None:
         reason = why
         ramp = Ramp({"Va": u_out}, tr, lim.ramp_time)
         ctl[C_STATE] = S_STOPPING
-        conn.send(("event", {"t": tn, "kind": "stop", "reason": why}))
+        # t: the sample's time (k T, the log's t column); t_read: measured run time, which
+        # runs ahead of k T by the deadlines skipped in long stalls (faults, limits and the
+        # ramp act on it)
+        conn.send(("event", {"t": tn, "t_read": tr, "kind": "stop", "reason": why}))
 
     while True:
         wait_until(deadline, spin_ns)
@@ -449,7 +452,7 @@ def _loop_body(spec: _LoopSpec, daq, ring, ctl, conn, report) -> None:
             exc_v, on, tap = exp.at(kr, tn, e)
             if tap:
                 ok = daq.event("tap", t, impulse=tap)
-                conn.send(("event", {"t": tn, "kind": "tap", "impulse": tap,
+                conn.send(("event", {"t": tn, "t_read": tr, "kind": "tap", "impulse": tap,
                                      "supported": ok}))
             try:
                 cmd = ctrl.update(tn, {**y, **e})

@@ -340,7 +340,9 @@ def report(r: dict) -> str:
         f"{_ok(rhs['fsms_numba_min_us'] <= GOAL_RHS_US)} in the best round; `f.into` "
         f"{rhs['fsms_into_us']:.2f} us: {_ok(rhs['fsms_into_us'] <= GOAL_RHS_US)}).  "
         "Most of the fsms time is numba's "
-        "call overhead (argument checks and, for `f(t, x)`, boxing the returned array); "
+        "call overhead (argument checks; `f(t, x)` is a Python function that allocates "
+        "the result with np.empty and calls `f.into`, cheaper than numba boxing an array "
+        "it returns); "
         "inside the compiled loops one evaluation costs about 0.27 us.",
         "",
         "## 10 s of simulated time, rtol 1e-8, atol 1e-10",

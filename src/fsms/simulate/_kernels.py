@@ -288,7 +288,7 @@ def rhs(cf, ci, t, x):
 def rhs_into(cf, ci, t, x, out):
     """As :func:`rhs`, writing into ``out`` (no array to box for Python: the cheapest call)."""
     if x.shape[0] != NX or out.shape[0] != NX:
-        raise ValueError("x and out must have 2 n entries")
+        raise ValueError("x or out has the wrong size (2 n entries each)")
     wk = np.empty(W_SIZE)
     accel(t, x, 0, cf, ci, wk, False, wk, wk, out, 0)
 

@@ -704,8 +704,18 @@ def rhs_function(model: NumericModel, *, joints=None, torque=None, prescribed=No
     K = be.kernels(model)
     cf, ci = be.pack(model, inp.codes, inp.terms, q[:model.n_links], _damping(model, damping),
                      base is not None and base.moving)
-    f = functools.partial(K.rhs, cf, ci)
-    f.into = functools.partial(K.rhs_into, cf, ci)
+    into = functools.partial(K.rhs_into, cf, ci)
+    nx, empty = 2 * model.n, np.empty
+
+    # A Python function around the in-place kernel, not a partial of the kernel that
+    # returns a new array: numba boxing its own result costs more than np.empty (measured
+    # 0.81 vs 0.97 us per call from Python, 1 link / 4 modes).
+    def f(t, x):
+        out = empty(nx)
+        into(t, x, out)
+        return out
+
+    f.into = into
     zeros = np.zeros(model.n_links)
     f.jacobian = lambda t, x: K.jacobian(cf, ci, float(t), np.ascontiguousarray(x, float),
                                          zeros, zeros, False)

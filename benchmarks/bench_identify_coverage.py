@@ -16,7 +16,10 @@ Two set-ups:
   exactly (poles ``exp(p T)``), so the study isolates the estimator's statistics;
 * ``foh``: ``lsim``'s default linear interpolation of the input, fitted in continuous time;
   the sampled system then differs from G(jw) by a smooth ~sinc^2(wT/2) factor and aliasing
-  (a model error of ~1e-5 in f2), as with real data.
+  (a model error of ~1e-5 in f2), as with real data;
+* ``lpm``: the ``zoh`` data through the local polynomial method (whole record, degree 4,
+  13-line windows) instead of Welch, discrete fit, intervals from the LPM error covariance
+  (normal quantiles).
 
 Reported per parameter: bias, spread, median predicted sd, max |error| (relative) and the
 coverage of the 90 % intervals over the seeds (goal: 80-98 %).
@@ -58,8 +61,11 @@ def one(seed: int, setup: str, fs: float, T: float, cov: str = "auto"):
     u = rng.standard_normal(t.size)
     y = sg.lsim((num, den), u, t, interp=(setup == "foh"))[1]
     y = y + rng.standard_normal(t.size) * np.std(y) / 10
-    frf = estimate_frf(u, y, fs, nperseg=int(50 * fs))
-    if setup == "zoh":
+    if setup == "lpm":
+        frf = estimate_frf(u, y, fs, estimator="LPM", fmin=0.2, fmax=41)
+    else:
+        frf = estimate_frf(u, y, fs, nperseg=int(50 * fs))
+    if setup in ("zoh", "lpm"):
         fit = fit_tf(frf, 4, 4, fmin=0.3, fmax=40, discrete=True, covariance=cov, **FIT_KW)
     else:
         fit = fit_tf(frf, 4, 2, fmin=0.3, fmax=40, covariance=cov)
@@ -101,7 +107,8 @@ def main(argv=None) -> int:
         E, S, C = study(setup, a.seeds, a.fs, a.T, a.covariance)
         dt = time.perf_counter() - t0
         rel = (E - TRUTH) / TRUTH
-        kind = "discrete fit, exact model class" if setup == "zoh" else "continuous fit"
+        kind = {"zoh": "discrete fit, exact model class", "foh": "continuous fit",
+                "lpm": "LPM FRF, discrete fit, exact model class"}[setup]
         lines += [f"**{setup}** ({kind}; {dt:.0f} s):", "",
                   "| parameter | bias (rel.) | spread (rel.) | median predicted sd (rel.) | "
                   "max abs error (rel.) | 90 % CI coverage |",
@@ -111,7 +118,7 @@ def main(argv=None) -> int:
             lines.append(f"| {n} | {rel[:, k].mean():+.2e} | {rel[:, k].std(ddof=1):.2e} | "
                          f"{np.median(S[:, k]) / TRUTH[k]:.2e} | {np.abs(rel[:, k]).max():.2e} | "
                          f"{100 * cov:.0f} % |")
-            if setup == "zoh":
+            if setup in ("zoh", "lpm"):
                 ok &= 0.80 <= cov <= 0.98
         acc = np.all(np.abs(rel[:, [0, 2]]) < 0.005) and np.all(np.abs(rel[:, [1, 3]]) < 0.10)
         lines += ["", f"All seeds: frequencies within 0.5 % and damping within 10 %: "

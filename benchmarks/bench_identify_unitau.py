@@ -1,17 +1,25 @@
 """Acceptance 1 of the identification issue on the fsms simulator (unitau rig).
 
-    python benchmarks/bench_identify_unitau.py [--seeds 50] [--T 150] [--jobs 2]
-        [--out docs/bench-identify-unitau.md]
+    python benchmarks/bench_identify_unitau.py [--seeds 50] [--T 300] [--jobs 2]
+        [--estimator lpm|welch] [--poles 4] [--zeros 8] [--plant virtual|linear]
+        [--first-seed 0] [--cache DIR] [--out docs/bench-identify-unitau.md]
+        [--section bench_identify_unitau]
 
 Per seed: random V_a (white Gaussian, band-limited to 0.3-60 Hz by an FFT mask, 0.1 V rms:
 small, linear regime), the nonlinear unitau plant with servo and sensor chain stepped by
 :class:`fsms.realtime.daq.virtual.VirtualPlant` (RK4 sub-steps of 1/10 kHz, V_a held for
 1/fs, gauge voltage read at the end of each period), one record per seed from rest;
 independent Gaussian noise on the gauge output at 20 dB SNR (noise std = std(gauge) / 10).
-Identification exactly as in ``bench_identify_coverage.py``'s ``zoh`` set-up (the sampled
-record sees V_a through a zero-order hold, which maps poles to exp(p T) and does not move
-them): Welch H1 with Hann segments, half overlap, discrete fit of 4 poles / 4 zeros on
-0.3-40 Hz, 90 % intervals from the delete-a-group jackknife.
+``--plant linear`` replaces the simulator by the exact zero-order-hold discretization of
+the linear plant (``scipy.signal.dlsim``; seconds per seed) for calibration studies on
+many seeds.
+
+Identification (defaults): the local polynomial method on the whole record (degree 4,
+13-line windows) gives the FRF and its noise variance; a discrete fit of 4 poles and a
+numerator of degree 8 over z^4 (``fit_tf(..., 4, 8, discrete=True)``: the 2 and 26 Hz
+modes plus a causal FIR extension for the 82 / 208 Hz modes and the servo pole) on
+0.3-40 Hz; 90 % intervals from the LPM error covariance.  ``--estimator welch`` is the
+previous pipeline (Hann segments of ``--seg`` s, jackknife intervals).
 
 Truth: the poles of ``fsms.linear.transfer_function(model, 'Va', 'gauge')`` (2.080 Hz,
 zeta 0.0181; 25.11 Hz, zeta 0.0179).  Acceptance: every seed within 0.5 % (frequency) and
@@ -38,7 +46,8 @@ from fsms.identify import estimate_frf, fit_tf  # noqa: E402
 
 NAMES = ["f1 [Hz]", "zeta1", "f2 [Hz]", "zeta2"]
 F_LO, F_HI, VA_RMS = 0.3, 60.0, 0.1
-FIT = {"n_poles": 4, "n_zeros": 4, "fmin": 0.3, "fmax": 40.0, "discrete": True}
+FIT = {"n_poles": 4, "n_zeros": 8, "fmin": 0.3, "fmax": 40.0, "discrete": True}
+LPM = {"lpm_order": 4, "lpm_half_width": 6}
 
 _PLANT = {}
 
@@ -78,8 +87,29 @@ def simulate(seed: int, fs: float, T: float, substep_hz: float = 10000.0):
     return va, y, time.perf_counter() - t0
 
 
-def record(seed: int, fs: float, T: float, cache: Path | None):
+def simulate_linear(seed: int, fs: float, T: float):
+    """(V_a, gauge, wall s): exact ZOH discretization of the linear plant, from rest."""
+    import scipy.linalg as sl
+    import scipy.signal as sg
+
+    m = fsms.build_model(fsms.load_params("unitau"))
+    sys_ = fsms.linear.plant(m)
+    i, o = fsms.linear.PLANT_INPUTS.index("Va"), fsms.linear.PLANT_OUTPUTS.index("gauge")
+    A, B, C = sys_.A, sys_.B[:, [i]], sys_.C[[o], :]
+    n = A.shape[0]
+    M = sl.expm(np.block([[A, B], [np.zeros((1, n + 1))]]) / fs)
+    Ad, Bd = M[:n, :n], M[:n, n:]
+    va = excitation(seed, int(round(T * fs)), fs)
+    t0 = time.perf_counter()
+    # the gauge is read at the end of each hold period: y[k] = C x(k+1)
+    y = sg.dlsim(sg.StateSpace(Ad, Bd, C @ Ad, C @ Bd, dt=1 / fs), va)[1][:, 0]
+    return va, y, time.perf_counter() - t0
+
+
+def record(seed: int, fs: float, T: float, cache: Path | None, plant: str = "virtual"):
     """Cached :func:`simulate`; returns (va, gauge, sim wall s, cached?)."""
+    if plant == "linear":
+        return (*simulate_linear(seed, fs, T), False)
     path = None if cache is None else cache / f"unitau_s{seed}_fs{fs:g}_T{T:g}.npz"
     if path is not None and path.exists():
         d = np.load(path)
@@ -91,13 +121,27 @@ def record(seed: int, fs: float, T: float, cache: Path | None):
     return va, y, wall, False
 
 
-def identify(seed: int, va, y, fs: float, seg: float):
+def identify(seed: int, va, y, fs: float, seg: float | None = None, *,
+             estimator: str = "lpm", fit: dict | None = None):
+    """(estimates, sds, 90 % intervals) of [f1, zeta1, f2, zeta2] from one noisy record.
+
+    The two lowest-frequency modes of the fit are taken: no use of the truth.
+    """
+    fit_kw = dict(FIT if fit is None else fit)
     rng = np.random.default_rng([seed, 1])
     y = y - y.mean()
     y = y + rng.standard_normal(y.size) * np.std(y) / 10  # 20 dB SNR
-    frf = estimate_frf(va, y, fs, nperseg=int(seg * fs))
-    fit = fit_tf(frf, **FIT)
-    m1, m2 = fit.modes[:2]
+    if estimator == "lpm":
+        # the LPM windows reach 6 lines past the fitted band: estimate a little wider
+        frf = estimate_frf(va, y, fs, estimator="LPM", fmin=0.8 * fit_kw["fmin"],
+                           fmax=fit_kw["fmax"] + 1.0, **LPM)
+    else:
+        frf = estimate_frf(va, y, fs, nperseg=int((seg or 15.0) * fs))
+    res = fit_tf(frf, **fit_kw)
+    if len(res.modes) < 2:
+        nan = [np.nan] * 4
+        return nan, nan, [(np.nan, np.nan)] * 4
+    m1, m2 = res.modes[:2]
     est = [m1.f_hz, m1.zeta, m2.f_hz, m2.zeta]
     ci = [m1.f_ci, m1.zeta_ci, m2.f_ci, m2.zeta_ci]
     sd = [m1.omega_std / 2 / np.pi, m1.zeta_std, m2.omega_std / 2 / np.pi, m2.zeta_std]
@@ -105,15 +149,16 @@ def identify(seed: int, va, y, fs: float, seg: float):
 
 
 def _job(args):
-    seed, fs, T, seg, cache = args
-    va, y, wall, cached = record(seed, fs, T, cache)
-    est, sd, ci = identify(seed, va, y, fs, seg)
+    seed, fs, T, seg, cache, plant, estimator, fit = args
+    va, y, wall, cached = record(seed, fs, T, cache, plant)
+    est, sd, ci = identify(seed, va, y, fs, seg, estimator=estimator, fit=fit)
     return seed, est, sd, ci, wall, cached
 
 
-def study(seeds, fs: float, T: float, seg: float, jobs: int = 1, cache: Path | None = None):
+def study(seeds, fs: float, T: float, seg: float, jobs: int = 1, cache: Path | None = None,
+          plant: str = "virtual", estimator: str = "lpm", fit: dict | None = None):
     tv = truth()
-    tasks = [(s, fs, T, seg, cache) for s in seeds]
+    tasks = [(s, fs, T, seg, cache, plant, estimator, fit) for s in seeds]
     if jobs > 1:
         with ProcessPoolExecutor(jobs) as ex:
             res = list(ex.map(_job, tasks))
@@ -129,42 +174,71 @@ def study(seeds, fs: float, T: float, seg: float, jobs: int = 1, cache: Path | N
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--seeds", type=int, default=50)
+    ap.add_argument("--first-seed", type=int, default=0)
     ap.add_argument("--fs", type=float, default=500.0)
-    ap.add_argument("--T", type=float, default=150.0, help="record length per seed, s")
+    ap.add_argument("--T", type=float, default=300.0, help="record length per seed, s")
+    ap.add_argument("--estimator", choices=("lpm", "welch"), default="lpm")
     ap.add_argument("--seg", type=float, default=15.0, help="Welch segment length, s")
+    ap.add_argument("--poles", type=int, default=FIT["n_poles"])
+    ap.add_argument("--zeros", type=int, default=FIT["n_zeros"])
+    ap.add_argument("--fmax", type=float, default=FIT["fmax"])
+    ap.add_argument("--plant", choices=("virtual", "linear"), default="virtual")
     ap.add_argument("--jobs", type=int, default=2)
     ap.add_argument("--cache", default="", help="directory for simulated records (npz)")
     ap.add_argument("--out", default=str(Path(__file__).resolve().parents[1] / "docs"
                                          / "bench-identify-unitau.md"))
+    ap.add_argument("--section", default="bench_identify_unitau",
+                    help="marker name of the section written in --out")
     a = ap.parse_args(argv)
     cache = Path(a.cache) if a.cache else None
+    fit = dict(FIT, n_poles=a.poles, n_zeros=a.zeros, fmax=a.fmax)
+    seeds = range(a.first_seed, a.first_seed + a.seeds)
     t0 = time.perf_counter()
-    tv, E, S, C, walls, cached = study(range(a.seeds), a.fs, a.T, a.seg, a.jobs, cache)
+    tv, E, S, C, walls, cached = study(seeds, a.fs, a.T, a.seg, a.jobs, cache, a.plant,
+                                       a.estimator, fit)
     total = time.perf_counter() - t0
     rel = (E - tv) / tv
+    opts = (f" --estimator {a.estimator}" + (f" --seg {a.seg:g}" if a.estimator == "welch"
+                                              else "")
+            + (f" --poles {a.poles} --zeros {a.zeros}" if (a.poles, a.zeros) != (4, 8) else "")
+            + (f" --fmax {a.fmax:g}" if a.fmax != FIT["fmax"] else "")
+            + (f" --plant {a.plant}" if a.plant != "virtual" else "")
+            + (f" --first-seed {a.first_seed}" if a.first_seed else "")
+            + (f" --section {a.section}" if a.section != "bench_identify_unitau" else ""))
     cmd = (f"python benchmarks/bench_identify_unitau.py --seeds {a.seeds} --T {a.T:g} "
-           f"--fs {a.fs:g} --seg {a.seg:g}")
-    lines = [f"## Acceptance 1 on the simulator: unitau, 20 dB SNR, {a.seeds} seeds", "",
-             f"`{cmd}` — VirtualPlant (nonlinear plant, servo, sensor chain, RK4 at 10 kHz), "
-             f"random V_a {F_LO:g}-{F_HI:g} Hz at {VA_RMS:g} V rms, fs = {a.fs:g} Hz, "
-             f"T = {a.T:g} s per seed, Welch {a.seg:g} s Hann segments, discrete fit 4 poles "
-             f"/ 4 zeros on {FIT['fmin']:g}-{FIT['fmax']:g} Hz, jackknife 90 % intervals. "
-             f"Truth (poles of the Va->gauge TF): f = {tv[0]:.4f} / {tv[2]:.4f} Hz, "
-             f"zeta = {tv[1]:.4f} / {tv[3]:.4f}. Relative numbers are "
-             "(estimate - truth) / truth.", "",
-             f"Simulation: {walls.mean():.0f} s wall per seed ({a.T / walls.mean():.1f}x real "
+           f"--fs {a.fs:g}{opts}")
+    plant = ("VirtualPlant (nonlinear plant, servo, sensor chain, RK4 at 10 kHz)"
+             if a.plant == "virtual" else "exact ZOH discretization of the linear plant")
+    e = a.zeros - a.poles
+    model = (f"discrete fit of {a.poles} poles, numerator degree {a.zeros}"
+             + (f" over z^{e} (FIR extension)" if e > 0 else ""))
+    frf = ("LPM FRF (degree 4, 13-line windows) of the whole record, intervals from the LPM "
+           "error covariance" if a.estimator == "lpm" else
+           f"Welch {a.seg:g} s Hann segments, jackknife intervals")
+    title = ("Acceptance 1 on the simulator" if a.plant == "virtual" else
+             "Calibration check on the linear plant")
+    lines = [f"## {title}: unitau, 20 dB SNR, {a.seeds} seeds"
+             + (f" ({seeds.start}-{seeds.stop - 1})" if a.first_seed else ""), "",
+             f"`{cmd}` — {plant}, random V_a {F_LO:g}-{F_HI:g} Hz at {VA_RMS:g} V rms, "
+             f"fs = {a.fs:g} Hz, T = {a.T:g} s per seed (seeds {seeds.start}-"
+             f"{seeds.stop - 1}), {frf}; {model} on {fit['fmin']:g}-{fit['fmax']:g} Hz; "
+             f"90 % intervals. Truth (poles of the Va->gauge TF): f = {tv[0]:.4f} / "
+             f"{tv[2]:.4f} Hz, zeta = {tv[1]:.4f} / {tv[3]:.4f}. Relative numbers are "
+             "(estimate - truth) / truth; z = (estimate - truth) / predicted sd.", "",
+             f"Simulation: {walls.mean():.1f} s wall per seed ({a.T / walls.mean():.1f}x real "
              f"time{', from cache' if cached else ''}); whole study {total:.0f} s with "
              f"{a.jobs} process(es).", "",
              "| parameter | bias (rel.) | spread (rel.) | median predicted sd (rel.) | "
-             "max abs error (rel.) | worst seed | 90 % CI coverage |",
-             "|---|---:|---:|---:|---:|---:|---:|"]
+             "sd of z | max abs error (rel.) | worst seed | 90 % CI coverage |",
+             "|---|---:|---:|---:|---:|---:|---:|---:|"]
     ok = True
+    z = (E - tv) / S
     for k, n in enumerate(NAMES):
         cov = C[:, k].mean()
-        w = int(np.argmax(np.abs(rel[:, k])))
-        lines.append(f"| {n} | {rel[:, k].mean():+.2e} | {rel[:, k].std(ddof=1):.2e} | "
-                     f"{np.median(S[:, k]) / tv[k]:.2e} | {np.abs(rel[:, k]).max():.2e} | "
-                     f"{w} | {100 * cov:.0f} % |")
+        w = int(np.nanargmax(np.abs(rel[:, k])))
+        lines.append(f"| {n} | {np.nanmean(rel[:, k]):+.2e} | {np.nanstd(rel[:, k], ddof=1):.2e} "
+                     f"| {np.nanmedian(S[:, k]) / tv[k]:.2e} | {np.nanstd(z[:, k], ddof=1):.2f} "
+                     f"| {np.nanmax(np.abs(rel[:, k])):.2e} | {seeds[w]} | {100 * cov:.0f} % |")
         ok &= bool(0.80 <= cov <= 0.98)
     acc = bool(np.all(np.abs(rel[:, [0, 2]]) < 0.005) and np.all(np.abs(rel[:, [1, 3]]) < 0.10))
     ok &= acc
@@ -173,7 +247,7 @@ def main(argv=None) -> int:
               f"**{'yes' if all(0.8 <= c <= 0.98 for c in C.mean(0)) else 'NO'}**.", ""]
     text = "\n".join(lines)
     print(text)
-    write_section(a.out, "bench_identify_unitau", text)
+    write_section(a.out, a.section, text)
     return 0 if ok else 1
 
 

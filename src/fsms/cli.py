@@ -274,7 +274,9 @@ def frf_cmd(data: Path = typer.Argument(..., help=DATA_HELP),
             input: str = typer.Option(..., "--input", help="Input (excitation) column."),
             output: list[str] = typer.Option(..., "--output", help="Output column; repeat."),
             fs: float = typer.Option(None, "--fs", help=FS_HELP),
-            estimator: str = typer.Option("H1", "--estimator", help="H1 | H2 | Hv."),
+            estimator: str = typer.Option("H1", "--estimator", help="H1 | H2 | Hv (Welch "
+                                          "or periodic) | LPM (local polynomial method, "
+                                          "random records)."),
             nperseg: int = typer.Option(None, "--nperseg", help="Welch segment length in "
                                         "samples (default min(n, 1024))."),
             periodic: bool = typer.Option(False, "--periodic", help="Whole-period DFTs of a "
@@ -313,7 +315,12 @@ def identify_cmd(data: Path = typer.Argument(..., help=DATA_HELP),
                  fs: float = typer.Option(None, "--fs", help=FS_HELP),
                  fmin: float = typer.Option(None, "--fmin", help="Lowest line to fit, Hz."),
                  fmax: float = typer.Option(None, "--fmax", help="Highest line to fit, Hz."),
-                 discrete: bool = typer.Option(False, "--discrete", help="Fit B(z)/A(z)."),
+                 discrete: bool = typer.Option(False, "--discrete", help="Fit B(z)/A(z); "
+                                               "--zeros above --poles adds fixed poles at "
+                                               "z = 0 (FIR extension)."),
+                 estimator: str = typer.Option("H1", "--estimator", help="FRF of a random "
+                                               "record: H1 (Welch) | LPM (local polynomial "
+                                               "method)."),
                  plot: Path = typer.Option(None, "--plot", help="Write a PNG of the fit."),
                  as_json: bool = JsonOpt) -> None:
     """Fit a rational transfer function; modes (Hz, zeta) with 90 % intervals.
@@ -323,7 +330,7 @@ def identify_cmd(data: Path = typer.Argument(..., help=DATA_HELP),
     from .identify import identify_file
 
     d = identify_file(data, input, output, poles, zeros, fs=fs, fmin=fmin, fmax=fmax,
-                      discrete=discrete, plot=plot)
+                      discrete=discrete, estimator=estimator, plot=plot)
     if as_json:
         emit_json(d)
         return

@@ -201,8 +201,8 @@ class _Model:
     def polys(self, p):
         """Numerator and denominator polynomials in x (highest first)."""
         b, pr, re, _ = self.split(p)
-        num = np.concatenate([b[::-1], np.zeros(self.m0)]) if self.nb else np.zeros(1)
-        den = np.ones(1)
+        num = np.concatenate([b[::-1], np.zeros(max(0, self.m0))]) if self.nb else np.zeros(1)
+        den = np.concatenate([[1.0], np.zeros(max(0, -self.m0))])  # z**e: FIR extension
         for a, c in pr:
             den = np.polymul(den, [1, -2 * a * math.cos(c), a * a] if self.discrete
                              else [1, 2 * c * a, a * a])
@@ -346,126 +346,97 @@ def _sandwich(Jr: np.ndarray, rho: tuple[float, ...], K: int,
     return M
 
 
-def fit_tf(frf, n_poles: int, n_zeros: int, *, output: int | str = 0,
-           fmin: float | None = None, fmax: float | None = None, discrete: bool = False,
-           dt: float | None = None, delay: bool | float = False, zeros_at_origin: int = 0,
-           weighting="auto", stable: bool = True, method: str = "ml",
-           sk_iterations: int = 30, sk_tol: float = 1e-9, max_nfev: int | None = None,
-           absolute_sigma: bool = False, level: float = 0.90, leakage: bool | str = "auto",
-           sigma_smooth: int = 31, covariance: str = "auto") -> TFFit:
-    """Fit a rational transfer function of given orders to one output of an FRF.
+def _lpm_covariance(lp: dict, f: np.ndarray, i: int, J: np.ndarray,
+                    sig: np.ndarray) -> np.ndarray:
+    """``J' Cov(e) J`` for an LPM FRF: its errors are ``G_k - G = w_k . V(window_k)``.
 
-    Parameters
-    ----------
-    frf : FRF
-        The measured response (frequencies in Hz, as stored).
-    n_poles, n_zeros : int
-        Denominator and numerator orders (``n_zeros <= n_poles``); in discrete time the
-        degrees of ``A(z)`` and ``B(z)``.
-    output : int or str
-        Which output of ``frf``.
-    fmin, fmax : float, optional
-        Frequency range to fit, Hz.
-    discrete : bool
-        Fit ``B(z)/A(z)`` with ``z = exp(i w dt)``; ``dt`` defaults to ``1 / frf.fs``.
-    delay : bool or float
-        ``True`` fits an input delay (s); a number fixes it.
-    zeros_at_origin : int
-        Force this many zeros at ``s = 0`` (e.g. 1 for paper eq. 13's factor ``s``);
-        they count in ``n_zeros``.
-    weighting : 'auto', 'variance', 'coherence', 'none' or array
-        Standard deviations of the FRF lines: from ``frf.variance`` (ML), from coherence, none,
-        or given.
-    stable : bool
-        Constrain the poles to the stable region.
-    method : {'ml', 'sk', 'levy'}
-        Stop after Levy, after SK, or refine by weighted nonlinear least squares (default).
-    level : float
-        Confidence level of the modes' intervals.
-    leakage : 'auto' or bool
-        Compare the model, smoothed by the Welch window's spectral kernel ``|W|**2``, with a
-        Welch FRF (the expected value of H1 for broadband input) instead of the bare model:
-        removes the leakage bias of sharp resonances.  'auto': when the FRF records its
-        window.
-    sigma_smooth : int
-        Running-median length (lines) applied to Welch variances before weighting.
-    covariance : {'auto', 'jackknife', 'sandwich'}
-        'jackknife': delete-a-group jackknife over the Welch segment groups the FRF keeps
-        (captures leakage errors and line correlation; Student-t intervals); 'sandwich':
-        linearized ``(J'J)^-1 J'RJ (J'J)^-1`` with the per-line variances and the window's
-        line correlation.  'auto': jackknife when the FRF has >= 4 segment groups.
-
-    Returns
-    -------
-    TFFit
-
-    Warns
-    -----
-    RuntimeWarning
-        If the nonlinear least squares stop before converging (``max_nfev``), or SK does
-        not settle with ``method='sk'``.
+    ``J`` (n_par, K) is the model Jacobian at the fitted lines ``f``, ``sig`` the weights.
+    With ``h_pj = sum_k conj(J_pk) w_k(j - start_k) / sig_k**2`` over the DFT noise lines
+    ``j`` (independent, circular, variance ``s_j**2``), the stacked real residual
+    projections have covariance ``Re(H diag(s**2) H^H) / 2``.
     """
-    n_poles, n_zeros, zeros_at_origin = int(n_poles), int(n_zeros), int(zeros_at_origin)
-    if n_poles < 1:
-        raise ValueError(f"n_poles must be >= 1 (got {n_poles})")
-    if not 0 <= n_zeros <= n_poles:
-        raise ValueError(f"n_zeros must be between 0 and n_poles={n_poles} (got {n_zeros})")
-    if not 0 <= zeros_at_origin <= n_zeros:
-        raise ValueError(f"zeros_at_origin must be between 0 and n_zeros={n_zeros}")
-    if method not in _METHODS:
-        raise ValueError(f"method must be one of {', '.join(_METHODS)} (got {method!r})")
-    if not 0 < level < 1:
-        raise ValueError(f"level must be between 0 and 1 (got {level})")
-    i = frf.output_index(output)
-    keep = np.ones(frf.f.size, bool)
-    if fmin is not None:
-        keep &= frf.f >= fmin
-    if fmax is not None:
-        keep &= frf.f <= fmax
-    keep &= frf.f > 0 if not discrete else frf.f >= 0
-    keep &= np.isfinite(frf.H[i])
-    nb = n_zeros - zeros_at_origin + 1
-    n_par = nb + n_poles + int(delay is True)
-    if keep.sum() * 2 <= n_par:
-        raise ValueError(f"{int(keep.sum())} frequency lines in range: too few for "
-                         f"{n_par} parameters")
-    w = frf.w[keep]
-    H = frf.H[i, keep]
-    sig, var_raw = _weights(frf, i, weighting, keep, sigma_smooth)
-    if discrete:
-        dt = 1 / frf.fs if dt is None else float(dt)
-        if not dt > 0:
-            raise ValueError(f"dt must be positive (got {dt})")
-        if np.any(w * dt > math.pi * (1 + 1e-9)):
-            raise ValueError("discrete fit: lines above the Nyquist frequency of dt")
-        ws = 1.0
-        x = np.exp(1j * w * dt)
-    else:
-        dt = None
-        ws = float(np.max(w))
-        x = 1j * w / ws
-    fixed_delay = 0.0 if isinstance(delay, bool) else float(delay)
-    if not isinstance(delay, bool) and not (math.isfinite(fixed_delay) and fixed_delay >= 0):
-        raise ValueError(f"delay must be True/False or a non-negative number of s (got {delay})")
-    # delay in internal units: continuous exp(-x tau ws), discrete exp(-i w tau)
-    tau_int = fixed_delay * ws if not discrete else fixed_delay
-    Hc = H * (np.exp(x * tau_int) if not discrete else np.exp(1j * w * tau_int))
-    if delay is True:  # initial delay from the phase slope of H against an SK fit
-        b0, a0, _, _ = _levy_sk(x, Hc, sig, nb, zeros_at_origin, n_poles, sk_iterations, sk_tol)
-        G0 = (np.polyval(np.concatenate([b0[::-1], np.zeros(zeros_at_origin)]), x)
-              / np.polyval(np.concatenate([[1.0], a0[::-1]]), x))
-        ph = np.unwrap(np.angle(H / G0))
-        wt = 1 / sig**2 * np.abs(H) ** 2
-        slope = -np.sum(wt * w * ph) / np.sum(wt * w * w)
-        tau_s = max(0.0, float(slope))
-        tau_int = tau_s * ws if not discrete else tau_s
-        Hc = H * (np.exp(x * tau_int) if not discrete else np.exp(1j * w * tau_int))
-    b, a, n_it, sk_conv = _levy_sk(x, Hc, sig, nb, zeros_at_origin, n_poles,
-                                   0 if method == "levy" else sk_iterations, sk_tol)
-    if method == "sk" and not sk_conv:
-        warnings.warn(f"fit_tf: Sanathanan-Koerner iterations did not settle in "
-                      f"{sk_iterations} iterations", RuntimeWarning, stacklevel=2)
-    roots = np.roots(np.concatenate([[1.0], a[::-1]]))
+    lf = np.asarray(lp["f"])
+    idx = np.clip(np.searchsorted(lf, f), 0, lf.size - 1)
+    if not np.allclose(lf[idx], f, rtol=1e-12, atol=1e-9 * lp["df"]):
+        raise ValueError("the FRF lines do not match its LPM weights")
+    w, start = np.asarray(lp["weights"])[idx], np.asarray(lp["start"])[idx]
+    m = w.shape[1]
+    j0 = int(start.min())
+    nj = int(start.max()) + m - j0
+    Jw = np.conj(J) / sig**2  # (n_par, K): residuals are (G - H) / sig, projected on J / sig
+    Hm = np.zeros((J.shape[0], nj), complex)
+    for r in range(m):
+        cols = start - j0 + r
+        np.add.at(Hm.T, cols, (Jw * w[:, r]).T)
+    # noise variance at every DFT line of the windows (the LPM's, interpolated)
+    s2 = np.interp(np.arange(j0, j0 + nj), np.asarray(lp["k"]), np.asarray(lp["noise_var"])[i])
+    return 0.5 * ((Hm * s2) @ Hm.conj().T).real
+
+
+def _varpro(model, H, sig, p0, lo, hi, nb: int, max_nfev: int | None):
+    """Weighted NLS by variable projection: the numerator coefficients enter linearly.
+
+    For given poles (and delay) the numerator is the weighted linear least-squares
+    solution; the search runs over the nonlinear parameters only, with Kaufman's
+    Jacobian ``(I - Q Q') dr/dtheta``.  Same optimum as the joint search, far fewer
+    iterations when the model has out-of-band poles the band hardly constrains.
+    Returns ``least_squares``'s result with ``x`` the full parameter vector.
+    """
+    cache = {}
+
+    def solve(theta):
+        key = theta.tobytes()
+        if key not in cache:
+            cache.clear()
+            p = np.concatenate([np.zeros(nb), theta])
+            _, J = model.eval(p, jac=True)
+            J = J / sig
+            A = J[:nb].T
+            Ar = np.vstack([A.real, A.imag])
+            hr = np.concatenate([(H / sig).real, (H / sig).imag])
+            Q, Rm = np.linalg.qr(Ar)
+            b = np.linalg.lstsq(Rm, Q.T @ hr, rcond=None)[0]
+            r = Ar @ b - hr
+            # dG/dtheta at the full p: the pole columns of J scale with the numerator
+            p[:nb] = b
+            _, J2 = model.eval(p, jac=True)
+            Jt = (J2[nb:] / sig).T
+            Jt = np.vstack([Jt.real, Jt.imag])
+            cache[key] = (b, r, Jt - Q @ (Q.T @ Jt))
+        return cache[key]
+
+    th0 = np.asarray(p0[nb:], float)
+    sol = least_squares(lambda t: solve(t)[1], th0, jac=lambda t: solve(t)[2],
+                        bounds=(lo[nb:], hi[nb:]), x_scale="jac", method="trf",
+                        max_nfev=max_nfev or 200 * len(p0), ftol=1e-12, xtol=1e-12,
+                        gtol=1e-12)
+    b = solve(sol.x)[0]
+    sol.x = np.concatenate([b, sol.x])
+    return sol
+
+
+def _out_of_band_pairs(k: int, w_max: float, discrete: bool, dt: float | None,
+                       ws: float) -> np.ndarray:
+    """``k`` complex pole pairs above the band (``w_max``), as roots in the fit variable.
+
+    Spread geometrically from 1.5 ``w_max`` to 0.9 of the Nyquist frequency (discrete; 8
+    ``w_max`` in continuous time), damping 0.1: a start for out-of-band dynamics.
+    """
+    top = 0.9 * math.pi / dt if discrete else 8 * w_max
+    lo = min(1.5 * w_max, 0.8 * top)
+    wn = lo * (top / lo) ** ((np.arange(k) + 0.5) / k)
+    s = wn * (-0.1 + 1j * math.sqrt(1 - 0.01))
+    r = np.exp(s * dt) if discrete else s / ws
+    return np.concatenate([r, r.conj()])
+
+
+def _ml_start(roots, b, x, Hc, sig, nb, m0, discrete, stable, delay, tau_int, frf,
+              leakage, w, dt, ws):
+    """Model, start vector, bounds and names of the factored NLS from denominator roots.
+
+    ``b`` is the numerator to start from; ``None``: the weighted linear least-squares
+    numerator for this denominator.
+    """
     if stable:  # reflect unstable roots into the stable region
         if discrete:
             roots = np.where(np.abs(roots) > 1, 1 / np.conj(roots), roots)
@@ -473,6 +444,14 @@ def fit_tf(frf, n_poles: int, n_zeros: int, *, output: int | str = 0,
             roots = np.where(roots.real > 0, -np.conj(roots), roots)
     pairs = sorted([r for r in roots if r.imag > 1e-12 * max(1.0, abs(r))], key=abs)
     reals = [r.real for r in roots if abs(r.imag) <= 1e-12 * max(1.0, abs(r))]
+    if b is None:
+        D = np.prod([x - r for r in roots], axis=0) if len(roots) else np.ones_like(x)
+        A = np.stack([x ** (j + m0) / D / sig for j in range(nb)], axis=1)
+        Ar, br = np.vstack([A.real, A.imag]), np.concatenate([(Hc / sig).real,
+                                                              (Hc / sig).imag])
+        sc = np.linalg.norm(Ar, axis=0)
+        sc[sc == 0] = 1
+        b = np.linalg.lstsq(Ar / sc, br, rcond=None)[0] / sc
     eps = 1e-9
     p0, lo, hi, names = list(b), [-np.inf] * nb, [np.inf] * nb, [f"b{j}" for j in range(nb)]
     for k, r in enumerate(pairs):
@@ -511,37 +490,196 @@ def fit_tf(frf, n_poles: int, n_zeros: int, *, output: int | str = 0,
         off_hz, cw = _window_kernel(np.asarray(win), frf.fs)
         wg = w[None, :] + 2 * np.pi * off_hz[:, None]
         xg = np.exp(1j * wg * dt) if discrete else 1j * wg / ws
-        model = _Model(len(pairs), len(reals), nb, zeros_at_origin, discrete, delay is True,
+        model = _Model(len(pairs), len(reals), nb, m0, discrete, delay is True,
                        tau_int if delay is not True else 0.0, xg, wg, cw)
     else:
-        model = _Model(len(pairs), len(reals), nb, zeros_at_origin, discrete, delay is True,
+        model = _Model(len(pairs), len(reals), nb, m0, discrete, delay is True,
                        tau_int if delay is not True else 0.0, x, w)
     p0 = np.clip(np.array(p0, float), np.array(lo) + 1e-15, np.array(hi) - 1e-15)
     if delay is not True:
         model.fixed_delay = tau_int
+    return model, p0, lo, hi, tuple(names), len(pairs), len(reals)
 
-    def resid(p):
-        e = (model.eval(p) - H) / sig
-        return np.concatenate([e.real, e.imag])
 
-    def jac(p):
-        _, J = model.eval(p, jac=True)
-        J = (J / sig).T
-        return np.vstack([J.real, J.imag])
+def fit_tf(frf, n_poles: int, n_zeros: int, *, output: int | str = 0,
+           fmin: float | None = None, fmax: float | None = None, discrete: bool = False,
+           dt: float | None = None, delay: bool | float = False, zeros_at_origin: int = 0,
+           weighting="auto", stable: bool = True, method: str = "ml",
+           sk_iterations: int = 30, sk_tol: float = 1e-9, max_nfev: int | None = None,
+           absolute_sigma: bool = False, level: float = 0.90, leakage: bool | str = "auto",
+           sigma_smooth: int = 31, covariance: str = "auto", init: str = "auto") -> TFFit:
+    """Fit a rational transfer function of given orders to one output of an FRF.
 
+    Parameters
+    ----------
+    frf : FRF
+        The measured response (frequencies in Hz, as stored).
+    n_poles, n_zeros : int
+        Denominator and numerator orders (``n_zeros <= n_poles``); in discrete time the
+        degrees of ``A(z)`` and ``B(z)``.
+    output : int or str
+        Which output of ``frf``.
+    fmin, fmax : float, optional
+        Frequency range to fit, Hz.
+    discrete : bool
+        Fit ``B(z)/A(z)`` with ``z = exp(i w dt)``; ``dt`` defaults to ``1 / frf.fs``.
+    delay : bool or float
+        ``True`` fits an input delay (s); a number fixes it.
+    zeros_at_origin : int
+        Force this many zeros at ``s = 0`` (e.g. 1 for paper eq. 13's factor ``s``);
+        they count in ``n_zeros``.
+    weighting : 'auto', 'variance', 'coherence', 'none' or array
+        Standard deviations of the FRF lines: from ``frf.variance`` (ML), from coherence, none,
+        or given.
+    stable : bool
+        Constrain the poles to the stable region.
+    method : {'ml', 'sk', 'levy'}
+        Stop after Levy, after SK, or refine by weighted nonlinear least squares (default).
+    level : float
+        Confidence level of the modes' intervals.
+    leakage : 'auto' or bool
+        Compare the model, smoothed by the Welch window's spectral kernel ``|W|**2``, with a
+        Welch FRF (the expected value of H1 for broadband input) instead of the bare model:
+        removes the leakage bias of sharp resonances.  'auto': when the FRF records its
+        window.
+    sigma_smooth : int
+        Running-median length (lines) applied to Welch variances before weighting.
+    covariance : {'auto', 'jackknife', 'sandwich', 'lpm'}
+        'jackknife': delete-a-group jackknife over the Welch segment groups the FRF keeps
+        (captures leakage errors and line correlation; Student-t intervals); 'sandwich':
+        linearized ``(J'J)^-1 J'RJ (J'J)^-1`` with the per-line variances and the window's
+        line correlation; 'lpm': the same with the exact error covariance of an LPM FRF
+        (each line a known linear combination of the DFT noise, whose variance the LPM
+        estimated).  'auto': 'lpm' for LPM FRFs, jackknife when the FRF has >= 4 segment
+        groups, else 'sandwich'.  Scaled by ``max(1, chi2)`` unless ``absolute_sigma``.
+    init : {'auto', 'sk'}
+        Start of the NLS: 'sk' the Sanathanan-Koerner poles; 'auto' (with ``n_poles >=
+        4``) also SK fits of lower orders with the missing pole pairs seeded above the band,
+        keeping the lowest-cost NLS solution (high-order SK tends to place its extra poles
+        on noise inside the band instead of on out-of-band dynamics).
+
+    Returns
+    -------
+    TFFit
+
+    Warns
+    -----
+    RuntimeWarning
+        If the nonlinear least squares stop before converging (``max_nfev``), or SK does
+        not settle with ``method='sk'``.
+    """
+    n_poles, n_zeros, zeros_at_origin = int(n_poles), int(n_zeros), int(zeros_at_origin)
+    if n_poles < 1:
+        raise ValueError(f"n_poles must be >= 1 (got {n_poles})")
+    if n_zeros < 0 or (n_zeros > n_poles and not discrete):
+        raise ValueError(f"n_zeros must be between 0 and n_poles={n_poles} (got {n_zeros}); "
+                         "only discrete fits may have more (a causal FIR extension)")
+    if not 0 <= zeros_at_origin <= n_zeros:
+        raise ValueError(f"zeros_at_origin must be between 0 and n_zeros={n_zeros}")
+    if method not in _METHODS:
+        raise ValueError(f"method must be one of {', '.join(_METHODS)} (got {method!r})")
+    if not 0 < level < 1:
+        raise ValueError(f"level must be between 0 and 1 (got {level})")
+    if init not in ("auto", "sk"):
+        raise ValueError(f"init must be 'auto' or 'sk' (got {init!r})")
+    i = frf.output_index(output)
+    keep = np.ones(frf.f.size, bool)
+    if fmin is not None:
+        keep &= frf.f >= fmin
+    if fmax is not None:
+        keep &= frf.f <= fmax
+    keep &= frf.f > 0 if not discrete else frf.f >= 0
+    keep &= np.isfinite(frf.H[i])
+    nb = n_zeros - zeros_at_origin + 1
+    # discrete n_zeros > n_poles: B(z) / (z**e A(z)), e fixed poles at the origin
+    m0 = zeros_at_origin - max(0, n_zeros - n_poles)
+    n_par = nb + n_poles + int(delay is True)
+    if keep.sum() * 2 <= n_par:
+        raise ValueError(f"{int(keep.sum())} frequency lines in range: too few for "
+                         f"{n_par} parameters")
+    w = frf.w[keep]
+    H = frf.H[i, keep]
+    sig, var_raw = _weights(frf, i, weighting, keep, sigma_smooth)
+    if discrete:
+        dt = 1 / frf.fs if dt is None else float(dt)
+        if not dt > 0:
+            raise ValueError(f"dt must be positive (got {dt})")
+        if np.any(w * dt > math.pi * (1 + 1e-9)):
+            raise ValueError("discrete fit: lines above the Nyquist frequency of dt")
+        ws = 1.0
+        x = np.exp(1j * w * dt)
+    else:
+        dt = None
+        ws = float(np.max(w))
+        x = 1j * w / ws
+    fixed_delay = 0.0 if isinstance(delay, bool) else float(delay)
+    if not isinstance(delay, bool) and not (math.isfinite(fixed_delay) and fixed_delay >= 0):
+        raise ValueError(f"delay must be True/False or a non-negative number of s (got {delay})")
+    # delay in internal units: continuous exp(-x tau ws), discrete exp(-i w tau)
+    tau_int = fixed_delay * ws if not discrete else fixed_delay
+    Hc = H * (np.exp(x * tau_int) if not discrete else np.exp(1j * w * tau_int))
+    if delay is True:  # initial delay from the phase slope of H against an SK fit
+        b0, a0, _, _ = _levy_sk(x, Hc, sig, nb, m0, n_poles, sk_iterations, sk_tol)
+        G0 = (np.polyval(b0[::-1], x) * x**m0
+              / np.polyval(np.concatenate([[1.0], a0[::-1]]), x))
+        ph = np.unwrap(np.angle(H / G0))
+        wt = 1 / sig**2 * np.abs(H) ** 2
+        slope = -np.sum(wt * w * ph) / np.sum(wt * w * w)
+        tau_s = max(0.0, float(slope))
+        tau_int = tau_s * ws if not discrete else tau_s
+        Hc = H * (np.exp(x * tau_int) if not discrete else np.exp(1j * w * tau_int))
+    b, a, n_it, sk_conv = _levy_sk(x, Hc, sig, nb, m0, n_poles,
+                                   0 if method == "levy" else sk_iterations, sk_tol)
+    if method == "sk" and not sk_conv:
+        warnings.warn(f"fit_tf: Sanathanan-Koerner iterations did not settle in "
+                      f"{sk_iterations} iterations", RuntimeWarning, stacklevel=2)
+    roots = np.roots(np.concatenate([[1.0], a[::-1]]))
+    starts = [(roots, b)]
+    if method == "ml" and init == "auto" and n_poles >= 4:
+        # SK of a high order on noisy lines tends to spend its extra poles on noise
+        # (near-cancelling pole-zero pairs inside the band).  Extra starts: SK of lower
+        # orders plus the missing pole pairs seeded outside the band (out-of-band dynamics
+        # seen as a smooth residual); the ML fit with the lowest cost wins.
+        for extra in range(1, n_poles // 2):
+            n_lo = n_poles - 2 * extra
+            _, a_lo, _, _ = _levy_sk(x, Hc, sig, max(1, nb - 2 * extra), m0, n_lo,
+                                     sk_iterations, sk_tol)
+            seeds = _out_of_band_pairs(extra, float(np.max(w)), discrete, dt, ws)
+            r_lo = np.concatenate([np.roots(np.concatenate([[1.0], a_lo[::-1]])), seeds])
+            starts.append((r_lo, None))
+    best = None
+    for roots, b in starts:
+        cand = _ml_start(roots, b, x, Hc, sig, nb, m0, discrete, stable,
+                         delay, tau_int, frf, leakage, w, dt, ws)
+        model, p0, lo, hi, names, n_pairs_c, n_real_c = cand
+
+        def resid(p, model=model):
+            e = (model.eval(p) - H) / sig
+            return np.concatenate([e.real, e.imag])
+
+        def jac(p, model=model):
+            _, J = model.eval(p, jac=True)
+            J = (J / sig).T
+            return np.vstack([J.real, J.imag])
+
+        if method == "ml":
+            sol = _varpro(model, H, sig, p0, lo, hi, nb, max_nfev)
+            cost, p_c = float(sol.cost), sol.x
+        else:
+            sol, p_c = None, p0
+            cost = float(np.sum(resid(p0) ** 2) / 2)
+        if best is None or cost < best[0]:
+            best = (cost, p_c, sol, model, lo, hi, names, n_pairs_c, n_real_c, resid, jac)
+    _, p, sol, model, lo, hi, names, n_pairs, n_real, resid, jac = best
+    pairs, reals = range(n_pairs), range(n_real)
     converged = True
     if method == "ml":
-        sol = least_squares(resid, p0, jac=jac, bounds=(lo, hi), x_scale="jac",
-                            method="trf", max_nfev=max_nfev or 200 * len(p0),
-                            ftol=1e-12, xtol=1e-12, gtol=1e-12)
-        p = sol.x
         converged = bool(sol.status > 0)
         if not converged:
             warnings.warn(f"fit_tf: nonlinear least squares did not converge in {sol.nfev} "
                           f"function evaluations ({sol.message})", RuntimeWarning,
                           stacklevel=2)
     else:
-        p = p0
         converged = bool(sk_conv) or method == "levy"
     r = resid(p)
     Jr = jac(p)
@@ -564,9 +702,19 @@ def fit_tf(frf, n_poles: int, n_zeros: int, *, output: int | str = 0,
     except np.linalg.LinAlgError:
         cov = np.full((p.size, p.size), np.nan)
     groups = frf.info.get("groups") if isinstance(frf.info, dict) else None
-    if covariance not in ("auto", "jackknife", "sandwich"):
-        raise ValueError(f"covariance must be 'auto', 'jackknife' or 'sandwich' "
+    lpm = frf.info.get("lpm") if isinstance(frf.info, dict) else None
+    if covariance not in ("auto", "jackknife", "sandwich", "lpm"):
+        raise ValueError(f"covariance must be 'auto', 'jackknife', 'sandwich' or 'lpm' "
                          f"(got {covariance!r})")
+    if covariance == "lpm" and lpm is None:
+        raise ValueError("covariance='lpm' needs an LPM FRF (estimate_frf(..., "
+                         "estimator='LPM'))")
+    if lpm is not None and covariance in ("auto", "lpm"):
+        _, Jc = model.eval(p, jac=True)
+        Mid = _lpm_covariance(lpm, frf.f[keep], i, Jc, sig)
+        e = model.eval(p) - H
+        chi2 = float(np.sum(np.abs(e) ** 2 / sig**2) / max(1, w.size - p.size / 2))
+        cov = JtJ_inv @ Mid @ JtJ_inv * (1.0 if absolute_sigma else max(1.0, chi2))
     if covariance == "jackknife" and (groups is None or len(groups["counts"]) < 4):
         raise ValueError("covariance='jackknife' needs a Welch FRF with >= 4 segment groups")
     cov_dof = math.inf

@@ -29,7 +29,7 @@ from .data import DataError, Record, check_fs
 
 __all__ = ["ESTIMATORS", "FRF", "detect_period", "estimate_frf", "frf_from_record"]
 
-ESTIMATORS = ("H1", "H2", "Hv")
+ESTIMATORS = ("H1", "H2", "Hv", "LPM")
 _CHUNK_BYTES = 1 << 21  # segment block processed at once (fits in L2/L3)
 
 
@@ -166,6 +166,11 @@ class FRF:
             g = dict(info["groups"])
             g["Gyy"], g["Gxy"] = g["Gyy"][:, rows], g["Gxy"][:, rows]
             info["groups"] = g
+        if "lpm" in info and rows != list(range(self.n_outputs)):
+            lp = dict(info["lpm"])
+            lp["noise_var"], lp["noise_var_raw"] = lp["noise_var"][rows], \
+                lp["noise_var_raw"][rows]
+            info["lpm"] = lp
         for key in ("Gyy", "Gxy"):
             if key in info and np.ndim(info[key]) == 2:
                 info[key] = info[key][rows]
@@ -373,9 +378,9 @@ def detect_period(u, *, min_period: int = 8, rtol: float = 0.05) -> tuple[int, i
     First looks for the largest number ``P >= 2`` of equal whole periods that repeat within
     ``rtol`` (relative RMS of the period-to-period difference).  Failing that, the record is
     one whole period if the input's spectrum has unexcited lines inside its band (at least
-    a quarter of the in-band lines below 1e-2 of the median excited power): a leakage-free
-    multisine or periodic sweep.  Random (non-periodic) input fills every line; then a
-    ``ValueError`` says so.
+    a quarter of the in-band lines below 1e-2 of the upper quartile of the 17 nearest
+    lines): a leakage-free multisine or periodic sweep.  Random (non-periodic) input,
+    white or coloured, fills every line; then a ``ValueError`` says so.
     """
     u = np.asarray(u, dtype=float)
     n = u.size
@@ -396,9 +401,17 @@ def detect_period(u, *, min_period: int = 8, rtol: float = 0.05) -> tuple[int, i
     band = np.nonzero(power > 1e-3 * strong.min())[0]
     lo, hi = band.min(), band.max()
     inband = power[lo:hi + 1]
-    ref = np.median(inband[inband >= np.median(inband)])
-    if inband.size >= 8 and np.mean(inband < 1e-2 * ref) >= 0.25:
-        return n, 1
+    if inband.size >= 8:
+        # unexcited = far below the local level (upper quartile of the 17 nearest lines): a
+        # random input's periodogram is exponential about a smooth spectrum (1.4 % of its
+        # lines fall below 1e-2 of the local upper quartile, whatever the colour of the
+        # spectrum); a multisine's skipped lines sit orders of magnitude below their
+        # neighbours
+        from scipy.ndimage import percentile_filter
+
+        local = percentile_filter(inband, 75, size=17, mode="nearest")
+        if np.mean(inband < 1e-2 * local) >= 0.25:
+            return n, 1
     raise ValueError("no periodicity found in the input: it is neither repeated whole "
                      "periods nor a leakage-free multisine (give --period, or use Welch)")
 
@@ -466,6 +479,126 @@ def _periodic(u: np.ndarray, Y: np.ndarray, fs: float, period: int | None, estim
     return f_all[lines], H, coh, variance, navg, np.abs(Um[lines]) ** 2, info
 
 
+# ---------------------------------------------------------------- local polynomial method
+
+_LPM_CHUNK = 4096  # lines solved at once
+
+
+def _lpm(u: np.ndarray, Y: np.ndarray, fs: float, order: int, half_width: int | None,
+         fmin: float | None, fmax: float | None, noise_smooth: int):
+    """Local polynomial method (Pintelon & Schoukens, System Identification, 2nd ed., 7.2).
+
+    At each DFT line ``k`` of the whole record the ``2n + 1`` neighbouring lines ``k + r``
+    are fitted by least squares with ``Y(k+r) = G(k+r) U(k+r) + T(k+r) + V(k+r)``, ``G`` and
+    the transient (leakage) term ``T`` polynomials of degree ``R`` in ``r``.  ``G(k)`` is the
+    FRF; the residuals give the noise variance at the line with ``q = 2n + 1 - 2(R + 1)``
+    degrees of freedom; ``G(k) = w_k . Y(window)`` is linear in the data, so its variance
+    (and its covariance with neighbouring lines) follows from ``w_k`` and the noise
+    variance.
+    """
+    R = int(order)
+    if R < 0:
+        raise ValueError(f"lpm_order must be >= 0 (got {order})")
+    p = 2 * (R + 1)
+    n = R + 2 if half_width is None else int(half_width)  # default: q = 3 dof per line
+    m = 2 * n + 1
+    q = m - p
+    if q < 1:
+        raise ValueError(f"lpm_half_width must be at least {R + 1} for order {R} (got {n}): "
+                         f"2n + 1 lines must exceed the {p} local parameters")
+    N = u.size
+    U = np.fft.rfft(u - u.mean())
+    Yf = np.fft.rfft(Y - Y.mean(axis=1, keepdims=True), axis=-1)
+    n_line = U.size - 1  # usable lines 1 .. n_line (no DC)
+    if n_line < m:
+        raise ValueError(f"the record has {N} samples: too short for a local window of "
+                         f"{m} lines (lpm_half_width={n})")
+    df = fs / N
+    k_all = np.arange(1, n_line + 1)
+    sel = np.ones(k_all.size, bool)
+    if fmin is not None:
+        sel &= k_all * df >= fmin
+    if fmax is not None:
+        sel &= k_all * df <= fmax
+    k_lines = k_all[sel]
+    if k_lines.size == 0:
+        raise ValueError(f"no frequency lines between {fmin} and {fmax} Hz")
+    start = np.clip(k_lines - n, 1, n_line - m + 1)  # windows stay inside 1 .. n_line
+    n_out = Y.shape[0]
+    L = k_lines.size
+    G = np.full((n_out, L), np.nan + 0j)
+    s2 = np.full((n_out, L), np.nan)
+    wts = np.zeros((L, m), complex)
+    suu = np.zeros(L)
+    ok = np.zeros(L, bool)
+    idx_m = np.arange(m)
+    for c0 in range(0, L, _LPM_CHUNK):
+        sl = slice(c0, min(L, c0 + _LPM_CHUNK))
+        j = start[sl, None] + idx_m  # (l, m) DFT lines of each window
+        r = (j - k_lines[sl, None]) / n  # scaled offsets
+        Uw = U[j]
+        pw = np.mean(np.abs(Uw) ** 2, axis=1)
+        su = np.sqrt(np.where(pw > 0, pw, 1.0))
+        powers = r[:, :, None] ** np.arange(R + 1)  # (l, m, R+1)
+        K = np.concatenate([(Uw / su[:, None])[:, :, None] * powers, powers], axis=2)
+        # column-normalized batched pseudo-inverse; rank-deficient windows are dropped
+        uu, sv, vh = np.linalg.svd(K, full_matrices=False)
+        good = sv[:, -1] > 1e-9 * sv[:, 0]
+        inv = np.where(sv > 1e-12 * sv[:, :1], 1 / np.where(sv > 0, sv, 1), 0.0)
+        P = np.einsum("lji,lj,lmj->lim", vh.conj(), inv, uu.conj())  # (l, p, m)
+        w = P[:, 0, :] / su[:, None]
+        Yw = Yf[:, j]  # (n_out, l, m)
+        th = np.einsum("lpm,olm->olp", P, Yw)
+        E = Yw - np.einsum("lmp,olp->olm", K, th)
+        G[:, sl] = th[:, :, 0] / su
+        s2[:, sl] = np.sum(np.abs(E) ** 2, axis=2) / q
+        wts[sl] = w
+        suu[sl] = pw
+        ok[sl] = good
+    if not ok.any():
+        raise ValueError("the input excites no frequency line in range: no FRF can be "
+                         "estimated")
+    # noise variance smoothed over neighbouring lines (running median, scaled to the mean
+    # of the Gamma(q)/q law of a q-dof estimate): weights and intervals must not follow each
+    # line's own residual
+    from scipy.ndimage import median_filter
+    from scipy.stats import gamma
+
+    from scipy.ndimage import uniform_filter1d
+
+    corr = q / gamma.median(q)
+    s2s = np.empty_like(s2)
+    n_inflated = 0
+    for o in range(n_out):
+        v = np.where(ok, s2[o], np.nan)
+        fill = np.nanmedian(v)
+        v = np.where(np.isfinite(v), v, fill)
+        wide = median_filter(v, size=max(1, int(noise_smooth)) | 1, mode="nearest") * corr
+        # where the local residuals (mean over one window) far exceed the smooth noise level,
+        # the polynomials do not follow G or the transient (a resonance narrower than a few
+        # lines): keep the local level, so that such lines weigh and count what they are worth
+        local = uniform_filter1d(v, size=m, mode="nearest")
+        big = local > 4 * wide
+        n_inflated = max(n_inflated, int(big.sum()))
+        s2s[o] = np.where(big, local, wide)
+    gain = np.sum(np.abs(wts) ** 2, axis=1)  # ||w_k||^2: var(G_k) = sigma_V^2 ||w_k||^2
+    var = s2s * gain
+    G[:, ~ok] = np.nan
+    var[:, ~ok] = np.nan
+    with np.errstate(divide="ignore", invalid="ignore"):
+        sig_pow = np.abs(G) ** 2 * suu
+        coh = np.clip(sig_pow / (sig_pow + s2s), 0.0, 1.0)
+        n_eff = float(np.nanmedian(1 / (suu[ok] * gain[ok])))
+    f = k_lines * df
+    info = {"lpm": {"order": R, "half_width": n, "dof": q, "df": df, "n_samples": N,
+                    "f": _ro(f), "k": _ro(k_lines, int), "start": _ro(start, int),
+                    "weights": _ro(wts, complex), "noise_var": _ro(s2s),
+                    "noise_var_raw": _ro(s2), "valid": _ro(ok, bool),
+                    "lines_inflated": n_inflated}}
+    Gxx = suu * 2 / (fs * N)
+    return f, G, coh, var, n_eff, Gxx, info
+
+
 # ---------------------------------------------------------------- public estimator
 
 
@@ -474,6 +607,8 @@ def estimate_frf(u, y, fs: float, *, estimator: str = "H1", window="hann",
                  detrend: str | bool = "constant", periodic: bool = False,
                  period: int | None = None, fmin: float | None = None,
                  fmax: float | None = None, line_threshold: float = 1e-4,
+                 lpm_order: int = 4, lpm_half_width: int | None = None,
+                 lpm_smooth: int = 201,
                  input_name: str = "u", output_names: Sequence[str] | None = None,
                  input_unit: str = "", output_units: Sequence[str] | None = None) -> FRF:
     """Estimate the FRF from input ``u`` to one or more outputs ``y``.
@@ -486,9 +621,11 @@ def estimate_frf(u, y, fs: float, *, estimator: str = "H1", window="hann",
         Output samples; several outputs share the input's spectra (one pass).
     fs : float
         Sampling rate in Hz.
-    estimator : {'H1', 'H2', 'Hv'}
+    estimator : {'H1', 'H2', 'Hv', 'LPM'}
         H1 = Gxy/Gxx (noise on the output), H2 = Gyy/Gyx (noise on the input), Hv (total
-        least squares, equal noise on both).
+        least squares, equal noise on both); 'LPM' the local polynomial method on the DFT
+        of the whole record (no window, resolution ``fs / n``; transient/leakage removed;
+        noise variance per line from the local residuals; noise on the output).
     window, nperseg, noverlap, detrend
         Welch options as in ``scipy.signal.csd``; default ``nperseg = min(n, 1024)`` and
         half overlap.  Ignored with ``periodic``.
@@ -498,6 +635,11 @@ def estimate_frf(u, y, fs: float, *, estimator: str = "H1", window="hann",
         (input power above ``line_threshold`` x the strongest line).
     fmin, fmax : float, optional
         Keep lines in this range (Hz).
+    lpm_order, lpm_half_width, lpm_smooth
+        LPM only: degree ``R`` of the local polynomials of G and of the transient, half
+        width ``n`` of the local window of ``2n + 1`` lines (default ``R + 2``: 3 degrees
+        of freedom per line for the noise), and the running-median length (lines) that
+        smooths the per-line noise variance.
 
     Returns
     -------
@@ -515,6 +657,8 @@ def estimate_frf(u, y, fs: float, *, estimator: str = "H1", window="hann",
     True
     """
     fs = check_fs(fs)
+    if isinstance(estimator, str) and estimator.upper() == "LPM":
+        estimator = "LPM"
     if estimator not in ESTIMATORS:
         raise ValueError(f"estimator must be one of {', '.join(ESTIMATORS)} (got {estimator!r})")
     u, Y = _as_signals(u, y)
@@ -524,6 +668,14 @@ def estimate_frf(u, y, fs: float, *, estimator: str = "H1", window="hann",
     if len(names) != n_out:
         raise ValueError(f"output_names has {len(names)} names for {n_out} outputs")
     units = tuple(output_units) if output_units is not None else ("",) * n_out
+    if estimator == "LPM":
+        if periodic or period is not None:
+            raise ValueError("estimator 'LPM' is for non-periodic records; periodic data "
+                             "use whole-period DFTs (periodic=True with H1/H2/Hv)")
+        f, H, coh, var, navg, Gxx, info = _lpm(u, Y, fs, lpm_order, lpm_half_width, fmin,
+                                               fmax, lpm_smooth)
+        return FRF(f, H, coh, var, fs, navg, "LPM", input_name, names, input_unit, units,
+                   (), Gxx, "lpm", info)
     if periodic or period is not None:
         f, H, coh, var, navg, Gxx, info = _periodic(u, Y, fs, period, estimator,
                                                    line_threshold)

@@ -2,7 +2,8 @@
 
 A :class:`Mode` holds a natural frequency (rad/s) and damping ratio with their standard
 deviations; intervals are normal-theory ``estimate +- z sd`` at the stored confidence level
-(0.90 by default), with the damping interval kept inside (0, 1].
+(0.90 by default; Student t with ``dof`` degrees of freedom), the damping interval symmetric
+in ``log(zeta)`` so that it stays above 0.
 """
 
 from __future__ import annotations
@@ -62,8 +63,14 @@ class Mode:
 
     @property
     def zeta_ci(self) -> tuple[float, float]:
+        """Interval for ``zeta``, symmetric in ``log(zeta)`` (delta method, ``sd(log zeta) =
+        zeta_std / zeta``): always inside (0, inf), and for ``zeta_std << zeta`` the same as
+        ``zeta +- z zeta_std``.  A non-positive estimate gets the plain symmetric interval."""
         h = self._z * self.zeta_std
-        return (self.zeta - h, self.zeta + h)
+        if not (self.zeta > 0 and math.isfinite(h)):
+            return (self.zeta - h, self.zeta + h)
+        r = math.exp(min(h / self.zeta, 700.0))  # sd >> zeta: (~0, huge), still finite
+        return (self.zeta / r, self.zeta * r)
 
     def to_dict(self) -> dict:
         def clean(v):

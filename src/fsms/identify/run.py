@@ -51,23 +51,29 @@ def identify_file(data, input: str, output: str, poles: int, zeros: int, *,
                   fs: float | None = None, fmin: float | None = None,
                   fmax: float | None = None, discrete: bool = False,
                   periodic: bool | None = None, nperseg: int | None = None,
-                  delay: bool = False, plot=None) -> dict:
-    """FRF (whole periods if the input is periodic, else Welch) -> rational fit -> modes.
+                  delay: bool = False, estimator: str = "H1", plot=None) -> dict:
+    """FRF (whole periods if the input is periodic, else Welch or LPM) -> rational fit -> modes.
 
-    ``fit_percent`` is the time-domain fit of the model's simulated output to the measured
-    one (periodic steady state for periodic data, from rest otherwise).
+    ``estimator`` 'LPM' (local polynomial method on the whole record) is for random
+    records; periodicity is then not looked for.  ``fit_percent`` is the time-domain fit of
+    the model's simulated output to the measured one (periodic steady state for periodic
+    data, from rest otherwise).
     """
     rec = read_record(data, fs)
     u, y = rec.signal(input), rec.signal(output)
+    lpm = isinstance(estimator, str) and estimator.upper() == "LPM"
     if periodic is None:
         from .frf import detect_period
 
         try:
+            if lpm:
+                raise ValueError
             detect_period(u)
             periodic = True
         except ValueError:
             periodic = False
-    frf = frf_from_record(rec, input, [output], periodic=periodic, nperseg=nperseg)
+    frf = frf_from_record(rec, input, [output], periodic=periodic, nperseg=nperseg,
+                          estimator=estimator)
     fit = fit_tf(frf, poles, zeros, fmin=fmin, fmax=fmax, discrete=discrete, delay=delay)
     if periodic:
         P = frf.info["period_samples"]
@@ -83,6 +89,7 @@ def identify_file(data, input: str, output: str, poles: int, zeros: int, *,
         _save(plot_frf(frf, [fit], title=Path(data).name), plot)
     d = fit.to_dict()
     d.update({"fit_percent": fp, "periodic": bool(periodic), "n_lines": int(fit.w.size),
+              "estimator": frf.estimator, "frf_method": frf.method,
               "fs": rec.fs, "input": input, "output": output})
     return d
 

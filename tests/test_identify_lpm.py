@@ -1,0 +1,162 @@
+"""Local polynomial method (LPM) FRFs, their error covariance, the FIR-extended discrete fit,
+log-scale damping intervals and period detection on coloured random input."""
+
+import json
+
+import numpy as np
+import pytest
+import scipy.signal as sg
+
+from fsms.identify import Mode, detect_period, estimate_frf, fit_tf
+from fsms.identify.fit import _lpm_covariance
+
+FS = 100.0
+# a lightly damped resonance (0.03 cycles/sample = 3 Hz, r = 0.995) and a real pole
+A_DEN = np.real(np.poly([0.995 * np.exp(2j * np.pi * 0.03), 0.995 * np.exp(-2j * np.pi * 0.03),
+                         0.5]))
+B_NUM = np.array([0.02, 0.01, 0.005])
+
+
+def _record(seed: int, n: int = 16_384, noise: float = 0.0):
+    """Random input through B/A from a nonzero initial state (large transient)."""
+    rng = np.random.default_rng([seed, 0])
+    u = rng.standard_normal(n)
+    zi = 20 * rng.standard_normal(A_DEN.size - 1)
+    y = sg.lfilter(B_NUM, A_DEN, u, zi=zi)[0]
+    return u, y + noise * np.random.default_rng([seed, 1]).standard_normal(n)
+
+
+def _exact(f):
+    return sg.freqz(B_NUM, A_DEN, worN=2 * np.pi * f / FS)[1]
+
+
+def test_lpm_removes_leakage_and_transient_welch_does_not():
+    u, y = _record(0)
+    lpm = estimate_frf(u, y, FS, estimator="LPM", fmin=0.5, fmax=40)
+    welch = estimate_frf(u, y, FS, nperseg=1024, fmin=0.5, fmax=40)
+    e_lpm = np.abs(lpm.H[0] - _exact(lpm.f)) / np.abs(_exact(lpm.f))
+    e_welch = np.abs(welch.H[0] - _exact(welch.f)) / np.abs(_exact(welch.f))
+    assert lpm.method == "lpm" and lpm.estimator == "LPM"
+    assert lpm.f[1] - lpm.f[0] == pytest.approx(FS / u.size)  # resolution 1/T
+    assert np.median(e_lpm) < 1e-6 and e_lpm.max() < 1e-2  # noise-free: (almost) exact
+    assert np.median(e_welch) > 100 * np.median(e_lpm)
+    assert e_welch.max() > 30 * e_lpm.max()
+
+
+def test_lpm_noise_variance_and_frf_variance_are_calibrated():
+    sn = 0.05
+    ratios, s2 = [], []
+    for seed in range(4):
+        u, y = _record(seed, noise=sn)
+        frf = estimate_frf(u, y, FS, estimator="lpm", fmin=0.5, fmax=45)
+        lp = frf.info["lpm"]
+        s2.append(np.median(lp["noise_var"][0]) / (u.size * sn**2))  # DFT noise variance
+        ratios.append(np.mean(np.abs(frf.H[0] - _exact(frf.f)) ** 2)
+                      / np.mean(frf.variance[0]))
+    assert np.mean(s2) == pytest.approx(1.0, abs=0.03)
+    assert np.mean(ratios) == pytest.approx(1.0, abs=0.06)  # 4 seeds x ~7000 lines
+
+
+def test_lpm_error_covariance_propagates_to_linear_functionals():
+    # the fit's covariance for an LPM FRF: e_k = w_k . V; check Var(Re sum conj(a_k) e_k /
+    # s_k^2) against Monte Carlo over the noise with the input fixed (200 draws, one pass)
+    u, y0 = _record(1, n=8192)
+    sn, draws = 0.05, 200
+    V = sn * np.random.default_rng(5).standard_normal((draws, u.size))
+    frf = estimate_frf(u, np.vstack([y0, y0 + V]), FS, estimator="lpm", fmin=0.5, fmax=45)
+    lp = dict(frf.info["lpm"])
+    lp["noise_var"] = np.full((1, frf.f.size), u.size * sn**2)
+    sig = np.sqrt(lp["noise_var"][0] * np.sum(np.abs(lp["weights"]) ** 2, axis=1))
+    G = _exact(frf.f)
+    a = np.vstack([G / (1 - (frf.f / 3.0) ** 2 + 0.05j * frf.f / 3.0), np.ones(frf.f.size),
+                   1j * frf.f * G])
+    pred = np.diag(_lpm_covariance(lp, frf.f, 0, a, sig))
+    E = frf.H[1:] - frf.H[0]
+    out = (np.conj(a) @ (E / sig**2).T).real  # (3, draws)
+    np.testing.assert_allclose(np.var(out, axis=1) / pred, 1.0, atol=0.25)
+
+
+def test_lpm_multi_output_select_and_frd():
+    u, y = _record(2, noise=0.01)
+    Y = np.vstack([y, 2 * y])
+    frf = estimate_frf(u, Y, FS, estimator="lpm", output_names=["a", "b"], fmin=1, fmax=20)
+    np.testing.assert_allclose(frf.H[1], 2 * frf.H[0], rtol=1e-12)
+    sub = frf.select(2.0, 10.0, outputs=["b"])
+    assert sub.n_outputs == 1 and sub.info["lpm"]["noise_var"].shape[0] == 1
+    fit = fit_tf(sub, 3, 3, discrete=True)  # lpm covariance on a selected output
+    assert fit.modes[0].f_hz == pytest.approx(3.0013, rel=1e-3)
+    frd = frf.to_frd("a")
+    np.testing.assert_allclose(frd.omega, 2 * np.pi * frf.f)
+
+
+@pytest.mark.parametrize("kw, fragment", [
+    ({"periodic": True}, "non-periodic"),
+    ({"lpm_order": 2, "lpm_half_width": 2}, "lpm_half_width must be at least 3"),
+    ({"lpm_order": -1}, "lpm_order must be >= 0"),
+])
+def test_lpm_bad_arguments(kw, fragment):
+    u, y = _record(0, n=2048)
+    with pytest.raises(ValueError, match=fragment):
+        estimate_frf(u, y, FS, estimator="lpm", **kw)
+
+
+def test_discrete_fir_extension_fits_out_of_band_dynamics():
+    # a 3 Hz mode fitted on 0.5-12 Hz while a 25 Hz mode shapes the band: 2 poles and 2
+    # zeros leave a 2 % damping bias; numerator degree 5 (B(z) / (z^3 A(z))) does not
+    from fsms.identify import FRF
+
+    dt = 1 / FS
+    p1, p2 = (np.exp(dt * 2 * np.pi * f * (-0.02 + 1j)) for f in (3.0, 25.0))
+    a1, a2 = np.real(np.poly([p1, p1.conjugate()])), np.real(np.poly([p2, p2.conjugate()]))
+    num = np.polyadd(np.polymul([0, a1.sum()], a2), np.polymul([0, a2.sum()], a1))
+    f = np.linspace(0.5, 12, 800)
+    H = sg.freqz(num, np.polymul(a1, a2), worN=2 * np.pi * f / FS)[1]
+    frf = FRF(f, H, np.ones(f.size), np.full(f.size, 1e-8), FS, 1.0)
+    z_true = 0.02 / np.sqrt(1 + 0.02**2)
+    plain = fit_tf(frf, 2, 2, discrete=True)
+    ext = fit_tf(frf, 2, 5, discrete=True)
+    assert abs(plain.modes[0].zeta / z_true - 1) > 1e-2
+    assert abs(ext.modes[0].zeta / z_true - 1) < 1e-3
+    assert ext.den.size == 6 and ext.num.size <= 6  # z^3 A(z): proper, causal
+    assert ext.tf().dt == dt
+    # num/den (with the z^3) reproduce the fitted model
+    np.testing.assert_allclose(ext.response(2 * np.pi * f) - H, ext.residuals, atol=1e-12)
+    with pytest.raises(ValueError, match="only discrete fits may have more"):
+        fit_tf(frf, 2, 3)
+
+
+def test_zeta_interval_stays_positive():
+    m = Mode(2 * np.pi * 2.0, 0.01, 1.0, 0.02)
+    lo, hi = m.zeta_ci
+    assert 0 < lo < 0.01 < hi
+    assert np.log(hi / 0.01) == pytest.approx(np.log(0.01 / lo))  # symmetric in log(zeta)
+    narrow = Mode(1.0, 0.02, 0.0, 1e-5).zeta_ci
+    assert narrow[0] == pytest.approx(0.02 - 1.645 * 1e-5, rel=1e-6)
+
+
+@pytest.mark.parametrize("b, a", [sg.butter(4, 0.1), sg.butter(4, [0.002, 0.24], "bandpass")])
+def test_coloured_random_input_is_not_periodic(b, a):
+    u = sg.lfilter(b, a, np.random.default_rng(0).standard_normal(20_000))
+    with pytest.raises(ValueError, match="no periodicity"):
+        detect_period(u)
+
+
+def test_identify_cli_random_record_lpm(capsys, tmp_path):
+    from fsms.cli import main
+
+    u, y = _record(3, n=20_000, noise=0.002)
+    u = sg.lfilter(*sg.butter(4, 0.3), u)  # coloured excitation: still not periodic
+    y = sg.lfilter(B_NUM, A_DEN, u) + 0.002 * np.random.default_rng(9).standard_normal(u.size)
+    t = np.arange(u.size) / FS
+    p = tmp_path / "rand.csv"
+    np.savetxt(p, np.column_stack([t, u, y]), delimiter=",", header="t,u,y", comments="")
+    code = main(["identify", str(p), "--input", "u", "--output", "y", "--poles", "3",
+                 "--zeros", "2", "--discrete", "--estimator", "lpm", "--fmin", "0.5",
+                 "--fmax", "12", "--json"])
+    out = capsys.readouterr().out
+    assert code in (0, None)
+    d = json.loads(out)
+    assert not d["periodic"] and d["estimator"] == "LPM"
+    (m,) = d["modes"]
+    assert m["f_hz"] == pytest.approx(3.0, rel=1e-3)
+    assert 0 < m["zeta_ci"][0] < m["zeta"] < m["zeta_ci"][1]

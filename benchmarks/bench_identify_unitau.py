@@ -44,6 +44,7 @@ from _report import write_section  # noqa: E402
 import fsms  # noqa: E402
 from fsms.identify import estimate_frf, fit_tf  # noqa: E402
 
+BLOCK = 50  # seeds per block in the coverage breakdown
 NAMES = ["f1 [Hz]", "zeta1", "f2 [Hz]", "zeta2"]
 F_LO, F_HI, VA_RMS = 0.3, 60.0, 0.1
 FIT = {"n_poles": 4, "n_zeros": 8, "fmin": 0.3, "fmax": 40.0, "discrete": True}
@@ -121,6 +122,20 @@ def record(seed: int, fs: float, T: float, cache: Path | None, plant: str = "vir
     return va, y, wall, False
 
 
+def noisy_frf(seed: int, va, y, fs: float, seg: float | None = None, *,
+              estimator: str = "lpm", fit: dict | None = None):
+    """The FRF of one record after adding the seed's 20 dB output noise."""
+    fit_kw = FIT if fit is None else fit
+    rng = np.random.default_rng([seed, 1])
+    y = y - y.mean()
+    y = y + rng.standard_normal(y.size) * np.std(y) / 10  # 20 dB SNR
+    if estimator == "lpm":
+        # the LPM windows reach 6 lines past the fitted band: estimate a little wider
+        return estimate_frf(va, y, fs, estimator="LPM", fmin=0.8 * fit_kw["fmin"],
+                            fmax=fit_kw["fmax"] + 1.0, **LPM)
+    return estimate_frf(va, y, fs, nperseg=int((seg or 15.0) * fs))
+
+
 def identify(seed: int, va, y, fs: float, seg: float | None = None, *,
              estimator: str = "lpm", fit: dict | None = None):
     """(estimates, sds, 90 % intervals) of [f1, zeta1, f2, zeta2] from one noisy record.
@@ -128,16 +143,7 @@ def identify(seed: int, va, y, fs: float, seg: float | None = None, *,
     The two lowest-frequency modes of the fit are taken: no use of the truth.
     """
     fit_kw = dict(FIT if fit is None else fit)
-    rng = np.random.default_rng([seed, 1])
-    y = y - y.mean()
-    y = y + rng.standard_normal(y.size) * np.std(y) / 10  # 20 dB SNR
-    if estimator == "lpm":
-        # the LPM windows reach 6 lines past the fitted band: estimate a little wider
-        frf = estimate_frf(va, y, fs, estimator="LPM", fmin=0.8 * fit_kw["fmin"],
-                           fmax=fit_kw["fmax"] + 1.0, **LPM)
-    else:
-        frf = estimate_frf(va, y, fs, nperseg=int((seg or 15.0) * fs))
-    res = fit_tf(frf, **fit_kw)
+    res = fit_tf(noisy_frf(seed, va, y, fs, seg, estimator=estimator, fit=fit_kw), **fit_kw)
     if len(res.modes) < 2:
         nan = [np.nan] * 4
         return nan, nan, [(np.nan, np.nan)] * 4
@@ -198,6 +204,8 @@ def main(argv=None) -> int:
                                        a.estimator, fit)
     total = time.perf_counter() - t0
     rel = (E - tv) / tv
+    # coverage of each block of BLOCK consecutive seeds, to show its sampling scatter
+    blocks = [slice(i, i + BLOCK) for i in range(0, len(seeds) - BLOCK + 1, BLOCK)]
     opts = (f" --estimator {a.estimator}" + (f" --seg {a.seg:g}" if a.estimator == "welch"
                                               else "")
             + (f" --poles {a.poles} --zeros {a.zeros}" if (a.poles, a.zeros) != (4, 8) else "")
@@ -229,22 +237,29 @@ def main(argv=None) -> int:
              f"time{', from cache' if cached else ''}); whole study {total:.0f} s with "
              f"{a.jobs} process(es).", "",
              "| parameter | bias (rel.) | spread (rel.) | median predicted sd (rel.) | "
-             "sd of z | max abs error (rel.) | worst seed | 90 % CI coverage |",
-             "|---|---:|---:|---:|---:|---:|---:|---:|"]
+             "sd of z | max abs error (rel.) | worst seed | 90 % CI coverage |"
+             + (f" per block of {BLOCK} seeds |" if len(blocks) > 1 else ""),
+             "|---|---:|---:|---:|---:|---:|---:|---:|" + ("---:|" if len(blocks) > 1 else "")]
     ok = True
     z = (E - tv) / S
     for k, n in enumerate(NAMES):
         cov = C[:, k].mean()
         w = int(np.nanargmax(np.abs(rel[:, k])))
+        per = " / ".join(f"{100 * C[b, k].mean():.0f}" for b in blocks)
         lines.append(f"| {n} | {np.nanmean(rel[:, k]):+.2e} | {np.nanstd(rel[:, k], ddof=1):.2e} "
                      f"| {np.nanmedian(S[:, k]) / tv[k]:.2e} | {np.nanstd(z[:, k], ddof=1):.2f} "
-                     f"| {np.nanmax(np.abs(rel[:, k])):.2e} | {seeds[w]} | {100 * cov:.0f} % |")
+                     f"| {np.nanmax(np.abs(rel[:, k])):.2e} | {seeds[w]} | {100 * cov:.0f} % |"
+                     + (f" {per} % |" if len(blocks) > 1 else ""))
         ok &= bool(0.80 <= cov <= 0.98)
     acc = bool(np.all(np.abs(rel[:, [0, 2]]) < 0.005) and np.all(np.abs(rel[:, [1, 3]]) < 0.10))
     ok &= acc
     lines += ["", f"All seeds: frequencies within 0.5 % and damping within 10 %: "
               f"**{'yes' if acc else 'NO'}**; coverage in 80-98 % for every parameter: "
-              f"**{'yes' if all(0.8 <= c <= 0.98 for c in C.mean(0)) else 'NO'}**.", ""]
+              f"**{'yes' if all(0.8 <= c <= 0.98 for c in C.mean(0)) else 'NO'}**"
+              + (f" (pooled over {len(seeds)} seeds); in every block of {BLOCK}: **"
+                 + ("yes" if all(0.8 <= C[b, k].mean() <= 0.98 for b in blocks
+                                 for k in range(4)) else "NO") + "**"
+                 if len(blocks) > 1 else "") + ".", ""]
     text = "\n".join(lines)
     print(text)
     write_section(a.out, a.section, text)

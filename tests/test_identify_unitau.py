@@ -1,6 +1,7 @@
 """Acceptance 1 of the identification issue on the simulator, smoke size: the unitau rig
 (VirtualPlant: nonlinear plant, servo, sensor chain), random V_a, 20 dB SNR on the gauge,
-2 seeds (LPM FRF, FIR-extended discrete fit); the 50-seed study with interval coverage is benchmarks/bench_identify_unitau.py."""
+2 seeds (LPM FRF, FIR-extended discrete fit); the 200-seed study with interval coverage is
+benchmarks/bench_identify_unitau.py."""
 
 import sys
 from pathlib import Path

@@ -269,18 +269,18 @@ def _as_signals(u, ys, what: str = "input") -> tuple[np.ndarray, np.ndarray]:
         else:
             raise ValueError(f"outputs have {Y.shape[-1]} samples, the input has {u.size}")
     for name, arr in (("input", u), ("output", Y)):
-        bad = ~np.isfinite(arr)
-        if bad.any():
-            raise ValueError(f"{name} has {int(bad.sum())} NaN/inf samples")
-    if np.ptp(u) == 0:
+        # a sum is NaN/inf when any sample is (or on overflow): one cheap pass, then count
+        if not np.isfinite(np.sum(arr)) and not np.isfinite(arr).all():
+            raise ValueError(f"{name} has {int((~np.isfinite(arr)).sum())} NaN/inf samples")
+    if u.min() == u.max():
         raise ValueError("the input channel is constant: it excites nothing, no FRF can be "
                          "estimated")
     return u, Y
 
 
-def _rfft(b: np.ndarray) -> np.ndarray:
+def _rfft(b: np.ndarray, out: np.ndarray | None = None) -> np.ndarray:
     """Real FFT along the last axis: numpy's (pocketfft C++, SIMD) is the faster one here."""
-    return np.fft.rfft(b, axis=-1)
+    return np.fft.rfft(b, axis=-1, out=out)
 
 
 def _spectra(u: np.ndarray, Y: np.ndarray, w: np.ndarray, noverlap: int, detrend: str | bool,
@@ -302,7 +302,8 @@ def _spectra(u: np.ndarray, Y: np.ndarray, w: np.ndarray, noverlap: int, detrend
         scale[-1] /= 2
     n_out = Y.shape[0]
 
-    def seg_fft(x: np.ndarray, i0: int, m: int, buf: np.ndarray) -> np.ndarray:
+    def seg_fft(x: np.ndarray, i0: int, m: int, buf: np.ndarray,
+                out: np.ndarray) -> np.ndarray:
         view = np.lib.stride_tricks.as_strided(
             x[i0 * step:], shape=(m, nperseg), strides=(step * x.strides[0], x.strides[0]),
             writeable=False)
@@ -314,7 +315,7 @@ def _spectra(u: np.ndarray, Y: np.ndarray, w: np.ndarray, noverlap: int, detrend
         else:
             b[:] = view
         b *= w
-        return _rfft(b)
+        return _rfft(b, out[:m])
 
     def power(F: np.ndarray) -> np.ndarray:
         a = np.einsum("sf,sf->f", F.view(np.float64), F.view(np.float64))
@@ -328,16 +329,16 @@ def _spectra(u: np.ndarray, Y: np.ndarray, w: np.ndarray, noverlap: int, detrend
 
     def do_groups(gs) -> None:
         buf = np.empty((chunk, nperseg))
+        fu, fy = (np.empty((chunk, n_f), complex) for _ in range(2))  # FFT outputs, reused
         for g in gs:
             for i0 in range(bounds[g], bounds[g + 1], chunk):
                 m = min(chunk, bounds[g + 1] - i0)
-                U = seg_fft(u, i0, m, buf)
+                U = seg_fft(u, i0, m, buf, fu)
                 gxx[g] += power(U)
-                Uc = U.conj()
                 for k in range(n_out):
-                    Yk = seg_fft(Y[k], i0, m, buf)
+                    Yk = seg_fft(Y[k], i0, m, buf, fy)
                     gyy[g, k] += power(Yk)
-                    gxy[g, k] += np.einsum("sf,sf->f", Uc, Yk)
+                    gxy[g, k] += np.vecdot(U, Yk, axis=0)  # sum_s conj(U) Y, no conj copy
 
     n_threads = 2 if n_seg * nperseg * (n_out + 1) > (1 << 22) and n_groups >= 2 else 1
     if n_threads == 1:
@@ -561,10 +562,8 @@ def _lpm(u: np.ndarray, Y: np.ndarray, fs: float, order: int, half_width: int | 
     # noise variance smoothed over neighbouring lines (running median, scaled to the mean
     # of the Gamma(q)/q law of a q-dof estimate): weights and intervals must not follow each
     # line's own residual
-    from scipy.ndimage import median_filter
+    from scipy.ndimage import median_filter, uniform_filter1d
     from scipy.stats import gamma
-
-    from scipy.ndimage import uniform_filter1d
 
     corr = q / gamma.median(q)
     s2s = np.empty_like(s2)

@@ -160,3 +160,31 @@ def test_identify_cli_random_record_lpm(capsys, tmp_path):
     (m,) = d["modes"]
     assert m["f_hz"] == pytest.approx(3.0, rel=1e-3)
     assert 0 < m["zeta_ci"][0] < m["zeta"] < m["zeta_ci"][1]
+
+
+def test_identify_picks_lpm_for_random_and_periods_for_periodic(tmp_path):
+    from fsms.identify import identify_file
+
+    u, y = _record(4, n=20_000, noise=0.002)
+    t = np.arange(u.size) / FS
+    p = tmp_path / "rand.csv"
+    np.savetxt(p, np.column_stack([t, u, y]), delimiter=",", header="t,u,y", comments="")
+    d = identify_file(p, "u", "y", 3, 2, discrete=True, fmin=0.5, fmax=12)
+    assert d["estimator"] == "LPM" and not d["periodic"]
+    assert d["modes"][0]["f_hz"] == pytest.approx(3.0, rel=1e-3)
+    welch = identify_file(p, "u", "y", 3, 2, discrete=True, fmin=0.5, fmax=12, nperseg=2048)
+    assert welch["estimator"] == "H1" and welch["frf_method"] == "welch"
+    # 8 whole periods of a random-phase multisine: whole-period DFTs, not the LPM
+    P = 1000
+    k = np.arange(1, 300)
+    x = np.sum(np.cos(2 * np.pi * np.outer(np.arange(P), k) / P
+                      + np.random.default_rng(1).uniform(0, 2 * np.pi, k.size)), axis=1)
+    up = np.tile(x, 8)
+    yp = sg.lfilter(B_NUM, A_DEN, up)
+    q = tmp_path / "per.csv"
+    np.savetxt(q, np.column_stack([np.arange(up.size) / FS, up, yp]), delimiter=",",
+               header="t,u,y", comments="")
+    per = identify_file(q, "u", "y", 3, 2, discrete=True, fmin=0.5, fmax=12)
+    assert per["periodic"] and per["frf_method"] != "lpm"
+    with pytest.raises(ValueError, match="estimator must be"):
+        identify_file(p, "u", "y", 3, 2, estimator="H3")

@@ -318,9 +318,12 @@ def identify_cmd(data: Path = typer.Argument(..., help=DATA_HELP),
                  discrete: bool = typer.Option(False, "--discrete", help="Fit B(z)/A(z); "
                                                "--zeros above --poles adds fixed poles at "
                                                "z = 0 (FIR extension)."),
-                 estimator: str = typer.Option("H1", "--estimator", help="FRF of a random "
-                                               "record: H1 (Welch) | LPM (local polynomial "
-                                               "method)."),
+                 estimator: str = typer.Option("auto", "--estimator", help="FRF: auto "
+                                               "(whole periods if periodic, else LPM) | "
+                                               "LPM (local polynomial method) | H1 | H2 | "
+                                               "Hv (Welch)."),
+                 nperseg: int = typer.Option(None, "--nperseg", help="Welch segment length "
+                                             "(samples); implies Welch for random data."),
                  plot: Path = typer.Option(None, "--plot", help="Write a PNG of the fit."),
                  as_json: bool = JsonOpt) -> None:
     """Fit a rational transfer function; modes (Hz, zeta) with 90 % intervals.
@@ -330,7 +333,7 @@ def identify_cmd(data: Path = typer.Argument(..., help=DATA_HELP),
     from .identify import identify_file
 
     d = identify_file(data, input, output, poles, zeros, fs=fs, fmin=fmin, fmax=fmax,
-                      discrete=discrete, estimator=estimator, plot=plot)
+                      discrete=discrete, estimator=estimator, nperseg=nperseg, plot=plot)
     if as_json:
         emit_json(d)
         return

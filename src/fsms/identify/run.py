@@ -51,27 +51,37 @@ def identify_file(data, input: str, output: str, poles: int, zeros: int, *,
                   fs: float | None = None, fmin: float | None = None,
                   fmax: float | None = None, discrete: bool = False,
                   periodic: bool | None = None, nperseg: int | None = None,
-                  delay: bool = False, estimator: str = "H1", plot=None) -> dict:
-    """FRF (whole periods if the input is periodic, else Welch or LPM) -> rational fit -> modes.
+                  delay: bool = False, estimator: str = "auto", plot=None) -> dict:
+    """FRF (whole periods if the input is periodic, else LPM or Welch) -> rational fit -> modes.
 
-    ``estimator`` 'LPM' (local polynomial method on the whole record) is for random
-    records; periodicity is then not looked for.  ``fit_percent`` is the time-domain fit of
+    ``estimator`` 'auto' (default): whole periods when the input is periodic, else the
+    local polynomial method on the whole record (resolution ``1/T``, no leakage, the
+    transient removed) — Welch H1 only when the record is too short for its windows or
+    ``nperseg`` asks for Welch.  'LPM' forces the LPM (periodicity is not looked for),
+    'H1' / 'H2' / 'Hv' Welch (or whole periods).  ``fit_percent`` is the time-domain fit of
     the model's simulated output to the measured one (periodic steady state for periodic
     data, from rest otherwise).
     """
     rec = read_record(data, fs)
     u, y = rec.signal(input), rec.signal(output)
-    lpm = isinstance(estimator, str) and estimator.upper() == "LPM"
+    est = str(estimator).upper()
+    if est not in ("AUTO", "LPM", "H1", "H2", "HV"):
+        raise ValueError(f"estimator must be auto, LPM, H1, H2 or Hv (got {estimator!r})")
     if periodic is None:
         from .frf import detect_period
 
         try:
-            if lpm:
+            if est == "LPM":
                 raise ValueError
             detect_period(u)
             periodic = True
         except ValueError:
             periodic = False
+    if est == "AUTO":
+        # random record: the LPM needs a few dozen lines in the fitted band; else Welch
+        n_lines = u.size // 2
+        est = "H1" if periodic or nperseg is not None or n_lines < 64 else "LPM"
+    estimator = {"HV": "Hv"}.get(est, est)
     frf = frf_from_record(rec, input, [output], periodic=periodic, nperseg=nperseg,
                           estimator=estimator)
     fit = fit_tf(frf, poles, zeros, fmin=fmin, fmax=fmax, discrete=discrete, delay=delay)

@@ -486,7 +486,8 @@ _LPM_CHUNK = 4096  # lines solved at once
 
 
 def _lpm(u: np.ndarray, Y: np.ndarray, fs: float, order: int, half_width: int | None,
-         fmin: float | None, fmax: float | None, noise_smooth: int):
+         fmin: float | None, fmax: float | None, noise_smooth: int,
+         line_threshold: float = 1e-4):
     """Local polynomial method (Pintelon & Schoukens, System Identification, 2nd ed., 7.2).
 
     At each DFT line ``k`` of the whole record the ``2n + 1`` neighbouring lines ``k + r``
@@ -556,6 +557,11 @@ def _lpm(u: np.ndarray, Y: np.ndarray, fs: float, order: int, half_width: int | 
         wts[sl] = w
         suu[sl] = pw
         ok[sl] = good
+    # lines the input does not excite (local input power below line_threshold x the level of
+    # the excited band, its 90th percentile) carry no FRF: the local polynomials would only
+    # fit the output noise there, with a huge |G| and a spuriously high coherence
+    if ok.any():
+        ok &= suu >= line_threshold * np.percentile(suu[ok], 90)
     if not ok.any():
         raise ValueError("the input excites no frequency line in range: no FRF can be "
                          "estimated")
@@ -632,6 +638,10 @@ def estimate_frf(u, y, fs: float, *, estimator: str = "H1", window="hann",
         DFTs over whole periods (detected, or ``period`` samples), averaged over periods;
         leakage-free for periodic / multisine excitation.  Only excited lines are kept
         (input power above ``line_threshold`` x the strongest line).
+    line_threshold : float
+        Excited-line test: periodic, relative to the strongest line; 'LPM', the local
+        input power relative to the excited band's level (its 90th percentile) — lines below
+        it are left out (NaN).
     fmin, fmax : float, optional
         Keep lines in this range (Hz).
     lpm_order, lpm_half_width, lpm_smooth
@@ -672,7 +682,7 @@ def estimate_frf(u, y, fs: float, *, estimator: str = "H1", window="hann",
             raise ValueError("estimator 'LPM' is for non-periodic records; periodic data "
                              "use whole-period DFTs (periodic=True with H1/H2/Hv)")
         f, H, coh, var, navg, Gxx, info = _lpm(u, Y, fs, lpm_order, lpm_half_width, fmin,
-                                               fmax, lpm_smooth)
+                                               fmax, lpm_smooth, line_threshold)
         return FRF(f, H, coh, var, fs, navg, "LPM", input_name, names, input_unit, units,
                    (), Gxx, "lpm", info)
     if periodic or period is not None:

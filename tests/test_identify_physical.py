@@ -199,3 +199,18 @@ def test_cli_greybox_bad_input_exit_2(record, capsys, args, match):
     rc = main(["greybox", str(path)] + args)
     err = capsys.readouterr().err
     assert rc == 2 and match in err and err.count("\n") == 1, err
+
+
+def test_greybox_file_default_band_is_the_excited_band(record):
+    # without --fmin/--fmax the fit keeps to the lines the input excites: past it the
+    # measured FRF is output noise over almost no input (a fit over all lines to Nyquist
+    # went to NRMSE ~1 on the README's real-time noise run)
+    from fsms.identify.physical import greybox_file
+
+    path, tv = record
+    d = greybox_file(path, "unitau", "Va", ["pot", "strain_v=gauge"],
+                     ["beam.EI", "servo.tach_gain=0.5:2"], nperseg=7500)
+    lo, hi = d["band_hz"]
+    assert 0.0 < lo < 1.0 and 30.0 < hi < 100.0
+    est = d["parameters"]["beam.EI"]["value"]
+    assert est == pytest.approx(tv[0], rel=0.03)  # gauge gain, damping held: a few % left

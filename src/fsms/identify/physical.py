@@ -748,9 +748,11 @@ def greybox_file(data, params, input: str, outputs: Sequence[str], free, *,
                  periodic: bool = False, fmin: float | None = None,
                  fmax: float | None = None, sampling: str = "zoh", out=None) -> dict:
     """Welch (or whole-period) FRFs of ``outputs`` against ``input`` from a data file ->
-    :func:`fit_physical`; JSON-ready dict.  Channels are named as the plant's input and
-    outputs, or mapped ``COLUMN=NAME``; ``free`` takes ``PATH`` or ``PATH=LO:HI`` strings
-    (or a mapping); ``out`` writes the fitted rig as TOML."""
+    :func:`fit_physical`; JSON-ready dict.  Without ``fmin`` / ``fmax`` the band is the
+    input's excited lines (input spectrum within 20 dB of its 90th percentile).  Channels
+    are named as the plant's input and outputs, or mapped ``COLUMN=NAME``; ``free`` takes
+    ``PATH`` or ``PATH=LO:HI`` strings (or a mapping); ``out`` writes the fitted rig as
+    TOML."""
     from ..params import load_params, to_toml
     from .data import read_record
     from .frf import frf_from_record
@@ -769,6 +771,15 @@ def greybox_file(data, params, input: str, outputs: Sequence[str], free, *,
     rec = read_record(data, fs)
     frf = frf_from_record(rec, in_col, list(cols), nperseg=nperseg, periodic=periodic)
     frf = replace(frf, output_names=tuple(sensors))
+    if fmin is None or fmax is None:
+        # default band: the lines the input excites (within 20 dB of its level, the 90th
+        # percentile); outside it a measured FRF is output noise over almost no input,
+        # which a physical model, right or wrong, cannot fit
+        g = np.asarray(frf.Gxx) if frf.Gxx is not None else np.ones(frf.f.size)
+        band = frf.f[(g >= 1e-2 * np.percentile(g, 90)) & (frf.f > 0)]
+        if band.size:
+            fmin = float(band[0]) if fmin is None else fmin
+            fmax = float(band[-1]) if fmax is None else fmax
     with warnings.catch_warnings():  # they are in the result's warnings
         warnings.simplefilter("ignore", RuntimeWarning)
         res = fit_physical(rig, frf, free, input=in_name, fmin=fmin, fmax=fmax,
@@ -780,7 +791,7 @@ def greybox_file(data, params, input: str, outputs: Sequence[str], free, *,
         except OSError as exc:
             raise ValueError(f"cannot write {out}: {exc}") from None
     d = res.to_dict()
-    d.update({"rig": rig.name, "input": in_name, "fs": rec.fs,
+    d.update({"rig": rig.name, "input": in_name, "fs": rec.fs, "band_hz": [fmin, fmax],
               "out": None if out is None else str(out),
               "n_lines": sum(int(res.f[s].size) for s in res.sensors)})
     return d

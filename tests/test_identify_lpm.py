@@ -188,3 +188,29 @@ def test_identify_picks_lpm_for_random_and_periods_for_periodic(tmp_path):
     assert per["periodic"] and per["frf_method"] != "lpm"
     with pytest.raises(ValueError, match="estimator must be"):
         identify_file(p, "u", "y", 3, 2, estimator="H3")
+
+
+def test_noise_free_record_gets_the_noise_floor():
+    # exactly noise-free data (the tutorial's gauge): the LPM residuals are its own
+    # approximation error, tiny between resonances; the noise variance is floored at -80 dB
+    # of the output's line power so that the weights do not discard the resonances (the
+    # tutorial's record gave 2.29 Hz for its 1.98 Hz mode without the floor, 1.9819 with it)
+    import control
+
+    import fsms
+    from fsms.identify.frf import LPM_NOISE_FLOOR
+    from fsms.linear import plant, transfer_function
+
+    m = fsms.build_model(fsms.load_params("unitau"))
+    fs = 500.0
+    t = np.arange(int(60 * fs)) / fs
+    va = 0.5 * np.random.default_rng(1).standard_normal(t.size)
+    y = np.atleast_2d(control.forced_response(plant(m)[["gauge"], "Va"], T=t, U=va).outputs)[0]
+    frf = estimate_frf(va, y, fs, estimator="LPM")
+    Y = np.fft.rfft(y - y.mean())[frf.info["lpm"]["k"]]
+    floor = LPM_NOISE_FLOOR * np.mean(np.abs(Y[frf.info["lpm"]["valid"]]) ** 2)
+    assert np.min(frf.info["lpm"]["noise_var"]) >= floor * (1 - 1e-9)
+    truth = transfer_function(m, "Va", "gauge").modes()[0]
+    md = fit_tf(frf, 6, 4, fmax=40).modes[0]
+    assert md.f_hz == pytest.approx(truth["f_hz"], rel=1e-4)
+    assert md.zeta == pytest.approx(truth["zeta"], rel=0.01)

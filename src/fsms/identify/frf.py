@@ -483,6 +483,7 @@ def _periodic(u: np.ndarray, Y: np.ndarray, fs: float, period: int | None, estim
 # ---------------------------------------------------------------- local polynomial method
 
 _LPM_CHUNK = 4096  # lines solved at once
+LPM_NOISE_FLOOR = 1e-8  # least noise power per line, relative to the output's (-80 dB)
 
 
 def _lpm(u: np.ndarray, Y: np.ndarray, fs: float, order: int, half_width: int | None,
@@ -585,7 +586,12 @@ def _lpm(u: np.ndarray, Y: np.ndarray, fs: float, order: int, half_width: int | 
         local = uniform_filter1d(v, size=m, mode="nearest")
         big = local > 4 * wide
         n_inflated = max(n_inflated, int(big.sum()))
-        s2s[o] = np.where(big, local, wide)
+        # floor at -80 dB of the output's mean line power: on (near) noise-free data the
+        # residuals are the polynomials' own approximation error, tiny away from the
+        # resonances and large at them, and weights from that would discard the resonances
+        # (the tutorial's noise-free gauge: 2.29 Hz for a 1.98 Hz mode; 1.9818 with this)
+        floor = LPM_NOISE_FLOOR * np.mean(np.abs(Yf[o, k_lines[ok]]) ** 2)
+        s2s[o] = np.maximum(np.where(big, local, wide), floor)
     gain = np.sum(np.abs(wts) ** 2, axis=1)  # ||w_k||^2: var(G_k) = sigma_V^2 ||w_k||^2
     var = s2s * gain
     G[:, ~ok] = np.nan

@@ -65,10 +65,10 @@ def test_decay_run_log_format_timing_and_damping(tmp_path):
     assert res.stop_reason == "completed"
     log = read_log(tmp_path / "run.h5")
     n = int(round((4.0 + 0.2) * RATE)) + 1  # the run, the 0.2 s ramp, and the zero sample
-    # deadlines skipped after a stall of the machine produce no sample (the run ends on
-    # measured time): they count towards n
+    # the run ends on sample time, the 0.2 s ramp on measured time: deadlines skipped after
+    # a stall of the machine during the ramp shorten it by one sample each
     n_skipped = int(np.sum(log["missed"]))
-    assert log.t.size == res.samples and n <= res.samples + n_skipped <= n + 10
+    assert log.t.size == res.samples and n - n_skipped <= res.samples <= n + 10
     assert np.allclose(log.t, np.arange(res.samples) / RATE)  # nominal sample times
     assert log.fs == RATE and log.units["Va"] == "V" and log.units["t"] == "s"
     for name in ("t", "t_read", "period", "lateness", "compute", "overrun", "pot", "acc",

@@ -65,7 +65,7 @@ def lscf(frf, targets=(2.0, 26.0), fmax: float = 60.0):
 
 
 def analytic_set(seeds: int):
-    """(truth, [(frf, fsms fit kwargs)]) of the analytic two-mode system, Welch H1."""
+    """({'': FRF}, fsms fit kwargs) per seed of the analytic two-mode system, Welch H1."""
     num, den = system()
     fs, T = 500.0, 600.0
     t = np.arange(int(T * fs)) / fs
@@ -74,7 +74,7 @@ def analytic_set(seeds: int):
         u = rng.standard_normal(t.size)
         y = sg.lsim((num, den), u, t, interp=False)[1]
         y = y + rng.standard_normal(t.size) * np.std(y) / 10
-        yield estimate_frf(u, y, fs, nperseg=int(50 * fs)), dict(
+        yield {"": estimate_frf(u, y, fs, nperseg=int(50 * fs))}, dict(
             n_poles=4, n_zeros=4, fmin=0.3, fmax=40, discrete=True)
 
 
@@ -104,9 +104,7 @@ def main(argv=None) -> int:
     else:
         truth, names, frfs = TRUTH, NAMES, analytic_set(a.seeds)
     R, tm = {}, {}
-    for frfs_seed, kw in frfs:
-        if not isinstance(frfs_seed, dict):
-            frfs_seed = {"": frfs_seed}
+    for frfs_seed, kw in frfs:  # {tag: FRF} per seed
         for tag, frf in frfs_seed.items():
             sfx = f", {tag}" if tag else ""
             t0 = time.perf_counter()

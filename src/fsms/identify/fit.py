@@ -712,8 +712,7 @@ def fit_tf(frf, n_poles: int, n_zeros: int, *, output: int | str = 0,
     if lpm is not None and covariance in ("auto", "lpm"):
         _, Jc = model.eval(p, jac=True)
         Mid = _lpm_covariance(lpm, frf.f[keep], i, Jc, sig)
-        e = model.eval(p) - H
-        chi2 = float(np.sum(np.abs(e) ** 2 / sig**2) / max(1, w.size - p.size / 2))
+        chi2 = float(r @ r / max(1, w.size - p.size / 2))  # r: the weighted residuals
         cov = JtJ_inv @ Mid @ JtJ_inv * (1.0 if absolute_sigma else max(1.0, chi2))
     if covariance == "jackknife" and (groups is None or len(groups["counts"]) < 4):
         raise ValueError("covariance='jackknife' needs a Welch FRF with >= 4 segment groups")

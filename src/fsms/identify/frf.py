@@ -27,7 +27,8 @@ from scipy import signal as _sig
 
 from .data import DataError, Record, check_fs
 
-__all__ = ["ESTIMATORS", "FRF", "detect_period", "estimate_frf", "frf_from_record"]
+__all__ = ["ESTIMATORS", "FRF", "canonical_estimator", "detect_period", "estimate_frf",
+           "excited", "frf_from_record"]
 
 ESTIMATORS = ("H1", "H2", "Hv", "LPM")
 _CHUNK_BYTES = 1 << 21  # segment block processed at once (fits in L2/L3)
@@ -417,6 +418,21 @@ def detect_period(u, *, min_period: int = 8, rtol: float = 0.05) -> tuple[int, i
                      "periods nor a leakage-free multisine (give --period, or use Welch)")
 
 
+def canonical_estimator(name, allowed: Sequence[str] = ESTIMATORS) -> str:
+    """The estimator's name as spelt in ``allowed`` ('lpm' -> 'LPM', 'hv' -> 'Hv')."""
+    for e in allowed:
+        if str(name).lower() == e.lower():
+            return e
+    raise ValueError(f"estimator must be one of {', '.join(allowed)} (got {name!r})")
+
+
+def excited(power: np.ndarray, rel: float) -> np.ndarray:
+    """Lines whose input power is at least ``rel`` x the excited band's level (its 90th
+    percentile): a random input's band, robust to a few strong lines."""
+    power = np.asarray(power, float)
+    return power >= rel * np.percentile(power, 90)
+
+
 def _excited_lines(U: np.ndarray, rel: float) -> np.ndarray:
     p = np.abs(U) ** 2
     p[0] = 0.0
@@ -562,7 +578,7 @@ def _lpm(u: np.ndarray, Y: np.ndarray, fs: float, order: int, half_width: int | 
     # the excited band, its 90th percentile) carry no FRF: the local polynomials would only
     # fit the output noise there, with a huge |G| and a spuriously high coherence
     if ok.any():
-        ok &= suu >= line_threshold * np.percentile(suu[ok], 90)
+        ok[ok] = excited(suu[ok], line_threshold)
     if not ok.any():
         raise ValueError("the input excites no frequency line in range: no FRF can be "
                          "estimated")
@@ -672,10 +688,7 @@ def estimate_frf(u, y, fs: float, *, estimator: str = "H1", window="hann",
     True
     """
     fs = check_fs(fs)
-    if isinstance(estimator, str) and estimator.upper() == "LPM":
-        estimator = "LPM"
-    if estimator not in ESTIMATORS:
-        raise ValueError(f"estimator must be one of {', '.join(ESTIMATORS)} (got {estimator!r})")
+    estimator = canonical_estimator(estimator)
     u, Y = _as_signals(u, y)
     n_out = Y.shape[0]
     names = tuple(output_names) if output_names is not None else tuple(

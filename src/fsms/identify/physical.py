@@ -755,7 +755,7 @@ def greybox_file(data, params, input: str, outputs: Sequence[str], free, *,
     TOML."""
     from ..params import load_params, to_toml
     from .data import read_record
-    from .frf import frf_from_record
+    from .frf import excited, frf_from_record
 
     rig = load_params(params) if isinstance(params, str) else params
 
@@ -775,8 +775,8 @@ def greybox_file(data, params, input: str, outputs: Sequence[str], free, *,
         # default band: the lines the input excites (within 20 dB of its level, the 90th
         # percentile); outside it a measured FRF is output noise over almost no input,
         # which a physical model, right or wrong, cannot fit
-        g = np.asarray(frf.Gxx) if frf.Gxx is not None else np.ones(frf.f.size)
-        band = frf.f[(g >= 1e-2 * np.percentile(g, 90)) & (frf.f > 0)]
+        g = frf.Gxx if frf.Gxx is not None else np.ones(frf.f.size)
+        band = frf.f[excited(g, 1e-2) & (frf.f > 0)]
         if band.size:
             fmin = float(band[0]) if fmin is None else fmin
             fmax = float(band[-1]) if fmax is None else fmax

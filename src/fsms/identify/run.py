@@ -64,24 +64,14 @@ def identify_file(data, input: str, output: str, poles: int, zeros: int, *,
     """
     rec = read_record(data, fs)
     u, y = rec.signal(input), rec.signal(output)
-    est = str(estimator).upper()
-    if est not in ("AUTO", "LPM", "H1", "H2", "HV"):
-        raise ValueError(f"estimator must be auto, LPM, H1, H2 or Hv (got {estimator!r})")
-    if periodic is None:
-        from .frf import detect_period
+    from .frf import ESTIMATORS, canonical_estimator
 
-        try:
-            if est == "LPM":
-                raise ValueError
-            detect_period(u)
-            periodic = True
-        except ValueError:
-            periodic = False
-    if est == "AUTO":
+    estimator = canonical_estimator(estimator, ("auto",) + ESTIMATORS)
+    if periodic is None:
+        periodic = estimator != "LPM" and _is_periodic(u)
+    if estimator == "auto":
         # random record: the LPM needs a few dozen lines in the fitted band; else Welch
-        n_lines = u.size // 2
-        est = "H1" if periodic or nperseg is not None or n_lines < 64 else "LPM"
-    estimator = {"HV": "Hv"}.get(est, est)
+        estimator = "H1" if periodic or nperseg is not None or u.size // 2 < 64 else "LPM"
     frf = frf_from_record(rec, input, [output], periodic=periodic, nperseg=nperseg,
                           estimator=estimator)
     fit = fit_tf(frf, poles, zeros, fmin=fmin, fmax=fmax, discrete=discrete, delay=delay)
@@ -102,6 +92,16 @@ def identify_file(data, input: str, output: str, poles: int, zeros: int, *,
               "estimator": frf.estimator, "frf_method": frf.method,
               "fs": rec.fs, "input": input, "output": output})
     return d
+
+
+def _is_periodic(u) -> bool:
+    from .frf import detect_period
+
+    try:
+        detect_period(u)
+    except ValueError:
+        return False
+    return True
 
 
 def _fit_percent(y, ym):

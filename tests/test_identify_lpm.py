@@ -2,6 +2,7 @@
 log-scale damping intervals and period detection on coloured random input."""
 
 import json
+import re
 
 import numpy as np
 import pytest
@@ -214,3 +215,43 @@ def test_noise_free_record_gets_the_noise_floor():
     md = fit_tf(frf, 6, 4, fmax=40).modes[0]
     assert md.f_hz == pytest.approx(truth["f_hz"], rel=1e-4)
     assert md.zeta == pytest.approx(truth["zeta"], rel=0.01)
+
+
+def test_lpm_warns_when_a_mode_spans_too_few_lines():
+    # the 3 Hz mode's half-power bandwidth is 2 zeta f = 0.16 Hz: 3.2 lines of a 20 s
+    # record, 32 lines of a 200 s one; the short record's damping comes out high
+    s = np.log(0.995 * np.exp(2j * np.pi * 0.03)) * FS
+    zeta = -s.real / abs(s)
+    fits = {}
+    for n in (2_000, 20_000):
+        u, y = _record(5, n=n, noise=0.002)
+        fits[n] = fit_tf(estimate_frf(u, y, FS, estimator="LPM"), 3, 2, discrete=True,
+                         fmin=0.5, fmax=12)
+    (short,) = fits[2_000].info["warnings"]
+    assert re.search(r"the 2\.99\d* Hz mode .* spans 3\.\d lines of the 20 s record", short)
+    assert "record >= 4" in short  # 8 lines: 8 / 0.165 Hz = 48 s
+    m = fits[2_000].modes[0]
+    assert m.zeta_ci[0] > zeta  # the bias it warns of: the interval misses the truth
+    assert fits[20_000].info["warnings"] == ()
+    assert fits[20_000].modes[0].zeta == pytest.approx(zeta, rel=0.03)
+    # Welch FRFs are fitted through their leakage kernel: no warning
+    u, y = _record(5, n=2_000, noise=0.002)
+    assert fit_tf(estimate_frf(u, y, FS, nperseg=1000), 3, 2, discrete=True, fmin=0.5,
+                  fmax=12).info["warnings"] == ()
+
+
+def test_identify_cli_prints_the_resolution_warning(capsys, tmp_path):
+    from fsms.cli import main
+
+    u, y = _record(6, n=2_000, noise=0.002)
+    p = tmp_path / "short.csv"
+    np.savetxt(p, np.column_stack([np.arange(u.size) / FS, u, y]), delimiter=",",
+               header="t,u,y", comments="")
+    args = ["identify", str(p), "--input", "u", "--output", "y", "--poles", "3", "--zeros",
+            "2", "--discrete", "--fmin", "0.5", "--fmax", "12"]
+    assert main(args) in (0, None)
+    out = capsys.readouterr().out
+    assert re.search(r"^warning: the 2\.99\d* Hz mode .* record >= 4\d", out, re.M)
+    assert main(args + ["--json"]) in (0, None)
+    (w,) = json.loads(capsys.readouterr().out)["warnings"]
+    assert "spans 3." in w

@@ -339,6 +339,8 @@ def identify_cmd(data: Path = typer.Argument(..., help=DATA_HELP),
         return
     _print_modes(d["modes"], f"{output}/{input}: {poles} poles, {zeros} zeros, "
                              f"simulation fit {d['fit_percent']:.1f} %")
+    for w in d["warnings"]:
+        typer.echo(f"warning: {w}")
 
 
 @app.command("damping")

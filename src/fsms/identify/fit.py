@@ -761,11 +761,46 @@ def fit_tf(frf, n_poles: int, n_zeros: int, *, output: int | str = 0,
     fitp = float(100 * (1 - np.linalg.norm(H - G) / np.linalg.norm(H - H.mean())))
     poles = np.roots(den)
     zeros = np.roots(num) if num.size > 1 else np.zeros(0, complex)
+    modes = sorted(modes, key=lambda m: m.omega)
     return TFFit(np.asarray(num), np.asarray(den), dt, float(tau_s), poles, zeros,
-                 tuple(sorted(modes, key=lambda m: m.omega)), np.real_if_close(real_poles),
+                 tuple(modes), np.real_if_close(real_poles),
                  p, cov, tuple(names), fitp, G - H, w, chi2, converged, method, level,
                  {"sk_iterations": n_it, "sk_converged": sk_conv, "w_scale": ws,
-                  "sigma": sig})
+                  "sigma": sig, "warnings": resolution_warnings(modes, frf)})
+
+
+#: half-power bandwidths (2 zeta f) narrower than this many DFT lines of an LPM FRF bias the
+#: damping up: on the unitau 2 Hz mode (zeta 0.018) +15 % at 2.3 lines, +2.4 % at 4.5,
+#: +0.4 % at 6.8, < 0.1 % from 9 (benchmarks/bench_identify_unitau.py, docs/bench-identify)
+LPM_MIN_LINES = 8.0
+
+
+def resolution_warnings(modes, frf, min_lines: float = LPM_MIN_LINES) -> tuple[str, ...]:
+    """Modes too sharp for an LPM FRF's resolution, as one message each.
+
+    The local polynomials span ``2n + 1`` lines: a resonance whose half-power bandwidth
+    ``2 zeta f`` covers fewer than ``min_lines`` lines is flattened and its damping comes out
+    too high (the interval, wide on such short records, may or may not reach the truth:
+    on a 20 dB record of unitau's 2 Hz mode +15 % bias with 85 % coverage at 2.3 lines, on a
+    low-noise one it misses).  Welch FRFs are fitted through
+    the window's leakage kernel and whole-period DFTs have no leakage: no warning for those.
+    """
+    lp = getattr(frf, "info", {}).get("lpm") if getattr(frf, "method", "") == "lpm" else None
+    if not lp:
+        return ()
+    df, T = float(lp["df"]), 1.0 / float(lp["df"])
+    out = []
+    for m in modes:
+        lines = 2 * m.zeta * m.f_hz / df
+        if 0 < lines < min_lines:
+            need = min_lines / (2 * m.zeta * m.f_hz)
+            out.append(f"the {m.f_hz:.4g} Hz mode (zeta {m.zeta:.3g}) spans {lines:.1f} "
+                       f"lines of the {T:.4g} s record's LPM FRF (half-power bandwidth "
+                       f"{2 * m.zeta * m.f_hz:.3g} Hz, lines {df:.3g} Hz apart): its damping "
+                       f"is likely biased high (unitau's 2 Hz mode: +15 % at 2.3 lines, "
+                       f"+2.4 % at 4.5); record >= {need:.3g} s "
+                       f"(or --nperseg for Welch with the leakage model)")
+    return tuple(out)
 
 
 # ---------------------------------------------------------------- time-domain check

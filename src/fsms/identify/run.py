@@ -89,6 +89,7 @@ def identify_file(data, input: str, output: str, poles: int, zeros: int, *,
         _save(plot_frf(frf, [fit], title=Path(data).name), plot)
     d = fit.to_dict()
     d.update({"fit_percent": fp, "periodic": bool(periodic), "n_lines": int(fit.w.size),
+              "warnings": list(fit.info.get("warnings", ())),
               "estimator": frf.estimator, "frf_method": frf.method,
               "fs": rec.fs, "input": input, "output": output})
     return d

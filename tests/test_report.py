@@ -186,6 +186,8 @@ def test_identification_and_decay(report):
     for sensor, modes in ident["matched"].items():
         for mode in modes:
             assert mode is None or mode in s["identified_modes"][sensor]
+    # the 120 s record resolves the 2 Hz mode for the LPM (>= 8 lines): no fit warning
+    assert ident["warnings"] == {s_: [] for s_ in ident["orders"]}
     # unitau: beam damping 0.017 on the locked modes, the servo's share makes 0.018 (Fig. 8)
     assert 0.016 < s["zeta_open"] < 0.020
     assert s["decay"]["duration_s"] == 32.29

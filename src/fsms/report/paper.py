@@ -378,7 +378,7 @@ def section_simulation(out: Path, zeta: float = SIM_ZETA, deflection: float = SI
 
 
 IDENT_RATE_HZ = 500.0     # sampling rate of the identification record
-IDENT_DURATION = 60.0     # s of random-noise excitation
+IDENT_DURATION = 120.0    # s of random noise: the 2 Hz mode spans 9 LPM lines (>= 8)
 IDENT_NOISE_V = 1e-3      # V rms of white noise added to each sensor record
 IDENT_ORDERS = {"acc": (6, 5), "gauge": (6, 4)}  # (poles, zeros) of the fits
 IDENT_BAND_HZ = (0.5, 40.0)  # Hz, the lines fitted
@@ -423,6 +423,7 @@ def section_identification(out: Path, duration: float = IDENT_DURATION,
     # the same calls as `fsms frf` and `fsms identify` on that file
     identified: dict[str, list[dict]] = {}
     fit_percent = {}
+    fit_warnings: dict[str, list[str]] = {}
     for s in SENSORS:
         fig_no = {"pot": 5, "acc": 6, "gauge": 7}[s]
         png = out / f"fig{fig_no}_{s}_frf.png"
@@ -434,6 +435,7 @@ def section_identification(out: Path, duration: float = IDENT_DURATION,
                                   fmax=IDENT_BAND_HZ[1], plot=png)
             identified[s] = d["modes"]
             fit_percent[s] = d["fit_percent"]
+            fit_warnings[s] = d["warnings"]
             lo, hi = IDENT_BAND_HZ
             caption = (f"Fig. {fig_no}: measured FRF {s} / Va with the identified model "
                        f"({npol} poles, {nzer} zeros, {lo:g}-{hi:g} Hz)")
@@ -457,7 +459,8 @@ def section_identification(out: Path, duration: float = IDENT_DURATION,
         "rig": "unitau", "data": data.name, "fs_hz": fs, "duration_s": duration,
         "excitation": exc.config(), "sensor_noise_V": IDENT_NOISE_V,
         "band_hz": list(IDENT_BAND_HZ), "orders": {k: list(v) for k, v in IDENT_ORDERS.items()},
-        "fit_percent": fit_percent, "matched": matched, "model_hz": ref,
+        "fit_percent": fit_percent, "warnings": fit_warnings, "matched": matched,
+        "model_hz": ref,
         "commands": {s: f"fsms identify {data.name} --input Va --output {s} --poles "
                         f"{IDENT_ORDERS[s][0]} --zeros {IDENT_ORDERS[s][1]} --fmin "
                         f"{IDENT_BAND_HZ[0]:g} --fmax {IDENT_BAND_HZ[1]:g}"
@@ -476,6 +479,7 @@ def section_identification(out: Path, duration: float = IDENT_DURATION,
            f"{data.name}. FRFs and rational fits are what `fsms frf` and `fsms identify` give "
            "on that file (fsms.identify.frf_file, identify_file); modes with 90 % intervals:"),
         _table(["sensor", "f [Hz]", "90 % interval", "zeta", "90 % interval"], rows),
+        *[_p(f"Warning ({s}): {w}") for s, ws in fit_warnings.items() for w in ws],
         _p("A pole pair far from the model's modes, or with an interval reaching zero "
            "damping, is the fit's spare order. The potentiometer FRF (a rigid-body integrator "
            "carrying a weak 25 Hz pair) is shown without a fit: a rational fit of pot / Va "

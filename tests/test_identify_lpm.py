@@ -218,8 +218,9 @@ def test_noise_free_record_gets_the_noise_floor():
 
 
 def test_lpm_warns_when_a_mode_spans_too_few_lines():
-    # the 3 Hz mode's half-power bandwidth is 2 zeta f = 0.16 Hz: 3.2 lines of a 20 s
-    # record, 32 lines of a 200 s one; the short record's damping comes out high
+    # the 3 Hz mode's half-power bandwidth is 2 zeta f = 0.16 Hz: 3.3 lines of a 20 s
+    # record, 33 of a 200 s one; from a large initial state the short record's transient
+    # biases the damping high even through the LPM kernel
     s = np.log(0.995 * np.exp(2j * np.pi * 0.03)) * FS
     zeta = -s.real / abs(s)
     fits = {}
@@ -229,7 +230,7 @@ def test_lpm_warns_when_a_mode_spans_too_few_lines():
                          fmin=0.5, fmax=12)
     (short,) = fits[2_000].info["warnings"]
     assert re.search(r"the 2\.99\d* Hz mode .* spans 3\.\d lines of the 20 s record", short)
-    assert "record >= 4" in short  # 8 lines: 8 / 0.165 Hz = 48 s
+    assert "transient" in short and "record >= 24" in short  # 4 lines: 4 / 0.165 Hz
     m = fits[2_000].modes[0]
     assert m.zeta_ci[0] > zeta  # the bias it warns of: the interval misses the truth
     assert fits[20_000].info["warnings"] == ()
@@ -238,6 +239,29 @@ def test_lpm_warns_when_a_mode_spans_too_few_lines():
     u, y = _record(5, n=2_000, noise=0.002)
     assert fit_tf(estimate_frf(u, y, FS, nperseg=1000), 3, 2, discrete=True, fmin=0.5,
                   fmax=12).info["warnings"] == ()
+
+
+def test_lpm_kernel_removes_the_flattening_of_a_sharp_mode():
+    # r = 0.999: 2 zeta f = 0.032 Hz, 3.2 lines of a 100 s record from rest, 20 dB noise.
+    # Fitted to the LPM estimates directly the damping comes out ~5 % high (and warned at
+    # 8 lines); through the LPM's own kernel (the default) the flattening is modelled
+    p = 0.999 * np.exp(2j * np.pi * 0.03)
+    a = np.real(np.poly([p, np.conj(p), 0.5]))
+    zeta = -np.log(p).real / abs(np.log(p))
+    ratio = {False: [], "auto": []}
+    warned = {False: 0, "auto": 0}
+    for seed in range(6):
+        u = np.random.default_rng([seed, 0]).standard_normal(10_000)
+        y = sg.lfilter(B_NUM * 0.2, a, u)
+        y = y + 0.1 * np.std(y) * np.random.default_rng([seed, 1]).standard_normal(y.size)
+        frf = estimate_frf(u, y, FS, estimator="LPM")
+        for leak in ratio:
+            fit = fit_tf(frf, 3, 2, discrete=True, fmin=0.5, fmax=12, leakage=leak)
+            ratio[leak].append(fit.modes[0].zeta / zeta)
+            warned[leak] += len(fit.info["warnings"])
+    assert np.mean(ratio[False]) > 1.025
+    assert np.mean(ratio["auto"]) == pytest.approx(1.0, abs=0.015)
+    assert warned == {False: 6, "auto": 6}  # 3.2 lines: under both limits
 
 
 def test_identify_cli_prints_the_resolution_warning(capsys, tmp_path):
@@ -251,7 +275,7 @@ def test_identify_cli_prints_the_resolution_warning(capsys, tmp_path):
             "2", "--discrete", "--fmin", "0.5", "--fmax", "12"]
     assert main(args) in (0, None)
     out = capsys.readouterr().out
-    assert re.search(r"^warning: the 2\.99\d* Hz mode .* record >= 4\d", out, re.M)
+    assert re.search(r"^warning: the 2\.99\d* Hz mode .* record >= 2\d", out, re.M)
     assert main(args + ["--json"]) in (0, None)
     (w,) = json.loads(capsys.readouterr().out)["warnings"]
     assert "spans 3." in w

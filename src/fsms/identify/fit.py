@@ -134,11 +134,14 @@ class _Model:
 
     def __init__(self, n_pairs: int, n_real: int, nb: int, m0: int, discrete: bool,
                  fit_delay: bool, fixed_delay: float, x: np.ndarray, w: np.ndarray,
-                 kernel: np.ndarray | None = None):
+                 kernel: np.ndarray | None = None, gather: np.ndarray | None = None):
         self.n_pairs, self.n_real, self.nb, self.m0 = n_pairs, n_real, nb, m0
         self.discrete, self.fit_delay, self.fixed_delay = discrete, fit_delay, fixed_delay
-        self.x, self.w = x, w  # x, w may be 2-D (kernel offsets x lines)
-        self.kernel = kernel
+        # x, w: the lines, or 2-D (kernel offsets x lines) for a shared (Welch) kernel, or
+        # the DFT lines the per-line (LPM) kernel reaches, with ``gather`` (offsets x lines)
+        # indexing into them: overlapping windows evaluate each line once
+        self.x, self.w = x, w
+        self.kernel, self.gather = kernel, gather
         self.xpow = np.stack([x ** (j + m0) for j in range(nb)]) if nb else np.zeros(
             (0,) + x.shape)
         self.n_par = nb + 2 * n_pairs + n_real + int(fit_delay)
@@ -184,7 +187,7 @@ class _Model:
         E = self.delay_factor(tau)
         G = N / D * E
         if not jac:
-            return G if self.kernel is None else self.kernel @ G
+            return G if self.kernel is None else self._smooth(G)
         J = np.empty((self.n_par,) + self.x.shape, complex)
         J[: self.nb] = self.xpow / D * E
         k = self.nb
@@ -195,8 +198,17 @@ class _Model:
         if self.fit_delay:
             J[k] = (-1j * self.w * G) if self.discrete else (-self.x * G)
         if self.kernel is not None:
-            return self.kernel @ G, np.einsum("j,pjk->pk", self.kernel, J)
+            return self._smooth(G), self._smooth(J)
         return G, J
+
+    def _smooth(self, G):
+        """The estimator's kernel applied over the last axes: shared (Welch) or per line."""
+        if self.gather is None:
+            return np.tensordot(G, self.kernel, axes=([-2], [0]))
+        out = 0
+        for r in range(self.kernel.shape[0]):
+            out = out + self.kernel[r] * G[..., self.gather[r]]
+        return out
 
     def polys(self, p):
         """Numerator and denominator polynomials in x (highest first)."""
@@ -346,6 +358,15 @@ def _sandwich(Jr: np.ndarray, rho: tuple[float, ...], K: int,
     return M
 
 
+def _lpm_lines(lp: dict, f: np.ndarray) -> np.ndarray:
+    """Indices of the lines ``f`` (Hz) among an LPM FRF's own lines."""
+    lf = np.asarray(lp["f"])
+    idx = np.clip(np.searchsorted(lf, f - 0.5 * lp["df"]), 0, lf.size - 1)  # nearest
+    if not np.allclose(lf[idx], f, rtol=1e-12, atol=1e-9 * lp["df"]):
+        raise ValueError("the FRF lines do not match its LPM weights")
+    return idx
+
+
 def _lpm_covariance(lp: dict, f: np.ndarray, i: int, J: np.ndarray,
                     sig: np.ndarray) -> np.ndarray:
     """``J' Cov(e) J`` for an LPM FRF: its errors are ``G_k - G = w_k . V(window_k)``.
@@ -355,10 +376,7 @@ def _lpm_covariance(lp: dict, f: np.ndarray, i: int, J: np.ndarray,
     ``j`` (independent, circular, variance ``s_j**2``), the stacked real residual
     projections have covariance ``Re(H diag(s**2) H^H) / 2``.
     """
-    lf = np.asarray(lp["f"])
-    idx = np.clip(np.searchsorted(lf, f), 0, lf.size - 1)
-    if not np.allclose(lf[idx], f, rtol=1e-12, atol=1e-9 * lp["df"]):
-        raise ValueError("the FRF lines do not match its LPM weights")
+    idx = _lpm_lines(lp, f)
     w, start = np.asarray(lp["weights"])[idx], np.asarray(lp["start"])[idx]
     m = w.shape[1]
     j0 = int(start.min())
@@ -486,7 +504,20 @@ def _ml_start(roots, b, x, Hc, sig, nb, m0, discrete, stable, delay, tau_int, fr
     use_kernel = (leakage is True or leakage == "auto") and win is not None
     if leakage is True and win is None:
         raise ValueError("leakage=True needs a Welch FRF that records its window")
-    if use_kernel:
+    lp = frf.info.get("lpm") if isinstance(frf.info, dict) else None
+    if (leakage is True or leakage == "auto") and lp is not None and "kernel" in lp:
+        # the LPM estimate is linear in the data: E[G_k] = sum_r kernel[k, r] G(j_k + r)
+        # smooths a resonance narrower than the window; fit the model through it
+        idx = _lpm_lines(lp, w / (2 * np.pi))
+        m = np.asarray(lp["kernel"]).shape[1]
+        jg = np.asarray(lp["start"])[idx][None, :] + np.arange(m)[:, None]
+        j0 = int(jg.min())
+        wg = 2 * np.pi * float(lp["df"]) * np.arange(j0, int(jg.max()) + 1)
+        xg = np.exp(1j * wg * dt) if discrete else 1j * wg / ws
+        model = _Model(len(pairs), len(reals), nb, m0, discrete, delay is True,
+                       tau_int if delay is not True else 0.0, xg, wg,
+                       np.asarray(lp["kernel"])[idx].T, jg - j0)
+    elif use_kernel:
         off_hz, cw = _window_kernel(np.asarray(win), frf.fs)
         wg = w[None, :] + 2 * np.pi * off_hz[:, None]
         xg = np.exp(1j * wg * dt) if discrete else 1j * wg / ws
@@ -538,10 +569,12 @@ def fit_tf(frf, n_poles: int, n_zeros: int, *, output: int | str = 0,
     level : float
         Confidence level of the modes' intervals.
     leakage : 'auto' or bool
-        Compare the model, smoothed by the Welch window's spectral kernel ``|W|**2``, with a
-        Welch FRF (the expected value of H1 for broadband input) instead of the bare model:
-        removes the leakage bias of sharp resonances.  'auto': when the FRF records its
-        window.
+        Compare the model smoothed the way the estimator smooths the data with the FRF,
+        instead of the bare model: for a Welch FRF by the window's spectral kernel
+        ``|W|**2`` (the expected value of H1 for broadband input), for an LPM FRF by its
+        own linear operator (``E[G_k] = sum_r w_k(r) U(k + r) G(k + r)``, the input's
+        actual DFT included).  Removes the bias of resonances narrower than the window.
+        'auto': when the FRF records its window or LPM weights.
     sigma_smooth : int
         Running-median length (lines) applied to Welch variances before weighting.
     covariance : {'auto', 'jackknife', 'sandwich', 'lpm'}
@@ -766,40 +799,51 @@ def fit_tf(frf, n_poles: int, n_zeros: int, *, output: int | str = 0,
                  tuple(modes), np.real_if_close(real_poles),
                  p, cov, tuple(names), fitp, G - H, w, chi2, converged, method, level,
                  {"sk_iterations": n_it, "sk_converged": sk_conv, "w_scale": ws,
-                  "sigma": sig, "warnings": resolution_warnings(modes, frf)})
+                  "sigma": sig,
+                  "warnings": resolution_warnings(modes, frf, model.gather is not None)})
 
 
 #: half-power bandwidths (2 zeta f) narrower than this many DFT lines of an LPM FRF bias the
-#: damping up: on the unitau 2 Hz mode (zeta 0.018) +15 % at 2.3 lines, +2.4 % at 4.5,
-#: +0.4 % at 6.8, < 0.1 % from 9 (benchmarks/bench_identify_unitau.py, docs/bench-identify)
+#: damping up when the model is fitted to the LPM estimates directly (``leakage=False``):
+#: unitau's 2 Hz mode (zeta 0.018) +15 % at 2.3 lines, +2.4 % at 4.5, +0.4 % at 6.8, < 0.1 %
+#: from 9; through the LPM's kernel (the default) +1.8 %, +0.5 %, -0.1 %
+#: (benchmarks/bench_identify_resolution.py, docs/bench-identify.md)
 LPM_MIN_LINES = 8.0
+#: ... and through the kernel, where what is left is the transient's non-polynomial part on
+#: records that are short against the decay (a 3 Hz IIR mode from rest, 20 s: +2.3 % at
+#: 3.3 lines, +7 % at 1.6)
+LPM_KERNEL_MIN_LINES = 4.0
 
 
-def resolution_warnings(modes, frf, min_lines: float = LPM_MIN_LINES) -> tuple[str, ...]:
+def resolution_warnings(modes, frf, kernel: bool = True) -> tuple[str, ...]:
     """Modes too sharp for an LPM FRF's resolution, as one message each.
 
-    The local polynomials span ``2n + 1`` lines: a resonance whose half-power bandwidth
-    ``2 zeta f`` covers fewer than ``min_lines`` lines is flattened and its damping comes out
-    too high (the interval, wide on such short records, may or may not reach the truth:
-    on a 20 dB record of unitau's 2 Hz mode +15 % bias with 85 % coverage at 2.3 lines, on a
-    low-noise one it misses).  Welch FRFs are fitted through
-    the window's leakage kernel and whole-period DFTs have no leakage: no warning for those.
+    The local polynomials span ``2n + 1`` lines: fitted directly, a resonance whose
+    half-power bandwidth ``2 zeta f`` covers fewer than :data:`LPM_MIN_LINES` lines is
+    flattened and its damping comes out too high; fitted through the LPM's kernel
+    (``kernel=True``, what ``fit_tf`` does by default) the flattening is modelled and only
+    records shorter than :data:`LPM_KERNEL_MIN_LINES` lines per bandwidth are flagged (the
+    transient).  The interval may or may not reach the truth.  Welch FRFs are fitted through
+    the window's leakage kernel and whole-period DFTs have no leakage: no warning there.
     """
     lp = getattr(frf, "info", {}).get("lpm") if getattr(frf, "method", "") == "lpm" else None
     if not lp:
         return ()
-    df, T = float(lp["df"]), 1.0 / float(lp["df"])
+    df = float(lp["df"])
+    limit = LPM_KERNEL_MIN_LINES if kernel else LPM_MIN_LINES
     out = []
     for m in modes:
-        lines = 2 * m.zeta * m.f_hz / df
-        if 0 < lines < min_lines:
-            need = min_lines / (2 * m.zeta * m.f_hz)
+        bw = 2 * m.zeta * m.f_hz
+        lines = bw / df
+        if 0 < lines < limit:
+            why = ("the LPM's transient term may bias its damping high (a 3 Hz IIR mode: "
+                   "+2.3 % at 3.3 lines)" if kernel else
+                   "fitted directly to the LPM, its damping is likely biased high (unitau's "
+                   "2 Hz mode: +15 % at 2.3 lines, +2.4 % at 4.5; fit with leakage='auto')")
             out.append(f"the {m.f_hz:.4g} Hz mode (zeta {m.zeta:.3g}) spans {lines:.1f} "
-                       f"lines of the {T:.4g} s record's LPM FRF (half-power bandwidth "
-                       f"{2 * m.zeta * m.f_hz:.3g} Hz, lines {df:.3g} Hz apart): its damping "
-                       f"is likely biased high (unitau's 2 Hz mode: +15 % at 2.3 lines, "
-                       f"+2.4 % at 4.5); record >= {need:.3g} s "
-                       f"(or --nperseg for Welch with the leakage model)")
+                       f"lines of the {1 / df:.4g} s record's LPM FRF (half-power bandwidth "
+                       f"{bw:.3g} Hz, lines {df:.3g} Hz apart): {why}; record >= "
+                       f"{limit / bw:.3g} s")
     return tuple(out)
 
 

@@ -619,7 +619,11 @@ def _lpm(u: np.ndarray, Y: np.ndarray, fs: float, order: int, half_width: int | 
     f = k_lines * df
     info = {"lpm": {"order": R, "half_width": n, "dof": q, "df": df, "n_samples": N,
                     "f": _ro(f), "k": _ro(k_lines, int), "start": _ro(start, int),
-                    "weights": _ro(wts, complex), "noise_var": _ro(s2s),
+                    "weights": _ro(wts, complex),
+                    # E[G_k] = sum_r kernel[k, r] G(line start_k + r) for a model G: what
+                    # the fit compares the estimate with (the LPM's own smoothing of G)
+                    "kernel": _ro(wts * U[start[:, None] + idx_m], complex),
+                    "noise_var": _ro(s2s),
                     "noise_var_raw": _ro(s2), "valid": _ro(ok, bool),
                     "lines_inflated": n_inflated}}
     Gxx = suu * 2 / (fs * N)

@@ -378,7 +378,7 @@ def section_simulation(out: Path, zeta: float = SIM_ZETA, deflection: float = SI
 
 
 IDENT_RATE_HZ = 500.0     # sampling rate of the identification record
-IDENT_DURATION = 120.0    # s of random noise: the 2 Hz mode spans 9 LPM lines (>= 8)
+IDENT_DURATION = 120.0    # s of random noise: 9 lines in the 2 Hz mode's half-power band
 IDENT_NOISE_V = 1e-3      # V rms of white noise added to each sensor record
 IDENT_ORDERS = {"acc": (6, 5), "gauge": (6, 4)}  # (poles, zeros) of the fits
 IDENT_BAND_HZ = (0.5, 40.0)  # Hz, the lines fitted

@@ -123,12 +123,14 @@ def main(argv=None) -> int:
     if a.set == "unitau":
         what = ("the acceptance-1 unitau records (fsms simulator, VirtualPlant, 20 dB SNR on "
                 "the gauge, 300 s), Welch (15 s Hann) and LPM FRFs of each")
-        why = ("LSCF needs averaged FRFs: its least squares are unweighted, and on the raw "
-               "LPM lines (no averaging, each line as noisy as one DFT) it finds no pole near "
-               "the 2 Hz mode (seed 1: nearest poles at 4-12 Hz with zeta 0.14-0.19 for "
-               "orders 20, 40 and 60 and with every 5th or 20th line). On the Welch FRF it "
-               "finds both modes, with the window's leakage in its 2 Hz numbers; fsms models "
-               "the leakage on Welch FRFs, and the LPM FRF has none.")
+        why = ("On the Welch FRF LSCF finds both modes, with the window's leakage in its "
+               "2 Hz numbers (fsms models the leakage). On the LPM lines it finds both too, "
+               "but its unweighted least squares, with each line as noisy as one DFT, leave "
+               "zeta biased low by percents and f2 off by ~15 of fsms's standard deviations; "
+               "fsms weights each line by its LPM noise variance and fits through the LPM's "
+               "kernel. (The session-3 run found no LSCF pole near 2 Hz on the LPM lines; the "
+               "LPM has since dropped unexcited lines and floored its noise variance, the "
+               "likely cause, not isolated.)")
     else:
         what = "analytic 2-mode system (2 / 26 Hz, zeta 0.018), 20 dB output noise, Welch H1"
         why = ("LSCF fits the Welch FRF as it is, so the window's leakage (which widens the "

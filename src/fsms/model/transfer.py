@@ -82,8 +82,11 @@ def servo_transfer() -> ServoTransfer:
         Ai[:, col] = rhs
         return Ai.det(method="berkowitz") / det
 
-    joint_rate = sp.factor(sp.cancel(s * cramer(0)))
-    modal = sp.factor(sp.cancel(cramer(1)))
+    # cancel only: sp.factor of these multivariate rationals (Wang's algorithm) took 1.4 s
+    # in most processes and over 30 s, once 20 min, in about one in ten (the run-to-run
+    # order of sympy's internals); the coefficients below carry the readable structure
+    joint_rate = sp.cancel(s * cramer(0))
+    modal = sp.cancel(cramer(1))
     M_rr, M_rf, M_ff, K_ff, c_f, c_r, b = (S[k] for k in ("M_rr", "M_rf", "M_ff", "K_ff", "c_f",
                                                           "c_r", "b"))
     coeffs = {

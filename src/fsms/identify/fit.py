@@ -500,32 +500,30 @@ def _ml_start(roots, b, x, Hc, sig, nb, m0, discrete, stable, delay, tau_int, fr
         lo.append(0.0)
         hi.append(np.inf)
         names.append("tau")
-    win = frf.info.get("window") if isinstance(frf.info, dict) else None
-    use_kernel = (leakage is True or leakage == "auto") and win is not None
+    # the model as the estimator sees it: smoothed by the Welch window's kernel, or by the
+    # LPM's own per-line operator (E[G_k] = sum_r kernel[k, r] G(j_k + r): the LPM estimate
+    # is linear in the data and flattens a resonance narrower than its window)
+    info = frf.info if isinstance(frf.info, dict) else {}
+    win, lp = info.get("window"), info.get("lpm")
+    smooth = leakage is True or leakage == "auto"
+    kernel = gather = None
     if leakage is True and win is None:
         raise ValueError("leakage=True needs a Welch FRF that records its window")
-    lp = frf.info.get("lpm") if isinstance(frf.info, dict) else None
-    if (leakage is True or leakage == "auto") and lp is not None and "kernel" in lp:
-        # the LPM estimate is linear in the data: E[G_k] = sum_r kernel[k, r] G(j_k + r)
-        # smooths a resonance narrower than the window; fit the model through it
+    if smooth and lp is not None and "kernel" in lp:
         idx = _lpm_lines(lp, w / (2 * np.pi))
-        m = np.asarray(lp["kernel"]).shape[1]
-        jg = np.asarray(lp["start"])[idx][None, :] + np.arange(m)[:, None]
+        kernel = np.asarray(lp["kernel"])[idx].T
+        jg = np.asarray(lp["start"])[idx][None, :] + np.arange(kernel.shape[0])[:, None]
         j0 = int(jg.min())
-        wg = 2 * np.pi * float(lp["df"]) * np.arange(j0, int(jg.max()) + 1)
-        xg = np.exp(1j * wg * dt) if discrete else 1j * wg / ws
-        model = _Model(len(pairs), len(reals), nb, m0, discrete, delay is True,
-                       tau_int if delay is not True else 0.0, xg, wg,
-                       np.asarray(lp["kernel"])[idx].T, jg - j0)
-    elif use_kernel:
-        off_hz, cw = _window_kernel(np.asarray(win), frf.fs)
+        wg, gather = 2 * np.pi * float(lp["df"]) * np.arange(j0, int(jg.max()) + 1), jg - j0
+    elif smooth and win is not None:
+        off_hz, kernel = _window_kernel(np.asarray(win), frf.fs)
         wg = w[None, :] + 2 * np.pi * off_hz[:, None]
-        xg = np.exp(1j * wg * dt) if discrete else 1j * wg / ws
-        model = _Model(len(pairs), len(reals), nb, m0, discrete, delay is True,
-                       tau_int if delay is not True else 0.0, xg, wg, cw)
+    if kernel is None:
+        xg, wg = x, w
     else:
-        model = _Model(len(pairs), len(reals), nb, m0, discrete, delay is True,
-                       tau_int if delay is not True else 0.0, x, w)
+        xg = np.exp(1j * wg * dt) if discrete else 1j * wg / ws
+    model = _Model(len(pairs), len(reals), nb, m0, discrete, delay is True,
+                   tau_int if delay is not True else 0.0, xg, wg, kernel, gather)
     p0 = np.clip(np.array(p0, float), np.array(lo) + 1e-15, np.array(hi) - 1e-15)
     if delay is not True:
         model.fixed_delay = tau_int
@@ -826,7 +824,7 @@ def resolution_warnings(modes, frf, kernel: bool = True) -> tuple[str, ...]:
     transient).  The interval may or may not reach the truth.  Welch FRFs are fitted through
     the window's leakage kernel and whole-period DFTs have no leakage: no warning there.
     """
-    lp = getattr(frf, "info", {}).get("lpm") if getattr(frf, "method", "") == "lpm" else None
+    lp = frf.info.get("lpm") if frf.method == "lpm" else None
     if not lp:
         return ()
     df = float(lp["df"])

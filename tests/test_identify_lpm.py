@@ -262,6 +262,9 @@ def test_lpm_kernel_removes_the_flattening_of_a_sharp_mode():
     assert np.mean(ratio[False]) > 1.025
     assert np.mean(ratio["auto"]) == pytest.approx(1.0, abs=0.015)
     assert warned == {False: 6, "auto": 6}  # 3.2 lines: under both limits
+    # leakage=True asks for the kernel: the LPM's, not an error for want of a window
+    assert fit_tf(frf, 3, 2, discrete=True, fmin=0.5, fmax=12, leakage=True).modes[0].zeta \
+        == pytest.approx(ratio["auto"][-1] * zeta, rel=1e-9)
 
 
 def test_identify_cli_prints_the_resolution_warning(capsys, tmp_path):

@@ -507,8 +507,6 @@ def _ml_start(roots, b, x, Hc, sig, nb, m0, discrete, stable, delay, tau_int, fr
     win, lp = info.get("window"), info.get("lpm")
     smooth = leakage is True or leakage == "auto"
     kernel = gather = None
-    if leakage is True and win is None:
-        raise ValueError("leakage=True needs a Welch FRF that records its window")
     if smooth and lp is not None and "kernel" in lp:
         idx = _lpm_lines(lp, w / (2 * np.pi))
         kernel = np.asarray(lp["kernel"])[idx].T
@@ -518,6 +516,9 @@ def _ml_start(roots, b, x, Hc, sig, nb, m0, discrete, stable, delay, tau_int, fr
     elif smooth and win is not None:
         off_hz, kernel = _window_kernel(np.asarray(win), frf.fs)
         wg = w[None, :] + 2 * np.pi * off_hz[:, None]
+    elif leakage is True:
+        raise ValueError("leakage=True needs a Welch FRF that records its window, or an LPM "
+                         "FRF")
     if kernel is None:
         xg, wg = x, w
     else:

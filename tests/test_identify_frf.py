@@ -124,3 +124,17 @@ def test_bad_input(kw, fragment):
     kw.setdefault("nperseg", 32)
     with pytest.raises(ValueError, match=fragment):
         estimate_frf(kw.pop("u"), kw.pop("y"), 10.0, **kw)
+
+
+@pytest.mark.parametrize("estimator", ["H1", "H2", "Hv", "LPM"])
+@pytest.mark.parametrize("where", [0, 5000, 9999])  # first segment, middle, unused tail
+@pytest.mark.parametrize("bad", [np.nan, np.inf])
+def test_non_finite_sample_anywhere_is_named(estimator, where, bad):
+    # Welch finds it in the spectra of its segments (no separate pass); 9999 lies after the
+    # last segment (18 segments of 1024 samples at half overlap end at sample 9728)
+    rng = np.random.default_rng(9)
+    u, y = rng.standard_normal(10_000), rng.standard_normal((2, 10_000))
+    y[1, where] = bad
+    kw = {} if estimator == "LPM" else {"nperseg": 1024}
+    with pytest.raises(ValueError, match="output has 1 NaN/inf samples"):
+        estimate_frf(u, y, 100.0, estimator=estimator, **kw)

@@ -259,7 +259,14 @@ def _line_correlation(w: np.ndarray, lags: int = 3) -> tuple[float, ...]:
     return tuple(out)
 
 
-def _as_signals(u, ys, what: str = "input") -> tuple[np.ndarray, np.ndarray]:
+def _check_finite(u: np.ndarray, Y: np.ndarray) -> None:
+    for name, arr in (("input", u), ("output", Y)):
+        # a sum is NaN/inf when any sample is (or on overflow): one cheap pass, then count
+        if not np.isfinite(np.sum(arr)) and not np.isfinite(arr).all():
+            raise ValueError(f"{name} has {int((~np.isfinite(arr)).sum())} NaN/inf samples")
+
+
+def _as_signals(u, ys, check_finite: bool = True) -> tuple[np.ndarray, np.ndarray]:
     u = np.asarray(u, dtype=float)
     if u.ndim != 1:
         raise ValueError(f"the input must be 1-D; got shape {u.shape}")
@@ -269,10 +276,8 @@ def _as_signals(u, ys, what: str = "input") -> tuple[np.ndarray, np.ndarray]:
             Y = Y.T
         else:
             raise ValueError(f"outputs have {Y.shape[-1]} samples, the input has {u.size}")
-    for name, arr in (("input", u), ("output", Y)):
-        # a sum is NaN/inf when any sample is (or on overflow): one cheap pass, then count
-        if not np.isfinite(np.sum(arr)) and not np.isfinite(arr).all():
-            raise ValueError(f"{name} has {int((~np.isfinite(arr)).sum())} NaN/inf samples")
+    if check_finite:
+        _check_finite(u, Y)
     if u.min() == u.max():
         raise ValueError("the input channel is constant: it excites nothing, no FRF can be "
                          "estimated")
@@ -329,6 +334,11 @@ def _spectra(u: np.ndarray, Y: np.ndarray, w: np.ndarray, noverlap: int, detrend
     gxy = np.zeros((n_groups, n_out, n_f), complex)
 
     def do_groups(gs) -> None:
+        # a non-finite sample (inf - inf) is reported by the caller, not warned about here
+        with np.errstate(invalid="ignore", over="ignore"):
+            _do_groups(gs)
+
+    def _do_groups(gs) -> None:
         buf = np.empty((chunk, nperseg))
         fu, fy = (np.empty((chunk, n_f), complex) for _ in range(2))  # FFT outputs, reused
         for g in gs:
@@ -347,8 +357,13 @@ def _spectra(u: np.ndarray, Y: np.ndarray, w: np.ndarray, noverlap: int, detrend
     else:
         from concurrent.futures import ThreadPoolExecutor
 
-        with ThreadPoolExecutor(n_threads) as ex:
-            list(ex.map(do_groups, [range(t, n_groups, n_threads) for t in range(n_threads)]))
+        # the calling thread takes half the groups itself: its core is the one already
+        # running (after single-threaded work the other core starts cold; two fresh workers
+        # and a waiting caller measured 13 % slower, docs/bench-identify.md)
+        with ThreadPoolExecutor(1) as ex:
+            other = ex.submit(do_groups, range(1, n_groups, 2))
+            do_groups(range(0, n_groups, 2))
+            other.result()
     Gxx, Gyy, Gxy = gxx.sum(0), gyy.sum(0), gxy.sum(0)
     groups = {"counts": np.diff(bounds), "Gxx": gxx * scale, "Gyy": gyy * scale,
               "Gxy": gxy * scale}
@@ -693,7 +708,10 @@ def estimate_frf(u, y, fs: float, *, estimator: str = "H1", window="hann",
     """
     fs = check_fs(fs)
     estimator = canonical_estimator(estimator)
-    u, Y = _as_signals(u, y)
+    welch = estimator != "LPM" and not periodic and period is None
+    # Welch: a NaN/inf sample shows in the spectra of its segments, checked there (saves a
+    # pass over the data, ~7 % of the estimate)
+    u, Y = _as_signals(u, y, check_finite=not welch)
     n_out = Y.shape[0]
     names = tuple(output_names) if output_names is not None else tuple(
         f"y{i}" for i in range(n_out)) if n_out > 1 else ("y",)
@@ -731,6 +749,12 @@ def estimate_frf(u, y, fs: float, *, estimator: str = "H1", window="hann",
         Gxx, Gyy, Gxy, n_seg, groups = _spectra(u, Y, w, noverlap,
                                         detrend if detrend not in (None, "none") else False,
                                         fs)
+        used = (n_seg - 1) * (nperseg - noverlap) + nperseg  # samples after it: unused
+        if not (np.isfinite(Gxx).all() and np.isfinite(Gyy).all()
+                and np.isfinite(u[used:]).all() and np.isfinite(Y[:, used:]).all()):
+            _check_finite(u, Y)
+            raise ValueError("the spectra overflow (samples near the float range): scale "
+                             "the data")
         if np.all(Gxx[1:] <= 1e-300):
             raise ValueError("the input channel has no power: it excites nothing")
         H, coh = _estimate(Gxx, Gyy, Gxy, estimator)

@@ -91,6 +91,16 @@ def test_time_column_and_units(tmp_path):
     assert rec.signal("eps")[0] == pytest.approx(1e-6)
 
 
+@pytest.mark.parametrize("header", ["x", "gauge [V]", "tip_acc"])
+def test_single_column_csv(tmp_path, header):
+    # one column has no delimiter for the sniffer to find (a decay for `fsms damping`)
+    p = tmp_path / "one.csv"
+    p.write_text(header + "\n" + "".join(f"{v:.17g}\n" for v in np.linspace(-1, 1, 50)))
+    rec = read_record(p, fs=10.0)
+    assert len(rec.names) == 1 and rec.signal(rec.names[0]).size == 50
+    assert rec.signal(rec.names[0])[0] == -1.0
+
+
 @pytest.mark.parametrize("content, fs, fragment", [
     ("u,y\n1,2\nnan,3\n4,5\n", 1.0, "channel 'u' has 1 NaN/inf samples (first at sample 1)"),
     ("t,u\n0,1\n0.1,2\n0.25,3\n0.3,4\n", None, "not uniformly sampled"),
@@ -113,10 +123,13 @@ def test_missing_column_and_corrupted_uff(tmp_path):
     p = tmp_path / "bad.uff"
     write_record(_rec(), p)
     raw = p.read_bytes()
-    p.write_bytes(raw[: len(raw) // 3])
-    with pytest.raises(DataError, match="cannot read UFF file|no UFF 58") as e:
-        read_record(p)
-    assert "\n" not in str(e.value)
+    # cut inside the first dataset, and inside the second (pyuff alone then returns the
+    # first channel only, as if the file had one)
+    for frac in (0.1, 1 / 3, 0.6, 0.9, 0.999):
+        p.write_bytes(raw[: int(len(raw) * frac)])
+        with pytest.raises(DataError, match="cannot read UFF file|no UFF 58") as e:
+            read_record(p)
+        assert "\n" not in str(e.value)
     with pytest.raises(DataError, match="unknown data format"):
         read_record(tmp_path / "x.xlsx")
 

@@ -138,3 +138,11 @@ def test_non_finite_sample_anywhere_is_named(estimator, where, bad):
     kw = {} if estimator == "LPM" else {"nperseg": 1024}
     with pytest.raises(ValueError, match="output has 1 NaN/inf samples"):
         estimate_frf(u, y, 100.0, estimator=estimator, **kw)
+
+
+def test_spectra_overflow_is_named_not_returned():
+    # finite samples whose squares overflow: a clear error, not inf/NaN in the FRF
+    rng = np.random.default_rng(10)
+    u = rng.standard_normal(8192) * 1e160
+    with pytest.raises(ValueError, match="spectra overflow"):
+        estimate_frf(u, u.copy(), 100.0, nperseg=1024)

@@ -218,7 +218,10 @@ def _read_csv(path: Path, fs: float | None, time_column: str | None) -> Record:
     lines = [ln for ln in text.splitlines() if ln.strip() and not ln.lstrip().startswith("#")]
     if not lines:
         raise DataError(f"{where}empty file")
-    dialect = csv.Sniffer().sniff(lines[0], delimiters=",;\t ") if len(lines[0]) else csv.excel
+    try:  # header and data rows together: "gauge [V]" over plain numbers is one column
+        dialect = csv.Sniffer().sniff("\n".join(lines[:20]), delimiters=",;\t ")
+    except csv.Error:  # no delimiter common to the lines: a single column
+        dialect = csv.excel
     header = next(csv.reader([lines[0]], dialect))
     try:
         [float(h) for h in header]
@@ -370,6 +373,7 @@ def read_uff58(path: Path) -> list[dict]:
     """All type-58 datasets of a UFF file (pyuff dicts), or a one-line :class:`DataError`."""
     pyuff = _pyuff()
     where = f"{Path(path).name}: "
+    _check_uff_end(Path(path), where)
     try:
         uff = pyuff.UFF(str(path))
         types = list(uff.get_set_types())
@@ -388,6 +392,22 @@ def read_uff58(path: Path) -> list[dict]:
         if "data" not in s or "x" not in s or len(s["data"]) != len(s["x"]):
             raise DataError(f"{where}cannot read UFF file (incomplete dataset 58)")
     return sets
+
+
+def _check_uff_end(path: Path, where: str) -> None:
+    """A UFF file ends with the ``-1`` line that closes its last dataset; pyuff silently drops
+    a dataset cut short, so a file truncated after a whole dataset would read as fewer
+    channels (\"column 'y' not found\") instead of as damaged."""
+    try:
+        with open(path, "rb") as fh:
+            fh.seek(0, 2)
+            fh.seek(max(0, fh.tell() - 64))
+            tail = fh.read().rstrip()
+    except OSError:
+        return  # pyuff reports a missing / unreadable file
+    if tail and not tail.endswith(b"-1"):
+        raise DataError(f"{where}cannot read UFF file (it ends inside a dataset: truncated "
+                        "or damaged)")
 
 
 def _read_uff(path: Path, fs: float | None, time_column: str | None) -> Record:

@@ -359,17 +359,18 @@ def _spectra(u: np.ndarray, Y: np.ndarray, w: np.ndarray, noverlap: int, detrend
 
         # the calling thread takes half the groups itself: its core is the one already
         # running (after single-threaded work the other core starts cold; two fresh workers
-        # and a waiting caller measured 13 % slower, docs/bench-identify.md)
+        # and a waiting caller measured 13 % slower, docs/decisions.md ID9)
         with ThreadPoolExecutor(1) as ex:
             other = ex.submit(do_groups, range(1, n_groups, 2))
             do_groups(range(0, n_groups, 2))
             other.result()
-    Gxx, Gyy, Gxy = gxx.sum(0), gyy.sum(0), gxy.sum(0)
-    groups = {"counts": np.diff(bounds), "Gxx": gxx * scale, "Gyy": gyy * scale,
-              "Gxy": gxy * scale}
-    Gxx *= scale / n_seg
-    Gyy *= scale / n_seg
-    Gxy *= scale / n_seg
+    with np.errstate(invalid="ignore", over="ignore"):
+        Gxx, Gyy, Gxy = gxx.sum(0), gyy.sum(0), gxy.sum(0)
+        groups = {"counts": np.diff(bounds), "Gxx": gxx * scale, "Gyy": gyy * scale,
+                  "Gxy": gxy * scale}
+        Gxx *= scale / n_seg
+        Gyy *= scale / n_seg
+        Gxy *= scale / n_seg
     return Gxx, Gyy, Gxy, n_seg, groups
 
 

@@ -28,7 +28,9 @@ METHODS = ("logdec", "hilbert", "nls", "pencil")
 
 
 def decay(modes, T=20.0, pre=1.0, seed=0, snr_db=20.0) -> np.ndarray:
-    rng = np.random.default_rng([seed, 44])
+    """Exact damped sinusoids (impulse responses) after pre-trigger noise; SNR on the RMS
+    (tests/test_identify_decay.py uses these records too)."""
+    rng = np.random.default_rng(seed)
     t = np.arange(int(T * FS)) / FS
     x = np.zeros_like(t)
     for A, f, z in modes:

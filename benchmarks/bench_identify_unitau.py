@@ -1,13 +1,14 @@
 """Acceptance 1 of the identification issue on the fsms simulator (unitau rig).
 
-    python benchmarks/bench_identify_unitau.py [--seeds 50] [--T 300] [--jobs 2]
+    python benchmarks/bench_identify_unitau.py [--seeds 400] [--T 300] [--jobs 2]
         [--estimator lpm|welch] [--poles 4] [--zeros 8] [--plant virtual|linear]
         [--first-seed 0] [--cache DIR] [--out docs/bench-identify-unitau.md]
         [--section bench_identify_unitau]
 
 Per seed: random V_a (white Gaussian, band-limited to 0.3-60 Hz by an FFT mask, 0.1 V rms:
-small, linear regime), the nonlinear unitau plant with servo and sensor chain stepped by
-:class:`fsms.realtime.daq.virtual.VirtualPlant` (RK4 sub-steps of 1/10 kHz, V_a held for
+small; the nonlinearity still shifts f2 by -0.3 predicted sd and nothing else by more than
+0.07, bench_identify_amplitude.py), the nonlinear unitau plant with servo and sensor chain
+stepped by :class:`fsms.realtime.daq.virtual.VirtualPlant` (RK4 sub-steps of 1/10 kHz, V_a held for
 1/fs, gauge voltage read at the end of each period), one record per seed from rest;
 independent Gaussian noise on the gauge output at 20 dB SNR (noise std = std(gauge) / 10).
 ``--plant linear`` replaces the simulator by the exact zero-order-hold discretization of
@@ -23,7 +24,10 @@ previous pipeline (Hann segments of ``--seg`` s, jackknife intervals).
 
 Truth: the poles of ``fsms.linear.transfer_function(model, 'Va', 'gauge')`` (2.080 Hz,
 zeta 0.0181; 25.11 Hz, zeta 0.0179).  Acceptance: every seed within 0.5 % (frequency) and
-10 % (damping) of the truth for both modes; 90 % interval coverage 80-98 % per parameter.
+10 % (damping) of the truth for both modes; 90 % interval coverage 80-98 % per parameter,
+counted over all the study's seeds (400 by default, 8x the issue's 50: a 50-seed count
+scatters by +-4.5 points: an exact 90 % interval falls outside 80-98 % in 1 of 70 such
+counts, one that covers 88 % in 1 of 30; the table shows each block of 50 too).
 
 Simulated records are cached in ``--cache`` (npz per seed) so fits can be redone cheaply.
 """
@@ -59,17 +63,18 @@ def truth() -> np.ndarray:
     return np.array([modes[0]["f_hz"], modes[0]["zeta"], modes[1]["f_hz"], modes[1]["zeta"]])
 
 
-def excitation(seed: int, n: int, fs: float) -> np.ndarray:
-    """Band-limited (F_LO-F_HI Hz) Gaussian V_a, VA_RMS V rms."""
+def excitation(seed: int, n: int, fs: float, va_rms: float = VA_RMS) -> np.ndarray:
+    """Band-limited (F_LO-F_HI Hz) Gaussian V_a, ``va_rms`` V rms."""
     rng = np.random.default_rng([seed, 0])
     U = np.fft.rfft(rng.standard_normal(n))
     f = np.fft.rfftfreq(n, 1 / fs)
     U[(f < F_LO) | (f > F_HI)] = 0.0
     u = np.fft.irfft(U, n)
-    return u * (VA_RMS / np.std(u))
+    return u * (va_rms / np.std(u))
 
 
-def simulate(seed: int, fs: float, T: float, substep_hz: float = 10000.0):
+def simulate(seed: int, fs: float, T: float, substep_hz: float = 10000.0,
+             va_rms: float = VA_RMS):
     """(V_a, noise-free gauge voltage, wall-clock s) of one record from rest."""
     from fsms.realtime.daq.virtual import VirtualPlant
 
@@ -80,7 +85,7 @@ def simulate(seed: int, fs: float, T: float, substep_hz: float = 10000.0):
     vp = _PLANT[key]
     vp.reset()
     n = int(round(T * fs))
-    va = excitation(seed, n, fs)
+    va = excitation(seed, n, fs, va_rms)
     y = np.zeros(n)
     t0 = time.perf_counter()
     for k in range(n):
@@ -88,7 +93,7 @@ def simulate(seed: int, fs: float, T: float, substep_hz: float = 10000.0):
     return va, y, time.perf_counter() - t0
 
 
-def simulate_linear(seed: int, fs: float, T: float):
+def simulate_linear(seed: int, fs: float, T: float, va_rms: float = VA_RMS):
     """(V_a, gauge, wall s): exact ZOH discretization of the linear plant, from rest."""
     import scipy.linalg as sl
     import scipy.signal as sg
@@ -100,22 +105,24 @@ def simulate_linear(seed: int, fs: float, T: float):
     n = A.shape[0]
     M = sl.expm(np.block([[A, B], [np.zeros((1, n + 1))]]) / fs)
     Ad, Bd = M[:n, :n], M[:n, n:]
-    va = excitation(seed, int(round(T * fs)), fs)
+    va = excitation(seed, int(round(T * fs)), fs, va_rms)
     t0 = time.perf_counter()
     # the gauge is read at the end of each hold period: y[k] = C x(k+1)
     y = sg.dlsim(sg.StateSpace(Ad, Bd, C @ Ad, C @ Bd, dt=1 / fs), va)[1][:, 0]
     return va, y, time.perf_counter() - t0
 
 
-def record(seed: int, fs: float, T: float, cache: Path | None, plant: str = "virtual"):
+def record(seed: int, fs: float, T: float, cache: Path | None, plant: str = "virtual",
+           va_rms: float = VA_RMS):
     """Cached :func:`simulate`; returns (va, gauge, sim wall s, cached?)."""
     if plant == "linear":
-        return (*simulate_linear(seed, fs, T), False)
-    path = None if cache is None else cache / f"unitau_s{seed}_fs{fs:g}_T{T:g}.npz"
+        return (*simulate_linear(seed, fs, T, va_rms), False)
+    amp = "" if va_rms == 0.1 else f"_A{va_rms:g}"  # 0.1 V: the cache's original name
+    path = None if cache is None else cache / f"unitau_s{seed}_fs{fs:g}_T{T:g}{amp}.npz"
     if path is not None and path.exists():
         d = np.load(path)
         return d["va"], d["y"], float(d["wall"]), True
-    va, y, wall = simulate(seed, fs, T)
+    va, y, wall = simulate(seed, fs, T, va_rms=va_rms)
     if path is not None:
         path.parent.mkdir(parents=True, exist_ok=True)
         np.savez(path, va=va, y=y, wall=wall)
@@ -155,16 +162,17 @@ def identify(seed: int, va, y, fs: float, seg: float | None = None, *,
 
 
 def _job(args):
-    seed, fs, T, seg, cache, plant, estimator, fit = args
-    va, y, wall, cached = record(seed, fs, T, cache, plant)
+    seed, fs, T, seg, cache, plant, estimator, fit, va_rms = args
+    va, y, wall, cached = record(seed, fs, T, cache, plant, va_rms)
     est, sd, ci = identify(seed, va, y, fs, seg, estimator=estimator, fit=fit)
     return seed, est, sd, ci, wall, cached
 
 
 def study(seeds, fs: float, T: float, seg: float, jobs: int = 1, cache: Path | None = None,
-          plant: str = "virtual", estimator: str = "lpm", fit: dict | None = None):
+          plant: str = "virtual", estimator: str = "lpm", fit: dict | None = None,
+          va_rms: float = VA_RMS):
     tv = truth()
-    tasks = [(s, fs, T, seg, cache, plant, estimator, fit) for s in seeds]
+    tasks = [(s, fs, T, seg, cache, plant, estimator, fit, va_rms) for s in seeds]
     if jobs > 1:
         with ProcessPoolExecutor(jobs) as ex:
             res = list(ex.map(_job, tasks))
@@ -179,7 +187,7 @@ def study(seeds, fs: float, T: float, seg: float, jobs: int = 1, cache: Path | N
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    ap.add_argument("--seeds", type=int, default=50)
+    ap.add_argument("--seeds", type=int, default=400)
     ap.add_argument("--first-seed", type=int, default=0)
     ap.add_argument("--fs", type=float, default=500.0)
     ap.add_argument("--T", type=float, default=300.0, help="record length per seed, s")

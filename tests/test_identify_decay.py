@@ -1,24 +1,15 @@
 """Free-decay damping (acceptance 4): zeta = 0.018 and 0.038 within 5 % at 20 dB SNR."""
 
+import sys
+from pathlib import Path
+
 import numpy as np
 import pytest
 
 from fsms.identify import damping_from_decay, detect_decay_start
 
-FS = 200.0
-
-
-def decay(modes, T=20.0, pre=1.0, seed=0, snr_db=20.0):
-    """Exact damped sinusoids (impulse responses) after pre-trigger noise; SNR on the RMS."""
-    rng = np.random.default_rng(seed)
-    t = np.arange(int(T * FS)) / FS
-    x = np.zeros_like(t)
-    for A, f, z in modes:
-        wn = 2 * np.pi * f
-        x += A * np.exp(-z * wn * t) * np.sin(wn * np.sqrt(1 - z * z) * t)
-    x = np.concatenate([np.zeros(int(pre * FS)), x])
-    sd = np.sqrt(np.mean(x**2)) / 10 ** (snr_db / 20)
-    return x + sd * rng.standard_normal(x.size)
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "benchmarks"))
+from bench_damping_cli import FS, decay  # noqa: E402
 
 
 @pytest.mark.parametrize("zeta", [0.018, 0.038])

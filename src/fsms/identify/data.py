@@ -397,7 +397,7 @@ def read_uff58(path: Path) -> list[dict]:
 def _check_uff_end(path: Path, where: str) -> None:
     """A UFF file ends with the ``-1`` line that closes its last dataset; pyuff silently drops
     a dataset cut short, so a file truncated after a whole dataset would read as fewer
-    channels (\"column 'y' not found\") instead of as damaged."""
+    channels ("column 'y' not found") instead of as damaged."""
     try:
         with open(path, "rb") as fh:
             fh.seek(0, 2)

@@ -750,7 +750,7 @@ def estimate_frf(u, y, fs: float, *, estimator: str = "H1", window="hann",
         Gxx, Gyy, Gxy, n_seg, groups = _spectra(u, Y, w, noverlap,
                                         detrend if detrend not in (None, "none") else False,
                                         fs)
-        used = (n_seg - 1) * (nperseg - noverlap) + nperseg  # samples after it: unused
+        used = (n_seg - 1) * (nperseg - noverlap) + nperseg  # the samples after: in no segment
         if not (np.isfinite(Gxx).all() and np.isfinite(Gyy).all()
                 and np.isfinite(u[used:]).all() and np.isfinite(Y[:, used:]).all()):
             _check_finite(u, Y)

@@ -21,6 +21,7 @@ import bench_identify_greybox as bench  # noqa: E402
 
 import fsms  # noqa: E402
 from fsms.identify import FRF, PhysicalFit, estimate_frf, fit_physical, parameter_paths  # noqa: E402
+from fsms.identify.physical import with_parameters  # noqa: E402
 
 SENSORS = ("pot", "acc", "gauge")
 
@@ -102,24 +103,66 @@ def test_interval_coverage_small_monte_carlo():
     assert 0.7 < np.std(z) < 1.3
 
 
-def test_product_parameters_are_flagged_not_silently_fitted():
+# start points of the optimiser: the rig's own E and I, and the same EI split two other
+# ways (the fit then ends at different points of the EI = const valley)
+START_POINTS = ((None, None), (5.2e10, 21.087 / 5.2e10), (8.9e10, 21.087 / 8.9e10))
+
+
+@pytest.mark.parametrize("blas_threads", [1, 2])
+@pytest.mark.parametrize("start", START_POINTS, ids=["nominal", "low-E", "high-E"])
+def test_product_parameters_are_flagged_not_silently_fitted(blas_threads, start):
     """E and I enter only as EI: the fit warns, the correlation is -1 and the intervals
-    are unbounded instead of a confident wrong answer."""
+    are unbounded instead of a confident wrong answer -- whatever the BLAS thread count
+    (summation order) and wherever along the EI = const valley the optimiser stops."""
+    from threadpoolctl import threadpool_limits
+
     rig, _ = bench.truth(("beam.EI",))
     frfs = exact_frfs(rig, np.arange(0.5, 40.0, 0.25), sensors=("gauge",))
-    with pytest.warns(RuntimeWarning, match="beam.E and beam.I are strongly correlated"):
-        res = fit_physical(bench.nominal(), frfs, {"beam.E": (5e10, 9e10),
-                                                    "beam.I": (1e-10, 1e-9)})
+    nominal = bench.nominal()
+    if start[0] is not None:
+        nominal = with_parameters(nominal, {"beam.E": start[0],
+                                                          "beam.I": start[1]})
+    with threadpool_limits(limits=blas_threads, user_api="blas"):
+        with pytest.warns(RuntimeWarning, match="beam.E and beam.I are strongly correlated"):
+            res = fit_physical(nominal, frfs, {"beam.E": (5e10, 9e10),
+                                               "beam.I": (1e-10, 1e-9)})
     assert res.corr[0, 1] < -0.999
     assert any("beam.EI" in w for w in res.warnings)
     assert np.all(res.std / res.values > 1)  # no claim of knowing either
+    assert np.all(res.ci[:, 0] == 0) and np.all(np.isinf(res.ci[:, 1]))
     # the product itself is determined
     assert res.values[0] * res.values[1] == pytest.approx(rig.beam.EI, rel=1e-6)
-    # a parameter the response does not depend on (the input is Va, not the base)
+
+
+def test_parameter_without_influence_is_flagged():
+    """A parameter the response does not depend on (the input is Va, not the base)."""
+    rig, _ = bench.truth(("beam.EI",))
+    frfs = exact_frfs(rig, np.arange(0.5, 40.0, 0.25), sensors=("gauge",))
     with pytest.warns(RuntimeWarning, match="macro.radius does not affect"):
         res = fit_physical(bench.nominal(), frfs, {"beam.EI": None,
                                                     "macro.radius": (0.0, 1.0)})
     assert np.isinf(res.std[1])
+    assert np.isfinite(res.std[0]) and res.std[0] < 0.01 * res.values[0]
+
+
+def test_rank_decision_is_scale_aware():
+    """The rank test sees column-scaled sensitivities: a well-determined parameter with a
+    tiny column (units) is resolved; an exact combination with a big one is not."""
+    from fsms.identify.greybox import _conditioned_covariance
+
+    rng = np.random.default_rng(0)
+    a, b = rng.standard_normal(200), rng.standard_normal(200)
+    J = np.column_stack([a, 1e-7 * b])  # independent, very different sensitivities
+    c = _conditioned_covariance(J, J.T @ J)
+    assert not c.unbounded.any() and np.all(np.isfinite(np.diag(c.cov)))
+    np.testing.assert_allclose(c.cov, np.linalg.inv(J.T @ J), rtol=1e-8)
+    # columns 2 and 3 act only through their sum (up to rounding in the Jacobian)
+    J3 = np.column_stack([a, 1e3 * b, 1e3 * b * (1 + 1e-12 * rng.standard_normal(200))])
+    c = _conditioned_covariance(J3, J3.T @ J3)
+    assert c.unbounded.tolist() == [False, True, True]
+    assert c.cov[1, 2] / np.sqrt(c.cov[1, 1] * c.cov[2, 2]) < -0.999
+    # the resolved parameter's variance is the sandwich's, untouched by the lost direction
+    assert c.cov[0, 0] == pytest.approx(1 / (a @ a - (a @ b) ** 2 / (b @ b)), rel=1e-9)
 
 
 @pytest.mark.parametrize("free, frfs_key, match", [

@@ -16,6 +16,7 @@ import math
 import warnings
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 from scipy.optimize import least_squares
@@ -164,13 +165,13 @@ def fit_greybox(model: Callable[[np.ndarray], object], frfs: FRF | Sequence[FRF]
     r = sol.fun
     dof = max(1, r.size - n_p)
     chi2 = float(r @ r / dof)
-    cov_q, insensitive, _ = _conditioned_covariance(np.asarray(sol.jac))
+    cond = _conditioned_covariance(np.asarray(sol.jac))
     D = sp.dtheta(q)  # d theta / d q
-    cov = cov_q * chi2 * np.outer(D, D)
+    cov = cond.cov * chi2 * np.outer(D, D)
     std = np.sqrt(np.clip(np.diag(cov), 0, None))
-    std[insensitive] = np.inf
     with np.errstate(invalid="ignore", divide="ignore"):
         corr = cov / np.outer(std, std)
+    std[cond.insensitive | cond.unbounded] = np.inf
     for msg in _strong_correlations(corr, names, 0.999):
         warnings.warn(f"fit_greybox: {msg}", RuntimeWarning, stacklevel=2)
     e_all = resid(q)
@@ -216,14 +217,40 @@ class _Search:
         return np.where(self.logp, self.theta(q), self.lin)
 
 
-def _conditioned_covariance(J: np.ndarray, mid: np.ndarray | None = None):
+# Rank of the column-scaled Jacobian: a singular value below RANK_RTOL x the largest is
+# taken as zero.  The Jacobians are central differences (step 1e-5 in the search
+# variables), accurate to roughly sqrt(eps) of their largest entries, and the sandwich
+# J' S J squares the singular values, so a direction below ~100 sqrt(eps) carries no
+# information that survives double precision: whatever its computed variance, it is noise
+# (the sign of a rounding-level eigenvalue, which BLAS threading and the optimiser's end
+# point along the valley decide).
+RANK_RTOL = 100 * math.sqrt(np.finfo(float).eps)  # ~1.5e-6
+# a parameter whose weight in an unresolved direction exceeds this moves along it freely
+LOADING_TOL = 1e-4
+
+
+class Conditioning(NamedTuple):
+    """What :func:`_conditioned_covariance` found: the covariance in the search variables,
+    parameters without influence, weak directions (for warnings) and parameters that lie
+    in a direction the data do not resolve at all (reported as unbounded)."""
+
+    cov: np.ndarray
+    insensitive: np.ndarray
+    null: np.ndarray
+    unbounded: np.ndarray
+
+
+def _conditioned_covariance(J: np.ndarray, mid: np.ndarray | None = None) -> Conditioning:
     """``(J'J)^-1 mid (J'J)^-1`` (``mid = J'J``: ``(J'J)^-1``) through an SVD of the
     column-scaled Jacobian, positive semi-definite by construction; columns without
-    influence are flagged (their rows NaN).  Returns (cov, insensitive, null) with
-    ``null`` the near-null directions of the scaled Jacobian (rows, over all columns).
+    influence are flagged (their rows NaN).  ``null`` holds the weak directions of the
+    scaled Jacobian (singular value < 1e-4 of the largest; rows over all columns).
 
-    A (near) null direction of J -- parameters that act only in combination -- keeps its
-    huge variance and a correlation of +-1 instead of being cut off as ``pinv`` would.
+    Directions below :data:`RANK_RTOL` are not resolved by the data: the sandwich is
+    formed on the resolved subspace only, and such a direction keeps the (huge) variance
+    of the plain inverse, so that its parameters show a correlation of +-1, and is flagged
+    in ``unbounded`` for every parameter with weight in it -- the same answer wherever
+    along the valley the optimiser stopped.
     """
     n = J.shape[1]
     cn = np.linalg.norm(J, axis=0)
@@ -231,21 +258,29 @@ def _conditioned_covariance(J: np.ndarray, mid: np.ndarray | None = None):
     ok = ~insensitive
     cov = np.full((n, n), np.nan)
     null = np.zeros((0, n))
+    unbounded = np.zeros(n, bool)
     if ok.any():
         Js = J[:, ok] / cn[ok]
         _, S, Vt = np.linalg.svd(Js, full_matrices=False)
         S = np.maximum(S, S[0] * 1e-14)
         L = (Vt.T / S) / cn[ok, None]  # (J'J)^-1 = L L'
+        lost = S < RANK_RTOL * S[0]
+        Vl = np.where(np.abs(Vt[lost]) > LOADING_TOL, Vt[lost], 0.0)
+        unbounded[ok] = np.any(Vl != 0, axis=0)
+        # a lost direction's variance goes to its own parameters only, not as rounding
+        # into the resolved ones
+        C_lost = (Vl.T / S[lost]) / cn[ok, None]
+        Lr = L[:, ~lost]
         if mid is None:
-            C = L
-        else:  # L L' mid L L' = (L L' R)(L L' R)' with mid = R R'
+            C = np.hstack([Lr, C_lost])
+        else:  # L L' mid L L' = (L L' R)(L L' R)' with mid = R R', on the resolved part
             lam, U = np.linalg.eigh(mid[np.ix_(ok, ok)])
-            C = (L @ L.T) @ (U * np.sqrt(np.clip(lam, 0, None)))
+            C = np.hstack([(Lr @ Lr.T) @ (U * np.sqrt(np.clip(lam, 0, None))), C_lost])
         cov[np.ix_(ok, ok)] = C @ C.T
         weak = S < 1e-4 * S[0]
         null = np.zeros((int(weak.sum()), n))
         null[:, ok] = Vt[weak]
-    return cov, insensitive, null
+    return Conditioning(cov, insensitive, null, unbounded)
 
 
 def _strong_correlations(corr: np.ndarray, names, threshold: float) -> list[str]:

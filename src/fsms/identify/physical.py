@@ -687,7 +687,8 @@ def fit_physical(params, frfs, free, *, input: str = "Va", q0=None,
         mid += _sandwich(Jb, dat.rho, K, v)
         chi2_num += float(np.sum(np.abs(g - hh) ** 2 / (sd**2 if raw is None else raw)))
     chi2 = chi2_num / max(1.0, n_lines - q.size / 2)
-    cov_q, insensitive, null = _conditioned_covariance(J, mid)
+    cond = _conditioned_covariance(J, mid)
+    cov_q, insensitive, null = cond.cov, cond.insensitive, cond.null
     scale = 1.0 if absolute_sigma else (max(1.0, chi2) if honest else chi2)
     cov_q = cov_q * scale
     jk = None if covariance == "sandwich" else _jackknife_steps(J, rows, data, G)
@@ -703,15 +704,16 @@ def fit_physical(params, frfs, free, *, input: str = "Va", q0=None,
     D = sp.dtheta(q)
     cov = cov_q * np.outer(D, D)
     sd_q = np.sqrt(np.clip(np.diag(cov_q), 0, None))
-    sd_q[insensitive] = np.inf
+    with np.errstate(invalid="ignore", divide="ignore"):
+        corr = cov_q / np.outer(sd_q, sd_q)
+    # unresolved directions: no interval, wherever along them the optimiser stopped
+    sd_q[insensitive | cond.unbounded] = np.inf
     std = sd_q * D
     z = float(norm.ppf(0.5 + level / 2) if not math.isfinite(dof) else
               student_t.ppf(0.5 + level / 2, dof))
     with np.errstate(over="ignore", invalid="ignore"):  # unidentified: (0, inf)
         ci = np.column_stack([np.where(logp, theta * np.exp(-z * sd_q), theta - z * std),
                               np.where(logp, theta * np.exp(z * sd_q), theta + z * std)])
-    with np.errstate(invalid="ignore", divide="ignore"):
-        corr = cov_q / np.outer(sd_q, sd_q)
     corr[insensitive, :] = np.nan
     corr[:, insensitive] = np.nan
     np.fill_diagonal(corr, 1.0)

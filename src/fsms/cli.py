@@ -829,6 +829,11 @@ def tune_cmd(params: str = typer.Option("table1", "--params", "-p", help=PARAMS_
         lo, hi = float(gains.min()), float(gains.max())
         gains = np.sort(np.random.default_rng(seed).uniform(lo, hi, int(random)))
     rig = load_rig(params, modes=modes, formulation=formulation)
+    from .model.jit import available
+
+    if not available():  # the engines still run, as Python
+        typer.echo("fsms tune: numba is not in use (not installed, or FSMS_JIT=0): the batch "
+                   "engines run as Python, much slower (pip install numba)", err=True)
     from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
 
     with Progress(TextColumn("fsms tune"), BarColumn(), TextColumn(

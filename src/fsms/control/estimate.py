@@ -12,20 +12,12 @@ from __future__ import annotations
 from collections.abc import Mapping, Sequence
 
 import numpy as np
-from scipy.linalg import expm, solve_discrete_are
+from scipy.linalg import solve_discrete_are
 
+from ..lti import zoh as discretize  # the name fsms.control.design imports
 from ..model.compile import NumericModel
 
 __all__ = ["KalmanObserver", "discretize"]
-
-
-def discretize(A: np.ndarray, B: np.ndarray, dt: float) -> tuple[np.ndarray, np.ndarray]:
-    """Zero-order-hold discretization (exact, by the block matrix exponential)."""
-    n, m = B.shape
-    blk = np.zeros((n + m, n + m))
-    blk[:n, :n], blk[:n, n:] = A, B
-    e = expm(blk * dt)
-    return e[:n, :n], e[:n, n:]
 
 
 class KalmanObserver:

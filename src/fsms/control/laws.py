@@ -28,9 +28,12 @@ from scipy.linalg import eigh
 
 from ..model.compile import NumericModel
 from .base import Controller
+from .dls import dls_inverse, home_projector
 from .estimate import KalmanObserver
 
 __all__ = ["CouplingDamping", "ReactionNullSpace", "StateFeedback", "locked_modes"]
+
+_dls = dls_inverse  # its former name here (tests/test_control.py)
 
 
 def locked_modes(model: NumericModel, q_home) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -41,18 +44,6 @@ def locked_modes(model: NumericModel, q_home) -> tuple[np.ndarray, np.ndarray, n
     M_ff, K_ff = M[nl:, nl:], np.asarray(model.K)[nl:, nl:]
     lam, phi = eigh(K_ff, M_ff)
     return np.sqrt(np.clip(lam, 0, None)), phi, M_ff
-
-
-def _dls(C: np.ndarray, eps: float) -> tuple[np.ndarray, bool]:
-    """Singularity-robust inverse of C (d x n_joints): the exact pseudo-inverse while the
-    smallest singular value s_min of C stays above ``eps``, damped least squares with
-    lambda^2 = eps^2 (1 - (s_min / eps)^2) below it (variable damping, so the law is exact
-    away from the singularity and bounded at it)."""
-    CCt = C @ C.T
-    smin = float(np.sqrt(max(np.min(np.linalg.eigvalsh(CCt)), 0.0)))
-    lam2 = 0.0 if smin >= eps else eps**2 * (1.0 - (smin / eps) ** 2)
-    inv = C.T @ np.linalg.inv(CCt + lam2 * np.eye(C.shape[0]))
-    return inv, smin < eps
 
 
 class _StateSource:
@@ -171,16 +162,14 @@ class CouplingDamping(Controller):
         """The law's joint rate (velocity form) or acceleration (other forms)."""
         m, nl = self.model, self.model.n_links
         M, C = self._coupling(q)
-        Cinv, singular = _dls(C, self.lam)
+        Cinv, singular = dls_inverse(C, self.lam)
         self.status = "singular coupling: damped least squares" if singular else ""
         eta = self.phi_d.T @ M[nl:, nl:] @ q[nl:]
         # Slow regulation to the home angle (the drift of Fig. 4).  With a redundant arm it
         # acts in the null space of the coupling; with as many damped modes as joints there
         # is no null space and it acts directly, at a rate k_home far below the beam modes so
         # that its reaction hardly undoes the damping.
-        P = np.eye(nl) - Cinv @ C
-        if np.allclose(P, 0.0, atol=1e-9):
-            P = np.eye(nl)
+        P = home_projector(Cinv, C)
         err = q[:nl] - self.q_home
         if self.form == "velocity":
             rate = Cinv @ (self.g * eta) - self.k_home * (P @ err)
@@ -278,7 +267,7 @@ class ReactionNullSpace(CouplingDamping):
     def joint_command(self, q, qd):
         nl = self.model.n_links
         M, C = self._coupling(q)
-        Cinv, singular = _dls(C, self.lam)
+        Cinv, singular = dls_inverse(C, self.lam)
         self.status = "singular coupling: damped least squares" if singular else ""
         eta = self.phi_d.T @ M[nl:, nl:] @ q[nl:]
         damp = Cinv @ (self.g * eta)

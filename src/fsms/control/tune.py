@@ -11,8 +11,10 @@ the joint (rate, acceleration, torque) in every engine.  Per gain the draws are 
 peaks of joint travel, rate, acceleration and torque, the largest saturated fraction --
 and the best feasible gain (all ``constraints`` met by the worst draw) is reported.
 
-The batch is cut into chunks; chunks run on the local cores (numba threads) or, with a
-scheduler address, as tasks on an existing Dask cluster.
+The batch is cut into chunks; chunks run on the local cores (``workers`` threads, default
+numba's thread count) or, with a scheduler address, as tasks on an existing Dask cluster.
+Without numba (not installed, or ``FSMS_JIT=0``) the engines run as Python: the same
+numbers, some hundred times slower.
 """
 
 from __future__ import annotations
@@ -37,6 +39,7 @@ from .batch import (
     perturbed,
     simulate_batch,
 )
+from .batch.engine import default_threads
 
 __all__ = ["parse_constraints", "parse_grid", "parse_limits", "parse_uncertainty", "tune"]
 
@@ -238,20 +241,13 @@ def tune(params: Params, *, gains, n_draws: int = 1, uncertainty: str | None = N
                 if progress:
                     progress(k, len(pieces))
         else:
-            import numba
-
-            old = numba.get_num_threads()
-            if workers:
-                numba.set_num_threads(min(int(workers), numba.config.NUMBA_NUM_THREADS))
-            try:
-                for k, (a, b) in enumerate(pieces, 1):
-                    res = simulate_batch(sys_, g_all[a:b], d_all[a:b], duration=duration,
-                                         dt=dt, engine=engine, limits=lims)
-                    results[a:b] = np.column_stack([res.metrics[m] for m in METRICS])
-                    if progress:
-                        progress(k, len(pieces))
-            finally:
-                numba.set_num_threads(old)
+            threads = default_threads() if not workers else int(workers)
+            for k, (a, b) in enumerate(pieces, 1):
+                res = simulate_batch(sys_, g_all[a:b], d_all[a:b], duration=duration, dt=dt,
+                                     engine=engine, limits=lims, threads=threads)
+                results[a:b] = np.column_stack([res.metrics[m] for m in METRICS])
+                if progress:
+                    progress(k, len(pieces))
     finally:
         if own_client is not None:
             own_client.close()

@@ -34,6 +34,7 @@ from dataclasses import dataclass, field, fields, replace
 
 import numpy as np
 
+from ..lti import zoh
 from .frf import FRF
 from .greybox import _conditioned_covariance, _Search, _strong_correlations
 
@@ -214,16 +215,6 @@ def _resolvent_rows(A: np.ndarray, b: np.ndarray, C: np.ndarray, s: np.ndarray) 
     return np.einsum("ij,jk->ik", C @ Z, X)
 
 
-def _zoh(A: np.ndarray, b: np.ndarray, dt: float) -> tuple[np.ndarray, np.ndarray]:
-    from scipy.linalg import expm
-
-    n = A.shape[0]
-    M = np.zeros((n + 1, n + 1))
-    M[:n, :n], M[:n, n] = A, b
-    E = expm(M * dt)
-    return E[:n, :n], E[:n, n]
-
-
 @dataclass
 class _Grid:
     """Where one sensor's model response is needed: lines (rad/s), kernel offsets, weights."""
@@ -278,7 +269,7 @@ class _PlantResponse:
         A, b = np.asarray(sys.A), np.asarray(sys.B)[:, self.i_in]
         C, d = np.asarray(sys.C)[self.rows], np.asarray(sys.D)[self.rows, self.i_in]
         if self.sampling == "zoh":
-            A, b = _zoh(A, b, self.dt)
+            A, b = zoh(A, b, self.dt)
         delay = params.sensors.delay
         out = []
         cache: dict[int, np.ndarray] = {}

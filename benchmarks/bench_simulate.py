@@ -118,7 +118,7 @@ def run(repeat: int, peer_repeat: int) -> dict:
     from scipy.integrate import solve_ivp
 
     from fsms import build_model, load_params
-    from fsms.model import jit
+    from fsms.jit import backend as jit
     from fsms.simulate import modal_damping, rhs_function, simulate, tip_deflection, tip_impulse
 
     res: dict = {"date": _dt.datetime.now().isoformat(timespec="seconds"),

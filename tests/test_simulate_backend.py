@@ -13,7 +13,7 @@ import numpy as np
 import pytest
 
 from fsms import build_model, linearize, load_params
-from fsms.model import jit
+from fsms.jit import backend, modules
 from fsms.simulate import BaseMotion, rhs_function, simulate, sweep
 from fsms.simulate import _backend as be
 
@@ -78,9 +78,9 @@ def test_kernels_are_cached_as_module_files():
     m = model("table1")
     mod = be.kernels(m)
     path = mod.__file__
-    assert os.path.dirname(path) == str(jit.jit_dir())
+    assert os.path.dirname(path) == str(modules.jit_dir())
     assert os.path.isfile(path)
-    if jit.available():
+    if backend.available():
         cached = os.listdir(os.path.join(os.path.dirname(path), "__pycache__"))
         stem = os.path.splitext(os.path.basename(path))[0]
         assert any(f.startswith(stem) and f.endswith(".nbi") for f in cached)
@@ -99,7 +99,7 @@ import json, sys
 {block}
 import numpy as np
 from fsms import build_model, load_params
-from fsms.model import jit
+from fsms.jit import backend as jit
 from fsms.simulate import simulate, sweep, tip_deflection
 m = build_model(load_params("table1").with_model(modes=2))
 res = simulate(m, 0.05, x0=tip_deflection(m, 0.01), torque=sweep(0.01, 1, 5, 0.05),

@@ -310,7 +310,7 @@ def load_kernel(source: str, prefix: str) -> ModuleType:
     mod = _MODULES.get(key)
     if mod is not None:
         return mod
-    from ..model.jit import jit_dir
+    from ..jit.modules import jit_dir
 
     name = f"{prefix}_{key}"
     path = jit_dir() / f"{name}.py"

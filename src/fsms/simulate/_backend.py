@@ -16,7 +16,7 @@ from types import ModuleType
 
 import numpy as np
 
-from ..model import jit
+from ..jit.modules import load_generated
 from ..model.compile import NumericModel, generate_source
 from ..model.derive import model_key
 
@@ -124,7 +124,7 @@ def kernel_source(model: NumericModel) -> str:
         "",
         "import numpy as np",
         "",
-        "from fsms.model.jit import njit",
+        "from fsms.jit.backend import njit",
         "from fsms.simulate._signals import eval_channels",
         "",
         f"# _signals.py {sig_hash}",
@@ -160,8 +160,7 @@ def kernels(model: NumericModel) -> ModuleType:
         return mod
     t0 = time.perf_counter()
     source = kernel_source(model)
-    path = jit.write_module("fsms_sim_" + key.replace("-", "_"), source)
-    mod = jit.load_module(path)
+    mod = load_generated("simulate", source, label=key)
     _MODULES[key] = mod
     LOAD_TIMES[key] = time.perf_counter() - t0
     return mod

@@ -14,7 +14,7 @@ import math
 
 import numpy as np
 
-from ..model.jit import njit
+from ..jit.backend import njit
 
 CONST, ZOH, LINEAR, PPOLY, PROFILE, CHIRP = 0, 1, 2, 3, 4, 5
 PROFILE_QUINTIC, PROFILE_CYCLOIDAL = 0, 1

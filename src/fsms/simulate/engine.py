@@ -36,7 +36,7 @@ from typing import Any
 import numpy as np
 
 from .. import __version__
-from ..model import jit
+from ..jit import backend as jit
 from ..model.compile import NumericModel
 from . import _backend as be
 from .result import SimulationResult

@@ -45,7 +45,7 @@ def plant_kernels(model) -> Any:
     Python without numba, or with ``FSMS_JIT=0``: same numbers, too slow for real time).
     """
     from ..model.derive import cache_dir
-    from ..model.jit import numba_module
+    from ..jit.backend import numba_module
 
     numba = numba_module()
     template = (resources.files(__package__) / "_plant_kernel.py").read_text("utf-8")

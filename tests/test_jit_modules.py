@@ -218,8 +218,9 @@ def test_kind_must_be_a_name(cache):
 
 _NOTICE = r"""
 import sys
-from fsms.jit.modules import load_generated
-mod = load_generated("test", sys.stdin.read(), label="unit structure")
+from fsms.jit import modules
+modules.NOTICE_DELAY_S = 0.0  # this tiny module compiles faster than the default delay
+mod = modules.load_generated("test", sys.stdin.read(), label="unit structure")
 print(mod.poly(1.0))
 """
 

@@ -129,25 +129,10 @@ _OUTPUT_UNITS = {"pot": "V", "acc": "V", "gauge": "V", "strain": "-", "tip": "m"
 
 
 def _output_rows(model: NumericModel, q0: np.ndarray, names: tuple[str, ...]):
-    """Linear maps of model outputs: y ~ Cq dq + Cqd dqd + Cqdd dqdd (central differences;
-    exact to rounding for the outputs that are linear in q, qd, qdd)."""
-    n = model.n
-    h = 1e-3
-    Cs = {k: np.zeros((len(names), n)) for k in ("q", "qd", "qdd")}
-    z = np.zeros(n)
-    for which in ("q", "qd", "qdd"):
-        for j in range(n):
-            e = np.zeros(n)
-            e[j] = h
-            args_p = {"q": q0.copy(), "qd": z.copy(), "qdd": z.copy()}
-            args_m = {"q": q0.copy(), "qd": z.copy(), "qdd": z.copy()}
-            args_p[which] = args_p[which] + e
-            args_m[which] = args_m[which] - e
-            yp = model.outputs(args_p["q"], args_p["qd"], args_p["qdd"])
-            ym = model.outputs(args_m["q"], args_m["qd"], args_m["qdd"])
-            for i, name in enumerate(names):
-                Cs[which][i, j] = (yp[name] - ym[name]) / (2 * h)
-    return Cs["q"], Cs["qd"], Cs["qdd"]
+    """Linear maps of model outputs about (q0, qd = qdd = 0, base at rest):
+    y ~ Cq dq + Cqd dqd + Cqdd dqdd, from the symbolic output Jacobians."""
+    J = model.output_jacobians(q0)
+    return tuple(np.array([J[name][k] for name in names]) for k in range(3))
 
 
 def plant(model: NumericModel, q0=None):

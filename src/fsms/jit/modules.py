@@ -50,6 +50,7 @@ _LOADED: dict[str, ModuleType] = {}
 _LIB_DIGESTS: dict[str, bytes] = {}
 _LOCK = threading.Lock()
 _DEFAULT_ESTIMATE_S = 30.0
+NOTICE_DELAY_S = 0.5  # a block that loads cached machine code is done before this
 
 
 # ------------------------------------------------------------------ hashing
@@ -247,12 +248,14 @@ def _execute(name: str, text: str, filename: str, *, cached: bool) -> ModuleType
     return mod
 
 
-def load_generated(kind: str, source: str, *, label: str | None = None) -> ModuleType:
+def load_generated(kind: str, source: str, *, label: str | None = None,
+                   disk: bool = True) -> ModuleType:
     """Import generated ``source`` as a module (written once to the cache, see above).
 
     ``kind`` names the family (``simulate``, ``plant``, ``batch``...): it starts the file
-    name.  ``label`` (e.g. the model structure) is what the compile notice names.  Loaded
-    once per process: a second call with the same source returns the same module.
+    name.  ``label`` (e.g. the model structure) is what the compile notice names.
+    ``disk=False`` executes it from memory (no file, no numba disk cache).  Loaded once per
+    process: a second call with the same source returns the same module.
     """
     if not kind.isidentifier():
         raise ValueError(f"kind must be an identifier, not {kind!r}")
@@ -263,7 +266,7 @@ def load_generated(kind: str, source: str, *, label: str | None = None) -> Modul
         if mod is not None:
             return mod
         text = _file_text(kind, source)
-        folder = jit_dir()
+        folder = jit_dir() if disk else None
         path = None
         written = True
         if folder is not None:
@@ -349,28 +352,34 @@ _ACTIVE = threading.local()
 
 
 @contextmanager
-def compile_notice(label: str, *, kind: str = "kernels", cold: bool = True):
-    """Tell the user on stderr that the block compiles kernels (when ``cold``, numba is in
-    use and ``FSMS_QUIET`` is not set); on a terminal the elapsed time ticks."""
+def compile_notice(label: str, *, kind: str = "kernels", cold: bool = True,
+                   delay: float | None = None):
+    """Tell the user on stderr that the block compiles kernels: when ``cold``, numba is in
+    use, ``FSMS_QUIET`` is not set and the block is still running after ``delay`` seconds
+    (default :data:`NOTICE_DELAY_S`: loading cached machine code is quicker).  On a terminal the elapsed time ticks."""
     if not cold or not backend.available() or _quiet() or getattr(_ACTIVE, "on", False):
         yield
         return
+    delay = NOTICE_DELAY_S if delay is None else delay
     stream = sys.stderr
     tty = bool(getattr(stream, "isatty", lambda: False)())
     head = f"fsms: compiling kernels for {label} (once, ~{_estimate(kind):.0f} s)..."
     t0 = time.monotonic()
     stop = threading.Event()
+    shown = threading.Event()
 
-    def tick():
-        while not stop.wait(1.0):
+    def tell():
+        if stop.wait(delay):
+            return
+        stream.write(head if tty else head + "\n")
+        stream.flush()
+        shown.set()
+        while tty and not stop.wait(1.0):
             stream.write(f"\r{head} {time.monotonic() - t0:.0f} s")
             stream.flush()
 
-    stream.write(head if tty else head + "\n")
-    stream.flush()
-    ticker = threading.Thread(target=tick, daemon=True) if tty else None
-    if ticker is not None:
-        ticker.start()
+    teller = threading.Thread(target=tell, daemon=True)
+    teller.start()
     _ACTIVE.on = True
     ok = False
     try:
@@ -379,11 +388,11 @@ def compile_notice(label: str, *, kind: str = "kernels", cold: bool = True):
     finally:
         _ACTIVE.on = False
         stop.set()
-        if ticker is not None:
-            ticker.join()
+        teller.join()
         elapsed = time.monotonic() - t0
-        end = f"done in {elapsed:.0f} s" if ok else "failed"
-        stream.write(f"\r{head} {end}\n" if tty else f"fsms: kernels for {label} {end}\n")
-        stream.flush()
-        if ok:
-            _record(kind, elapsed)
+        if shown.is_set():
+            end = f"done in {elapsed:.0f} s" if ok else "failed"
+            stream.write(f"\r{head} {end}\n" if tty else f"fsms: kernels for {label} {end}\n")
+            stream.flush()
+            if ok:
+                _record(kind, elapsed)

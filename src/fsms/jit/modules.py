@@ -356,7 +356,8 @@ def compile_notice(label: str, *, kind: str = "kernels", cold: bool = True,
                    delay: float | None = None):
     """Tell the user on stderr that the block compiles kernels: when ``cold``, numba is in
     use, ``FSMS_QUIET`` is not set and the block is still running after ``delay`` seconds
-    (default :data:`NOTICE_DELAY_S`: loading cached machine code is quicker).  On a terminal the elapsed time ticks."""
+    (default :data:`NOTICE_DELAY_S`: loading cached machine code is quicker).  On a
+    terminal the elapsed time ticks."""
     if not cold or not backend.available() or _quiet() or getattr(_ACTIVE, "on", False):
         yield
         return
@@ -392,7 +393,8 @@ def compile_notice(label: str, *, kind: str = "kernels", cold: bool = True,
         elapsed = time.monotonic() - t0
         if shown.is_set():
             end = f"done in {elapsed:.0f} s" if ok else "failed"
-            stream.write(f"\r{head} {end}\n" if tty else f"fsms: kernels for {label} {end}\n")
+            stream.write(f"\r{head} {end}\n" if tty
+                         else f"fsms: kernels for {label} {end}\n")
             stream.flush()
             if ok:
                 _record(kind, elapsed)

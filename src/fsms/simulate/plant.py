@@ -44,8 +44,8 @@ def plant_kernels(model) -> Any:
     ``numba.njit(cache=True)``, so only the first run of a structure compiles (plain
     Python without numba, or with ``FSMS_JIT=0``: same numbers, too slow for real time).
     """
-    from ..model.derive import cache_dir
     from ..jit.backend import numba_module
+    from ..model.derive import cache_dir
 
     numba = numba_module()
     template = (resources.files(__package__) / "_plant_kernel.py").read_text("utf-8")

@@ -86,14 +86,6 @@ def test_kernels_are_cached_as_module_files():
         assert any(f.startswith(stem) and f.endswith(".nbi") for f in cached)
 
 
-def test_flat_functions_reject_an_unexpected_source():
-    with pytest.raises(ValueError, match="lacks"):
-        be.flat_functions("def stiffness(p, out):\n    return out\n", 2)
-    bad = "def mass_matrix(q, p, out):\n    out[0, 0] = q[0] * 2\n    return out\n"
-    with pytest.raises(ValueError, match="unexpected line"):
-        be.flat_functions(bad, 1)
-
-
 _FALLBACK = r"""
 import json, sys
 {block}

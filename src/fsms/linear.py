@@ -12,9 +12,10 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.linalg import eig, eigh
+from scipy.linalg import eig
 
 from .model.compile import NumericModel
+from .model.damping import undamped_modes
 
 __all__ = ["JOINT_CONDITIONS", "LinearModel", "Modes", "linearize", "modes"]
 
@@ -98,8 +99,7 @@ def modes(model: NumericModel, q0=None, joints: str = "free") -> Modes:
     lin = linearize(model, q0, joints)
     n = len(lin.dofs)
     if not np.any(lin.D):
-        lam, vec = eigh(lin.K, lin.M)
-        omega = np.sqrt(np.clip(lam, 0.0, None))
+        omega, vec = undamped_modes(lin.K, lin.M)  # locked: the beam's locked modes
         zeta = np.zeros_like(omega)
     else:
         A, _ = lin.state_space()

@@ -24,23 +24,13 @@ from __future__ import annotations
 from collections.abc import Mapping
 
 import numpy as np
-from scipy.linalg import eigh
 
 from ..model.compile import NumericModel
+from ..model.damping import locked_modes  # re-exported: fsms.control.laws.locked_modes
 from .base import Controller
 from .estimate import KalmanObserver
 
 __all__ = ["CouplingDamping", "ReactionNullSpace", "StateFeedback", "locked_modes"]
-
-
-def locked_modes(model: NumericModel, q_home) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """(omega, Phi, M_ff) of the beam with the arm locked at ``q_home``; Phi^T M_ff Phi = I."""
-    q = np.concatenate([np.atleast_1d(np.asarray(q_home, float)), np.zeros(model.n_modes)])
-    M = model.mass_matrix(q)
-    nl = model.n_links
-    M_ff, K_ff = M[nl:, nl:], np.asarray(model.K)[nl:, nl:]
-    lam, phi = eigh(K_ff, M_ff)
-    return np.sqrt(np.clip(lam, 0, None)), phi, M_ff
 
 
 def _dls(C: np.ndarray, eps: float) -> tuple[np.ndarray, bool]:

@@ -22,6 +22,7 @@ from ..jit.modules import load_generated
 from ..params import Params
 from . import codegen
 from .basis import beam_constants
+from .damping import modal_damping
 from .derive import SymbolicModel, cache_dir, derive, model_key
 
 __all__ = ["NumericModel", "build_model", "generate_source", "parameter_vector"]
@@ -104,16 +105,6 @@ def parameter_vector(params: Params, names: list[str]) -> np.ndarray:
     return np.array([values[nm] for nm in names], dtype=float)
 
 
-def _modal_damping(mass: np.ndarray, stiffness: np.ndarray, zeta: float) -> np.ndarray:
-    """Viscous damping matrix giving ratio ``zeta`` to every mode of (mass, stiffness)."""
-    from scipy.linalg import eigh
-
-    lam, phi = eigh(stiffness, mass)  # mass-normalised: phi^T M phi = I
-    omega = np.sqrt(np.clip(lam, 0.0, None))
-    mp = mass @ phi
-    return mp @ np.diag(2.0 * zeta * omega) @ mp.T
-
-
 def _readonly(a: np.ndarray) -> np.ndarray:
     a = np.array(a, dtype=float)
     a.setflags(write=False)
@@ -160,17 +151,12 @@ class NumericModel:
     def _damping(self) -> np.ndarray:
         """Modal damping: every mode of the beam with the micro joints locked at q = 0 gets
         ``damping_ratio`` (what a user measures on the rig with the arm held still)."""
-        D = np.zeros((self.n, self.n))
-        nl = self.n_links
-        if self.params.model.formulation == "lumped":
-            lp = self.params.lumped
-            D[1, 1] = 2.0 * lp.damping_ratio * np.sqrt(lp.K_ff * lp.M_ff)
-            return D
-        zeta = self.params.beam.damping_ratio
-        if zeta > 0:
-            M_ff = self.mass_matrix(np.zeros(self.n))[nl:, nl:]
-            D[nl:, nl:] = _modal_damping(M_ff, np.asarray(self.K)[nl:, nl:], zeta)
-        return D
+        p = self.params
+        zeta = p.lumped.damping_ratio if p.model.formulation == "lumped" \
+            else p.beam.damping_ratio
+        if p.model.formulation != "lumped" and not zeta > 0:
+            return np.zeros((self.n, self.n))
+        return modal_damping(self, zeta)
 
     # -- terms of the equations -------------------------------------------------------
     def mass_matrix(self, q) -> np.ndarray:

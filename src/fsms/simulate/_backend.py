@@ -1,23 +1,23 @@
 """Per-model compiled kernels and the packed arrays they read.
 
-:func:`kernels` assembles the generated model source, a header of structure constants and
-the kernel template (``_kernels.py``) into one module file and imports it through
-:mod:`fsms.model.jit`.  :func:`pack` turns a model, joint modes and input signals into the
-two flat arrays (``cf`` floats, ``ci`` integers) every kernel takes.
+:func:`kernels` writes the structure's sizes and its model functions in flat form
+(:func:`fsms.model.codegen.flat_function`) followed by the kernel template
+(``_kernels.py``, unchanged) as one module, loaded by
+:func:`fsms.jit.modules.load_generated`.  :func:`pack` turns a model, joint modes and input
+signals into the two flat arrays (``cf`` floats, ``ci`` integers) every kernel takes.
 """
 
 from __future__ import annotations
 
-import hashlib
-import re
 import time
 from importlib import resources
 from types import ModuleType
 
 import numpy as np
 
-from ..jit.modules import load_generated
-from ..model.compile import NumericModel, generate_source
+from ..jit.modules import cold_functions, compile_notice, load_generated
+from ..model.codegen import flat_function
+from ..model.compile import NumericModel
 from ..model.derive import model_key
 
 J_TORQUE, J_LOCKED, J_PRESCRIBED, J_ACCEL, J_TORQUE_EXT = 0, 1, 2, 3, 4
@@ -26,129 +26,63 @@ FLAG_BASE_MOVING = 1
 FLAG_DAMPED = 2
 
 _MODULES: dict[str, ModuleType] = {}
-_MODEL_DECORATOR = "@njit(inline='always')"
-_CALLED_DECORATOR = '@njit(signature="int64(float64[::1], float64[::1])")'
 LOAD_TIMES: dict[str, float] = {}
 
-
-def _array_src(name: str, a: np.ndarray) -> str:
-    a = np.asarray(a, dtype=float)
-    return f"{name} = np.array({a.tolist()!r}, dtype=np.float64)"
-
-
-def _tableaus() -> str:
-    from scipy.integrate import DOP853, RK45
-
-    lines = [
-        _array_src("DOP_A", DOP853.A), _array_src("DOP_B", DOP853.B),
-        _array_src("DOP_C", DOP853.C), _array_src("DOP_E3", DOP853.E3),
-        _array_src("DOP_E5", DOP853.E5), _array_src("DOP_D", DOP853.D),
-        _array_src("DOP_AX", DOP853.A_EXTRA), _array_src("DOP_CX", DOP853.C_EXTRA),
-        _array_src("RK_A", RK45.A), _array_src("RK_B", RK45.B), _array_src("RK_C", RK45.C),
-        _array_src("RK_E", RK45.E), _array_src("RK_P", RK45.P),
-    ]
-    return "\n".join(lines)
+# where the generated functions' array arguments live in (cf, wk): the parameters at the
+# start of cf, the rest at the work-array offsets the template defines
+PLACES = {"q": ("wk", "W_QS"), "qd": ("wk", "W_QDS"), "qdd": ("wk", "W_QDD"),
+          "base": ("wk", "W_BASE"), "p": ("cf", None)}
+# model function -> (flat name, offset of its result in wk)
+FLAT = {"mass_matrix": ("mm_w", "W_M"), "velocity_terms": ("vt_w", "W_HV"),
+        "base_forcing": ("bf_w", "W_FB"), "outputs": ("out_w", "W_Y")}
+_INLINED = "@njit(inline='always')"
+# the called copies, for the cold paths, which would otherwise each carry another inlined
+# copy for LLVM to optimise
+_CALLED = {"mass_matrix": "mm_c", "outputs": "out_c"}
 
 
-def _model_source(model: NumericModel) -> str:
-    src = model._ns.get("__source__")
-    if src is None:
-        src = generate_source(model.symbolic)
-    return src
+def model_functions(model: NumericModel, decorator: str | None = None) -> list[str]:
+    """The model functions of :data:`FLAT` in flat form (``mm_w(cf, wk)``...)."""
+    fns = model.code.functions
+    return [flat_function(fns[k], name, PLACES, ("wk", off), decorator)
+            for k, (name, off) in FLAT.items()]
 
 
-# the array arguments of the generated functions and where their numbers live in (cf, wk)
-_ARG_PLACES = {"q": "wk[W_QS + {i}]", "qd": "wk[W_QDS + {i}]", "qdd": "wk[W_QDD + {i}]",
-               "base": "wk[W_BASE + {i}]", "p": "cf[{i}]"}
-_FLAT = {"mass_matrix": ("mm_w", "W_M"), "velocity_terms": ("vt_w", "W_HV"),
-         "base_forcing": ("bf_w", "W_FB"), "outputs": ("out_w", "W_Y")}
-_ARG_LINE = re.compile(r"^    (\w+) = (q|qd|qdd|base|p)\[(\d+)\]$")
-_OUT_LINE = re.compile(r"^    out\[(\d+)(?:, (\d+))?\] = (.*)$")
-
-
-def flat_functions(source: str, n: int) -> str:
-    """The model functions of ``source`` rewritten to read and write flat arrays.
-
-    ``def mass_matrix(q, p, out)`` becomes ``def mm_w(cf, wk)``: argument unpacking
-    ``q_r1 = q[0]`` reads ``wk[W_QS + 0]``, ``m_1 = p[0]`` reads ``cf[0]`` and
-    ``out[i, j] = ...`` writes ``wk[W_M + i * N + j]``.  Raises ValueError if the generated
-    source does not have the expected form (a change in fsms.model.compile)."""
-    blocks = source.split("\n\n\n")
-    found: dict[str, str] = {}
-    for block in blocks:
-        lines = block.strip("\n").split("\n")
-        head = re.match(r"^def (\w+)\((.*)\):$", lines[0])
-        if head is None or head.group(1) not in _FLAT:
-            continue
-        name = head.group(1)
-        new_name, target = _FLAT[name]
-        body = [f"def {new_name}(cf, wk):"]
-        for ln in lines[1:]:
-            m = _ARG_LINE.match(ln)
-            if m:
-                body.append(f"    {m.group(1)} = " + _ARG_PLACES[m.group(2)].format(i=m.group(3)))
-                continue
-            m = _OUT_LINE.match(ln)
-            if m and re.search(r"\b(q|qd|qdd|base|p|out)\[", m.group(3)):
-                raise ValueError(f"unexpected line in generated {name}: {ln!r}")
-            if m:
-                i, j, expr = m.group(1), m.group(2), m.group(3)
-                idx = f"{target} + {int(i) * n + int(j)}" if j is not None else f"{target} + {i}"
-                body.append(f"    wk[{idx}] = {expr}")
-                continue
-            if ln == "    return out":
-                body.append("    return 0")
-                continue
-            if re.search(r"\b(q|qd|qdd|base|p|out)\[", ln):
-                raise ValueError(f"unexpected line in generated {name}: {ln!r}")
-            body.append(ln)
-        found[name] = "\n".join(body)
-    missing = set(_FLAT) - set(found)
-    if missing:
-        raise ValueError(f"generated model source lacks {sorted(missing)}")
-    return "\n\n\n".join(found[k] for k in _FLAT)
-
-
-def kernel_source(model: NumericModel) -> str:
-    """The full text of the kernel module of ``model``'s structure."""
-    files = resources.files("fsms.simulate")
-    template = files.joinpath("_kernels.py").read_text("utf-8")
-    signals = files.joinpath("_signals.py").read_text("utf-8")
-    # the signal evaluator is imported, but its text is part of the hash of the module
-    # file, so a change there never reuses kernels compiled against an older version
-    sig_hash = hashlib.sha1(signals.encode()).hexdigest()[:12]
-    header = "\n".join([
-        "# generated by fsms.simulate._backend from fsms.model.compile's source and",
+def _generated_part(model: NumericModel) -> str:
+    s = model.spec
+    fns = model.code.functions
+    called = [flat_function(fns[k], name, PLACES, ("wk", FLAT[k][1]), "@njit")
+              for k, name in _CALLED.items()]
+    key = model_key(s.formulation, s.n_links, s.n_modes)
+    return "\n".join([
+        f"# generated by fsms.simulate._backend: the {key} part of the simulation kernels",
+        "# (model functions from fsms.model.codegen), followed by the template",
         "# fsms/simulate/_kernels.py; do not edit",
         "import math",
         "",
-        "import numpy as np",
-        "",
         "from fsms.jit.backend import njit",
-        "from fsms.simulate._signals import eval_channels",
         "",
-        f"# _signals.py {sig_hash}",
         f"N = {model.n}",
         f"NL = {model.n_links}",
         f"NM = {model.n_modes}",
         f"NP = {len(model.p)}",
         f"NOUT = {len(model.output_names)}",
         f"HAS_BASE = {bool(model.has_base_motion)!r}",
-        _tableaus(),
         "",
+        "",
+        "\n\n\n".join(model_functions(model, _INLINED) + called),
     ])
-    funcs = flat_functions(_model_source(model), model.n).split("\n\n\n")
-    # each model function twice: inlined into the right-hand side (the hot path), and as a
-    # called function (suffix _c) for the cold paths, which would otherwise each carry
-    # another inlined copy for LLVM to optimise
-    called = [f.replace("_w(cf, wk):", "_c(cf, wk):", 1) for f in funcs]
-    flat = "\n\n\n".join([_MODEL_DECORATOR + "\n" + f for f in funcs]
-                         + [_CALLED_DECORATOR + "\n" + f for f in called])
-    marker = "# @@MODEL_FUNCTIONS@@"
-    if marker not in template:  # pragma: no cover - a broken template
-        raise RuntimeError("kernel template lacks the model-functions marker")
-    head, tail = template.split(marker, 1)
-    return header + "\n\n" + head + "\n\n" + flat + "\n\n\n" + tail
+
+
+def kernel_source(model: NumericModel) -> str:
+    """The full text of the kernel module of ``model``'s structure."""
+    template = resources.files("fsms.simulate").joinpath("_kernels.py").read_text("utf-8")
+    return _generated_part(model) + "\n\n\n" + template
+
+
+def _label(model: NumericModel) -> str:
+    s = model.spec
+    return f"{s.formulation} {s.n_links}-link {s.n_modes}-mode"
 
 
 def kernels(model: NumericModel) -> ModuleType:
@@ -159,11 +93,18 @@ def kernels(model: NumericModel) -> ModuleType:
     if mod is not None:
         return mod
     t0 = time.perf_counter()
-    source = kernel_source(model)
-    mod = load_generated("simulate", source, label=key)
+    mod = load_generated("simulate", kernel_source(model), label=_label(model))
     _MODULES[key] = mod
     LOAD_TIMES[key] = time.perf_counter() - t0
     return mod
+
+
+def first_call(mod: ModuleType, model: NumericModel, *names: str):
+    """Context of a call of kernel functions ``names``: tells the user when numba compiles
+    them (the integrators compile on their first call, not at import)."""
+    cold = cold_functions(mod, names)
+    return compile_notice(f"{_label(model)} ({', '.join(cold)})",
+                          kind="simulate_" + "_".join(cold), cold=bool(cold))
 
 
 def pack(model: NumericModel, modes: np.ndarray, terms: list[tuple[int, int, np.ndarray]],

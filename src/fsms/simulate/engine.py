@@ -37,6 +37,7 @@ import numpy as np
 
 from .. import __version__
 from ..jit import backend as jit
+from ..jit.integrate import hermite_root
 from ..model.compile import NumericModel
 from . import _backend as be
 from .result import SimulationResult
@@ -149,6 +150,13 @@ class _Inputs:
         return any(f is not None for f in (self.torque_fn, self.accel_fn, self.motion_fn))
 
 
+def _signals_per_joint(value, nl: int, arg: str, what: str) -> tuple[list, list[bool]]:
+    """One Signal (or None) per joint from argument ``arg``, and which joints have one."""
+    sigs = [_as_signal(item, f"{what} of joint {j + 1}")
+            for j, item in enumerate(_per_joint(value, nl, arg))]
+    return sigs, [s is not None for s in sigs]
+
+
 def _inputs(model: NumericModel, joints, torque, prescribed, base) -> _Inputs:
     nl = model.n_links
     given_t = [False] * nl
@@ -179,11 +187,7 @@ def _inputs(model: NumericModel, joints, torque, prescribed, base) -> _Inputs:
             given_t = [True] * nl
             described["torque"] = f"callable {getattr(torque, '__name__', repr(torque))}"
         else:
-            for j, item in enumerate(_per_joint(torque, nl, "torque")):
-                s = _as_signal(item, f"torque of joint {j + 1}")
-                if s is not None:
-                    torque_sig[j] = s
-                    given_t[j] = True
+            torque_sig, given_t = _signals_per_joint(torque, nl, "torque", "torque")
 
     if prescribed is not None:
         if isinstance(prescribed, AccelerationLaw):
@@ -196,11 +200,8 @@ def _inputs(model: NumericModel, joints, torque, prescribed, base) -> _Inputs:
             described["prescribed"] = "motion function"
             given_p = [True] * nl
         else:
-            for j, item in enumerate(_per_joint(prescribed, nl, "prescribed")):
-                s = _as_signal(item, f"prescribed motion of joint {j + 1}")
-                if s is not None:
-                    presc_sig[j] = s
-                    given_p[j] = True
+            presc_sig, given_p = _signals_per_joint(prescribed, nl, "prescribed",
+                                                      "prescribed motion")
 
     if joints is None:
         modes = ["prescribed" if given_p[j] else "torque" if given_t[j] else "free"
@@ -519,10 +520,7 @@ def _run_adaptive_jit(K, code, cf, ci, x0, grid, tstops, rtol, atol, max_step, m
         Xc = np.zeros((te.size, x.size))
         args = (cf, ci, x, float(t_stop), float(grid[k1]), np.ascontiguousarray(te), tstops,
                 rtol, atol, h, max_step, max_steps - steps, lim, act, Xc, ev_t, ev_j)
-        if code == 2:
-            st, got, t_stop, ns, nr, nf, h, n_ev, y = K.run_rosenbrock(*args)
-        else:
-            st, got, t_stop, ns, nr, nf, h, n_ev, y = K.run_adaptive(code, *args)
+        st, got, t_stop, ns, nr, nf, h, n_ev, y = K.run_adaptive(code, *args)
         steps += ns
         rej += nr
         nfev += nf
@@ -537,6 +535,15 @@ def _run_adaptive_jit(K, code, cf, ci, x0, grid, tstops, rtol, atol, max_step, m
             prog.update(k1 / (n - 1))
     return _Run(X, filled, status, float(t_stop), steps=steps, rejected=rej, nfev=nfev,
                 events=events)
+
+
+def _rk4_step(f, t: float, x: np.ndarray, h: float) -> tuple[np.ndarray, np.ndarray]:
+    """One classical RK4 step of a Python right-hand side: (new state, first stage)."""
+    k1 = f(t, x)
+    k2 = f(t + h / 2, x + h / 2 * k1)
+    k3 = f(t + h / 2, x + h / 2 * k2)
+    k4 = f(t + h, x + h * k3)
+    return x + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4), k1
 
 
 def _run_python(K, method, cf, ci, x0, grid, tstops, rtol, atol, max_step, max_steps,
@@ -572,30 +579,15 @@ def _run_python(K, method, cf, ci, x0, grid, tstops, rtol, atol, max_step, max_s
                     return K.rhs_ext(cf, ci, tt, xx, u, calls.accel(tt, xx), True)
 
                 xold = x.copy()
-                k1 = f(ts, x)
-                k2 = f(ts + h / 2, x + h / 2 * k1)
-                k3 = f(ts + h / 2, x + h / 2 * k2)
-                k4 = f(ts + h, x + h * k3)
-                x = x + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+                x, k1 = _rk4_step(f, ts, x, h)
                 steps += 1
                 if not np.all(np.isfinite(x)):
                     return _Run(X, k + 1, -3, ts, steps=steps, nfev=nfev, events=events)
                 j, val = K._crossing(lim, act, ci, xold, x)
                 if j >= 0:
                     f1 = f(ts + h, x)
-                    a, b = 0.0, 1.0
-                    sgn = xold[j] - val
-                    for _ in range(60):
-                        mid = 0.5 * (a + b)
-                        g = K._hermite(xold, x, k1, f1, h, mid, j) - val
-                        a, b = (mid, b) if (g > 0) == (sgn > 0) else (a, mid)
-                    he = b * h
-                    x = xold.copy()
-                    k1 = f(ts, x)
-                    k2 = f(ts + he / 2, x + he / 2 * k1)
-                    k3 = f(ts + he / 2, x + he / 2 * k2)
-                    k4 = f(ts + he, x + he * k3)
-                    x = x + he / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+                    he = hermite_root(xold, x, k1, f1, h, j, val) * h
+                    x = _rk4_step(f, ts, xold.copy(), he)[0]
                     x[j] = val
                     events.append((ts + he, j, int(val == lim[j, 1])))
                     if act[j] == be.LIM_STOP:
@@ -834,22 +826,27 @@ def simulate(model: NumericModel, duration: float, *, x0=None, q0=None, qd0=None
     K = be.kernels(model)
     cf, ci0 = be.pack(model, inp.codes, inp.terms, q_joint0, D, moving)
     ci = ci0.copy()  # the kernels lock joints in place when they hit a stop
-    prog = _Progress(progress, label or "simulating") if progress else None
-    try:
-        if inp.python or method in _IMPLICIT:
-            run = _run_python(K, method, cf, ci, x, grid, tstops, rtol, atol_arr, max_step,
-                              max_steps, lim, act, calls, dt, n_sub, prog)
-        elif method == "rk4":
-            run = _run_rk4_jit(K, cf, ci, x, grid, dt, n_sub, lim, act, prog)
-        else:
-            code = {"rk45": 1, "stiff": 2}.get(method, 0)
-            run = _run_adaptive_jit(K, code, cf, ci, x, grid, tstops, rtol, atol_arr,
-                                    max_step, max_steps, lim, act, prog)
-    finally:
-        if prog is not None:
-            prog.close()
-    integ_time = time.perf_counter() - wall0
-    res = _assemble(model, K, cf, ci0, inp, calls, grid, run, lim, act, q_joint0)
+    if inp.python or method in _IMPLICIT:
+        entry = "rhs_ext"
+    else:
+        entry = "run_rk4" if method == "rk4" else "run_adaptive"
+    with be.first_call(K, model, entry, "post"):  # numba compiles these on first use
+        prog = _Progress(progress, label or "simulating") if progress else None
+        try:
+            if inp.python or method in _IMPLICIT:
+                run = _run_python(K, method, cf, ci, x, grid, tstops, rtol, atol_arr,
+                                  max_step, max_steps, lim, act, calls, dt, n_sub, prog)
+            elif method == "rk4":
+                run = _run_rk4_jit(K, cf, ci, x, grid, dt, n_sub, lim, act, prog)
+            else:
+                code = {"rk45": 1, "stiff": 2}.get(method, 0)
+                run = _run_adaptive_jit(K, code, cf, ci, x, grid, tstops, rtol, atol_arr,
+                                        max_step, max_steps, lim, act, prog)
+        finally:
+            if prog is not None:
+                prog.close()
+        integ_time = time.perf_counter() - wall0
+        res = _assemble(model, K, cf, ci0, inp, calls, grid, run, lim, act, q_joint0)
     wall = time.perf_counter() - wall0
     meta = _metadata(model, inp, method, rtol, atol_arr, dt, n_sub, x, t0, duration, damping,
                      D, lim, act, on_limit, run, wall, integ_time, label)

@@ -19,6 +19,7 @@ import numpy as np
 
 from ..linear import _check_q0 as _q0  # one place validates a configuration
 from ..model.compile import NumericModel
+from ..model.damping import modal_damping  # re-exported: fsms.simulate.modal_damping
 from .signals import Signal
 
 __all__ = ["BaseMotion", "modal_damping", "tip_deflection", "tip_impulse"]
@@ -111,32 +112,3 @@ def tip_deflection(model: NumericModel, deflection: float, *, q0=None) -> np.nda
     shape = np.linalg.solve(Kff, g)  # deflection per unit tip force
     q[nl:] = d / float(g @ shape) * shape
     return np.concatenate([q, np.zeros(model.n)])
-
-
-def modal_damping(model: NumericModel, zeta) -> np.ndarray:
-    """Viscous damping matrix D giving the ratios ``zeta`` (one number, or one per mode in
-    order of frequency) to the modes of the beam with the micro joints locked at q = 0 --
-    the convention of ``beam.damping_ratio`` (docs/decisions.md D5), so ``damping=0.02``
-    equals a rig file with ``damping_ratio = 0.02``.  Lumped formulation: its one mode."""
-    nl, nm = model.n_links, model.n_modes
-    z = np.atleast_1d(np.asarray(zeta, dtype=float))
-    if z.size == 1:
-        z = np.full(nm, float(z[0]))
-    if z.shape != (nm,):
-        raise ValueError(f"damping has the wrong size; expected 1 or {nm} ratios, got {z.size}")
-    if not np.all(np.isfinite(z)) or np.any(z < 0):
-        raise ValueError("damping ratios must be finite and >= 0")
-    D = np.zeros((model.n, model.n))
-    p = model.params
-    if p.model.formulation == "lumped":
-        D[1, 1] = 2.0 * z[0] * math.sqrt(p.lumped.K_ff * p.lumped.M_ff)
-        return D
-    from scipy.linalg import eigh
-
-    M_ff = model.mass_matrix(np.zeros(model.n))[nl:, nl:]
-    K_ff = np.asarray(model.K)[nl:, nl:]
-    lam, phi = eigh(K_ff, M_ff)  # ascending; mass-normalised: phi^T M phi = I
-    omega = np.sqrt(np.clip(lam, 0.0, None))
-    mp = M_ff @ phi
-    D[nl:, nl:] = mp @ np.diag(2.0 * z * omega) @ mp.T
-    return D

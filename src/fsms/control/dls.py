@@ -19,7 +19,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..model.jit import njit
+from ..jit.backend import njit
 
 __all__ = ["PROJECTOR_TOL", "dls_damping", "dls_inverse", "dls_inverse_1", "home_projector"]
 

@@ -24,9 +24,9 @@ from __future__ import annotations
 from collections.abc import Mapping
 
 import numpy as np
-from scipy.linalg import eigh
 
 from ..model.compile import NumericModel
+from ..model.damping import locked_modes  # re-exported: fsms.control.laws.locked_modes
 from .base import Controller
 from .dls import dls_inverse, home_projector
 from .estimate import KalmanObserver
@@ -36,14 +36,6 @@ __all__ = ["CouplingDamping", "ReactionNullSpace", "StateFeedback", "locked_mode
 _dls = dls_inverse  # its former name here (tests/test_control.py)
 
 
-def locked_modes(model: NumericModel, q_home) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """(omega, Phi, M_ff) of the beam with the arm locked at ``q_home``; Phi^T M_ff Phi = I."""
-    q = np.concatenate([np.atleast_1d(np.asarray(q_home, float)), np.zeros(model.n_modes)])
-    M = model.mass_matrix(q)
-    nl = model.n_links
-    M_ff, K_ff = M[nl:, nl:], np.asarray(model.K)[nl:, nl:]
-    lam, phi = eigh(K_ff, M_ff)
-    return np.sqrt(np.clip(lam, 0, None)), phi, M_ff
 
 
 class _StateSource:

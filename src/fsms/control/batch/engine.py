@@ -27,7 +27,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ...model import jit
+from ...jit import backend as jit
 from .kernels.common import FIT_FLOOR
 from .linear import LANES, run_linear
 from .nonlinear import run_nonlinear

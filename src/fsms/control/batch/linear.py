@@ -43,11 +43,11 @@ from types import ModuleType
 
 import numpy as np
 
+from ...jit.modules import load_generated
 from ...linear import LinearModel
 from ...lti import zoh
 from ..dls import dls_inverse_1
 from .kernels import instantiate
-from .loader import load_generated
 from .systems import BatchSystems
 
 __all__ = ["LANES", "LinearBatch", "discrete_closed_loop", "interface_source", "kernel",
@@ -213,7 +213,7 @@ def interface_source(n: int, lanes: int = LANES) -> str:
     S = 2 * n
     rows = row_layout(S)
     lines = ["from fsms.control.batch.kernels.common import saturate, torque_limit",
-             "from fsms.model.jit import njit", "", f"L = {lanes}", f"S = {S}",
+             "from fsms.jit.backend import njit", "", f"L = {lanes}", f"S = {S}",
              f"NM = {n - 1}"] + [f"{k} = {v}" for k, v in rows.items()]
     return "\n".join(lines + ["", "", _step_source("step", S, rows, False), "", "",
                               _step_source("step_torque", S, rows, True), "", ""])

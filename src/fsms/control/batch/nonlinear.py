@@ -13,21 +13,13 @@ from types import ModuleType
 
 import numpy as np
 
-from ...model.compile import NumericModel, generate_source
+from ...jit.modules import load_generated
+from ...model.compile import NumericModel
+from ...simulate._backend import model_functions
 from .kernels import instantiate
-from .loader import load_generated
 from .systems import BatchSystems
 
 __all__ = ["interface_source", "kernel", "run_nonlinear"]
-
-
-def _model_functions(model: NumericModel) -> list[str]:
-    """``mm_w(cf, wk)`` and ``vt_w(cf, wk)``: the mass matrix and velocity terms of
-    ``model`` reading q, qd from and writing into the work array ``wk``."""
-    from ...simulate._backend import flat_functions
-
-    src = model._ns.get("__source__") or generate_source(model.symbolic)
-    return flat_functions(src, model.n).split("\n\n\n")[:2]
 
 
 def interface_source(model: NumericModel) -> str:
@@ -35,10 +27,10 @@ def interface_source(model: NumericModel) -> str:
     if model.n_links != 1:
         raise ValueError(f"the batch simulator handles 1-link rigs (got {model.n_links} links)")
     n = model.n
-    lines = ["import math", "", "from fsms.model.jit import njit", "", f"N = {n}",
+    lines = ["import math", "", "from fsms.jit.backend import njit", "", f"N = {n}",
              f"NM = {model.n_modes}", "W_QS = 0", f"W_QDS = {n}", f"W_M = {2 * n}",
              f"W_HV = {2 * n + n * n}", f"NW = {3 * n + n * n}", "", ""]
-    funcs = ['@njit(inline="always")\n' + f for f in _model_functions(model)]
+    funcs = model_functions(model, '@njit(inline="always")')[:2]  # mm_w, vt_w
     return "\n".join(lines) + "\n\n\n".join(funcs) + "\n\n"
 
 

@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from fsms.model.jit import njit
+from fsms.jit.backend import njit
 
 __all__ = ["expm", "matmul", "rk4_next", "solve_spd"]
 

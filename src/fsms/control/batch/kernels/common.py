@@ -7,7 +7,7 @@ from __future__ import annotations
 import numpy as np
 
 from fsms.control.dls import dls_inverse_1
-from fsms.model.jit import njit
+from fsms.jit.backend import njit
 
 __all__ = ["FIT_FLOOR", "dls_inverse_1", "fit_add", "fit_zeta", "saturate", "summary",
            "torque_limit"]

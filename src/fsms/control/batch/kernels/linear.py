@@ -15,7 +15,7 @@ import numpy as np
 
 from fsms.control.batch.kernels.blocks import expm
 from fsms.control.batch.kernels.common import fit_add, fit_zeta, summary
-from fsms.model.jit import njit
+from fsms.jit.backend import njit
 
 # isort: split
 # ---- interface: generated per state size -----------------------------------------------

@@ -25,7 +25,7 @@ from fsms.control.batch.kernels.common import (
     summary,
     torque_limit,
 )
-from fsms.model.jit import njit
+from fsms.jit.backend import njit
 
 # isort: split
 # ---- interface: generated per model structure ------------------------------------------

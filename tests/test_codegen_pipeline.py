@@ -27,10 +27,6 @@ LOADER = "jit/modules.py"
 LEGACY = {
     "simulate/plant.py": "part 3 (sampled plant) moves plant_kernels to "
                          "fsms.jit.modules.load_generated",
-    "control/batch.py": "part 2 (batch engines) moves load_kernel and its string-literal "
-                        "kernels to fsms.jit.modules.load_generated and templates",
-    "control/batch_linear.py": "part 2 (batch engines) replaces its @XLOAD@-style "
-                               "placeholders with generated source from fsms.model.codegen",
 }
 
 _LOAD_CALLS = {"spec_from_file_location", "module_from_spec", "exec_module", "exec",

@@ -22,9 +22,6 @@ from scipy.signal import cont2discrete
 
 from fsms.control.batch import batch_systems, simulate_batch
 from fsms.control.batch.engine import Ranges
-from fsms.control.batch.kernels import instantiate, interface_names
-from fsms.control.batch.linear import interface_source as linear_interface
-from fsms.control.batch.nonlinear import interface_source as nonlinear_interface
 from fsms.control.dls import dls_inverse, dls_inverse_1, home_projector
 from fsms.control.tune import tune
 from fsms.lti import zoh
@@ -94,27 +91,32 @@ def test_dls_scalar_form_is_the_matrix_form():
 # ------------------------------------------------------------------ kernel templates
 
 
-def test_templates_are_modules_and_generated_kernels_define_their_interface(rig):
-    _, m = rig
+def test_kernel_modules_are_the_generated_part_plus_the_template_unchanged(rig):
+    from importlib import resources
+
     import fsms.control.batch.kernels.linear as lin_t
     import fsms.control.batch.kernels.nonlinear as nl_t
+    from fsms.control.batch import linear, nonlinear
 
+    _, m = rig
+    # imported on their own the templates are modules with placeholders
+    assert (nl_t.N, nl_t.NM, lin_t.S, lin_t.L) == (2, 1, 4, 16)
     assert callable(lin_t.run_linear) and callable(nl_t.run_batch)
-    for template, interface in (("linear", linear_interface(m.n)),
-                                ("nonlinear", nonlinear_interface(m))):
-        src = instantiate(template, interface, "test")
-        tree = ast.parse(src)
-        # the stand-ins are gone; every interface name is defined at module level
-        assert "kernels.stand_in import" not in src
+    files = resources.files("fsms.control.batch.kernels")
+    for src, head, template, names in (
+            (linear.kernel_source(m.n), linear.generated_part(m.n), "linear.py",
+             {"L", "S", "step", "step_torque"}),
+            (nonlinear.kernel_source(m), nonlinear.generated_part(m), "nonlinear.py",
+             {"N", "NM", "mm_w", "vt_w"})):
+        text = files.joinpath(template).read_text("utf-8")
+        assert src == head + "\n\n\n" + text
+        tree = ast.parse(head)  # complete Python on its own, defining what the template takes
         defined = {t.id for node in tree.body if isinstance(node, ast.Assign)
                    for t in node.targets if isinstance(t, ast.Name)}
-        defined |= {node.name for node in tree.body if isinstance(node, ast.FunctionDef)}
-        assert interface_names(template) <= defined
-        # no placeholder text is left for a later replacement
-        assert "@" + "XLOAD" not in src and "@@" not in src
-    with pytest.raises(ValueError, match="lacks step_torque"):
-        instantiate("linear", linear_interface(m.n).replace("def step_torque", "def other"),
-                    "test")
+        assert names <= defined | {node.name for node in tree.body
+                                   if isinstance(node, ast.FunctionDef)}
+    assert f"S = {2 * m.n}" in linear.generated_part(m.n)
+    assert f"N = {m.n}" in nonlinear.generated_part(m)
 
 
 def test_ranges_cover_every_system_once():

@@ -64,14 +64,15 @@ def caching_disabled():
 
 
 def njit(fn=None, *, signature: str | None = None, cache: bool = True,
-         inline: str = "never"):
+         inline: str = "never", error_model: str = "python"):
     """``numba.njit`` with on-disk caching when numba is available, else ``fn`` unchanged.
 
     Usable as ``@njit``, ``@njit(signature="f8(f8[::1])")`` or ``njit(fn)``.  An explicit
     signature compiles one version eagerly (at import, or loaded from the cache) and keeps
     callers from compiling new versions for constant arguments (numba types a constant
     argument of an inner call as a literal and would specialise on each value).  Caching
-    needs ``fn`` to be defined in a real file.
+    needs ``fn`` to be defined in a real file.  ``error_model='numpy'``: a division by zero
+    gives inf/nan instead of raising, so loops that should vectorise carry no zero tests.
     """
     def wrap(f):
         if _NUMBA is None:
@@ -79,7 +80,7 @@ def njit(fn=None, *, signature: str | None = None, cache: bool = True,
         # FMA contraction and reciprocal division: faster kernels; no flag that lets LLVM
         # assume finite values (the integrators test for inf/nan)
         opts = {"cache": cache and _NO_CACHE[0] == 0, "nogil": True, "inline": inline,
-                "fastmath": {"contract", "arcp", "nsz"}}
+                "fastmath": {"contract", "arcp", "nsz"}, "error_model": error_model}
         if signature is not None:
             return _NUMBA.njit(signature, **opts)(f)
         return _NUMBA.njit(**opts)(f)

@@ -33,25 +33,28 @@ that realises it.  A torque-saturated sample steps the *torque-driven* plant (``
 held acceleration there would feed the joint's fast reaction back sampled and diverge.
 The summary numbers are the nonlinear kernel's (:data:`fsms.control.batch.METRICS`).
 
-The kernel is generated per state size and steps blocks of :data:`LANES` systems side by
-side (SIMD across systems), ``prange`` over blocks (docs/decisions.md, TUNE2).
+The kernel (:func:`kernel`: the template :mod:`.kernels.linear` after a generated part
+with the per-sample step unrolled for the state size, :func:`generated_part`) steps blocks
+of :data:`LANES` systems side by side (SIMD across systems); ranges of blocks run on
+threads (docs/decisions.md, TUNE2, BATCH3).
 """
 
 from __future__ import annotations
 
+from importlib import resources
 from types import ModuleType
 
 import numpy as np
 
-from ...jit.modules import load_generated
+from ...jit.modules import cold_functions, compile_notice, load_generated
 from ...linear import LinearModel
 from ...lti import zoh
 from ..dls import dls_inverse_1
-from .kernels import instantiate
+from .kernels.layout import LANES, row_layout
 from .systems import BatchSystems
 
-__all__ = ["LANES", "LinearBatch", "discrete_closed_loop", "interface_source", "kernel",
-           "row_layout", "run_linear"]
+__all__ = ["LANES", "LinearBatch", "discrete_closed_loop", "generated_part", "kernel",
+           "kernel_source", "run_linear"]
 
 
 class LinearBatch:
@@ -146,29 +149,6 @@ def discrete_closed_loop(s: BatchSystems, gain: float, draw: int = 0, dt: float 
     return Ad[0] + np.outer(Bd[0], F)
 
 
-#: systems per lane block: the kernel steps L systems side by side (SIMD across systems)
-LANES = 16
-
-
-def row_layout(S: int) -> dict[str, int]:
-    """Row offsets of a lane block's work array for S states (``NR``: the row count).
-
-    Rows ``0 .. S*S-1`` hold the closed-loop matrix ``Ad``, then ``RAF`` the torque-driven
-    ``Af``, ``RB``/``RBF`` their input columns, ``RF`` the law's row, ``RT`` the torque's,
-    ``RX`` the state, ``RQ`` locked mode 1, then scalars and accumulators (the zeta fit
-    ``RFIT`` has five sums, ``RPK`` four peaks)."""
-    rows = {}
-    at = S * S
-    for name, size in (("RAF", S * S), ("RB", S), ("RBF", S), ("RF", S), ("RT", S),
-                       ("RX", S), ("RQ", S // 2 - 1), ("RTU", 1), ("RW1", 1), ("ROK", 1),
-                       ("RNE", 1), ("RE0", 1), ("RE1", 1), ("RFIT", 5), ("RFON", 1),
-                       ("RNS", 1), ("RPK", 4)):
-        rows[name] = at
-        at += size
-    rows["NR"] = at
-    return rows
-
-
 def _step_source(name: str, S: int, rows: dict[str, int], torque_driven: bool) -> str:
     """One sample of every lane of a block, with the lane's matrices in scalar locals:
     the law ``u = F x`` through the joint limits, the saturated-sample count, the peaks,
@@ -191,7 +171,7 @@ def _step_source(name: str, S: int, rows: dict[str, int], torque_driven: bool) -
         body += [f"h{i}_{j} = {w(rows['RAF'] + i * S + j)}" for i in range(S)
                  for j in range(S)]
         body += [f"e{i} = {w(rows['RBF'] + i)}" for i in range(S)]
-    body += [f"u = {dot('f')}", f"tau0 = {dot('t')}", f"a0 = saturate(u, x{n}, lim, dt)",
+    body += [f"u = {dot('f')}", f"tau0 = {dot('t')}", f"a0 = saturate(u, x{n}, rate, accel, dt)",
              "a, tau = torque_limit(a0, tau0, tu, tmax)",
              f"{w(rows['RNS'])} += 1.0 if a != u else 0.0"]
     body += [f"{w(rows['RPK'] + k)} = max({w(rows['RPK'] + k)}, abs({v}))"
@@ -203,26 +183,33 @@ def _step_source(name: str, S: int, rows: dict[str, int], torque_driven: bool) -
             body.append(f"{w(rows['RX'] + i)} = ({free}) if a != a0 else ({law})")
         else:
             body.append(f"{w(rows['RX'] + i)} = {law}")
-    head = ["@njit", f"def {name}(W, lim, dt, tmax):", "    for l in range(L):"]
+    head = ['@njit(inline="always")', f"def {name}(W, rate, accel, dt, tmax):",
+            "    for l in range(L):"]
     return "\n".join(head + ["        " + t for t in body])
 
 
-def interface_source(n: int, lanes: int = LANES) -> str:
-    """The per-structure definitions of the linear kernel template for ``n`` coordinates
-    (``S = 2 n`` states): sizes, row offsets and the unrolled block steps."""
+def generated_part(n: int, lanes: int = LANES) -> str:
+    """The per-structure part of the linear kernel for ``n`` coordinates (``S = 2 n``
+    states): the sizes and the block steps unrolled for them."""
     S = 2 * n
     rows = row_layout(S)
-    lines = ["from fsms.control.batch.kernels.common import saturate, torque_limit",
-             "from fsms.jit.backend import njit", "", f"L = {lanes}", f"S = {S}",
-             f"NM = {n - 1}"] + [f"{k} = {v}" for k, v in rows.items()]
-    return "\n".join(lines + ["", "", _step_source("step", S, rows, False), "", "",
-                              _step_source("step_torque", S, rows, True), "", ""])
+    return "\n".join([
+        f"# generated by fsms.control.batch.linear: the {S}-state part of the linear batch",
+        "# kernel, followed by the template fsms/control/batch/kernels/linear.py; do not edit",
+        "from fsms.control.batch.kernels.common import saturate, torque_limit",
+        "from fsms.jit.backend import njit", "", f"L = {lanes}", f"S = {S}", "", "",
+        _step_source("step", S, rows, False), "", "", _step_source("step_torque", S, rows, True)])
+
+
+def kernel_source(n: int, lanes: int = LANES) -> str:
+    """The full text of the linear kernel module for ``n`` coordinates."""
+    template = resources.files("fsms.control.batch.kernels").joinpath("linear.py")
+    return generated_part(n, lanes) + "\n\n\n" + template.read_text("utf-8")
 
 
 def kernel(n: int) -> ModuleType:
-    """The compiled linear kernel module for ``n`` coordinates."""
-    return load_generated("batch_linear", instantiate(
-        "linear", interface_source(n), f"linear batch kernel for {2 * n} states"))
+    """The compiled linear kernel module for ``n`` coordinates (loaded once per process)."""
+    return load_generated("batch_linear", kernel_source(n), label=f"{2 * n}-state linear batch")
 
 
 def run_linear(s: BatchSystems, gains: np.ndarray, draw: np.ndarray, dt: float, nsteps: int,
@@ -246,4 +233,8 @@ def run_linear(s: BatchSystems, gains: np.ndarray, draw: np.ndarray, dt: float, 
         mod.run_linear(draw[a:b], mat, gains[a:b], ad, bd, Af, Bf, lb.F0, lb.F1, lb.Tx, lb.Tu,
                        lb.Eq, lb.w1, lb.x0, qh, dt, nsteps, every, lim, out[a:b], rec[a:b])
 
-    ranges.run(run)
+    names = ("run_linear",) if sampled else ("run_linear", "closed_loop_zoh")
+    cold = cold_functions(mod, names)
+    with compile_notice(f"{2 * s.model.n}-state linear batch ({', '.join(cold)})",
+                        kind="batch_linear", cold=bool(cold)):
+        ranges.run(run)

@@ -18,12 +18,13 @@ FIT_FLOOR = 1e-4
 
 
 @njit(inline="always")
-def saturate(a, qdr, lim, dt):
+def saturate(a, qdr, rate, accel, dt):
     """The law's joint acceleration a after the rate limit (the rate one sample ahead
-    within +-lim[0]: a stiff 1/dt rate loop where a continuous law is integrated) and the
-    acceleration limit +-lim[1]."""
-    u = min(max(a, (-lim[0] - qdr) / dt), (lim[0] - qdr) / dt)
-    return min(max(u, -lim[1]), lim[1])
+    within +-rate: a stiff 1/dt rate loop where a continuous law is integrated) and the
+    acceleration limit +-accel (the limits as scalars: no array that a vectorised caller
+    would have to assume aliases its work array)."""
+    u = min(max(a, (-rate - qdr) / dt), (rate - qdr) / dt)
+    return min(max(u, -accel), accel)
 
 
 @njit(inline="always")

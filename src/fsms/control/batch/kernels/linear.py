@@ -2,53 +2,35 @@
 
 Systems are stepped in blocks of ``L`` lanes side by side: a block lives in one flat work
 array ``W[row * L + lane]`` (every row a matrix entry, state or accumulator, at compile-time
-offsets), so the loops over lanes vectorise across systems.  Each generated module is this
-file with the interface section replaced by the definitions for one state size
-(:func:`fsms.control.batch.linear.interface_source`): the sizes ``L`` (lanes), ``S``
-(states), ``NM`` (modes), ``NR`` (rows), the row offsets, and the per-sample step of a block
-with its matrices unrolled into scalars (``step``: the law's closed loop; ``step_torque``:
-the same, except that a torque-saturated lane steps the torque-driven plant).  Imported as
-a module it has stand-ins there (:mod:`.stand_in`).
+offsets, :func:`fsms.control.batch.kernels.layout.row_layout`), so the loops over lanes
+vectorise across systems.  Compiled once per state size: :func:`fsms.control.batch.linear.
+kernel_source` writes the sizes ``L`` (lanes), ``S`` (states) and the per-sample step of a
+block with its matrices unrolled into scalars (``step``: the law's closed loop;
+``step_torque``: the same, except that a torque-saturated lane steps the torque-driven
+plant), then this file's text, unchanged.  Imported on its own it has placeholders
+(:func:`fsms.jit.template.provided`).
 """
 
 import numpy as np
 
-from fsms.control.batch.kernels.blocks import expm
 from fsms.control.batch.kernels.common import fit_add, fit_zeta, summary
+from fsms.control.batch.kernels.layout import LANES, row_layout
 from fsms.jit.backend import njit
+from fsms.jit.expm import expm
+from fsms.jit.template import no_model, provided
 
-# isort: split
-# ---- interface: generated per state size -----------------------------------------------
-from fsms.control.batch.kernels.stand_in import (
-    NM,
-    NR,
-    RAF,
-    RB,
-    RBF,
-    RE0,
-    RE1,
-    RF,
-    RFIT,
-    RFON,
-    RNE,
-    RNS,
-    ROK,
-    RPK,
-    RQ,
-    RT,
-    RTU,
-    RW1,
-    RX,
-    L,
-    S,
-    step,
-    step_torque,
-)
+# the sizes and the unrolled steps of the generated part
+L, S = provided(globals(), {"L": LANES, "S": 4})
+step, step_torque = provided(globals(), dict.fromkeys(("step", "step_torque"), no_model))
 
-# ---- end of interface ------------------------------------------------------------------
+NM = S // 2 - 1
+_ROWS = row_layout(S)
+RAF, RB, RBF, RF, RT, RX, RQ = (_ROWS[k] for k in ("RAF", "RB", "RBF", "RF", "RT", "RX", "RQ"))
+RTU, RW1, ROK, RNE, RE0, RE1 = (_ROWS[k] for k in ("RTU", "RW1", "ROK", "RNE", "RE0", "RE1"))
+RFIT, RFON, RNS, RPK, NR = (_ROWS[k] for k in ("RFIT", "RFON", "RNS", "RPK", "NR"))
 
 
-@njit
+@njit(error_model="numpy")
 def closed_loop_zoh(A, B, F0, F1, gains, draw, dt):
     """Per system b, the law ``F = F0 + g F1`` acting continuously on ``x' = A x + B a``:
     ``(Phi - Gam F, Gam)`` with ``Phi = exp((A + B F) dt)``, ``Gam = int_0^dt exp((A + B F)
@@ -132,7 +114,7 @@ def _energy_fit(W, n, t):
                     W[(RX + i) * L + l] = 0.0
 
 
-@njit
+@njit(error_model="numpy")
 def run_linear(draw, mat, gains, AD, BD, AF, BF, F0, F1, TX, TU, EQ, W1, X0, QH, dt, nsteps,
                every, lim, out, rec):
     """Systems ``b``: ``x <- AD[mat[b]] x + BD[mat[b]] a`` with ``a`` the law ``F x``
@@ -140,7 +122,7 @@ def run_linear(draw, mat, gains, AD, BD, AF, BF, F0, F1, TX, TU, EQ, W1, X0, QH,
     metrics into ``out[b]``, states of the first ``rec.shape[0]`` systems into ``rec``."""
     nb = gains.shape[0]
     nrec = rec.shape[0]
-    tmax = lim[2]
+    rate, accel, tmax = lim[0], lim[1], lim[2]
     W = np.zeros(NR * L)
     for b0 in range(0, nb, L):
         W[:] = 0.0
@@ -157,9 +139,9 @@ def run_linear(draw, mat, gains, AD, BD, AF, BF, F0, F1, TX, TU, EQ, W1, X0, QH,
                 ce = every
                 _energy_fit(W, n, n * dt)
             if tmax < np.inf:  # a torque-saturated sample steps the torque-driven plant
-                step_torque(W, lim, dt, tmax)
+                step_torque(W, rate, accel, dt, tmax)
             else:
-                step(W, lim, dt, tmax)
+                step(W, rate, accel, dt, tmax)
         for l in range(min(L, nb - b0)):
             f = RFIT * L + l
             summary(out[b0 + l], W[ROK * L + l],

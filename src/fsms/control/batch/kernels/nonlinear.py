@@ -1,12 +1,12 @@
 """Template of the nonlinear batch kernel (``engine='nonlinear'``): many 1-link systems under
 the coupling law, fixed-step RK4 at the controller rate.
 
-Each generated module is this file with the interface section replaced by the model
-structure's definitions (:func:`fsms.control.batch.nonlinear.interface_source`): the sizes
-``N`` (coordinates) and ``NM`` (modes), the layout of the work array the model functions
-read and write, and the model's mass matrix ``mm_w`` and velocity terms ``vt_w`` in flat
-form.  Imported as a module it has stand-ins there (:mod:`.stand_in`), so it lints and
-imports like any other file.
+Compiled once per model structure: :func:`fsms.control.batch.nonlinear.kernel_source`
+writes the structure's sizes (``N`` coordinates, ``NM`` modes) and its mass matrix
+``mm_w`` and velocity terms ``vt_w`` in flat form, then this file's text, unchanged, into
+one module that :func:`fsms.jit.modules.load_generated` loads.  Imported on its own (lint,
+tests) it has placeholders instead (:func:`fsms.jit.template.provided`).  Without numba the
+same code runs as Python.
 
 Per RK stage the law is evaluated on the *design* model in the acceleration form (eq. 19),
 as ``CouplingDamping(form='acceleration', estimator='ideal').joint_command`` does; the
@@ -16,7 +16,6 @@ K q_f``.  Only summary numbers leave the kernel (see :mod:`fsms.control.batch.en
 
 import numpy as np
 
-from fsms.control.batch.kernels.blocks import rk4_next, solve_spd
 from fsms.control.batch.kernels.common import (
     dls_inverse_1,
     fit_add,
@@ -25,13 +24,27 @@ from fsms.control.batch.kernels.common import (
     summary,
     torque_limit,
 )
+from fsms.jit import integrate, linalg
 from fsms.jit.backend import njit
+from fsms.jit.template import no_model, provided
 
-# isort: split
-# ---- interface: generated per model structure ------------------------------------------
-from fsms.control.batch.kernels.stand_in import NM, NW, W_HV, W_M, W_QDS, W_QS, N, mm_w, vt_w
+# the structure (sizes) and the flat model functions of the generated part
+N, NM = provided(globals(), {"N": 2, "NM": 1})
+mm_w, vt_w = provided(globals(), dict.fromkeys(("mm_w", "vt_w"), no_model))
 
-# ---- end of interface ------------------------------------------------------------------
+# fsms.jit's blocks, inlined here: as calls (arrays as arguments: reference counting)
+# they made the kernel twice as slow
+lu_factor, lu_apply, rk4_stage, rk4_combine = (
+    njit(inline="always")(getattr(f, "py_func", f))
+    for f in (linalg.lu_factor, linalg.lu_apply, integrate.rk4_stage, integrate.rk4_combine))
+
+# the work array the model functions read (q, qd) and write (mass matrix, velocity terms)
+W_QS = 0
+W_QDS = N
+W_M = 2 * N
+W_HV = W_M + N * N
+NW = W_HV + N
+NX = 2 * N  # states
 
 
 @njit(inline="always")
@@ -64,9 +77,9 @@ def _law(x, pc, wc, phc, lam, g, kh, qh):
 
 
 @njit(inline="always")
-def _plant(x, pp, wp, K, D, bb, A, R):
-    """The plant's flexible accelerations ``qdd_f = R[:, 0] + R[:, 1] a`` for a joint
-    acceleration ``a`` (``M_ff R = [-(h_f + D qd + K q)_f, -M_fr]``) and the joint torque
+def _plant(x, pp, wp, K, D, bb, A, piv, r, r1):
+    """The plant's flexible accelerations ``qdd_f = r + r1 a`` for a joint acceleration
+    ``a`` (``M_ff r = -(h_f + D qd + K q)_f``, ``M_ff r1 = -M_fr``) and the joint torque
     ``tau0 + taua a`` that realises it: returns (tau0, taua)."""
     _load_state(x, wp)
     mm_w(pp, wp)
@@ -75,33 +88,35 @@ def _plant(x, pp, wp, K, D, bb, A, R):
         v = -wp[W_HV + 1 + i]
         for j in range(N):
             v -= D[(1 + i) * N + j] * x[N + j] + K[(1 + i) * N + j] * x[j]
-        R[i, 0] = v
-        R[i, 1] = -wp[W_M + (1 + i) * N]
+        r[i] = v
+        r1[i] = -wp[W_M + (1 + i) * N]
         for j in range(NM):
             A[i, j] = wp[W_M + (1 + i) * N + 1 + j]
-    solve_spd(A, R)
+    lu_factor(A, piv, NM)  # M_ff is positive definite: never singular
+    lu_apply(A, piv, r, NM)
+    lu_apply(A, piv, r1, NM)
     tau0 = wp[W_HV]
     taua = wp[W_M]
     for j in range(NM):
-        tau0 += wp[W_M + 1 + j] * R[j, 0]
-        taua += wp[W_M + 1 + j] * R[j, 1]
+        tau0 += wp[W_M + 1 + j] * r[j]
+        taua += wp[W_M + 1 + j] * r1[j]
     for j in range(N):
         tau0 += D[j] * x[N + j] + K[j] * x[j]
     return tau0 / bb, taua / bb
 
 
 @njit(inline="always")
-def _rhs(x, dx, pp, pc, K, D, bb, phc, lam, g, kh, qh, lim, dt, wp, wc, A, R):
-    """dx/dt of one system; returns the joint acceleration, its torque, and whether a
-    limit changed the law's acceleration."""
+def _rhs(x, dx, k0, pp, pc, K, D, bb, phc, lam, g, kh, qh, lim, dt, wp, wc, A, piv, r, r1):
+    """dx/dt of one system into ``dx[k0:k0 + 2 N]``; returns the joint acceleration, its
+    torque, and whether a limit changed the law's acceleration."""
     a = _law(x, pc, wc, phc, lam, g, kh, qh)
-    tau0, taua = _plant(x, pp, wp, K, D, bb, A, R)
-    u, tau = torque_limit(saturate(a, x[N], lim, dt), tau0, taua, lim[2])
+    tau0, taua = _plant(x, pp, wp, K, D, bb, A, piv, r, r1)
+    u, tau = torque_limit(saturate(a, x[N], lim[0], lim[1], dt), tau0, taua, lim[2])
     for i in range(N):
-        dx[i] = x[N + i]
-    dx[N] = u
+        dx[k0 + i] = x[N + i]
+    dx[k0 + N] = u
     for i in range(NM):
-        dx[N + 1 + i] = R[i, 0] + R[i, 1] * u
+        dx[k0 + N + 1 + i] = r[i] + r1[i] * u
     return u, tau, u != a
 
 
@@ -121,7 +136,7 @@ def _mode_energy(x, php, w1, wp):
     return 0.5 * (etad * etad + w1 * w1 * eta * eta)
 
 
-@njit
+@njit(error_model="numpy")
 def run_batch(draw, gains, PP, PC, KK, DD, BB, PHC, LAM, PHP, W1, X0, QH, kh, dt, nsteps,
               every, lim, out, rec):
     """Systems ``b`` (gain ``gains[b]`` on draw ``draw[b]``): metrics into ``out[b]``, the
@@ -134,10 +149,12 @@ def run_batch(draw, gains, PP, PC, KK, DD, BB, PHC, LAM, PHP, W1, X0, QH, kh, dt
         wp = np.empty(NW)
         wc = np.empty(NW)
         A = np.empty((NM, NM))
-        R = np.empty((NM, 2))
+        piv = np.empty(NM, np.int64)
+        r = np.empty(NM)
+        r1 = np.empty(NM)
         x = X0[d].copy()
         xs = x.copy()
-        kk = np.empty((4, 2 * N))
+        kk = np.empty(4 * NX)
         q0 = x[0]
         pj = pr = pa = pt = e0 = e1 = 0.0  # peaks; energy at start and end
         st = sy = stt = sty = ns = nsat = 0.0  # sums of the zeta fit; saturated samples
@@ -146,8 +163,8 @@ def run_batch(draw, gains, PP, PC, KK, DD, BB, PHC, LAM, PHP, W1, X0, QH, kh, dt
         s = 0
         # one call site of the right-hand side (the RK4 stages in a loop): one inlined copy
         while True:
-            a, tau, sat = _rhs(xs, kk[s], pp, pc, K, D, bb, phc, lam, g, kh, qh, lim, dt, wp,
-                               wc, A, R)
+            a, tau, sat = _rhs(xs, kk, s * NX, pp, pc, K, D, bb, phc, lam, g, kh, qh, lim, dt,
+                               wp, wc, A, piv, r, r1)
             if s == 0:
                 if b < nrec:
                     rec[b, n] = x
@@ -169,8 +186,13 @@ def run_batch(draw, gains, PP, PC, KK, DD, BB, PHC, LAM, PHP, W1, X0, QH, kh, dt
                                                         e, e0)
                 if n == nsteps:
                     break
-            s = rk4_next(x, xs, kk, s, dt)
-            if s == 0:
+            if s < 3:  # the next stage's point
+                rk4_stage(x, kk, s * NX, dt if s == 2 else 0.5 * dt, xs, NX)
+                s += 1
+            else:  # the step
+                rk4_combine(x, kk, dt, NX)
+                xs[:] = x
+                s = 0
                 n += 1
                 if not np.isfinite(x[0] + x[N] + x[1] + x[N + 1]):
                     ok = 0.0

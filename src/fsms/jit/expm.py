@@ -1,64 +1,19 @@
-"""Compiled building blocks of the batch kernels: a dense solve, a small matrix product, the
-matrix exponential and the classical RK4 step as a stage machine.
+"""The matrix exponential of small dense matrices, compiled (numba optional).
 
-Plain Python compiled by :func:`fsms.jit.backend.njit` (numba optional).  They know nothing
-about the batch: any compiled kernel may import them (the generated modules do, and the
-module loader hashes this file into theirs, so an edit here recompiles them).
+Structure-independent: compiled once for all models, cached by numba with this file; any
+kernel may call it (the linear batch kernel does, once per system).
 """
 
 from __future__ import annotations
 
 import numpy as np
 
-from fsms.jit.backend import njit
+from .backend import njit
 
-__all__ = ["expm", "matmul", "rk4_next", "solve_spd"]
-
-
-@njit(inline="always")
-def solve_spd(A, R):
-    """Solve ``A X = R`` in place (``R`` becomes ``X``, ``A`` its upper triangle) by Gaussian
-    elimination without pivoting: for symmetric positive definite ``A`` (a mass matrix)
-    the pivots stay positive.  ``A`` (n, n), ``R`` (n, k)."""
-    n = A.shape[0]
-    m = R.shape[1]
-    for i in range(n):
-        piv = A[i, i]
-        for k in range(i + 1, n):
-            f = A[k, i] / piv
-            for j in range(i, n):
-                A[k, j] -= f * A[i, j]
-            for c in range(m):
-                R[k, c] -= f * R[i, c]
-    for i in range(n - 1, -1, -1):
-        for c in range(m):
-            v = R[i, c]
-            for j in range(i + 1, n):
-                v -= A[i, j] * R[j, c]
-            R[i, c] = v / A[i, i]
+__all__ = ["expm", "matmul"]
 
 
 @njit(inline="always")
-def rk4_next(x, xs, k, s, dt):
-    """One stage of the classical RK4 step of ``x`` by ``dt``, for kernels that evaluate the
-    right-hand side at a single call site (stages in a loop: one inlined copy of it).
-
-    Called once the slope ``k[s]`` at the point ``xs`` of stage ``s`` is known: sets ``xs``
-    to the next stage's point and returns that stage's index; after the fourth stage it
-    advances ``x`` by the step, sets ``xs = x`` and returns 0."""
-    m = x.shape[0]
-    if s == 3:
-        for i in range(m):
-            x[i] += dt / 6.0 * (k[0, i] + 2.0 * k[1, i] + 2.0 * k[2, i] + k[3, i])
-            xs[i] = x[i]
-        return 0
-    h = dt if s == 2 else 0.5 * dt
-    for i in range(m):
-        xs[i] = x[i] + h * k[s, i]
-    return s + 1
-
-
-@njit
 def matmul(A, B, C):
     """``C = A B`` for square matrices of one size (no temporaries)."""
     n = A.shape[0]
@@ -70,7 +25,7 @@ def matmul(A, B, C):
             C[i, j] = v
 
 
-@njit
+@njit(signature="float64[:, ::1](float64[:, ::1])")
 def expm(X):
     """exp(X) for the small matrices of the batch: balanced by powers of 2 (Parlett and
     Reinsch; exp(D^-1 X D) = D^-1 exp(X) D), scaled by 2^-s to ||.||_1 <= 1/4, a Taylor

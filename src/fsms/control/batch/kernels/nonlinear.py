@@ -32,8 +32,8 @@ from fsms.jit.template import no_model, provided
 N, NM = provided(globals(), {"N": 2, "NM": 1})
 mm_w, vt_w = provided(globals(), dict.fromkeys(("mm_w", "vt_w"), no_model))
 
-# fsms.jit's blocks, inlined here: as calls (arrays as arguments: reference counting)
-# they made the kernel twice as slow
+# fsms.jit's blocks, compiled inlined here: called through their signatures, each call
+# with arrays as arguments pays reference counting (docs/decisions.md, TUNE3)
 lu_factor, lu_apply, rk4_stage, rk4_combine = (
     njit(inline="always")(getattr(f, "py_func", f))
     for f in (linalg.lu_factor, linalg.lu_apply, integrate.rk4_stage, integrate.rk4_combine))

@@ -54,16 +54,9 @@ class BaseMotion:
 
 
 def tip_gradient(model: NumericModel, q0=None) -> np.ndarray:
-    """d w(L_f) / dq: how each coordinate moves the beam tip sideways (m per unit)."""
-    q = _q0(model, q0)
-    zero = np.zeros(model.n)
-    base = model.outputs(q, zero)["tip_displacement"]
-    g = np.empty(model.n)
-    for i in range(model.n):
-        e = q.copy()
-        e[i] += 1.0
-        g[i] = model.outputs(e, zero)["tip_displacement"] - base
-    return g
+    """d w(L_f) / dq: how each coordinate moves the beam tip sideways (m per unit), from the
+    symbolic output Jacobian."""
+    return np.array(model.output_jacobians(_q0(model, q0))["tip_displacement"][0])
 
 
 def _free_set(model: NumericModel, joints) -> list[int]:

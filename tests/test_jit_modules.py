@@ -264,3 +264,16 @@ def test_no_numba_runs_the_same_module_as_python(tmp_path):
                          capture_output=True, env=_env(tmp_path), timeout=300)
     assert out.returncode == 0, out.stderr
     assert out.stdout.split() == ["2.75", "10.0"]
+
+
+@pytest.mark.skipif(not backend.available(), reason="the notice is about numba compiles")
+def test_cli_announces_the_first_compile_and_keeps_json_on_stdout(tmp_path):
+    """A cold `fsms simulate --json`: the notice on stderr, stdout one JSON document."""
+    env = _env(tmp_path)
+    env.pop("FSMS_QUIET")
+    out = subprocess.run([sys.executable, "-m", "fsms.cli", "simulate", "-p", "paper-eq17",
+                          "-T", "0.2", "--out", str(tmp_path / "r.csv"), "--json"],
+                         env=env, capture_output=True, text=True, timeout=900, cwd=tmp_path)
+    assert out.returncode == 0, out.stderr[-2000:]
+    assert json.loads(out.stdout)["backend"].startswith("numba")
+    assert "fsms: compiling kernels for lumped 1-link 1-mode (once, ~" in out.stderr

@@ -18,9 +18,9 @@ from .backend import njit
 __all__ = ["DOP_A", "DOP_AX", "DOP_B", "DOP_C", "DOP_CX", "DOP_D", "DOP_E3", "DOP_E5",
            "MAX_FACTOR", "MIN_FACTOR", "RK_A", "RK_B", "RK_C", "RK_E", "RK_P", "RW_A",
            "RW_B", "RW_BH", "RW_G", "RW_GM", "SAFETY", "control_step", "dense_eval",
-           "dense_root", "dense_samples", "hermite", "hermite_root", "hermite_samples",
-           "hold_samples", "initial_step_guess", "min_step", "next_bound", "record_event",
-           "rk4_combine", "rk4_stage", "skip_stops", "step_to"]
+           "dense_root", "dense_samples", "hermite_data", "hold_samples",
+           "initial_step_guess", "min_step", "next_bound", "record_event", "rk4_combine",
+           "rk4_stage", "skip_stops", "step_to"]
 
 
 def _table(a) -> np.ndarray:
@@ -170,49 +170,29 @@ def rk4_combine(x, kk, h, nx):
 # ------------------------------------------------------------------ dense output, events
 
 
-@njit(signature=f"float64({_V}, {_V}, {_V}, {_V}, float64, float64, int64)")
-def hermite(x0, x1, f0, f1, h, s, j):
-    """Cubic Hermite interpolation of component j at fraction s of a step."""
-    h00 = (1.0 + 2.0 * s) * (1.0 - s) * (1.0 - s)
-    h10 = s * (1.0 - s) * (1.0 - s)
-    h01 = s * s * (3.0 - 2.0 * s)
-    h11 = s * s * (s - 1.0)
-    return h00 * x0[j] + h10 * h * f0[j] + h01 * x1[j] + h11 * h * f1[j]
-
-
-@njit(signature=f"float64({_V}, {_V}, {_V}, {_V}, float64, int64, float64)")
-def hermite_root(x0, x1, f0, f1, h, j, val):
-    """Fraction of the step where component j of the Hermite cubic crosses ``val``
-    (60 bisections: to the last bit of the fraction; the upper end, past the crossing)."""
-    a = 0.0
-    b = 1.0
-    sgn = x0[j] - val
-    for _ in range(60):
-        mid = 0.5 * (a + b)
-        if (hermite(x0, x1, f0, f1, h, mid, j) - val > 0.0) == (sgn > 0.0):
-            a = mid
-        else:
-            b = mid
-    return b
-
-
-@njit(signature=f"int64({_V}, {_V}, {_V}, {_V}, float64, float64, float64, {_V}, int64, "
-                f"{_M}, int64)")
-def hermite_samples(y, ynew, f, fnew, h, t, t_until, t_eval, ke, X, nx):
-    """X[k] from the Hermite cubic of the step [t, t + h] for t_eval[k] <= t_until."""
-    while ke < t_eval.shape[0] and t_eval[ke] <= t_until:
-        s = (t_eval[ke] - t) / h
-        for i in range(nx):
-            X[ke, i] = hermite(y, ynew, f, fnew, h, s, i)
-        ke += 1
-    return ke
+@njit(signature=f"void({_V}, {_V}, {_V}, {_V}, int64)")
+def hermite_data(F, y1, f0, f1, nx):
+    """F = [y1 | f0 | f1]: the data of :func:`dense_eval`'s cubic Hermite (method 2)."""
+    for i in range(nx):
+        F[i] = y1[i]
+        F[nx + i] = f0[i]
+        F[2 * nx + i] = f1[i]
 
 
 @njit(signature=f"void(int64, {_V}, {_V}, float64, float64, {_V}, int64, int64, int64)")
 def dense_eval(method, F, y, h, s, out, j0, j1, nx):
-    """Interpolated state at fraction s of the last step, components j0..j1-1; F holds
-    the interpolation coefficients (method 0 = DOP853: 7 nx, 1 = RK45: 4 nx)."""
-    if method == 0:
+    """Interpolated state at fraction s of the step of size h from y, components j0..j1-1.
+    F holds the interpolation data: method 0 = DOP853's coefficients (7 nx), 1 = RK45's
+    (4 nx), 2 = the cubic Hermite through both ends, [y1 | f0 | f1] (3 nx, f = slopes;
+    for ROS34PW2 and RK4)."""
+    if method == 2:
+        h00 = (1.0 + 2.0 * s) * (1.0 - s) * (1.0 - s)
+        h10 = s * (1.0 - s) * (1.0 - s)
+        h01 = s * s * (3.0 - 2.0 * s)
+        h11 = s * s * (s - 1.0)
+        for i in range(j0, j1):
+            out[i] = h00 * y[i] + h10 * h * F[nx + i] + h01 * F[i] + h11 * h * F[2 * nx + i]
+    elif method == 0:
         for i in range(j0, j1):
             v = 0.0
             for k in range(7):
@@ -234,7 +214,9 @@ def dense_eval(method, F, y, h, s, out, j0, j1, nx):
 
 @njit(signature=f"float64(int64, {_V}, {_V}, float64, int64, float64, {_V}, int64)")
 def dense_root(method, F, y, h, j, val, yi, nx):
-    """As :func:`hermite_root` on the dense output of :func:`dense_eval` (yi: scratch)."""
+    """Fraction of the step where component j of the dense output (:func:`dense_eval`)
+    crosses ``val``: 60 bisections, to the last bit of the fraction; the upper end, past the
+    crossing (yi: scratch)."""
     a = 0.0
     b = 1.0
     sgn = y[j] - val

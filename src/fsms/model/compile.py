@@ -105,12 +105,6 @@ def parameter_vector(params: Params, names: list[str]) -> np.ndarray:
     return np.array([values[nm] for nm in names], dtype=float)
 
 
-def _readonly(a: np.ndarray) -> np.ndarray:
-    a = np.array(a, dtype=float)
-    a.setflags(write=False)
-    return a
-
-
 @dataclass(frozen=True)
 class _Spec:
     formulation: str
@@ -141,12 +135,14 @@ class NumericModel:
         self.n_links = self.spec.n_links
         self.n_modes = self.spec.n_modes
         self.has_base_motion = bool(namespace["HAS_BASE"])
-        self.p = _readonly(parameter_vector(params, namespace["PARAMS"]))
-        self.K = _readonly(namespace["stiffness"](self.p, np.zeros((self.n, self.n))))
-        self.B = _readonly(namespace["input_matrix"](self.p, np.zeros((self.n, self.n_links))))
-        self.D = _readonly(self._damping())
+        self.p = parameter_vector(params, namespace["PARAMS"])
+        self.K = namespace["stiffness"](self.p, np.zeros((self.n, self.n)))
+        self.B = namespace["input_matrix"](self.p, np.zeros((self.n, self.n_links)))
+        self.D = self._damping()
         radius = params.macro.radius if params.model.formulation == "full" else 0.0
-        self.base_at_rest = _readonly([radius, 0.0, 0.0, 0.0, 0.0])
+        self.base_at_rest = np.array([radius, 0.0, 0.0, 0.0, 0.0])
+        for a in (self.p, self.K, self.B, self.D, self.base_at_rest):
+            a.setflags(write=False)  # the rig's numbers: shared by every user of the model
 
     def _damping(self) -> np.ndarray:
         """Modal damping: every mode of the beam with the micro joints locked at q = 0 gets

@@ -50,9 +50,7 @@ from fsms.jit.integrate import (
     dense_eval,
     dense_root,
     dense_samples,
-    hermite,
-    hermite_root,
-    hermite_samples,
+    hermite_data,
     hold_samples,
     initial_step_guess,
     min_step,
@@ -402,8 +400,9 @@ def run_rk4(cf, ci, x0, t0, dt, n_samples, n_sub, lim, lim_act, X, ev_t, ev_j, a
     kk = np.empty(4 * NX)
     xs = np.empty(NX)
     xold = np.empty(NX)
-    fold = np.empty(NX)
     fnew = np.empty(NX)
+    F = np.empty(3 * NX)
+    yi = np.empty(NX)
     u_hold = np.zeros(NL)
     x = x0.copy()
     for i in range(NX):
@@ -429,11 +428,10 @@ def run_rk4(cf, ci, x0, t0, dt, n_samples, n_sub, lim, lim_act, X, ev_t, ev_j, a
             if j < 0:
                 continue
             # locate on the Hermite cubic through the substep, then step there exactly
-            for i in range(NX):
-                fold[i] = kk[i]
             accel(ts + h, x, 0, cf, ci, wk, True, u_hold, a_ext, fnew, 0)
             nfev += 1
-            he = hermite_root(xold, x, fold, fnew, h, j, val) * h
+            hermite_data(F, x, kk, fnew, NX)  # kk starts with the slope at xold
+            he = dense_root(2, F, xold, h, j, val, yi, NX) * h
             for i in range(NX):
                 x[i] = xold[i]
             _rk4_substep(cf, ci, wk, ts, he, x, u_hold, a_ext, kk, xs)
@@ -679,7 +677,8 @@ def run_adaptive(method, cf, ci, x0, t0, t1, t_eval, tstops, rtol, atol, h_init,
       solve_ivp, so the steps match it; dense output by their interpolants;
     - 2 = ROS34PW2, linearly implicit, for stiff models (many beam modes, strong damping):
       the Jacobian by forward differences, refreshed every RW_JAC_REUSE steps (a W-method
-      keeps its order with an old one); dense output by the cubic Hermite interpolant.
+      keeps its order with an old one); dense output by the cubic Hermite interpolant
+      (dense_eval method 2).
 
     Dense output fills X[k] = x(t_eval[k]) for t_eval in [t0, t1].  ``tstops`` are times
     where an input is discontinuous: steps end on them and stages there see the left
@@ -787,20 +786,16 @@ def run_adaptive(method, cf, ci, x0, t0, t1, t_eval, tstops, rtol, atol, h_init,
                 break
             nfev += 1
         jev, val = _crossing(lim, lim_act, ci, y, ynew)
-        if not stiff and (jev >= 0 or (ke < t_eval.shape[0] and t_eval[ke] <= tnew)):
-            nfev += _erk_dense(method, cf, ci, wk, t, h, y, ynew, Kst, ys, F)
-        if jev >= 0:
+        if jev >= 0 or (ke < t_eval.shape[0] and t_eval[ke] <= tnew):
             if stiff:
-                b = hermite_root(y, ynew, f, fnew, h, jev, val)
-                te = t + b * h
-                ke = hermite_samples(y, ynew, f, fnew, h, t, te, t_eval, ke, X, NX)
-                for i in range(NX):
-                    yi[i] = hermite(y, ynew, f, fnew, h, b, i)
+                hermite_data(F, ynew, f, fnew, NX)
             else:
-                b = dense_root(method, F, y, h, jev, val, yi, NX)
-                te = t + b * h
-                ke = dense_samples(method, F, y, h, t, te, t_eval, ke, X, yi, NX)
-                dense_eval(method, F, y, h, b, yi, 0, NX, NX)
+                nfev += _erk_dense(method, cf, ci, wk, t, h, y, ynew, Kst, ys, F)
+        if jev >= 0:
+            b = dense_root(method, F, y, h, jev, val, yi, NX)
+            te = t + b * h
+            ke = dense_samples(method, F, y, h, t, te, t_eval, ke, X, yi, NX)
+            dense_eval(method, F, y, h, b, yi, 0, NX, NX)
             for i in range(NX):
                 y[i] = yi[i]
             t = te
@@ -812,10 +807,7 @@ def run_adaptive(method, cf, ci, x0, t0, t1, t_eval, tstops, rtol, atol, h_init,
             nfev += 1
             jac_age = RW_JAC_REUSE
             continue
-        if stiff:
-            ke = hermite_samples(y, ynew, f, fnew, h, t, tnew, t_eval, ke, X, NX)
-        else:
-            ke = dense_samples(method, F, y, h, t, tnew, t_eval, ke, X, yi, NX)
+        ke = dense_samples(method, F, y, h, t, tnew, t_eval, ke, X, yi, NX)
         t = tnew
         for i in range(NX):
             y[i] = ynew[i]

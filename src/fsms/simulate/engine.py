@@ -37,7 +37,7 @@ import numpy as np
 
 from .. import __version__
 from ..jit import backend as jit
-from ..jit.integrate import hermite_root
+from ..jit.integrate import dense_root
 from ..model.compile import NumericModel
 from . import _backend as be
 from .result import SimulationResult
@@ -586,7 +586,8 @@ def _run_python(K, method, cf, ci, x0, grid, tstops, rtol, atol, max_step, max_s
                 j, val = K._crossing(lim, act, ci, xold, x)
                 if j >= 0:
                     f1 = f(ts + h, x)
-                    he = hermite_root(xold, x, k1, f1, h, j, val) * h
+                    hermite = np.concatenate([x, k1, f1])  # dense_root's cubic Hermite
+                    he = dense_root(2, hermite, xold, h, j, val, np.empty(nx), nx) * h
                     x = _rk4_step(f, ts, xold.copy(), he)[0]
                     x[j] = val
                     events.append((ts + he, j, int(val == lim[j, 1])))

@@ -101,6 +101,7 @@ def worker_profile(spec: dict) -> dict:
     import sympy
 
     import fsms.model.compile as fc
+    from fsms.model import codegen
     from fsms.model.derive import derive_uncached
 
     params = _params(spec["preset"], spec["modes"])
@@ -114,17 +115,19 @@ def worker_profile(spec: dict) -> dict:
         cse_time[0] += time.perf_counter() - t
         return out
 
-    sympy.cse = timed_cse  # fc._function_source looks sympy.cse up at call time
+    sympy.cse = timed_cse  # fsms.model.codegen looks sympy.cse up at call time
     try:
         t0 = time.perf_counter()
         sm = derive_uncached("full", params.n_links, params.model.modes)
         t1 = time.perf_counter()
-        source = fc.generate_source(sm)
+        code = codegen.lower(sm)
+        source = codegen.array_module(code)
         t2 = time.perf_counter()
     finally:
         sympy.cse = real_cse
     ns: dict = {}
     exec(compile(source, "<bench>", "exec"), ns)  # noqa: S102 - fsms's generated code
+    ns["__code__"] = code
     t3 = time.perf_counter()
     fc.NumericModel(params, ns, sm)
     t4 = time.perf_counter()

@@ -43,6 +43,7 @@ from __future__ import annotations
 
 from importlib import resources
 from types import ModuleType
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -52,6 +53,9 @@ from ...lti import zoh
 from ..dls import dls_inverse_1
 from .kernels.layout import LANES, row_layout
 from .systems import BatchSystems
+
+if TYPE_CHECKING:  # the engine imports this module
+    from .engine import Ranges
 
 __all__ = ["LANES", "LinearBatch", "discrete_closed_loop", "generated_part", "kernel",
            "kernel_source", "run_linear"]
@@ -213,10 +217,10 @@ def kernel(n: int) -> ModuleType:
 
 
 def run_linear(s: BatchSystems, gains: np.ndarray, draw: np.ndarray, dt: float, nsteps: int,
-               every: int, lim: np.ndarray, out: np.ndarray, rec: np.ndarray, ranges, *,
+               every: int, lim: np.ndarray, out: np.ndarray, rec: np.ndarray, ranges: Ranges, *,
                sampled: bool = False) -> None:
     """Fill ``out`` (B, len(METRICS)) and ``rec`` (called by ``simulate_batch``), systems
-    ``a:b`` of each range of ``ranges`` (an ``engine.Ranges``) on its own thread."""
+    ``a:b`` of each range of ``ranges`` on its own thread."""
     lb = LinearBatch(s)
     mod = kernel(s.model.n)
     Af, Bf = lb.torque_driven(dt)

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 from importlib import resources
 from types import ModuleType
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -17,6 +18,9 @@ from ...jit.modules import cold_functions, compile_notice, load_generated
 from ...model.compile import NumericModel
 from ...simulate._backend import model_functions
 from .systems import BatchSystems
+
+if TYPE_CHECKING:  # the engine imports this module
+    from .engine import Ranges
 
 __all__ = ["generated_part", "kernel", "kernel_source", "run_nonlinear"]
 
@@ -55,9 +59,9 @@ def kernel(model: NumericModel) -> ModuleType:
 
 def run_nonlinear(s: BatchSystems, gains: np.ndarray, draw: np.ndarray, dt: float,
                   nsteps: int, every: int, lim: np.ndarray, out: np.ndarray, rec: np.ndarray,
-                  ranges) -> None:
+                  ranges: Ranges) -> None:
     """Fill ``out`` and ``rec`` (see ``simulate_batch``), systems ``a:b`` of each range of
-    ``ranges`` (a ``engine.Ranges``) on its own thread."""
+    ``ranges`` on its own thread."""
     mod = kernel(s.model)
 
     def run(a: int, b: int) -> None:

@@ -10,10 +10,9 @@ result is the same, only slower.  Generated modules are written and imported by
 from __future__ import annotations
 
 import os
-from contextlib import contextmanager
 
-__all__ = ["OPTIONS_TAG", "available", "backend", "caching_disabled", "njit", "numba_module",
-           "numba_version"]
+__all__ = ["OPTIONS_TAG", "available", "backend", "njit", "numba_module", "numba_version",
+           "without_file"]
 
 
 def _import_numba():
@@ -26,41 +25,45 @@ def _import_numba():
     return numba
 
 
-_NUMBA = _import_numba()
+_STATE: list = []  # [numba module or None], filled on first use: importing numba takes
+# a good fraction of a second, which commands that compile nothing need not pay
+
+
+def _numba():
+    if not _STATE:
+        _STATE.append(_import_numba())
+    return _STATE[0]
 # part of the hash of every generated module: a change of the compile options must not
 # reuse machine code cached under the old ones
 OPTIONS_TAG = "nogil fastmath=contract,arcp,nsz"
-_NO_CACHE = [0]  # > 0 while a generated module is executed from memory (no file to cache by)
+_NO_FILE: set[str] = set()  # modules executed from memory: numba has no file to cache by
 
 
 def available() -> bool:
     """True when the numba back end is in use."""
-    return _NUMBA is not None
+    return _numba() is not None
 
 
 def numba_module():
     """The numba module in use, or None (not installed, broken, or ``FSMS_JIT=0``)."""
-    return _NUMBA
+    return _numba()
 
 
 def numba_version() -> str | None:
-    return None if _NUMBA is None else str(_NUMBA.__version__)
+    nb = _numba()
+    return None if nb is None else str(nb.__version__)
 
 
 def backend() -> str:
     """``'numba <version>'`` or ``'python'``."""
-    return f"numba {_NUMBA.__version__}" if _NUMBA is not None else "python"
+    nb = _numba()
+    return f"numba {nb.__version__}" if nb is not None else "python"
 
 
-@contextmanager
-def caching_disabled():
-    """Functions decorated inside this block compile without numba's disk cache (used by
-    :mod:`fsms.jit.modules` for a module that has no file, which numba cannot cache by)."""
-    _NO_CACHE[0] += 1
-    try:
-        yield
-    finally:
-        _NO_CACHE[0] -= 1
+def without_file(module_name: str) -> None:
+    """Functions of module ``module_name`` compile without numba's disk cache (used by
+    :mod:`fsms.jit.modules` for a module it executes from memory, which has no file)."""
+    _NO_FILE.add(module_name)
 
 
 def njit(fn=None, *, signature: str | None = None, cache: bool = True,
@@ -74,14 +77,15 @@ def njit(fn=None, *, signature: str | None = None, cache: bool = True,
     needs ``fn`` to be defined in a real file.
     """
     def wrap(f):
-        if _NUMBA is None:
+        nb = _numba()
+        if nb is None:
             return f
         # FMA contraction and reciprocal division: faster kernels; no flag that lets LLVM
         # assume finite values (the integrators test for inf/nan)
-        opts = {"cache": cache and _NO_CACHE[0] == 0, "nogil": True, "inline": inline,
+        opts = {"cache": cache and f.__module__ not in _NO_FILE, "nogil": True, "inline": inline,
                 "fastmath": {"contract", "arcp", "nsz"}}
         if signature is not None:
-            return _NUMBA.njit(signature, **opts)(f)
-        return _NUMBA.njit(**opts)(f)
+            return nb.njit(signature, **opts)(f)
+        return nb.njit(**opts)(f)
 
     return wrap if fn is None else wrap(fn)

@@ -7,8 +7,8 @@ module is written once under ``cache_dir()/jit`` and imported from there:
 - **one hashing rule**: sha256 of the source, of the fsms library modules it imports
   (followed transitively, so editing a kernel building block invalidates every module
   compiled against it — numba's own cache only looks at the file a function is defined
-  in), of the numba version and of the compile-options tag; the file is
-  ``<kind>_<hash16>.py``;
+  in) and, when it compiles (imports fsms.jit.backend), of the numba version and the
+  compile-options tag; the file is ``<kind>_<hash16>.py``;
 - **atomic writes**: a temporary file with a unique name (pid + random) in the same folder,
   fsync, then a hard link (first writer wins, the file is never rewritten under a reader or
   a concurrent numba cache writer) or ``os.replace`` over a damaged file;
@@ -103,15 +103,24 @@ def _library_digest(name: str, seen: set[str], h) -> None:
         _library_digest(dep, seen, h)
 
 
-def module_hash(source: str) -> str:
-    """sha256 (hex) of ``source``, the fsms modules it imports, numba and the options."""
-    h = hashlib.sha256()
-    h.update(source.encode("utf-8"))
-    h.update(b"\0" + backend.backend().encode() + b"\0" + backend.OPTIONS_TAG.encode())
+def _hash(source: str) -> tuple[str, bool]:
+    """(module hash, whether the module compiles anything: it imports fsms.jit.backend)."""
+    lib = hashlib.sha256()
     seen: set[str] = set()
     for dep in sorted(_imported_fsms_modules(ast.parse(source), None)):
-        _library_digest(dep, seen, h)
-    return h.hexdigest()
+        _library_digest(dep, seen, lib)
+    h = hashlib.sha256(source.encode("utf-8"))
+    h.update(b"\0" + lib.digest())
+    compiles = "fsms.jit.backend" in seen
+    if compiles:
+        h.update(b"\0" + backend.backend().encode() + b"\0" + backend.OPTIONS_TAG.encode())
+    return h.hexdigest(), compiles
+
+
+def module_hash(source: str) -> str:
+    """sha256 (hex) of ``source`` and of the fsms modules it imports, and, for a module that
+    compiles (it imports fsms.jit), of the numba version and the compile options."""
+    return _hash(source)[0]
 
 
 def _file_text(kind: str, source: str) -> str:
@@ -235,13 +244,11 @@ def _execute(name: str, text: str, filename: str, *, cached: bool) -> ModuleType
     code = compile(text, filename, "exec")
     if not cached:  # tracebacks and inspect find the text of a module without a file
         linecache.cache[filename] = (len(text), None, text.splitlines(True), filename)
+    if not cached:
+        backend.without_file(name)
     sys.modules[name] = mod
     try:
-        if cached:
-            exec(code, mod.__dict__)  # noqa: S102 - our generated, hash-checked source
-        else:
-            with backend.caching_disabled():
-                exec(code, mod.__dict__)  # noqa: S102 - our generated source
+        exec(code, mod.__dict__)  # noqa: S102 - our generated (and hash-checked) source
     except BaseException:
         sys.modules.pop(name, None)
         raise
@@ -259,7 +266,7 @@ def load_generated(kind: str, source: str, *, label: str | None = None,
     """
     if not kind.isidentifier():
         raise ValueError(f"kind must be an identifier, not {kind!r}")
-    digest = module_hash(source)
+    digest, compiles = _hash(source)
     stem = f"{kind}_{digest[:16]}"
     with _LOCK:
         mod = _LOADED.get(digest)
@@ -277,7 +284,7 @@ def load_generated(kind: str, source: str, *, label: str | None = None,
                       "compiling without a disk cache", file=sys.stderr)
                 path = None
         name = f"_fsms_generated_{stem}"
-        cold = written or (path is not None and not _has_numba_cache(path))
+        cold = compiles and (written or path is None or not _has_numba_cache(path))
         with compile_notice(label or kind, kind=kind, cold=cold):
             if path is None:
                 mod = _execute(name, text, f"<fsms generated {stem}>", cached=False)

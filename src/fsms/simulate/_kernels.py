@@ -669,32 +669,38 @@ def _first_step(method, cf, ci, wk, t0, t1, y, f, h_init, max_step, rtol, atol, 
 
 @njit
 def run_adaptive(method, cf, ci, x0, t0, t1, t_eval, tstops, rtol, atol, h_init, max_step,
-                 max_steps, lim, lim_act, X, ev_t, ev_j):
+                 max_steps, lim, lim_act, X, ev_t, ev_j, J=None):
     """Integration with error control, one step driver for three methods:
 
     - 0 = DOP853 (order 8, error estimators of order 5 and 3), 1 = RK45 (Dormand-Prince
       5(4)): step-size control, error norms and the initial step follow scipy's
       solve_ivp, so the steps match it; dense output by their interpolants;
-    - 2 = ROS34PW2, linearly implicit, for stiff models (many beam modes, strong damping):
-      the Jacobian by forward differences, refreshed every RW_JAC_REUSE steps (a W-method
-      keeps its order with an old one); dense output by the cubic Hermite interpolant
-      (dense_eval method 2).
+    - 2 = ROS34PW2, linearly implicit, for stiff models (many beam modes, strong damping),
+      given ``J``, an (NX, NX) array for its Jacobian: forward differences, refreshed every
+      RW_JAC_REUSE steps (a W-method keeps its order with an old one); dense output by the
+      cubic Hermite interpolant (dense_eval method 2).
+
+    The ``J is not None`` tests are resolved when numba compiles (branch pruning on an
+    omitted argument), so the explicit methods compile without the implicit one.
 
     Dense output fills X[k] = x(t_eval[k]) for t_eval in [t0, t1].  ``tstops`` are times
     where an input is discontinuous: steps end on them and stages there see the left
     limit.  Returns (status, samples filled, time reached, accepted steps, rejected steps,
     rhs evaluations, next step size, events, state reached)."""
-    stiff = method == 2
+    if (method == 2) != (J is not None):
+        raise ValueError("ROS34PW2 (method 2) and only it takes the Jacobian array J")
     expo = -1.0 / 8.0 if method == 0 else -1.0 / 5.0 if method == 1 else -1.0 / 3.0
     S = 12 if method == 0 else 6
     wk = np.zeros(W_SIZE)
     Kst = np.zeros(16 * NX)
     F = np.zeros(7 * NX)
-    nj = NX if stiff else 1  # the implicit method's matrices
-    J = np.empty((nj, nj))
-    W = np.empty((nj, nj))
-    piv = np.zeros(nj, dtype=np.int64)
-    kst = np.zeros((4, NX))
+    if J is not None:
+        W = np.empty((NX, NX))
+        piv = np.zeros(NX, dtype=np.int64)
+        kst = np.zeros((4, NX))
+        ft = np.empty(NX)
+        g = np.empty(NX)
+        rhs_ = np.empty(NX)
     y = x0.copy()
     ynew = np.empty(NX)
     ys = np.empty(NX)
@@ -703,9 +709,6 @@ def run_adaptive(method, cf, ci, x0, t0, t1, t_eval, tstops, rtol, atol, h_init,
     f = np.empty(NX)
     fnew = np.empty(NX)
     fs = np.empty(NX)
-    ft = np.empty(NX)
-    g = np.empty(NX)
-    rhs_ = np.empty(NX)
     t = t0
     nsteps = 0
     nrej = 0
@@ -730,7 +733,7 @@ def run_adaptive(method, cf, ci, x0, t0, t1, t_eval, tstops, rtol, atol, h_init,
             h_abs = max_step
         elif h_abs < hmin:
             h_abs = hmin
-        if stiff:
+        if J is not None:
             if jac_age >= RW_JAC_REUSE:
                 _ros_jacobian(cf, ci, wk, t, y, f, J, ys, fs)
                 nfev += NX
@@ -758,7 +761,7 @@ def run_adaptive(method, cf, ci, x0, t0, t1, t_eval, tstops, rtol, atol, h_init,
                 break
             tnew, h, t_left = step_to(t, h_abs, t_bound, at_stop)
             h_abs = h
-            if stiff:
+            if J is not None:
                 ok, finite, err, nf = _ros_attempt(cf, ci, wk, t, h, t_left, y, f, J, ft, W,
                                                    piv, kst, ynew, ys, fs, g, rhs_, rtol,
                                                    atol)
@@ -779,7 +782,7 @@ def run_adaptive(method, cf, ci, x0, t0, t1, t_eval, tstops, rtol, atol, h_init,
             status = ST_SMALL_STEP
             break
         nsteps += 1
-        if stiff:
+        if J is not None:
             jac_age += RW_JAC_REUSE if rejected else 1  # rejected: fresh Jacobian next step
             if not accel(t_left, ynew, 0, cf, ci, wk, False, wk, wk, fnew, 0):
                 status = ST_SINGULAR
@@ -787,7 +790,7 @@ def run_adaptive(method, cf, ci, x0, t0, t1, t_eval, tstops, rtol, atol, h_init,
             nfev += 1
         jev, val = _crossing(lim, lim_act, ci, y, ynew)
         if jev >= 0 or (ke < t_eval.shape[0] and t_eval[ke] <= tnew):
-            if stiff:
+            if J is not None:
                 hermite_data(F, ynew, f, fnew, NX)
             else:
                 nfev += _erk_dense(method, cf, ci, wk, t, h, y, ynew, Kst, ys, F)
@@ -816,9 +819,12 @@ def run_adaptive(method, cf, ci, x0, t0, t1, t_eval, tstops, rtol, atol, h_init,
             # an input jumps here: the next step starts from the right limit
             accel(t, y, 0, cf, ci, wk, False, wk, wk, f, 0)
             nfev += 1
+        elif J is not None:
+            for i in range(NX):
+                f[i] = fnew[i]
         else:
             for i in range(NX):
-                f[i] = fnew[i] if stiff else Kst[S * NX + i]
+                f[i] = Kst[S * NX + i]
     return status, ke, t, nsteps, nrej, nfev, h_abs, n_ev, y
 
 

@@ -520,6 +520,8 @@ def _run_adaptive_jit(K, code, cf, ci, x0, grid, tstops, rtol, atol, max_step, m
         Xc = np.zeros((te.size, x.size))
         args = (cf, ci, x, float(t_stop), float(grid[k1]), np.ascontiguousarray(te), tstops,
                 rtol, atol, h, max_step, max_steps - steps, lim, act, Xc, ev_t, ev_j)
+        if code == 2:  # ROS34PW2 takes its Jacobian array (see the kernel's docstring)
+            args += (np.empty((x.size, x.size)),)
         st, got, t_stop, ns, nr, nf, h, n_ev, y = K.run_adaptive(code, *args)
         steps += ns
         rej += nr

@@ -124,6 +124,9 @@ class ModelOptions:
                     default="polynomial")
     formulation: str = _f("-", "full (exact planar kinematics) | paper (eqs. 2, 6-9 as "
                           "printed) | lumped (coefficients given in [lumped])", default="full")
+    stiffening: bool = _f("-", "full: geometric (centrifugal) stiffening of the beam by the "
+                          "base motion; false only for slow base motion (docs/model.md)",
+                          default=True)
 
 
 @dataclass(frozen=True)
@@ -328,6 +331,8 @@ def params_from_dict(data: dict[str, Any], source: str = "<dict>") -> Params:
         if model.formulation not in FORMULATIONS:
             problems.append(f"model.formulation must be one of {', '.join(FORMULATIONS)} "
                             f"(got {model.formulation!r})")
+        if not isinstance(model.stiffening, bool):
+            problems.append(f"model.stiffening must be true or false (got {model.stiffening!r})")
     formulation = model.formulation if model is not None else "full"
     lumped_model = formulation == "lumped"
 

@@ -157,6 +157,13 @@ class BeamConstants:
         psi_i(L_f) (dimensionless) and psi_i'(L_f) (1/m).
     curvature_gauge : (N,) array, 1/m^2
         psi_i''(x_g) at the gauge position.
+    shortening_tip : (N, N) array, 1/m
+        int psi_i' psi_j' dx: the tip's axial shortening is u(L_f) = -q_f.G.q_f / 2.
+    shortening_mass, shortening_moment : (N, N) arrays, kg/m and kg
+        rho int G(x) dx = rho int (L_f - x) psi_i' psi_j' dx and
+        rho int x G(x) dx = rho int (L_f^2 - x^2) / 2 psi_i' psi_j' dx, with
+        G(x) = int_0^x psi_i' psi_j': the beam's axial shortening weighted by its mass
+        (geometric stiffening under base motion, decision D6).
     """
 
     mass: np.ndarray
@@ -166,16 +173,24 @@ class BeamConstants:
     psi_tip: np.ndarray
     slope_tip: np.ndarray
     curvature_gauge: np.ndarray
+    shortening_tip: np.ndarray
+    shortening_mass: np.ndarray
+    shortening_moment: np.ndarray
 
 
 def beam_constants(beam: Beam, basis: str, n: int) -> BeamConstants:
     """Compute :class:`BeamConstants` for ``n`` functions of ``basis`` on ``beam``."""
     L = beam.length
     xi, w = _gauss(_QUAD_POINTS)
-    p0, p2 = shapes(basis, n, xi, 0), shapes(basis, n, xi, 2)
+    p0, p1, p2 = (shapes(basis, n, xi, k) for k in range(3))
     rho = beam.mass_per_length
     mass = rho * L * (p0 * w) @ p0.T
     stiff = beam.EI / L**3 * (p2 * w) @ p2.T
+    sym = lambda a: 0.5 * (a + a.T)  # noqa: E731
+    # slope products psi_i' psi_j' dx = p1_i p1_j dxi / L, weighted by 1, (L - x), (L^2 - x^2)/2
+    short_tip = (p1 * w) @ p1.T / L
+    short_mass = rho * ((p1 * (w * (1.0 - xi))) @ p1.T)
+    short_moment = rho * L * ((p1 * (w * 0.5 * (1.0 - xi**2))) @ p1.T)
     consts = BeamConstants(
         mass=0.5 * (mass + mass.T),
         stiffness=0.5 * (stiff + stiff.T),
@@ -184,6 +199,9 @@ def beam_constants(beam: Beam, basis: str, n: int) -> BeamConstants:
         psi_tip=shapes(basis, n, 1.0, 0)[:, 0],
         slope_tip=shapes(basis, n, 1.0, 1)[:, 0] / L,
         curvature_gauge=shapes(basis, n, beam.gauge_position / L, 2)[:, 0] / L**2,
+        shortening_tip=sym(short_tip),
+        shortening_mass=sym(short_mass),
+        shortening_moment=sym(short_moment),
     )
     for a in vars(consts).values():
         a.setflags(write=False)

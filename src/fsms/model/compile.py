@@ -132,6 +132,12 @@ def parameter_vector(params: Params, names: list[str]) -> np.ndarray:
             for k in range(n):
                 values[f"Mb_{i + 1}_{k + 1}"] = bc.mass[i, k]
                 values[f"Kb_{i + 1}_{k + 1}"] = bc.stiffness[i, k]
+                # geometric stiffening (full formulation); switched off by zero constants,
+                # so both settings share one compiled model
+                on = 1.0 if params.model.stiffening else 0.0
+                values[f"G_{i + 1}_{k + 1}"] = on * bc.shortening_tip[i, k]
+                values[f"P0_{i + 1}_{k + 1}"] = on * bc.shortening_mass[i, k]
+                values[f"P1_{i + 1}_{k + 1}"] = on * bc.shortening_moment[i, k]
     return np.array([values[nm] for nm in names], dtype=float)
 
 

@@ -46,7 +46,7 @@ from .. import __version__
 __all__ = ["SymbolicModel", "cache_dir", "derive", "derive_uncached", "model_key"]
 
 # Bump when the derivation changes, so cached models from older code are not reused.
-_SCHEMA = 4
+_SCHEMA = 5
 
 
 @dataclass(frozen=True, eq=False)
@@ -131,14 +131,20 @@ def _sym(name: str, latex: str, names: dict) -> sp.Symbol:
     return s
 
 
-def _beam_symbols(n: int, names: dict):
-    Mb = sp.zeros(n, n)
-    Kb = sp.zeros(n, n)
+def _symmetric_symbols(stem: str, latex: str, n: int, names: dict) -> sp.Matrix:
+    """Symmetric n x n matrix of symbols stem_i_j (i <= j), LaTeX ``latex`` with the index."""
+    out = sp.zeros(n, n)
     for i in range(n):
         for j in range(i, n):
             idx = f"{i + 1}{j + 1}" if n < 10 else f"{i + 1},{j + 1}"
-            Mb[i, j] = Mb[j, i] = _sym(f"Mb_{i + 1}_{j + 1}", f"M^{{b}}_{{{idx}}}", names)
-            Kb[i, j] = Kb[j, i] = _sym(f"Kb_{i + 1}_{j + 1}", f"K^{{b}}_{{{idx}}}", names)
+            out[i, j] = out[j, i] = _sym(f"{stem}_{i + 1}_{j + 1}", latex.format(idx=idx),
+                                         names)
+    return out
+
+
+def _beam_symbols(n: int, names: dict):
+    Mb = _symmetric_symbols("Mb", "M^{{b}}_{{{idx}}}", n, names)
+    Kb = _symmetric_symbols("Kb", "K^{{b}}_{{{idx}}}", n, names)
     vec = lambda stem, tex: [_sym(f"{stem}_{i + 1}", tex.format(i=i + 1), names)  # noqa: E731
                              for i in range(n)]
     psiL = vec("psiL", "\\psi_{{{i}}}(L_f)")
@@ -262,6 +268,7 @@ def _derive_full(n_links: int, n_modes: int) -> SymbolicModel:
                       - thd**2 * sp.Add(*[Mb[i, jj] * q_f[jj] for jj in range(n_modes)]))
     joint = tip
     no_qdd = {x: 0 for x in qdd}
+    link_base_acc = []  # (mass, base-motion part of the centre-of-mass acceleration)
     for j in range(n_links):
         e_j = _Vec({phi[j]: sp.Integer(1)})
         com = joint + e_j.scale(c[j])
@@ -272,6 +279,7 @@ def _derive_full(n_links: int, n_modes: int) -> SymbolicModel:
         a_rest = a0.map_coef(lambda e: e.xreplace(zero_base))
         a_base = _Vec({ang: sp.expand(cf - cf.xreplace(zero_base))
                        for ang, cf in a0.terms.items()})
+        link_base_acc.append((m[j], a_base))
         partial = [v.map_coef(lambda e, s=s: sp.diff(e, s)) for s in qd]
         # angular velocity thd + phi_j', partial derivatives are constants; the angular
         # acceleration at qdd = 0 is thdd (phi_j' has constant coefficients)
@@ -288,6 +296,9 @@ def _derive_full(n_links: int, n_modes: int) -> SymbolicModel:
     for k in range(n):
         for l in range(k):
             Mmat[k, l] = Mmat[l, k]
+    ex = _Vec({sp.Integer(0): sp.Integer(1)})
+    Q_base[n_links:, 0] += _shortening_forces(q_f, qd, r, velocity, acceleration, ex,
+                                              link_base_acc, names)
     f_base = -Q_base
     K = sp.zeros(n, n)
     K[n_links:, n_links:] = Kb
@@ -295,7 +306,6 @@ def _derive_full(n_links: int, n_modes: int) -> SymbolicModel:
     for j in range(n_links):
         B[j, j] = 1
     ee = joint  # end of the last link
-    ex = _Vec({sp.Integer(0): sp.Integer(1)})
     ey = _Vec({sp.pi / 2: sp.Integer(1)})
     tip_acc = acceleration(velocity(tip)).dot(ey)
     outputs = {
@@ -309,9 +319,55 @@ def _derive_full(n_links: int, n_modes: int) -> SymbolicModel:
     for j in range(n_links):
         outputs[f"joint_angle_{j + 1}"] = q_r[j]
         outputs[f"link_angle_{j + 1}"] = phi[j]
-    params = _flat_unique(m, ln, c, J, [Lf, eb], Mb, Kb, psiL, dpsiL, ddpsiG, S0, S1)
+    params = _flat_unique(m, ln, c, J, [Lf, eb], Mb, Kb, psiL, dpsiL, ddpsiG, S0, S1,
+                          *_shortening_symbols(n_modes, names))
     return SymbolicModel("full", n_links, n_modes, tuple(q), tuple(qd), tuple(qdd), tuple(base),
                          tuple(params), Mmat, h, K, B, f_base, outputs, names)
+
+
+def _shortening_symbols(n: int, names: dict) -> tuple[sp.Matrix, sp.Matrix, sp.Matrix]:
+    """G = int psi_i' psi_j' dx (tip) and P^k = rho int x^k G(x) dx, k = 0, 1 (beam), with
+    G(x) = int_0^x psi_i' psi_j' (see fsms.model.basis.BeamConstants)."""
+    G = _symmetric_symbols("G", "G_{{{idx}}}", n, names)
+    P0 = _symmetric_symbols("P0", "P^{{0}}_{{{idx}}}", n, names)
+    P1 = _symmetric_symbols("P1", "P^{{1}}_{{{idx}}}", n, names)
+    return G, P0, P1
+
+
+def _shortening_forces(q_f, qd, r, velocity, acceleration, ex, link_base_acc,
+                       names) -> sp.Matrix:
+    """Generalized inertia forces of the base motion through the beam's axial shortening.
+
+    A bent beam's point x moves toward the clamp by u(x) = -1/2 int_0^x w'^2 ds, i.e.
+    u(x) = -1/2 q_f.G(x).q_f, and so do the tip and every link.  The axial inertia forces
+    do virtual work through du = (du/dq_f) dq_f.  To first order in the deflection in the
+    equations (du/dq_f is already first order), the axial accelerations are taken with the
+    beam straight, q_f = qd_f = 0, and only their part due to the base motion is kept: the
+    beam point at r + x accelerates axially by a_x(x) (a polynomial in x), link j's centre
+    of mass by its base part a_j.e_x.  This is the geometric stiffness of the axial force
+    that the base motion puts into the beam; with the base at rest every term is zero, so
+    the fixed-base equations are unchanged.  Returns the forces on the modal rows.
+    """
+    n = len(q_f)
+    G, P0, P1 = _shortening_symbols(n, names)
+    qv = sp.Matrix(q_f)
+    u_tip = -sp.Rational(1, 2) * (qv.T * G * qv)[0]
+    # rho int x^k u(x) dx = -1/2 q_f.P^k.q_f
+    u_moment = [-sp.Rational(1, 2) * (qv.T * P * qv)[0] for P in (P0, P1)]
+    x = sp.Symbol("x", real=True)
+    beam_point = _Vec({sp.Integer(0): r + x})
+    a_beam = sp.Poly(sp.expand(acceleration(velocity(beam_point)).dot(ex)), x)
+    if a_beam.degree() > 1:
+        raise AssertionError("the beam's axial acceleration is affine in x")  # rigid frame
+    coeff = [a_beam.coeff_monomial(x**k) for k in range(2)]
+    straight = {s: 0 for s in q_f}
+    straight.update({s: 0 for s in qd[len(qd) - n:]})
+    a_links = sp.Add(*[mj * a.dot(ex).xreplace(straight) for mj, a in link_base_acc])
+    out = sp.zeros(n, 1)
+    for i, qi in enumerate(q_f):
+        out[i] = (a_links * sp.diff(u_tip, qi)
+                  + sp.Add(*[ck * sp.diff(uk, qi) for ck, uk in zip(coeff, u_moment)]))
+    return out
 
 
 def _lagrange(T, q, qd):

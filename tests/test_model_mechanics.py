@@ -48,7 +48,9 @@ def rig(n_links: int, modes: int, basis: str = "polynomial"):
             {"length": 0.10, "mass": 0.10, "com": 0.04, "inertia": 2.0e-4})
     data["beam"]["damping_ratio"] = 0.0
     data["macro"]["radius"] = 0.35
-    data["model"].update(modes=modes, basis=basis, formulation="full")
+    # the reference is the linear-deflection model; the geometric stiffening that fsms adds
+    # under base motion is checked against its own references in tests/test_stiffening.py
+    data["model"].update(modes=modes, basis=basis, formulation="full", stiffening=False)
     return params_from_dict(data, source=f"mechanics-test-{n_links}-{modes}-{basis}")
 
 

@@ -41,9 +41,9 @@ from fsms.simulate import (  # noqa: E402
 
 
 @cache
-def model(name: str, modes: int | None = None):
-    p = load_params(name)
-    return build_model(p.with_model(modes=modes) if modes else p)
+def model(name: str, modes: int | None = None, stiffening: bool = True):
+    p = load_params(name).with_model(modes=modes, stiffening=stiffening)
+    return build_model(p)
 
 
 @cache
@@ -192,7 +192,9 @@ REF_CASES = {
                          + [(c, "stiff") for c in list(REF_CASES)[:2]])
 def test_trajectory_matches_mechanics_reference(case, method):
     name, modes, jmodes, inputs = REF_CASES[case]
-    m = model(name, modes)
+    # the reference is the linear-deflection model: compare without geometric stiffening
+    # (checked on its own in tests/test_stiffening.py)
+    m = model(name, modes, stiffening=False)
     ref = reference(name, modes)
     n, nl = m.n, m.n_links
     x0 = tip_deflection(m, 0.01, q0=[0.2] * nl)

@@ -193,7 +193,8 @@ def modes(model: NumericModel, q0=None, joints: str = "free", *, spin: float = 0
     """
     lin = linearize(model, q0, joints, spin=spin)
     n = len(lin.dofs)
-    if not np.any(lin.D):
+    # spinning: stiffness may be negative (divergence), so not the symmetric eigenproblem
+    if not np.any(lin.D) and lin.spin == 0.0:
         lam, vec = eigh(lin.K, lin.M)
         omega = np.sqrt(np.clip(lam, 0.0, None))
         zeta = np.zeros_like(omega)

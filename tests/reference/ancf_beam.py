@@ -281,9 +281,12 @@ class AncfBeam:
         return R, Ma, Cv, Ke
 
     @_one_thread
-    def equilibrium(self, base: Base, tol: float = 1e-13, max_iter: int = 60) -> np.ndarray:
-        """Steady state in the hub frame for constant slew rate (thdd = rd = rdd = 0)."""
-        if base.thdd or base.rd or base.rdd:
+    def equilibrium(self, base: Base, tol: float = 1e-13, max_iter: int = 60, *,
+                    quasi_static: bool = False) -> np.ndarray:
+        """Steady state in the hub frame for constant slew rate (thdd = rd = rdd = 0); with
+        ``quasi_static`` the beam at rest in equilibrium with the inertia loads of any base
+        state (d'Alembert: R(e, 0, 0) = 0)."""
+        if not quasi_static and (base.thdd or base.rd or base.rdd):
             raise ValueError("equilibrium needs a steady base (thdd = rd = rdd = 0)")
         e = self.straight(base.r)[4:]
         z = np.zeros(self.n)

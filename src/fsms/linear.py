@@ -225,9 +225,10 @@ _OUTPUT_UNITS = {"pot": "V", "acc": "V", "gauge": "V", "strain": "-", "tip": "m"
                  "tip_acceleration": "m/s^2", "q_r1": "rad", "torque": "N m"}
 
 
-def _output_rows(model: NumericModel, q0: np.ndarray, names: tuple[str, ...]):
+def _output_rows(model: NumericModel, q0: np.ndarray, names: tuple[str, ...], base=None):
     """Linear maps of model outputs: y ~ Cq dq + Cqd dqd + Cqdd dqdd (central differences;
-    exact to rounding for the outputs that are linear in q, qd, qdd)."""
+    exact to rounding for the outputs that are linear in q, qd, qdd); ``base`` the steady
+    base state (default at rest)."""
     n = model.n
     h = 1e-3
     Cs = {k: np.zeros((len(names), n)) for k in ("q", "qd", "qdd")}
@@ -240,15 +241,17 @@ def _output_rows(model: NumericModel, q0: np.ndarray, names: tuple[str, ...]):
             args_m = {"q": q0.copy(), "qd": z.copy(), "qdd": z.copy()}
             args_p[which] = args_p[which] + e
             args_m[which] = args_m[which] - e
-            yp = model.outputs(args_p["q"], args_p["qd"], args_p["qdd"])
-            ym = model.outputs(args_m["q"], args_m["qd"], args_m["qdd"])
+            yp = model.outputs(args_p["q"], args_p["qd"], args_p["qdd"], base)
+            ym = model.outputs(args_m["q"], args_m["qd"], args_m["qdd"], base)
             for i, name in enumerate(names):
                 Cs[which][i, j] = (yp[name] - ym[name]) / (2 * h)
     return Cs["q"], Cs["qd"], Cs["qdd"]
 
 
-def plant(model: NumericModel, q0=None):
-    """Linear model of servo + mechanism + sensors about ``(q0, qd = 0)``, base at rest.
+def plant(model: NumericModel, q0=None, *, spin: float = 0.0):
+    """Linear model of servo + mechanism + sensors about ``(q0, qd = 0)``, base at rest
+    (or, with ``spin`` in rad/s, about the steady state at that slew rate, joints held at
+    q0: see :func:`linearize`).
 
     Returns a python-control ``StateSpace`` with inputs ``Va`` (servo reference, V; only if
     the rig has a ``[servo]``), ``torque`` (external torque on joint 1, N m), ``base_radial``
@@ -264,7 +267,7 @@ def plant(model: NumericModel, q0=None):
 
     params = model.params
     servo, sensors = params.servo, params.sensors
-    lin = linearize(model, q0, "free")
+    lin = linearize(model, q0, "free", spin=spin)
     q0v = np.asarray(lin.q0)
     n, nl = model.n, model.n_links
     M, D, K, B = (np.array(a) for a in (lin.M, lin.D, lin.K, lin.B))
@@ -273,13 +276,15 @@ def plant(model: NumericModel, q0=None):
     D[0, 0] += b_add
     b0 = B[:, 0]
     base_cols = np.zeros((n, 2))
+    steady = None
     if model.has_base_motion:
-        rest = np.array(model.base_at_rest)
+        steady = _spin_base(model, lin.spin)
         zero = np.zeros(n)
-        for k, idx in enumerate((2, 4)):  # rddot, thddot
-            b = rest.copy()
+        f0 = model.base_forcing(q0v, zero, steady) if lin.spin else 0.0
+        for k, idx in enumerate((2, 4)):  # rddot, thddot: f_base is affine in them
+            b = steady.copy()
             b[idx] = 1.0
-            base_cols[:, k] = model.base_forcing(q0v, zero, b)
+            base_cols[:, k] = model.base_forcing(q0v, zero, b) - f0
     sl = servo_linear(servo) if servo is not None else None
     ns = 0 if sl is None else len(sl.names)
     Aa, Ba, Ca, Da = acc_filter(sensors)
@@ -309,7 +314,7 @@ def plant(model: NumericModel, q0=None):
         A[isv, n] += sl.bw
         Bm[isv, 0] = sl.bv
     names = ("tip_displacement", "strain", "tip_acceleration")
-    Cq, Cqd, Cqdd = _output_rows(model, q0v, names)
+    Cq, Cqd, Cqdd = _output_rows(model, q0v, names, steady if lin.spin else None)
     # qdd as an output of state and input: rows iqd of A and Bm
     Aqdd, Bqdd = A[iqd, :], Bm[iqd, :]
 
@@ -395,8 +400,9 @@ def _cancel(zeros: np.ndarray, poles: np.ndarray, tol: float):
 
 
 def transfer_function(model: NumericModel, input: str, output: str, q0=None, *,
-                      cancel_tol: float = 1e-7) -> ZPK:
-    """Transfer function from ``input`` to ``output`` of :func:`plant` about ``q0``.
+                      cancel_tol: float = 1e-7, spin: float = 0.0) -> ZPK:
+    """Transfer function from ``input`` to ``output`` of :func:`plant` about ``q0`` (about
+    the steady state at the slew rate ``spin``, rad/s, if given).
 
     Uncontrollable and unobservable modes are removed by cancelling coincident poles and
     zeros (relative distance below ``cancel_tol``).  Sensor outputs (``pot``, ``acc``,
@@ -414,7 +420,7 @@ def transfer_function(model: NumericModel, input: str, output: str, q0=None, *,
     if input.startswith("base") and not model.has_base_motion:
         raise ValueError(f"input {input!r} needs formulation 'full' (the {model.spec.formulation}"
                          " formulation has no macro-manipulator motion)")
-    sys = plant(model, q0)
+    sys = plant(model, q0, spin=spin)
     i, o = PLANT_INPUTS.index(input), PLANT_OUTPUTS.index(output)
     A, b, c, d = sys.A, sys.B[:, [i]], sys.C[[o], :], sys.D[o, i]
     Ab, T = matrix_balance(A, permute=False, separate=False)

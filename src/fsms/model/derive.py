@@ -351,9 +351,10 @@ def _shortening_forces(q_f, qd, r, velocity, acceleration, ex, link_base_acc,
     n = len(q_f)
     G, P0, P1 = _shortening_symbols(n, names)
     qv = sp.Matrix(q_f)
-    u_tip = -sp.Rational(1, 2) * (qv.T * G * qv)[0]
-    # rho int x^k u(x) dx = -1/2 q_f.P^k.q_f
-    u_moment = [-sp.Rational(1, 2) * (qv.T * P * qv)[0] for P in (P0, P1)]
+    # gradients of u(L_f) = -1/2 q_f.G.q_f and of rho int x^k u(x) dx = -1/2 q_f.P^k.q_f
+    # (symmetric matrices: d/dq_f (-1/2 q.A.q) = -A q)
+    du_tip = -G * qv
+    du_moment = [-P * qv for P in (P0, P1)]
     x = sp.Symbol("x", real=True)
     beam_point = _Vec({sp.Integer(0): r + x})
     a_beam = sp.Poly(sp.expand(acceleration(velocity(beam_point)).dot(ex)), x)
@@ -362,12 +363,11 @@ def _shortening_forces(q_f, qd, r, velocity, acceleration, ex, link_base_acc,
     coeff = [a_beam.coeff_monomial(x**k) for k in range(2)]
     straight = {s: 0 for s in q_f}
     straight.update({s: 0 for s in qd[len(qd) - n:]})
-    a_links = sp.Add(*[mj * a.dot(ex).xreplace(straight) for mj, a in link_base_acc])
-    out = sp.zeros(n, 1)
-    for i, qi in enumerate(q_f):
-        out[i] = (a_links * sp.diff(u_tip, qi)
-                  + sp.Add(*[ck * sp.diff(uk, qi) for ck, uk in zip(coeff, u_moment)]))
-    return out
+    # set the beam straight before projecting (cheaper than simplifying cos(phi_j) after)
+    a_links = sp.Add(*[mj * _Vec({ang.xreplace(straight): cf.xreplace(straight)
+                                  for ang, cf in a.terms.items()}).dot(ex)
+                       for mj, a in link_base_acc])
+    return a_links * du_tip + coeff[0] * du_moment[0] + coeff[1] * du_moment[1]
 
 
 def _lagrange(T, q, qd):

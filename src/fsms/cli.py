@@ -135,17 +135,27 @@ def modes_cmd(params: str = ParamsOpt, modes: int = ModesOpt, basis: str = Basis
               formulation: str = FormOpt, q0: list[str] = Q0Opt,
               joint: str = typer.Option("free", "--joint", help="free | locked: the micro "
                                         "joints' condition for the linear modes."),
+              spin: float = typer.Option(0.0, "--spin", help="Constant macro slew rate, rad/s:"
+                                         " modes about the steady state in the turning frame "
+                                         "(joints held at q0; formulation full)."),
               as_json: bool = JsonOpt) -> None:
-    """Natural frequencies (Hz) and damping ratios about q0; rigid-body modes dropped."""
+    """Natural frequencies (Hz) and damping ratios about q0; rigid-body modes dropped.
+
+    With --spin: frequencies seen in the frame turning with the slew; a negative damping
+    ratio means the steady state is unstable.
+    """
     from . import build_model
     from . import modes as modal
+    from .simulate.scenarios import spin_warning
 
     rig = load_rig(params, modes, basis, formulation)
     m = build_model(rig)
-    res = modal(m, parse_q0(q0), joint)
+    res = modal(m, parse_q0(q0), joint, spin=spin)
+    if spin:
+        _warn_envelope(spin_warning(m, parse_q0(q0), spin))
     data = {"params": rig.name, "formulation": m.spec.formulation, "basis": m.spec.basis,
             "modes": m.n_modes, "joints": joint, "q0": parse_q0(q0) or [0.0] * m.n_links,
-            "frequencies_hz": res.frequencies_hz.tolist(),
+            "spin": spin, "frequencies_hz": res.frequencies_hz.tolist(),
             "damping_ratios": res.damping_ratios.tolist()}
     if as_json:
         emit_json(data)
@@ -154,7 +164,8 @@ def modes_cmd(params: str = ParamsOpt, modes: int = ModesOpt, basis: str = Basis
     from rich.table import Table
 
     t = Table(title=f"{rig.name}: {m.spec.formulation}, {m.spec.basis} basis, N = {m.n_modes},"
-                    f" joints {joint}, q0 = {data['q0']}")
+                    f" joints {joint}, q0 = {data['q0']}"
+                    + (f", spin {spin:g} rad/s" if spin else ""))
     t.add_column("mode", justify="right")
     t.add_column("f [Hz]", justify="right")
     t.add_column("zeta", justify="right")
@@ -205,6 +216,9 @@ def tf(params: str = typer.Option("unitau", "--params", "-p", help=PARAMS_HELP),
        pzmap: Path = typer.Option(None, "--pzmap", help="Write a pole-zero map (PNG)."),
        symbolic: bool = typer.Option(False, "--symbolic", help="Print the symbolic eqs. "
                                      "13-14 coefficients (1 link, 1 mode) as LaTeX."),
+       spin: float = typer.Option(0.0, "--spin", help="Constant macro slew rate, rad/s: "
+                                  "about the steady state in the turning frame (joints held "
+                                  "at q0; formulation full)."),
        as_json: bool = JsonOpt) -> None:
     """Transfer function of servo + mechanism + sensors about q0: H(s) = k prod(s-z)/prod(s-p).
 
@@ -223,8 +237,12 @@ def tf(params: str = typer.Option("unitau", "--params", "-p", help=PARAMS_HELP),
         typer.echo(servo_transfer().latex())
         return
     m = build_model(rig)
-    h = transfer_function(m, _TF_INPUTS[input], output, parse_q0(q0))
-    data = {"params": rig.name, "input": input, "output": output,
+    h = transfer_function(m, _TF_INPUTS[input], output, parse_q0(q0), spin=spin)
+    if spin:
+        from .simulate.scenarios import spin_warning
+
+        _warn_envelope(spin_warning(m, parse_q0(q0), spin))
+    data = {"params": rig.name, "input": input, "output": output, "spin": spin,
             "poles": [[float(p.real), float(p.imag)] for p in h.poles],
             "zeros": [[float(z.real), float(z.imag)] for z in h.zeros],
             "gain": h.gain, "delay": h.delay, "modes": h.modes()}
@@ -435,6 +453,14 @@ def simulate_cmd(
         base_slew: float = typer.Option(None, "--base-slew", help="Macro-manipulator slew, "
                                         "deg, rest to rest (quintic), starting at t = 0."),
         slew_time: float = typer.Option(1.0, "--slew-time", help="Duration of the slew, s."),
+        spin_rate: float = typer.Option(None, "--spin-up", help="Macro-manipulator spin-up: "
+                                        "constant angular acceleration from rest to this slew "
+                                        "rate, rad/s, over --spin-time, then that rate."),
+        spin_time: float = typer.Option(1.0, "--spin-time", help="Duration of the spin-up, s."),
+        radial: float = typer.Option(None, "--radial", help="Macro-manipulator radial move, m, "
+                                     "rest to rest (quintic), starting at t = 0."),
+        radial_time: float = typer.Option(1.0, "--radial-time", help="Duration of the radial "
+                                          "move, s."),
         excite: str = typer.Option(None, "--excite", help="random | sweep: excite joint 1 "
                                    "(its torque, or its angle with --joint prescribed)."),
         amplitude: float = typer.Option(None, "--amplitude", help="Excitation amplitude (rms "
@@ -469,6 +495,7 @@ def simulate_cmd(
 
     from . import build_model
     from . import simulate as sim
+    from .simulate.scenarios import base_motion_warning, deflection_warning
 
     t_start = time.perf_counter()
     if out.suffix.lower() not in (".csv", ".h5", ".hdf5"):
@@ -492,15 +519,18 @@ def simulate_cmd(
     if joint is None:
         joint = ("prescribed" if motion_csv is not None else
                  "torque" if (excite is not None or torque_csv is not None) else "free")
+    if base_slew is not None and spin_rate is not None:
+        raise UserError("--base-slew and --spin-up exclude each other")
     rig = load_rig(params, modes, basis, formulation)
     m = build_model(rig)
     q = parse_q0(q0)
     if joint == "servo":
         from .simulate.servo import simulate_servo
 
-        if torque_csv is not None or motion_csv is not None or base_slew is not None:
+        if torque_csv is not None or motion_csv is not None or base_slew is not None \
+                or spin_rate is not None or radial is not None:
             raise UserError("--joint servo is driven by V_a: use --excite (not --torque, "
-                            "--motion or --base-slew)")
+                            "--motion, --base-slew, --spin-up or --radial)")
         va_sig = None
         if excite is not None:
             amp = amplitude if amplitude is not None else 0.1
@@ -544,13 +574,37 @@ def simulate_cmd(
             raise UserError(f"--motion: {motion_csv} has {len(sigs)} motion columns, the rig "
                             f"has {m.n_links} joints")
         kw["prescribed"] = sigs if m.n_links > 1 else sigs[0]
-    if base_slew is not None:
-        kw["base"] = sim.BaseMotion(slew=sim.rest_to_rest(math.radians(base_slew), slew_time))
+    base = _base_motion(base_slew, slew_time, spin_rate, spin_time, radial, radial_time,
+                        duration)
+    if base is not None:
+        kw["base"] = base
+        _warn_envelope(base_motion_warning(m, base, duration, q))
     if damping is not None:
         kw["damping"] = damping
     res = sim.simulate(m, duration, method=method, dt=dt, substeps=substeps, rtol=rtol,
                        progress=True, label=f"simulating {rig.name}", **kw)
+    if base is not None and "tip_slope" in res.outputs:
+        _warn_envelope(deflection_warning(m, res.outputs["tip_slope"], res.q[:, :m.n_links]))
     _finish_simulation(res, rig, out, plot, joint, as_json, t_start)
+
+
+def _base_motion(slew_deg, slew_time, spin_rate, spin_time, radial, radial_time, duration):
+    """The macro motion of ``fsms simulate``'s --base-slew / --spin-up / --radial."""
+    from . import simulate as sim
+
+    slew = None
+    if slew_deg is not None:
+        slew = sim.rest_to_rest(math.radians(slew_deg), slew_time)
+    elif spin_rate is not None:
+        # held to past the end so the rate does not drop on the last step
+        slew = sim.spin_up(spin_rate, spin_time, duration + 1.0)
+    r = sim.rest_to_rest(radial, radial_time) if radial is not None else None
+    return sim.BaseMotion(slew=slew, radial=r) if slew is not None or r is not None else None
+
+
+def _warn_envelope(message: str | None) -> None:
+    if message:
+        typer.echo(f"warning: {message}", err=True)
 
 
 def _finish_simulation(res, rig, out: Path, plot: Path | None, joint: str, as_json: bool,

@@ -26,6 +26,7 @@ __all__ = ["JOINT_CONDITIONS", "LinearModel", "Modes", "linearize", "modes", "st
 
 JOINT_CONDITIONS = ("free", "locked")
 _RIGID_TOL = 1e-6  # rad/s: below this a mode counts as rigid-body
+_SPIN_ZETA_TOL = 1e-8  # damping ratios below this about a spinning state are zero
 
 
 def _ro(a) -> np.ndarray:
@@ -209,6 +210,8 @@ def modes(model: NumericModel, q0=None, joints: str = "free", *, spin: float = 0
                                                          np.arange(evec.shape[1])])))
         order = np.argsort(omega)
         omega, zeta, vec = omega[order], zeta[order], vec[:, order]
+    if lin.spin:  # central-difference linearization: its round-off is not damping
+        zeta = np.where(np.abs(zeta) < _SPIN_ZETA_TOL, 0.0, zeta)
     flexible = omega > _RIGID_TOL * max(1.0, float(np.max(omega, initial=0.0)))
     omega, zeta, vec = omega[flexible], zeta[flexible], vec[:, flexible]
     scale = np.max(np.abs(vec), axis=0)

@@ -3,7 +3,8 @@
 - :func:`simulate` integrates a :class:`~fsms.NumericModel` and returns a
   :class:`SimulationResult` (every signal, energy, coupling momentum; CSV/HDF5; plots).
 - Inputs: :class:`Signal` (:func:`constant`, :func:`table`, :func:`rest_to_rest`,
-  :func:`sweep`, :func:`random_signal`), :class:`BaseMotion`, :class:`AccelerationLaw`,
+  :func:`sweep`, :func:`random_signal`), :class:`BaseMotion` (:func:`spin_up`),
+  :class:`AccelerationLaw`,
   :class:`MotionFunction`.
 - Scenarios: :func:`tip_impulse`, :func:`tip_deflection`, :func:`modal_damping`.
 - :func:`rhs_function`: the compiled ``f(t, x)`` for use with any integrator.
@@ -24,7 +25,7 @@ from .engine import (
     simulate,
 )
 from .result import SimulationResult
-from .scenarios import BaseMotion, modal_damping, tip_deflection, tip_impulse
+from .scenarios import BaseMotion, modal_damping, spin_up, tip_deflection, tip_impulse
 from .signals import Signal, constant, random_signal, rest_to_rest, sweep, table
 
 __all__ = [
@@ -41,6 +42,7 @@ __all__ = [
     "rest_to_rest",
     "rhs_function",
     "simulate",
+    "spin_up",
     "sweep",
     "table",
     "tip_deflection",

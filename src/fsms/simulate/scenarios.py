@@ -4,7 +4,8 @@
   from ``M qd0 = J dw(L_f)/dq`` on the coordinates that are free to move.
 - :func:`tip_deflection`: the tip is pulled aside and released: the static deflection
   under a tip force, ``K_ff q_f = F dw(L_f)/dq_f``, scaled to the requested displacement.
-- :class:`BaseMotion`: slew and radial motion of the cylindrical macro manipulator.
+- :class:`BaseMotion`: slew and radial motion of the cylindrical macro manipulator;
+  :func:`spin_up` is a slew that accelerates to a constant rate and holds it.
 - :func:`modal_damping`: a damping matrix giving chosen ratios to the beam's modes (arm
   locked, as ``beam.damping_ratio``).
 """
@@ -19,9 +20,20 @@ import numpy as np
 
 from ..linear import _check_q0 as _q0  # one place validates a configuration
 from ..model.compile import NumericModel
+from . import _signals as ks
 from .signals import Signal
 
-__all__ = ["BaseMotion", "modal_damping", "tip_deflection", "tip_impulse"]
+__all__ = ["BaseMotion", "base_motion_warning", "deflection_warning", "modal_damping",
+           "spin_up", "spin_warning", "tip_deflection", "tip_impulse"]
+
+# Validity envelope of base motion (docs/model.md), measured against the geometrically exact
+# reference on table1 (docs/bench-stiffening.md): tip histories and turning-frame
+# frequencies within 1 % inside it.  Rates are relative to the first locked frequency.
+ENVELOPE_RATE = 1.25  # peak slew rate / omega_1, with stiffening (the range measured)
+ENVELOPE_RATE_NO_STIFFENING = 0.05  # the same without
+ENVELOPE_SLOPE_ALIGNED = 0.2  # rad, peak |w'(L_f)| with every link along the beam
+ENVELOPE_SLOPE_ACROSS = 0.05  # rad, with a link across it
+_ALIGNED = 0.2  # |sin| of a link's angle to the beam below which it counts as along it
 
 
 @dataclass(frozen=True)
@@ -50,6 +62,88 @@ class BaseMotion:
     def describe(self) -> dict[str, str]:
         return {k: getattr(self, k).describe() for k in ("slew", "radial")
                 if getattr(self, k) is not None}
+
+
+def spin_up(rate: float, ramp_time: float, until: float) -> Signal:
+    """Slew angle (rad) of a spin-up: constant angular acceleration from rest to ``rate``
+    (rad/s) over [0, ``ramp_time``] s, then the constant rate until ``until`` s (give the
+    simulation's duration; after ``until`` the angle is held).
+
+    The acceleration steps at 0 and ``ramp_time`` (both are integration breakpoints).
+    """
+    w, T, t_end = (float(v) for v in (rate, ramp_time, until))
+    if not all(math.isfinite(v) for v in (w, T, t_end)):
+        raise ValueError("spin_up: rate, ramp_time and until must be finite")
+    if T <= 0:
+        raise ValueError(f"spin_up: ramp_time must be > 0 s (got {T:g})")
+    # one cubic piece each (c3, c2, c1, c0 in powers of t - start); outside its interval a
+    # piece holds its end value with zero rate, so the sum is the whole profile
+    terms = [(ks.PPOLY, (1.0, 0.0, T, 0.0, 0.5 * w / T, 0.0, 0.0))]
+    if t_end > T:
+        terms.append((ks.PPOLY, (1.0, T, t_end, 0.0, 0.0, w, 0.0)))
+    return Signal(tuple(terms))
+
+
+def _first_locked_frequency(model: NumericModel, q0) -> float:
+    from ..linear import modes
+
+    return float(modes(model, q0, "locked").omega[0])
+
+
+def _rate_message(model: NumericModel, rate: float, q0) -> str | None:
+    w1 = _first_locked_frequency(model, q0)
+    stiff = model.params.model.stiffening
+    limit = (ENVELOPE_RATE if stiff else ENVELOPE_RATE_NO_STIFFENING) * w1
+    if abs(rate) <= limit:
+        return None
+    text = (f"slew rate {abs(rate):.3g} rad/s is above {limit:.3g} rad/s "
+            f"({ENVELOPE_RATE if stiff else ENVELOPE_RATE_NO_STIFFENING:g} x the first "
+            "frequency), outside the validity envelope of docs/model.md")
+    return text + ("; model.stiffening is off" if not stiff else "")
+
+
+def base_motion_warning(model: NumericModel, base: BaseMotion | None, duration: float,
+                        q0=None) -> str | None:
+    """One line if the slew rate of ``base`` over [0, ``duration``] leaves the validity
+    envelope of docs/model.md, else None (deflections: :func:`deflection_warning`)."""
+    if base is None or base.slew is None or not model.has_base_motion:
+        return None
+    t = np.union1d(np.linspace(0.0, float(duration), 4001),
+                   base.slew.breakpoints()[base.slew.breakpoints() <= duration])
+    rate = float(np.max(np.abs(base.slew.derivatives(t)[1])))
+    return _rate_message(model, rate, q0)
+
+
+def _slope_limit(joint_angles: np.ndarray) -> float:
+    """The tip-slope bound for these relative joint angles (rows: samples)."""
+    absolute = np.cumsum(np.atleast_2d(joint_angles), axis=1)
+    across = np.max(np.abs(np.sin(absolute))) > _ALIGNED
+    return ENVELOPE_SLOPE_ACROSS if across else ENVELOPE_SLOPE_ALIGNED
+
+
+def deflection_warning(model: NumericModel, tip_slope, joint_angles) -> str | None:
+    """One line if the beam's tip slope (rad, any array) left the small-deflection
+    envelope of docs/model.md for the links' angles to the beam ``joint_angles`` (rad:
+    q_r1.. per sample, or one configuration), else None."""
+    peak = float(np.max(np.abs(np.asarray(tip_slope, float)), initial=0.0))
+    limit = _slope_limit(np.asarray(joint_angles, float))
+    if peak <= limit:
+        return None
+    return (f"the beam's tip slope reached {peak:.3g} rad, above {limit:g} rad for these "
+            "joint angles: outside the small-deflection envelope of docs/model.md")
+
+
+def spin_warning(model: NumericModel, q0, spin: float) -> str | None:
+    """One line if the steady state at the constant slew rate ``spin`` (rad/s) leaves the
+    validity envelope (rate or static deflection), else None."""
+    from ..linear import steady_state
+
+    msg = _rate_message(model, spin, q0)
+    if msg is not None:
+        return msg
+    q, _ = steady_state(model, q0, spin)
+    slope = model.outputs(q, np.zeros(model.n))["tip_slope"]
+    return deflection_warning(model, slope, q[:model.n_links])
 
 
 def tip_gradient(model: NumericModel, q0=None) -> np.ndarray:

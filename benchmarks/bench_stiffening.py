@@ -23,6 +23,7 @@ import time
 from pathlib import Path
 
 import numpy as np
+from scipy.linalg import eig
 
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT / "tests"))
@@ -31,7 +32,8 @@ sys.path.insert(0, str(ROOT / "src"))
 from reference.ancf_beam import AncfBeam, Base, TipLink, quintic  # noqa: E402
 
 from fsms import build_model, load_params  # noqa: E402
-from fsms.linear import modes, steady_state  # noqa: E402
+from fsms.linear import linearize, modes, steady_state  # noqa: E402
+from fsms.model.basis import beam_constants  # noqa: E402
 from fsms.params import params_from_dict, to_dict  # noqa: E402
 from fsms.simulate import BaseMotion, rest_to_rest, simulate  # noqa: E402
 
@@ -168,9 +170,6 @@ def spin_section() -> list[str]:
              "stiffening | slope [rad] | + cubic term |", "|---|---|---|---|---|---|---|---|"]
     p = rig()
     m, moff = build_model(p), build_model(rig(stiffening=False))
-    from fsms.model.basis import beam_constants
-    from scipy.linalg import eig
-
     bc = beam_constants(p.beam, p.model.basis, p.model.modes)
     lk = p.links[0]
     for angle, name in ((0.0, "0"), (math.pi / 2, "π/2")):
@@ -187,8 +186,6 @@ def spin_section() -> list[str]:
                 off = "unstable" if unstable else pct(moff_md.frequencies_hz[0] / fr - 1)
             except ValueError:
                 off = "no steady state"
-            from fsms.linear import linearize
-
             lin = linearize(m, [angle], "locked", spin=W)
             qs = np.asarray(lin.q0)[1:]
             phi = angle + bc.slope_tip @ qs
@@ -234,6 +231,8 @@ ENVELOPE = [  # (joint angle, slew, radial, hub radius)
     (math.pi / 2, ("quintic", 90, 1.0), None, 0.0),
     (math.pi / 2, ("quintic", 90, 2.0), None, 0.0),
     (math.pi / 2, ("quintic", 180, 2.0), None, 0.0),
+    (math.pi / 2, ("quintic", 90, 3.0), None, 0.0),
+    (math.pi / 2, ("spin", 2.0, 1.0), None, 0.0),
     (math.pi / 2, ("spin", 5.0, 1.0), None, 0.0),
     (math.pi / 2, None, (0.3, 0.3), 0.5),
     (math.pi / 2, None, (0.3, 1.0), 0.5),
@@ -263,17 +262,19 @@ def envelope_section(quick: bool) -> list[str]:
              "converged one, table above). Peak rate and acceleration of a quintic: "
              "1.875 θ/T and 5.77 θ/T². *peak |w|/L*, *peak |w'(L)|*: fsms.", "",
              "| joint | move | peak θ̇ [rad/s] | peak θ̈ [rad/s²] | peak |w|/L | "
-             "peak |w'(L)| [rad] | history | residual | without: history | residual |",
-             "|---|---|---|---|---|---|---|---|---|---|"]
+             "peak |w'(L)| [rad] | ref. residual [mm] | history | residual | "
+             "without: history | residual |",
+             "|---|---|---|---|---|---|---|---|---|---|---|"]
     for angle, slew, radial, r0 in (ENVELOPE[:3] if quick else ENVELOPE):
         text, rate, acc = _describe(slew, radial, r0)
         t, yr = ref_run(rig(radius=r0), angle, slew, radial, setting=FAST)
         row = ["0" if angle == 0 else "π/2", text, f"{rate:.2f}", f"{acc:.1f}"]
         for st in (True, False):
             tf, y, slope = fsms_run(rig(radius=r0, stiffening=st), angle, slew, radial)
-            h, r, _ = metrics(tf, y, yr, _move(slew, radial))
+            h, r, ra = metrics(tf, y, yr, _move(slew, radial))
             if st:
-                row += [f"{np.max(np.abs(y)) / rig().beam.length:.3f}", f"{np.max(np.abs(slope)):.3f}"]
+                row += [f"{np.max(np.abs(y)) / rig().beam.length:.3f}",
+                        f"{np.max(np.abs(slope)):.3f}", f"{1e3 * ra:.2f}"]
             row += [f"{100 * h:.2f} %", pct(r)]
         lines.append("| " + " | ".join(row) + " |")
     return lines + [""]

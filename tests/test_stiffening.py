@@ -140,6 +140,29 @@ def _d_dq(f, q, idx, h=1e-6):
     return np.array([(f(q + h * e) - f(q - h * e)) / (2 * h) for e in np.eye(q.size)[idx]]).T
 
 
+def _compare_at(m, off, ref, q, qd, base):
+    nl, n = m.n_links, m.n
+    rest = np.array([base[0], 0, 0, 0, 0])
+    u = np.zeros(nl)
+
+    def F_ref(qq, vv):
+        return ref.forcing(qq, vv, u, base) - ref.forcing(qq, vv, u, rest)
+
+    modal = range(nl, n)
+    Jq_ref = _d_dq(lambda x: F_ref(x, qd), q, modal)
+    Jq = _d_dq(lambda x: m.base_forcing(x, qd, base), q, modal)
+    Jq_off = _d_dq(lambda x: off.base_forcing(x, qd, base), q, modal)
+    Jv_ref = _d_dq(lambda v: F_ref(q, v), qd, modal)
+    Jv = _d_dq(lambda v: m.base_forcing(q, v, base), qd, modal)
+    scale = np.max(np.abs(Jq_ref))
+    assert np.max(np.abs(Jq - Jq_ref)) < 1e-8 * scale
+    assert np.max(np.abs(Jv - Jv_ref)) < 1e-7 * np.max(np.abs(Jv_ref))
+    assert np.max(np.abs(Jq_off - Jq_ref)) > 1e-3 * scale  # the term matters
+    F0 = F_ref(q, qd)
+    assert np.allclose(m.base_forcing(q, qd, base), F0, rtol=0,
+                       atol=1e-12 * np.max(np.abs(F0)))
+
+
 @pytest.mark.parametrize("n_links", [1, 2])
 def test_stiffening_matches_the_shortened_kinematics(n_links):
     """d f_base / d(q_f, qd_f) at q_f = 0 equals the base-dependent part of the same
@@ -156,21 +179,7 @@ def test_stiffening_matches_the_shortened_kinematics(n_links):
         qd[:nl] = rng.normal(0, 2.0, nl)
         base = np.array([rng.uniform(0.0, 1.5), rng.normal(0, 0.5), rng.normal(0, 2.0),
                          rng.normal(0, 1.0), rng.normal(0, 3.0)])
-        rest = np.array([base[0], 0, 0, 0, 0])
-        u = np.zeros(nl)
-        F_ref = lambda qq, vv: ref.forcing(qq, vv, u, base) - ref.forcing(qq, vv, u, rest)  # noqa: E731,E501
-        modal = range(nl, n)
-        Jq_ref = _d_dq(lambda x: F_ref(x, qd), q, modal)
-        Jq = _d_dq(lambda x: m.base_forcing(x, qd, base), q, modal)
-        Jq_off = _d_dq(lambda x: off.base_forcing(x, qd, base), q, modal)
-        Jv_ref = _d_dq(lambda v: F_ref(q, v), qd, modal)
-        Jv = _d_dq(lambda v: m.base_forcing(q, v, base), qd, modal)
-        scale = np.max(np.abs(Jq_ref))
-        assert np.max(np.abs(Jq - Jq_ref)) < 1e-8 * scale
-        assert np.max(np.abs(Jv - Jv_ref)) < 1e-7 * np.max(np.abs(Jv_ref))
-        assert np.max(np.abs(Jq_off - Jq_ref)) > 1e-3 * scale  # the term matters
-        assert np.allclose(m.base_forcing(q, qd, base), F_ref(q, qd), rtol=0,
-                           atol=1e-12 * np.max(np.abs(F_ref(q, qd))))
+        _compare_at(m, off, ref, q, qd, base)
 
 
 def test_fixed_base_equations_unchanged():

@@ -93,6 +93,9 @@ def test_envelope_warnings():
     assert "model.stiffening is off" in base_motion_warning(off, slow, 5.0)
     fast = BaseMotion(slew=spin_up(20.0, 1.0, 3.0))
     assert "slew rate 20 rad/s" in base_motion_warning(on, fast, 3.0)
+    radial = BaseMotion(radial=rest_to_rest(0.3, 0.3))  # peak 19 m/s^2
+    assert base_motion_warning(on, radial, 1.0) is None
+    assert "buckling load" in base_motion_warning(off, radial, 1.0)
     assert deflection_warning(on, [0.1, -0.15], [0.0]) is None  # aligned: 0.2 rad
     assert "0.15 rad" in deflection_warning(on, [0.1, -0.15], [math.pi / 2])
     assert spin_warning(on, [0.0], 10.0) is None

@@ -31,8 +31,11 @@ __all__ = ["BaseMotion", "base_motion_warning", "deflection_warning", "modal_dam
 # frequencies within 1 % inside it.  Rates are relative to the first locked frequency.
 ENVELOPE_RATE = 1.25  # peak slew rate / omega_1, with stiffening (the range measured)
 ENVELOPE_RATE_NO_STIFFENING = 0.05  # the same without
+# without stiffening: the axial inertia load of a radial move, (m_links + m_beam) |rddot|,
+# relative to the beam's buckling load pi^2 EI / (4 L_f^2)
+ENVELOPE_RADIAL_LOAD_NO_STIFFENING = 0.01
 ENVELOPE_SLOPE_ALIGNED = 0.2  # rad, peak |w'(L_f)| with every link along the beam
-ENVELOPE_SLOPE_ACROSS = 0.05  # rad, with a link across it
+ENVELOPE_SLOPE_ACROSS = 0.03  # rad, with a link across it
 _ALIGNED = 0.2  # |sin| of a link's angle to the beam below which it counts as along it
 
 
@@ -102,16 +105,33 @@ def _rate_message(model: NumericModel, rate: float, q0) -> str | None:
     return text + ("; model.stiffening is off" if not stiff else "")
 
 
+def _peak(signal: Signal, duration: float, derivative: int) -> float:
+    bp = signal.breakpoints()
+    t = np.union1d(np.linspace(0.0, float(duration), 4001), bp[(bp >= 0) & (bp <= duration)])
+    return float(np.max(np.abs(signal.derivatives(t)[derivative])))
+
+
 def base_motion_warning(model: NumericModel, base: BaseMotion | None, duration: float,
                         q0=None) -> str | None:
-    """One line if the slew rate of ``base`` over [0, ``duration``] leaves the validity
-    envelope of docs/model.md, else None (deflections: :func:`deflection_warning`)."""
-    if base is None or base.slew is None or not model.has_base_motion:
+    """One line if the slew rate of ``base`` over [0, ``duration``] (or, without
+    stiffening, its radial acceleration) leaves the validity envelope of docs/model.md,
+    else None (deflections: :func:`deflection_warning`)."""
+    if base is None or not base.moving or not model.has_base_motion:
         return None
-    t = np.union1d(np.linspace(0.0, float(duration), 4001),
-                   base.slew.breakpoints()[base.slew.breakpoints() <= duration])
-    rate = float(np.max(np.abs(base.slew.derivatives(t)[1])))
-    return _rate_message(model, rate, q0)
+    if base.slew is not None:
+        msg = _rate_message(model, _peak(base.slew, duration, 1), q0)
+        if msg is not None:
+            return msg
+    p = model.params
+    if base.radial is not None and not p.model.stiffening:
+        mass = sum(lk.mass for lk in p.links) + p.beam.mass
+        ratio = mass * _peak(base.radial, duration, 2) / (math.pi**2 * p.beam.EI
+                                                           / (4 * p.beam.length**2))
+        if ratio > ENVELOPE_RADIAL_LOAD_NO_STIFFENING:
+            return (f"the radial acceleration loads the beam axially to {ratio:.2g} of its "
+                    f"buckling load (above {ENVELOPE_RADIAL_LOAD_NO_STIFFENING:g}), outside the "
+                    "validity envelope of docs/model.md; model.stiffening is off")
+    return None
 
 
 def _slope_limit(joint_angles: np.ndarray) -> float:

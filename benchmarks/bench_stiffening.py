@@ -277,7 +277,10 @@ def envelope_section(quick: bool) -> list[str]:
                         f"{np.max(np.abs(slope)):.3f}", f"{1e3 * ra:.2f}"]
             row += [f"{100 * h:.2f} %", pct(r)]
         lines.append("| " + " | ".join(row) + " |")
-    return lines + [""]
+    return lines + ["", "The residual's relative error means little where the reference's "
+                    "residual is a fraction of a millimetre (a slew time near a zero of the "
+                    "quintic's spectrum, e.g. 180° in 1.5 s); the history is the measure "
+                    "there.", ""]
 
 
 def main() -> None:

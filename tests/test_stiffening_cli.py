@@ -99,7 +99,8 @@ def test_envelope_warnings():
     assert deflection_warning(on, [0.1, -0.15], [0.0]) is None  # aligned: 0.2 rad
     assert "0.15 rad" in deflection_warning(on, [0.1, -0.15], [math.pi / 2])
     assert spin_warning(on, [0.0], 10.0) is None
-    assert "tip slope" in spin_warning(on, [math.pi / 2], 10.0)
+    assert spin_warning(on, [math.pi / 2], 5.0) is None  # steady slope 0.026 rad
+    assert "tip slope" in spin_warning(on, [math.pi / 2], 10.0)  # 0.095 rad
 
 
 def test_cli_modes_spin(capsys):

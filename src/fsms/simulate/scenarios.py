@@ -35,7 +35,8 @@ ENVELOPE_RATE_NO_STIFFENING = 0.05  # the same without
 # relative to the beam's buckling load pi^2 EI / (4 L_f^2)
 ENVELOPE_RADIAL_LOAD_NO_STIFFENING = 0.01
 ENVELOPE_SLOPE_ALIGNED = 0.2  # rad, peak |w'(L_f)| with every link along the beam
-ENVELOPE_SLOPE_ACROSS = 0.03  # rad, with a link across it
+ENVELOPE_SLOPE_ACROSS = 0.02  # rad, with a link across it (histories)
+ENVELOPE_SLOPE_ACROSS_STEADY = 0.05  # rad, the same for frequencies about a steady spin
 _ALIGNED = 0.2  # |sin| of a link's angle to the beam below which it counts as along it
 
 
@@ -134,19 +135,22 @@ def base_motion_warning(model: NumericModel, base: BaseMotion | None, duration: 
     return None
 
 
-def _slope_limit(joint_angles: np.ndarray) -> float:
+def _slope_limit(joint_angles: np.ndarray, across_limit: float) -> float:
     """The tip-slope bound for these relative joint angles (rows: samples)."""
     absolute = np.cumsum(np.atleast_2d(joint_angles), axis=1)
     across = np.max(np.abs(np.sin(absolute))) > _ALIGNED
-    return ENVELOPE_SLOPE_ACROSS if across else ENVELOPE_SLOPE_ALIGNED
+    return across_limit if across else ENVELOPE_SLOPE_ALIGNED
 
 
-def deflection_warning(model: NumericModel, tip_slope, joint_angles) -> str | None:
+def deflection_warning(model: NumericModel, tip_slope, joint_angles, *,
+                       steady: bool = False) -> str | None:
     """One line if the beam's tip slope (rad, any array) left the small-deflection
     envelope of docs/model.md for the links' angles to the beam ``joint_angles`` (rad:
-    q_r1.. per sample, or one configuration), else None."""
+    q_r1.. per sample, or one configuration), else None.  ``steady``: the bound for
+    frequencies about a steady spin instead of time histories."""
     peak = float(np.max(np.abs(np.asarray(tip_slope, float)), initial=0.0))
-    limit = _slope_limit(np.asarray(joint_angles, float))
+    limit = _slope_limit(np.asarray(joint_angles, float),
+                         ENVELOPE_SLOPE_ACROSS_STEADY if steady else ENVELOPE_SLOPE_ACROSS)
     if peak <= limit:
         return None
     return (f"the beam's tip slope reached {peak:.3g} rad, above {limit:g} rad for these "
@@ -163,7 +167,7 @@ def spin_warning(model: NumericModel, q0, spin: float) -> str | None:
         return msg
     q, _ = steady_state(model, q0, spin)
     slope = model.outputs(q, np.zeros(model.n))["tip_slope"]
-    return deflection_warning(model, slope, q[:model.n_links])
+    return deflection_warning(model, slope, q[:model.n_links], steady=True)
 
 
 def tip_gradient(model: NumericModel, q0=None) -> np.ndarray:

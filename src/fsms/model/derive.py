@@ -22,7 +22,9 @@ Formulations
     so the reaction on the beam comes out of the kinematics.  Generalized inertia forces are
     formed by projecting accelerations on partial velocities (Kane), which keeps the
     expressions compact: planar vectors are sums of c * e(angle), and dot products become
-    cosines of angle differences that SymPy cancels on construction.
+    cosines of angle differences that SymPy cancels on construction.  Base motion also
+    stiffens the beam through its axial shortening, to first order (:func:`_shortening_forces`,
+    decision D6); ``model.stiffening = false`` zeroes its constants.
 ``paper``
     Eqs. 2, 6, 7 and 8-9 as printed: a point mass m_r at distance c from the joint, the joint
     angle entering the kinetic energy as if absolute, and generalized forces u dq_r +
@@ -359,7 +361,7 @@ def _shortening_forces(q_f, qd, r, velocity, acceleration, ex, link_base_acc,
     beam_point = _Vec({sp.Integer(0): r + x})
     a_beam = sp.Poly(sp.expand(acceleration(velocity(beam_point)).dot(ex)), x)
     if a_beam.degree() > 1:
-        raise AssertionError("the beam's axial acceleration is affine in x")  # rigid frame
+        raise AssertionError("expected an axial acceleration affine in x (rigid frame)")
     coeff = [a_beam.coeff_monomial(x**k) for k in range(2)]
     straight = {s: 0 for s in q_f}
     straight.update({s: 0 for s in qd[len(qd) - n:]})

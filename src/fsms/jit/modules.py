@@ -49,6 +49,7 @@ _HEADER = "# fsms generated module: kind={kind} sha256={body}; do not edit\n"
 _LOADED: dict[str, ModuleType] = {}
 _LIB_DIGESTS: dict[str, bytes] = {}
 _LOCK = threading.Lock()
+_REFUSED: set[Path] = set()
 _DEFAULT_ESTIMATE_S = 30.0
 NOTICE_DELAY_S = 0.5  # a block that loads cached machine code is done before this
 
@@ -167,8 +168,10 @@ def _private_dir() -> Path | None:
         return None
     # someone else's folder, a symlink, or one others can write: never import from it
     if not stat.S_ISDIR(st.st_mode) or st.st_uid != uid or st.st_mode & 0o077:
-        print(f"fsms: not using {path} for compiled kernels (not a private folder of "
-              "this user); compiling without a disk cache", file=sys.stderr)
+        if path not in _REFUSED:  # said once per process
+            _REFUSED.add(path)
+            print(f"fsms: not using {path} for compiled kernels (not a private folder of "
+                  "this user); compiling without a disk cache", file=sys.stderr)
         return None
     return path
 

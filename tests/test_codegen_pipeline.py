@@ -106,7 +106,8 @@ def _rewrites_source(tree: ast.Module) -> list[str]:
     return found
 
 
-def _pipeline_files() -> list[str]:
+@cache
+def _pipeline_files() -> tuple[str, ...]:
     """Modules that take part in generating code: they import the loader, the generator or
     the kernel backend, or build generated source (a legacy entry)."""
     out = set(LEGACY)
@@ -116,7 +117,7 @@ def _pipeline_files() -> list[str]:
                     n.module.endswith(("jit.modules", "model.codegen", "_backend"))
                     or (n.module in ("jit", "..jit") or n.module.endswith(".jit"))):
                 out.add(rel)
-    return sorted(out | {rel for rel in _modules() if rel.startswith(("jit/", "model/"))})
+    return tuple(sorted(out | {rel for rel in _modules() if rel.startswith(("jit/", "model/"))}))
 
 
 def _violations(rel: str) -> list[str]:

@@ -1,179 +1,416 @@
-"""Integration kernel of the virtual rig (template; see :mod:`fsms.simulate.plant`).
+"""Kernels of the sampled plant: the rig (mechanism + velocity servo + sensor chain) held
+over each sample and stepped by RK4, one sample at a time or a whole run in one call.
 
-This file is not used as it stands: :func:`fsms.simulate.plant.plant_kernels` writes
-it, followed by the model's generated source (which defines ``mass_matrix``,
-``velocity_terms`` and ``outputs``), into one module file in the model cache and compiles
-every function with ``numba.njit(cache=True)`` (plain Python without numba).
+This module is a *template*, compiled once per model structure: :mod:`fsms.simulate.plant`
+writes the structure's sizes and its model functions in flat form (``mm_w``, ``vt_w``,
+``out_w`` from :mod:`fsms.model.codegen`, reading and writing the work array ``wk`` at the
+``W_*`` offsets below) and then this file's text, unchanged, into one module that
+:mod:`fsms.jit.modules` loads, so numba caches the machine code on disk.  Imported on its
+own (lint, tests) it has placeholders instead (:mod:`fsms.jit.template`).  Without numba
+the same code runs as plain Python.  The hardware equations are :mod:`fsms.rig`'s, compiled
+here; linear solves and RK4 stages are :mod:`fsms.jit`'s.
 
-State ``x = [q (n), qd (n), servo states (ns), accelerometer-chain states (na)]``.  The
-packed servo vector ``sv`` holds::
+Data layout (built by :class:`fsms.simulate.plant.VirtualPlant`):
+  cf (float64): p[NP] | K[N*N] | D[N*N] | b[N] (input column of joint 1)
+                | j_tip[N] (d tip displacement / dq: a transverse tip force's column)
+                | servo vector (fsms.rig.servo) | sensor vector (fsms.rig.sensors)
+                | base at rest[5]
+  ci (int64):   servo states | accelerometer-chain states
+  x (state):    q[N] | qd[N] | servo states | accelerometer-chain states
 
-    0 mode (0 velocity, 1 current)   1 eta*efficiency*K_t   2 K_v   3 K_tach   4 K_i
-    5 voltage limit                  6 R_a                  7 L_a   8 K_e*eta  9 K_a
-    10 index of the current state (-1: none)   11 index of the integral state (-1: none)
-    12 eta^2 J_m (joint inertia added)          13 eta^2 b_m (joint friction added)
+A tip force is piecewise constant: ``tb`` its breakpoints (increasing), ``fv[i]`` its value
+on [tb[i], tb[i+1]) and zero before tb[0] (fv[-1] is the value after the last one).
 
-and ``sen`` the sensor chain: ``[pot_gain, pot_offset, gauge_gain, i_strain, i_tip_acc,
-acc_D, na, A (2x2 row-major), B (2), C (2)]``.
+The sampled run (:func:`run`, and :func:`begin_sample` / :func:`end_sample` around a
+controller written in Python) records at each sample time t_k, in this order: an ideal
+tap ``imp[k]`` if any, the state, the sensor voltages (computed with the command held so
+far, as a DAQ reads them; through the ADC when ``conv`` asks), then the command (the
+compiled linear law, the excitation ``va_in[k]`` and the experiment's output feedback,
+through the DAC when ``conv`` asks), the servo torque and amplifier voltage under it; then
+holds the command until t_{k+1}.  Record row: pot, acc, gauge, Va, torque, e.
 """
 
 import math
 
 import numpy as np
 
-# placeholders, replaced by the generated model source appended to this file
-mass_matrix = velocity_terms = outputs = None
+from fsms.jit import integrate, linalg
+from fsms.jit.backend import njit
+from fsms.jit.template import no_model, provided
+from fsms.rig import adc as _adc
+from fsms.rig import sensors as _sensors
+from fsms.rig import servo as _servo
+from fsms.rig.sensors import SEN_GAUGE_GAIN, SEN_POT_GAIN, SEN_POT_OFFSET, SEN_SIZE
+from fsms.rig.servo import SV_BADD, SV_JADD, SV_SIZE
+
+# the structure (sizes) and the flat model functions of the generated part
+N, NL, NM, NP, NOUT = provided(globals(), {"N": 1, "NL": 1, "NM": 0, "NP": 0, "NOUT": 0})
+mm_w, vt_w, out_w, sens_w = provided(globals(), dict.fromkeys(
+    ("mm_w", "vt_w", "out_w", "sens_w"), no_model))
 
 
-def solve_spd(M, b, out):
-    """Solve M x = b for a symmetric positive definite M (Cholesky, in place on a copy)."""
-    n = M.shape[0]
-    L = np.zeros((n, n))
-    for j in range(n):
-        s = M[j, j]
-        for k in range(j):
-            s -= L[j, k] * L[j, k]
-        L[j, j] = math.sqrt(s)
-        for i in range(j + 1, n):
-            s = M[i, j]
-            for k in range(j):
-                s -= L[i, k] * L[j, k]
-            L[i, j] = s / L[j, j]
-    for i in range(n):
-        s = b[i]
-        for k in range(i):
-            s -= L[i, k] * out[k]
-        out[i] = s / L[i, i]
-    for i in range(n - 1, -1, -1):
-        s = out[i]
-        for k in range(i + 1, n):
-            s -= L[k, i] * out[k]
-        out[i] = s / L[i, i]
-    return out
+
+def _inlined(fn):
+    """``fn`` compiled into its callers here: the loops over N (a constant of this module)
+    unroll, and the right-hand side, evaluated millions of times per run, pays no calls
+    (in numba each call with array arguments also updates their reference counts)."""
+    return njit(inline="always")(getattr(fn, "py_func", fn))
 
 
-def servo_torque(sv, x, base, va, qd1, dx):
-    """Joint torque of the servo; writes the servo-state derivatives into dx[base:]."""
-    if sv[0] == 1.0:
-        return sv[1] * sv[9] * va
-    ii = int(sv[10])
-    iz = int(sv[11])
-    err = va - sv[3] * qd1
-    e = sv[2] * err
-    if iz >= 0:
-        e += sv[2] * sv[4] * x[base + iz]
-        sat = abs(e) >= sv[5] and ((err > 0) == (e > 0)) and err != 0.0
-        dx[base + iz] = 0.0 if sat else err
-    if e > sv[5]:
-        e = sv[5]
-    elif e < -sv[5]:
-        e = -sv[5]
-    back = sv[8] * qd1
-    if ii >= 0:
-        cur = x[base + ii]
-        dx[base + ii] = (e - sv[6] * cur - back) / sv[7]
-    else:
-        cur = (e - back) / sv[6]
-    return sv[1] * cur
+# the rig's equations (fsms.rig), the shared Cholesky solve and RK4 stages (fsms.jit),
+# compiled for these kernels
+servo_law = _inlined(_servo.servo_law)
+acc_chain_derivative = _inlined(_sensors.acc_chain_derivative)
+chol_solve = _inlined(linalg.chol_solve)
+rk4_stage = _inlined(integrate.rk4_stage)
+rk4_combine = _inlined(integrate.rk4_combine)
+
+# array types of the entry points' signatures
+_V = "float64[::1]"
+_I = "int64[::1]"
+_M = "float64[:, ::1]"
+_STANDALONE = mm_w is no_model
 
 
-def derivative(x, va, ftip, n, ns, p, K, D, b0, jac, sv, sen, base_v, Mw, rhs, qdd, yw, dx):
-    """dx/dt of the rig with servo command ``va`` and a transverse force ``ftip`` (N) on the
-    beam tip (generalized force ``jac * ftip``); returns the tip acceleration (m/s^2)."""
-    q = x[0:n]
-    qd = x[n:2 * n]
-    mass_matrix(q, p, Mw)
-    Mw[0, 0] += sv[12]
-    velocity_terms(q, qd, p, rhs)
-    tau = servo_torque(sv, x, 2 * n, va, qd[0], dx)
-    for i in range(n):
-        s = -rhs[i]
-        for j in range(n):
-            s -= D[i, j] * qd[j] + K[i, j] * q[j]
-        rhs[i] = s + b0[i] * tau + jac[i] * ftip
-    rhs[0] -= sv[13] * qd[0]
-    solve_spd(Mw, rhs, qdd)
-    for i in range(n):
-        dx[i] = qd[i]
-        dx[n + i] = qdd[i]
-    outputs(q, qd, qdd, base_v, p, yw)
-    acc = yw[int(sen[4])]
-    na = int(sen[6])
-    ia = 2 * n + ns
-    for i in range(na):
-        s = sen[11 + i] * acc
-        for j in range(na):
-            s += sen[7 + 2 * i + j] * x[ia + j]
-        dx[ia + i] = s
+def _entry(signature: str):
+    """An entry point: compiled for ``signature`` when the generated module loads (inside
+    the loader's compile notice, and never later inside a real-time loop); the template
+    imported on its own compiles nothing."""
+    return njit(signature=None if _STANDALONE else signature)
+acc_voltage = njit(_sensors.acc_voltage)
+pot_voltage = njit(_sensors.pot_voltage)
+gauge_voltage = njit(_sensors.gauge_voltage)
+quantize = njit(_adc.quantize)
+
+OFF_K = NP
+OFF_D = OFF_K + N * N
+OFF_B = OFF_D + N * N
+OFF_JT = OFF_B + N
+OFF_SV = OFF_JT + N
+OFF_SEN = OFF_SV + SV_SIZE
+OFF_BASE = OFF_SEN + SEN_SIZE
+CF_SIZE = OFF_BASE + 5
+
+CI_NS = 0
+CI_NA = 1
+
+# work array layout (the offsets the flat model functions read and write)
+W_M = 0
+W_HV = W_M + N * N
+W_FB = W_HV + N
+W_Y = W_FB + N
+W_QS = W_Y + NOUT
+W_QDS = W_QS + N
+W_QDD = W_QDS + N
+W_BASE = W_QDD + N
+W_R = W_BASE + 5
+W_YS = W_R + N  # the sensed outputs: strain, tip acceleration (sens_w)
+W_SIZE = W_YS + 2
+
+# measurements a compiled law reads: pot, acc, gauge, then q[N], qd[N]
+NZ = 3 + 2 * N
+# record row
+R_POT, R_ACC, R_GAUGE, R_VA, R_TAU, R_E = 0, 1, 2, 3, 4, 5
+NREC = 6
+# conv: ADC full scale, ADC lsb, DAC full scale, DAC lsb (0: that converter is ideal)
+C_ADC_FS, C_ADC_LSB, C_DAC_FS, C_DAC_LSB, C_USE_ADC, C_USE_DAC = 0, 1, 2, 3, 4, 5
+
+
+@_entry(f"void({_V}, {_V})")
+def init_work(cf, wk):
+    """Put the base at rest where the output functions read it."""
+    for i in range(5):
+        wk[W_BASE + i] = cf[OFF_BASE + i]
+
+
+def derivative(cf, ci, x, va, ftip, wk, dx, j0):
+    """dx/dt of the rig (into ``dx[j0:]``) with servo reference ``va`` and a transverse
+    force ``ftip`` (N) on the beam tip; returns the tip acceleration (m/s^2).  Leaves the
+    strain and the tip acceleration at ``wk[W_YS:]``."""
+    ns = ci[CI_NS]
+    for i in range(N):
+        wk[W_QS + i] = x[i]
+        wk[W_QDS + i] = x[N + i]
+    mm_w(cf, wk)
+    wk[W_M] += cf[OFF_SV + SV_JADD]
+    vt_w(cf, wk)
+    tau, _e = servo_law(cf, OFF_SV, x, 2 * N, va, x[N], dx, j0 + 2 * N)
+    for i in range(N):
+        s = -wk[W_HV + i]
+        for j in range(N):
+            s -= cf[OFF_D + i * N + j] * x[N + j] + cf[OFF_K + i * N + j] * x[j]
+        wk[W_R + i] = s + cf[OFF_B + i] * tau + cf[OFF_JT + i] * ftip
+    wk[W_R] -= cf[OFF_SV + SV_BADD] * x[N]
+    chol_solve(wk, W_M, W_R, N)
+    for i in range(N):
+        dx[j0 + i] = x[N + i]
+        dx[j0 + N + i] = wk[W_R + i]
+        wk[W_QDD + i] = wk[W_R + i]
+    sens_w(cf, wk)
+    acc = wk[W_YS + 1]
+    acc_chain_derivative(cf, OFF_SEN, x, 2 * N + ns, acc, dx, j0 + 2 * N + ns)
     return acc
 
 
-def advance(x, duration, va, ftip, h_max, n, ns, p, K, D, b0, jac, sv, sen, base_v):
-    """Advance ``x`` in place by ``duration`` s with a constant command (classic RK4 in
-    equal steps no longer than ``h_max``)."""
+rhs = _inlined(derivative)  # the RK4 stages: millions of calls per run
+derivative_c = njit(derivative)  # the sensor reads: once or twice per sample
+
+
+@_entry(f"int64({_V}, {_I}, {_V}, float64, float64, float64, float64, {_V}, {_V}, {_V})")
+def advance(cf, ci, x, duration, va, ftip, h_max, wk, kk, xs):
+    """Advance ``x`` in place by ``duration`` s with a constant command and tip force
+    (classic RK4 in equal steps no longer than ``h_max``); returns the number of steps."""
     if duration <= 0.0:
         return 0
-    m = x.shape[0]
+    nx = x.shape[0]
     steps = int(math.ceil(duration / h_max - 1e-9))
     if steps < 1:
         steps = 1
     h = duration / steps
-    Mw = np.zeros((n, n))
-    rhs = np.zeros(n)
-    qdd = np.zeros(n)
-    yw = np.zeros(64)
-    k1 = np.zeros(m)
-    k2 = np.zeros(m)
-    k3 = np.zeros(m)
-    k4 = np.zeros(m)
-    xt = np.zeros(m)
     for _ in range(steps):
-        derivative(x, va, ftip, n, ns, p, K, D, b0, jac, sv, sen, base_v, Mw, rhs, qdd, yw, k1)
-        for i in range(m):
-            xt[i] = x[i] + 0.5 * h * k1[i]
-        derivative(xt, va, ftip, n, ns, p, K, D, b0, jac, sv, sen, base_v, Mw, rhs, qdd, yw, k2)
-        for i in range(m):
-            xt[i] = x[i] + 0.5 * h * k2[i]
-        derivative(xt, va, ftip, n, ns, p, K, D, b0, jac, sv, sen, base_v, Mw, rhs, qdd, yw, k3)
-        for i in range(m):
-            xt[i] = x[i] + h * k3[i]
-        derivative(xt, va, ftip, n, ns, p, K, D, b0, jac, sv, sen, base_v, Mw, rhs, qdd, yw, k4)
-        for i in range(m):
-            x[i] += h / 6.0 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i])
+        rhs(cf, ci, x, va, ftip, wk, kk, 0)
+        rk4_stage(x, kk, 0, 0.5 * h, xs, nx)
+        rhs(cf, ci, xs, va, ftip, wk, kk, nx)
+        rk4_stage(x, kk, nx, 0.5 * h, xs, nx)
+        rhs(cf, ci, xs, va, ftip, wk, kk, 2 * nx)
+        rk4_stage(x, kk, 2 * nx, h, xs, nx)
+        rhs(cf, ci, xs, va, ftip, wk, kk, 3 * nx)
+        rk4_combine(x, kk, h, nx)
     return steps
 
 
-def sensor_values(x, va, ftip, n, ns, p, K, D, b0, jac, sv, sen, base_v, out):
-    """Sensor voltages [pot, acc, gauge] at ``x`` and their time derivatives in out[3:6]
-    (difference along the state derivative), plus the true strain in out[6]."""
-    m = x.shape[0]
-    Mw = np.zeros((n, n))
-    rhs = np.zeros(n)
-    qdd = np.zeros(n)
-    yw = np.zeros(64)
-    dx = np.zeros(m)
-    x2 = np.zeros(m)
-    eps = 1e-7
-    for stage in range(2):
-        xs = x if stage == 0 else x2
-        acc = derivative(xs, va, ftip, n, ns, p, K, D, b0, jac, sv, sen, base_v, Mw, rhs, qdd, yw,
-                         dx)
-        na = int(sen[6])
-        ia = 2 * n + ns
-        acc_v = sen[5] * acc
-        for j in range(na):
-            acc_v += sen[13 + j] * xs[ia + j]
-        pot = sen[0] * xs[0] + sen[1]
-        gauge = sen[2] * yw[int(sen[3])]
-        if stage == 0:
-            out[0] = pot
-            out[1] = acc_v
-            out[2] = gauge
-            out[6] = yw[int(sen[3])]
-            for i in range(m):
-                x2[i] = x[i] + eps * dx[i]
+@njit(inline="always")
+def force_at(tb, fv, t):
+    """The tip force (N) at time ``t``."""
+    f = 0.0
+    for i in range(tb.shape[0]):
+        if tb[i] <= t:
+            f = fv[i]
         else:
-            out[3] = (pot - out[0]) / eps
-            out[4] = (acc_v - out[1]) / eps
-            out[5] = (gauge - out[2]) / eps
+            break
+    return f
+
+
+@_entry(f"int64({_V}, {_I}, {_V}, float64, float64, float64, {_V}, {_V}, float64, {_V}, {_V}, "
+        f"{_V})")
+def hold(cf, ci, x, t, t_end, va, tb, fv, h_max, wk, kk, xs):
+    """Hold ``va`` from ``t`` to ``t_end``: RK4 pieces between the tip force's breakpoints
+    (each with the force of its midpoint); returns the number of RK4 steps."""
+    steps = 0
+    a = t
+    for i in range(tb.shape[0]):
+        b = tb[i]
+        if a < b < t_end:
+            steps += advance(cf, ci, x, b - a, va, force_at(tb, fv, 0.5 * (a + b)), h_max,
+                             wk, kk, xs)
+            a = b
+    if t_end > a:
+        steps += advance(cf, ci, x, t_end - a, va, force_at(tb, fv, 0.5 * (a + t_end)), h_max,
+                         wk, kk, xs)
+    return steps
+
+
+@njit(inline="always")
+def read_sensors(cf, ci, x, acc, wk):
+    """(pot, acc, gauge) voltages at ``x``, after :func:`derivative` of ``x`` (whose tip
+    acceleration is ``acc`` and whose outputs are in ``wk``)."""
+    pot = pot_voltage(x[0], cf[OFF_SEN + SEN_POT_GAIN], cf[OFF_SEN + SEN_POT_OFFSET])
+    accv = acc_voltage(cf, OFF_SEN, x, 2 * N + ci[CI_NS], acc)
+    gauge = gauge_voltage(wk[W_YS], cf[OFF_SEN + SEN_GAUGE_GAIN])
+    return pot, accv, gauge
+
+
+@_entry(f"{_V}({_V}, {_I}, {_V}, float64, float64, {_V}, {_V}, {_V}, {_V})")
+def sensor_values(cf, ci, x, va, ftip, wk, dx, x2, out):
+    """Sensor voltages [pot, acc, gauge] at ``x``, their time derivatives in out[3:6]
+    (difference along the state derivative) and the true strain in out[6]."""
+    eps = 1e-7
+    acc = derivative_c(cf, ci, x, va, ftip, wk, dx, 0)
+    pot, accv, gauge = read_sensors(cf, ci, x, acc, wk)
+    out[0] = pot
+    out[1] = accv
+    out[2] = gauge
+    out[6] = wk[W_YS]
+    for i in range(x.shape[0]):
+        x2[i] = x[i] + eps * dx[i]
+    acc = derivative_c(cf, ci, x2, va, ftip, wk, dx, 0)
+    pot, accv, gauge = read_sensors(cf, ci, x2, acc, wk)
+    out[3] = (pot - out[0]) / eps
+    out[4] = (accv - out[1]) / eps
+    out[5] = (gauge - out[2]) / eps
     return out
+
+
+@_entry(f"void({_V}, {_V}, float64, {_V})")
+def tip_impulse(cf, x, impulse, wk):
+    """An ideal transverse impulse (N s) on the beam tip: qd += M(q)^-1 j_tip impulse."""
+    for i in range(N):
+        wk[W_QS + i] = x[i]
+    mm_w(cf, wk)
+    wk[W_M] += cf[OFF_SV + SV_JADD]
+    for i in range(N):
+        wk[W_R + i] = cf[OFF_JT + i] * impulse
+    chol_solve(wk, W_M, W_R, N)
+    for i in range(N):
+        x[N + i] += wk[W_R + i]
+
+
+@njit(inline="always")
+def servo_at(cf, x, va, scratch):
+    """(joint torque, amplifier voltage) of the servo at ``x`` under ``va``."""
+    return servo_law(cf, OFF_SV, x, 2 * N, va, x[N], scratch, 0)
+
+
+@_entry(f"void({_V}, {_I}, {_V}, int64, float64, float64, {_V}, {_V}, {_V}, {_V}, {_M}, {_M}, "
+        f"{_M}, {_V}, {_V}, {_V})")
+def begin_sample(cf, ci, x, k, t, va_held, tb, fv, imp, conv, Q, QD, R, z, wk, dx):
+    """Sample k at time t: the ideal tap, the state and the sensors (see module
+    docstring); the measurements a law reads are left in ``z``."""
+    if imp[k] != 0.0:
+        tip_impulse(cf, x, imp[k], wk)
+    for i in range(N):
+        Q[k, i] = x[i]
+        QD[k, i] = x[N + i]
+    acc = derivative_c(cf, ci, x, va_held, force_at(tb, fv, t), wk, dx, 0)
+    pot, accv, gauge = read_sensors(cf, ci, x, acc, wk)
+    if conv[C_USE_ADC] != 0.0:
+        pot = quantize(pot, conv[C_ADC_FS], conv[C_ADC_LSB])
+        accv = quantize(accv, conv[C_ADC_FS], conv[C_ADC_LSB])
+        gauge = quantize(gauge, conv[C_ADC_FS], conv[C_ADC_LSB])
+    R[k, R_POT] = pot
+    R[k, R_ACC] = accv
+    R[k, R_GAUGE] = gauge
+    z[0] = pot
+    z[1] = accv
+    z[2] = gauge
+    for i in range(2 * N):
+        z[3 + i] = x[i]
+
+
+@_entry(f"Tuple((int64, float64, int64))({_V}, {_I}, {_V}, int64, float64, float64, float64, "
+        f"{_V}, {_V}, {_V}, {_V}, {_V}, float64, {_M}, {_V}, boolean, {_V}, {_V}, {_V})")
+def end_sample(cf, ci, x, k, t, t_next, u_law, va_in, fb, conv, tb, fv, h_max, R, z,
+               last, wk, kk, xs):
+    """The command of sample k (``u_law`` + excitation + output feedback, DAC), the servo
+    under it, and the hold until ``t_next`` (none when ``last``).  Returns (RK4 steps,
+    the command, 1 if it was not finite and replaced by zero)."""
+    va = u_law + va_in[k] + fb[NZ]
+    for i in range(NZ):
+        va += fb[i] * z[i]
+    bad = 0
+    if not math.isfinite(va):
+        va = 0.0
+        bad = 1
+    if conv[C_USE_DAC] != 0.0:
+        va = quantize(va, conv[C_DAC_FS], conv[C_DAC_LSB])
+    tau, e = servo_at(cf, x, va, xs)
+    R[k, R_VA] = va
+    R[k, R_TAU] = tau
+    R[k, R_E] = e
+    steps = 0
+    if not last:
+        steps = hold(cf, ci, x, t, t_next, va, tb, fv, h_max, wk, kk, xs)
+    return steps, va, bad
+
+
+@njit(inline="always")
+def linear_law(z, xl, sel, Ad, Bd, C, Du, L, K, F, law, innov, xf):
+    """One sample of a compiled linear law: observer correction xf = xl + L (z[sel] - C xl
+    - Du u_prev), command u = sat(c + F z - K xf), prediction xl = Ad xf + Bd u.
+    ``law`` = [limit, c, u_prev].  Returns (u, 1 if it was not finite and set to zero)."""
+    nxl = xl.shape[0]
+    u_prev = law[2]
+    for j in range(sel.shape[0]):
+        s = z[sel[j]] - Du[j] * u_prev
+        for i in range(nxl):
+            s -= C[j, i] * xl[i]
+        innov[j] = s
+    for i in range(nxl):
+        s = xl[i]
+        for j in range(sel.shape[0]):
+            s += L[i, j] * innov[j]
+        xf[i] = s
+    u = law[1]
+    for i in range(z.shape[0]):
+        u += F[i] * z[i]
+    for i in range(nxl):
+        u -= K[i] * xf[i]
+    lim = law[0]
+    if u > lim:
+        u = lim
+    elif u < -lim:
+        u = -lim
+    bad = 0
+    if not math.isfinite(u):
+        u = 0.0
+        bad = 1
+    for i in range(nxl):
+        s = Bd[i] * u
+        for j in range(nxl):
+            s += Ad[i, j] * xf[j]
+        xl[i] = s
+    law[2] = u
+    return u, bad
+
+
+@_entry(f"Tuple((int64, float64, int64))({_V}, {_I}, {_V}, float64, float64, int64, float64, "
+        f"float64, {_V}, {_V}, {_V}, {_V}, {_V}, {_V}, boolean, {_V}, {_I}, {_M}, {_V}, {_M}, "
+        f"{_V}, {_M}, {_V}, {_V}, {_V}, {_M}, {_M}, {_M})")
+def run(cf, ci, x, t0, dt, m, h_max, va_held, tb, fv, imp, va_in, fb, conv, use_law, xl, sel,
+        Ad, Bd, C, Du, L, K, F, law, Q, QD, R):
+    """A whole sampled run of ``m`` samples from ``x`` at ``t0`` (see module docstring),
+    the linear law in the loop when ``use_law``.  Returns (RK4 steps, last command,
+    non-finite commands replaced)."""
+    nx = x.shape[0]
+    wk = np.zeros(W_SIZE)
+    init_work(cf, wk)
+    kk = np.zeros(4 * nx)
+    xs = np.zeros(nx)
+    dx = np.zeros(nx)
+    z = np.zeros(NZ)
+    innov = np.zeros(max(sel.shape[0], 1))
+    xf = np.zeros(max(xl.shape[0], 1))
+    steps = 0
+    bad = 0
+    va = va_held
+    for k in range(m):
+        t = t0 + k * dt
+        begin_sample(cf, ci, x, k, t, va, tb, fv, imp, conv, Q, QD, R, z, wk, dx)
+        u = 0.0
+        if use_law:
+            u, b = linear_law(z, xl, sel, Ad, Bd, C, Du, L, K, F, law, innov, xf)
+            bad += b
+        s, va, b = end_sample(cf, ci, x, k, t, t0 + (k + 1) * dt, u, va_in, fb, conv, tb,
+                              fv, h_max, R, z, k == m - 1, wk, kk, xs)
+        steps += s
+        bad += b
+    return steps, va, bad
+
+
+@_entry(f"void({_V}, {_M}, {_M}, {_M}, {_M}, {_V}, {_M})")
+def post(cf, Q, QD, QDD, Y, E, CM):
+    """Model outputs, energy (with the rotor's inertia at the joint) and coupling momentum
+    of each recorded sample."""
+    wk = np.zeros(W_SIZE)
+    init_work(cf, wk)
+    jadd = cf[OFF_SV + SV_JADD]
+    for k in range(Q.shape[0]):
+        for i in range(N):
+            wk[W_QS + i] = Q[k, i]
+            wk[W_QDS + i] = QD[k, i]
+            wk[W_QDD + i] = QDD[k, i]
+        mm_w(cf, wk)
+        out_w(cf, wk)
+        for i in range(NOUT):
+            Y[k, i] = wk[W_Y + i]
+        e = 0.5 * jadd * QD[k, 0] * QD[k, 0]
+        for i in range(N):
+            for j in range(N):
+                e += 0.5 * QD[k, i] * wk[W_M + i * N + j] * QD[k, j] \
+                    + 0.5 * Q[k, i] * cf[OFF_K + i * N + j] * Q[k, j]
+        E[k] = e
+        for i in range(NM):
+            s = 0.0
+            for j in range(NL):
+                s += wk[W_M + (NL + i) * N + j] * QD[k, j]
+            CM[k, i] = s

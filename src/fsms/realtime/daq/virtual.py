@@ -1,7 +1,10 @@
 """The virtual rig: an fsms plant simulated in real time behind the DAQ interface.
 
 The rig itself is :class:`fsms.simulate.plant.VirtualPlant` (model + servo + sensor chain,
-``step(dt, Va) -> sensor voltages``; re-exported here).
+``step(dt, Va) -> sensor voltages``; re-exported here): the same plant, on the same compiled
+kernels, as the offline sampled runs (:func:`fsms.simulate.sampled.run_sampled`), stepped
+here one message at a time.  Reads and writes go through the converters of
+:mod:`fsms.rig.adc`.
 
 :class:`VirtualDAQ` is what the loop sees.  The plant runs in its own process; the loop
 process holds only the client side, which talks to it through a pipe (commands) and a
@@ -44,11 +47,13 @@ from typing import Any
 
 import numpy as np
 
-from ...simulate.plant import SENSORS, VirtualPlant, plant_kernels  # noqa: F401
+from ...jit.backend import backend as _jit_backend
+from ...rig.adc import lsb as _lsb
+from ...rig.adc import quantize as _adc
+from ...simulate.plant import SENSORS, VirtualPlant
 from . import DAQ, DAQConfigError, DAQError
 
-__all__ = ["FAULT_KINDS", "Fault", "VirtualDAQ", "VirtualPlant", "parse_fault",
-           "plant_kernels"]
+__all__ = ["FAULT_KINDS", "Fault", "VirtualDAQ", "VirtualPlant", "parse_fault"]
 
 FAULT_KINDS = ("dropout", "stuck", "spike", "late")
 
@@ -203,8 +208,7 @@ def _serve(plant: VirtualPlant, loop_conn, sup_conn, mailbox, opts: dict,
     gc.disable()  # short-lived objects that reference counting frees)
     mb = np.ndarray((_MB,), dtype=np.float64, buffer=mailbox.buf)
     sens = plant.params.sensors
-    lsb = 2 * sens.adc_range / 2**sens.adc_bits if sens.adc_range > 0 and sens.adc_bits else 0.0
-    adc_sd = opts["adc_noise_lsb"] * lsb
+    adc_sd = opts["adc_noise_lsb"] * _lsb(sens.adc_range, sens.adc_bits)
     sd = np.sqrt(np.array([sens.noise_pot, sens.noise_acc, sens.noise_gauge]) ** 2 + adc_sd**2)
     rng = np.random.default_rng(opts["seed"])
     delay = sens.delay + opts["ai_latency"]
@@ -333,14 +337,6 @@ def _serve(plant: VirtualPlant, loop_conn, sup_conn, mailbox, opts: dict,
 # ---------------------------------------------------------------- the DAQ back end
 
 
-def _adc(x: float, rng_v: float, lsb: float) -> float:
-    if rng_v > 0:
-        x = min(max(x, -rng_v), rng_v)
-        if lsb > 0:
-            x = round(x / lsb) * lsb
-    return x
-
-
 class VirtualDAQ(DAQ):
     """DAQ back end on the virtual rig (see the module docstring).
 
@@ -391,11 +387,9 @@ class VirtualDAQ(DAQ):
                       **({"enc": "counts"} if self.cpr > 0 else {})}
         sens = self.rig.sensors
         self._rng = sens.adc_range
-        self._lsb = 2 * sens.adc_range / 2**sens.adc_bits \
-            if sens.adc_range > 0 and sens.adc_bits else 0.0
+        self._lsb = _lsb(sens.adc_range, sens.adc_bits)
         self._dac_rng = float(opts["dac_range"])
-        self._dac_lsb = 2 * self._dac_rng / 2 ** int(opts["dac_bits"]) \
-            if opts["dac_bits"] and self._dac_rng > 0 else 0.0
+        self._dac_lsb = _lsb(self._dac_rng, int(opts["dac_bits"]))
         self._plant: VirtualPlant | None = None
         self._proc = None
         self._mailbox = None
@@ -642,5 +636,5 @@ class VirtualDAQ(DAQ):
                     "dac_range": self._dac_rng, "dac_lsb": self._dac_lsb,
                     "options": {k: v for k, v in self.options.items() if k != "faults"},
                     "faults": [f.spec() for f in self.faults],
-                    "jit": getattr(self._plant.k, "JIT", "?") if self._plant else None})
+                    "jit": _jit_backend() if self._plant else None})
         return cfg

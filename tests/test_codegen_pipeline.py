@@ -25,8 +25,6 @@ SRC = ROOT / "src" / "fsms"
 LOADER = "jit/modules.py"
 
 LEGACY = {
-    "simulate/plant.py": "part 3 (sampled plant) moves plant_kernels to "
-                         "fsms.jit.modules.load_generated",
     "control/batch.py": "part 2 (batch engines) moves load_kernel and its string-literal "
                         "kernels to fsms.jit.modules.load_generated and templates",
     "control/batch_linear.py": "part 2 (batch engines) replaces its @XLOAD@-style "

@@ -11,14 +11,16 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import Any
 
 import numpy as np
 
 from ..model.compile import NumericModel
+from ..rig.sensors import gauge_voltage, pot_voltage
+from ..simulate.result import SimulationResult
 from .base import Controller, ZeroController
+from .laws import StateFeedback
 
-__all__ = ["ClosedLoopResult", "closed_loop", "decay_metrics", "measurements"]
+__all__ = ["ClosedLoopResult", "closed_loop", "decay_metrics", "linear_law", "measurements"]
 
 
 def measurements(model: NumericModel, x: np.ndarray) -> dict[str, float]:
@@ -28,7 +30,8 @@ def measurements(model: NumericModel, x: np.ndarray) -> dict[str, float]:
     q, qd = x[:n], x[n:]
     y = model.outputs(q, qd)
     s = model.params.sensors
-    out = {"pot": s.pot_gain * q[0] + s.pot_offset, "gauge": s.gauge_gain * y["strain"],
+    out = {"pot": pot_voltage(q[0], s.pot_gain, s.pot_offset),
+           "gauge": gauge_voltage(y["strain"], s.gauge_gain),
            "acc": 0.0, "strain": y["strain"], "tip": y["tip_displacement"]}
     for i, d in enumerate(model.dofs):
         out[d] = float(q[i])
@@ -40,7 +43,7 @@ def measurements(model: NumericModel, x: np.ndarray) -> dict[str, float]:
 class ClosedLoopResult:
     """A closed-loop run: the simulation, the command history and summary numbers."""
 
-    sim: Any  # fsms.simulate.SimulationResult
+    sim: SimulationResult
     t_cmd: np.ndarray
     commands: dict[str, np.ndarray]
     statuses: tuple[str, ...]
@@ -53,7 +56,9 @@ def closed_loop(plant: NumericModel, controller: Controller, duration: float, *,
 
     Torque commands (``torque``, ``torque1``..) drive the joints in torque mode;
     joint-acceleration commands (``qdd_r1``..) prescribe the joints (the paper's eq. 19
-    scheme of Fig. 2).  Velocity-servo commands (``Va``) run the virtual rig's servo plant.
+    scheme of Fig. 2).  Velocity-servo commands (``Va``) run the virtual rig's servo plant
+    (:func:`fsms.simulate.sampled.run_sampled`; a state-feedback law runs compiled in its
+    loop, see :func:`linear_law`).
 
     Joint-rate commands (``qd_r1``.., a velocity-form law on a rig without a servo) drive
     the joints through an ideal stiff velocity loop at acceleration level, ``qdd_r = K_V
@@ -102,7 +107,7 @@ def closed_loop(plant: NumericModel, controller: Controller, duration: float, *,
     elif outs[0] == "Va":
         sim = _servo_loop(plant, controller, duration, x0, tip_impulse)
         t_cmd[:] = sim.t.tolist()
-        cmds[:] = [[v] for v in sim["Va"]]
+        cmds[:] = [[v] for v in sim.outputs["Va"]]
         if controller.status:
             statuses.add(controller.status)
     else:
@@ -163,57 +168,51 @@ def _velocity_loop(plant: NumericModel, controller: Controller, duration: float,
                     method="rk4", dt=dt, progress=progress)
 
 
-class ServoRun:
-    """Samples of a run of the servo-driven plant: ``run['q_f1']``, ``run.t`` ..."""
+def linear_law(controller: Controller, model: NumericModel):
+    """The sampled-plant runner's compiled form of ``controller`` (from its reset state):
+    ``None`` for the open loop, a :class:`~fsms.simulate.sampled.LinearLaw` for a
+    state-feedback law on ``Va`` (Kalman observer or the true state), or ``controller``
+    itself when it is not linear (then called from Python once per sample)."""
+    from ..simulate.sampled import LinearLaw
 
-    def __init__(self, t: np.ndarray, signals: dict[str, np.ndarray]):
-        self.t = t
-        self.signals = signals
-        self.q = np.column_stack([v for k, v in signals.items() if k.startswith("q_")])
-
-    def __getitem__(self, name: str) -> np.ndarray:
-        return self.signals[name]
+    if isinstance(controller, ZeroController):
+        return None
+    if not isinstance(controller, StateFeedback) or controller.command != "Va" \
+            or type(controller).update is not StateFeedback.update:
+        return controller
+    K = controller.K[0]
+    obs = controller.source.obs
+    n, nl = model.n, model.n_links
+    if obs is None:
+        # u = -K [q - q_home, qd, 0]: direct feedback of the true coordinates and rates
+        F = np.zeros(3 + 2 * n)
+        F[3:3 + 2 * n] = -K[:2 * n]
+        return LinearLaw(F=F, c=float(K[:nl] @ controller.q_home), limit=controller.limit)
+    sel = [("pot", "acc", "gauge").index(name) for name in obs.measurements]
+    return LinearLaw(K=K, limit=controller.limit, sel=sel, Ad=obs.Ad, Bd=obs.Bd, C=obs.C,
+                     Du=obs.Du, L=obs.L, x0=obs.x.copy(), u0=0.0)
 
 
 def _servo_loop(plant: NumericModel, controller: Controller, duration: float, x0,
-                tip_impulse: float) -> ServoRun:
+                tip_impulse: float):
     """The velocity-servoed rig (servo states, reflected rotor inertia, sensor chain: the
-    virtual rig's compiled plant) with ``Va`` held over each controller sample."""
+    virtual rig's compiled plant) with ``Va`` held over each controller sample, by the
+    sampled-plant runner (the controller compiled into its loop when it is linear)."""
     from ..simulate.plant import VirtualPlant
+    from ..simulate.sampled import Excitation, run_sampled
 
     vp = VirtualPlant(plant.params, plant)
     if x0 is not None:
         vp.reset(np.asarray(x0, float)[: plant.n])
         vp.x[plant.n:2 * plant.n] = np.asarray(x0, float)[plant.n:2 * plant.n]
-    if tip_impulse:
-        vp.tap(tip_impulse, duration=0.0)
     dt = controller.dt
-    n = int(round(duration / dt)) + 1
-    names = list(plant.dofs)
-    sig = {k: np.zeros(n) for k in names + ["Va", "pot", "acc", "gauge", "torque",
-                                            "servo_voltage"]}
-    from ..actuators import servo_derivatives
-
-    servo, ns = plant.params.servo, vp.ns
-    for k in range(n):
-        y = vp.sample()
-        meas = {"pot": float(y[0]), "acc": float(y[1]), "gauge": float(y[2])}
-        x = vp.x[: 2 * plant.n]
-        for i, d in enumerate(names):
-            sig[d][k] = x[i]
-            meas[d], meas["d" + d] = float(x[i]), float(x[plant.n + i])
-        u = controller.update(k * dt, meas)
-        va = float(u.get("Va", 0.0))
-        if not math.isfinite(va):
-            va = 0.0
-        sig["Va"][k] = va
-        xs = vp.x[2 * plant.n: 2 * plant.n + ns]
-        sig["torque"][k], _, sig["servo_voltage"][k] = servo_derivatives(
-            servo, xs, va, float(x[plant.n]))
-        for s_ in ("pot", "acc", "gauge"):
-            sig[s_][k] = meas[s_]
-        vp.advance(dt, va)
-    return ServoRun(np.arange(n) * dt, sig)
+    taps = ((0.0, float(tip_impulse), 0.0),) if tip_impulse else ()
+    law = linear_law(controller, plant)
+    sim = run_sampled(vp, dt, duration, law, Excitation(taps=taps),
+                      samples=int(round(duration / dt)) + 1)
+    if law is not controller and law is not None and sim.metadata["non_finite_commands"]:
+        controller.status = "non-finite command: zero"  # what StateFeedback itself says
+    return sim
 
 
 def decay_metrics(res: ClosedLoopResult, *, signal: str = "q_f1", method: str = "nls"
@@ -225,10 +224,10 @@ def decay_metrics(res: ClosedLoopResult, *, signal: str = "q_f1", method: str = 
     sim = res.sim
     t = np.asarray(sim.t)
     fs = 1.0 / float(t[1] - t[0])
-    x = np.asarray(sim.signal(signal) if hasattr(sim, "signal") else sim[signal], float)
+    x = np.asarray(sim[signal], float)
     fit = damping_from_decay(x, fs, method=method)
     mode = fit.modes[0]
-    q_r = np.asarray(sim.signal("q_r1") if hasattr(sim, "signal") else sim["q_r1"], float)
+    q_r = np.asarray(sim["q_r1"], float)
     qd_r = np.gradient(q_r, t)
     out = {"zeta": float(mode.zeta), "f_hz": float(mode.omega / (2 * np.pi)),
            "peak_joint_rad": float(np.max(np.abs(q_r - q_r[0]))),

@@ -72,8 +72,9 @@ def control_run(plant_params: Params, law: str, *, design_params: Params | None 
     cmd = next(iter(closed.commands.values()))
     limit = plant_params.servo.voltage_limit if (plant_params.servo is not None
                                                  and ctrl.outputs[0] == "Va") else math.inf
-    torque = np.asarray(closed.sim["torque"] if "torque" in getattr(closed.sim, "signals", {})
-                        else cmd)
+    # a servo run's torque is the servo's (its command is the reference Va)
+    servo_run = ctrl.outputs[0] == "Va"
+    torque = np.asarray(closed.sim.u[:, 0] if servo_run else cmd)
     summary = {
         "law": law, "params": plant_params.name,
         "design_params": (design_params or plant_params).name,
@@ -108,20 +109,14 @@ SERVO_SATURATION_NOTE = 0.005  # fraction of samples above which a run says so
 
 def _servo_saturation(params: Params, res) -> float:
     """Fraction of the samples with the servo amplifier at its voltage limit (servo runs)."""
-    sig = getattr(res.sim, "signals", {})
-    if params.servo is None or "servo_voltage" not in sig:
+    if params.servo is None or "servo_voltage" not in res.sim.outputs:
         return 0.0
-    e = np.abs(np.asarray(sig["servo_voltage"]))
+    e = np.abs(np.asarray(res.sim.outputs["servo_voltage"]))
     return float(np.mean(e >= params.servo.voltage_limit * (1 - 1e-9))) if e.size else 0.0
 
 
 def _write_csv(path: Path, plant, res) -> None:
-    sim = res.sim
-    cols: dict[str, np.ndarray] = {"t": np.asarray(sim.t)}
-    if hasattr(sim, "columns"):
-        cols.update(sim.columns())
-    else:
-        cols.update(sim.signals)
+    cols = res.sim.columns()
     n = cols["t"].size
     for k, v in res.commands.items():
         v = np.asarray(v)

@@ -400,6 +400,7 @@ def section_identification(out: Path, duration: float = IDENT_DURATION,
     from ..identify import Record, frf_file, identify_file, write_record
     from ..linear import transfer_function
     from ..realtime.experiments import NoiseExcitation
+    from ..simulate.sampled import Excitation
 
     sec = Section("identification", "Random-noise identification on the virtual unitau rig "
                   "(sec. 5; Figs. 5-7)")
@@ -409,13 +410,15 @@ def section_identification(out: Path, duration: float = IDENT_DURATION,
     n = int(round(duration * fs))
     exc = NoiseExcitation(rms=1.0, f_lo=0.5, f_hi=60.0, seed=seed)
     exc.prepare(fs, duration, rig)
-    u = np.zeros(n)
-    y = np.zeros((3, n))
-    meas = {"pot": 0.0}
-    for k in range(n):
-        u[k] = exc.at(k, k / fs, {"q_r1": meas["pot"] / rig.sensors.pot_gain})[0]
-        meas = plant.step(1.0 / fs, u[k])
-        y[:, k] = [meas[s] for s in SENSORS]
+    # the experiment as samples: its noise (at() with the joint at 0 adds no centering) and
+    # its centering on the joint angle read from the pot (the K_tach-scaled rate of
+    # NoiseExcitation); Va of sample k is held over [k, k+1)/fs, the sensors are recorded
+    # at the end of each hold
+    noise = np.array([exc.at(k, k / fs, {"q_r1": 0.0})[0] for k in range(n + 1)])
+    run = plant.run(1.0 / fs, duration, experiment=Excitation(
+        va=noise, centering=exc.centering * rig.servo.tach_gain), samples=n + 1)
+    u = np.asarray(run.outputs["Va"][:n])
+    y = np.array([run.outputs[s][1:] for s in SENSORS])
     y += IDENT_NOISE_V * np.random.default_rng(seed).standard_normal(y.shape)
     rec = Record(fs, {"Va": u, **{s: y[i] for i, s in enumerate(SENSORS)}},
                  units={"Va": "V", **{s: "V" for s in SENSORS}}, source="virtual unitau rig")
@@ -497,6 +500,7 @@ def section_decay(out: Path, duration: float = DECAY_DURATION) -> Section:
     """Sec. 5, Fig. 8: impulse decay of the virtual unitau rig with the controller off."""
     from .. import load_params
     from ..identify import Record, damping_file, write_record
+    from ..simulate.sampled import Excitation
 
     sec = Section("decay", "Impulse decay of the virtual unitau rig (sec. 5; Fig. 8)")
     rig = load_params("unitau")
@@ -504,11 +508,11 @@ def section_decay(out: Path, duration: float = DECAY_DURATION) -> Section:
     fs = DECAY_RATE_HZ
     n = int(round(duration * fs))
     t_tap = 0.5
-    g = np.zeros(n)
-    for k in range(n):
-        if k == int(t_tap * fs):
-            plant.tap(DECAY_IMPULSE)
-        g[k] = plant.step(1.0 / fs, 0.0)["gauge"]
+    # the tap (the plant's half-sine pulse) at sample int(t_tap fs); the gauge recorded at
+    # the end of each sample period
+    run = plant.run(1.0 / fs, duration, experiment=Excitation(
+        taps=((int(t_tap * fs) / fs, DECAY_IMPULSE, None),)), samples=n + 1)
+    g = np.array(run.outputs["gauge"][1:])
     g += IDENT_NOISE_V * np.random.default_rng(2).standard_normal(n)
     data = write_record(Record(fs, {"gauge": g}, units={"gauge": "V"},
                                source="virtual unitau rig"), out / "decay_open.h5")

@@ -185,7 +185,7 @@ def run_sampled(plant, dt: float, duration: float, controller=None,
     if m < 1:
         raise ValueError(f"a run needs at least one sample (got {m})")
     exp = experiment if experiment is not None else Excitation()
-    k, model, params = plant.k, plant.model, plant.params
+    k, params = plant.k, plant.params
     n = plant.n
     t0 = float(plant.t)
     t = t0 + dt * np.arange(m)
@@ -275,7 +275,7 @@ def _python_loop(plant, controller, t, dt, tb, fv, imp, va_in, fb, conv, Q, QD, 
 
 def _result(plant, t, dt, Q, QD, R, steps, bad, method, wall0, label) -> SimulationResult:
     k, model = plant.k, plant.model
-    m, n, nl = t.size, plant.n, model.n_links
+    m, nl = t.size, model.n_links
     QDD = np.gradient(QD, dt, axis=0) if m > 1 else np.zeros_like(QD)
     Y = np.zeros((m, len(model.output_names)))
     E = np.zeros(m)

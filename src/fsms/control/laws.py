@@ -27,6 +27,7 @@ import numpy as np
 
 from ..model.compile import NumericModel
 from ..model.damping import locked_modes  # re-exported: fsms.control.laws.locked_modes
+from ..rig.sensors import pot_angle
 from .base import Controller
 from .estimate import KalmanObserver
 
@@ -81,7 +82,7 @@ class _StateSource:
         q[: m.n_links] += self.q_home  # the observer works in deviations from home
         pot = m.params.sensors
         if "pot" in y and pot.pot_gain != 0:
-            q[0] = (y["pot"] - pot.pot_offset) / pot.pot_gain
+            q[0] = pot_angle(y["pot"], pot.pot_gain, pot.pot_offset)
         return q, qd
 
 

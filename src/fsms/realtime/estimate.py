@@ -15,6 +15,8 @@ from __future__ import annotations
 import math
 from collections.abc import Mapping
 
+from ..rig.sensors import gauge_strain, pot_angle
+
 __all__ = ["Estimator", "tip_per_strain"]
 
 
@@ -61,7 +63,7 @@ class Estimator:
         if self.cpr > 0 and "enc" in y:
             q = y["enc"] * 2 * math.pi / self.cpr
         else:
-            q = (y["pot"] - self.pot_offset) / self.pot_gain if self.pot_gain else math.nan
+            q = pot_angle(y["pot"], self.pot_gain, self.pot_offset)
         if self._q is None or not math.isfinite(self._q):
             qd = 0.0
         else:
@@ -70,6 +72,6 @@ class Estimator:
             qd = a * self._qd + (1 - a) * (q - self._q) / h
         if math.isfinite(q):
             self._q, self._qd = q, qd
-        strain = y["gauge"] / self.gauge_gain if self.gauge_gain else math.nan
+        strain = gauge_strain(y["gauge"], self.gauge_gain)
         return {"q_r1": q, "qd_r1": qd, "strain": strain,
                 "q_f": strain * self.tip_ratio if math.isfinite(self.tip_ratio) else math.nan}

@@ -187,13 +187,13 @@ class VirtualPlant:
         self.t = 0.0
         self.va = 0.0
         self.steps = 0
-        self._pulses: list[tuple[float, float, float]] = []  # (start, duration, impulse)
+        self.pulses: list[tuple[float, float, float]] = []  # (start, duration, impulse)
 
     # -- tip force ---------------------------------------------------------------------
     def _force(self, t: float, pulses=None) -> float:
         """Tip force (N) at ``t`` from the taps ``pulses`` (default: those in progress)."""
         f = 0.0
-        for t0, tau, imp in self._pulses if pulses is None else pulses:
+        for t0, tau, imp in self.pulses if pulses is None else pulses:
             if t0 <= t < t0 + tau:
                 j = min(int((t - t0) / tau * self._SEG), self._SEG - 1)
                 f += imp * (math.cos(math.pi * j / self._SEG)
@@ -204,7 +204,7 @@ class VirtualPlant:
         """The tip force of ``pulses`` [(start s, duration s, impulse N s), ...] (default:
         the taps in progress) as the kernels take it: breakpoints ``tb`` and the force
         ``fv[i]`` on [tb[i], tb[i+1]) (zero before tb[0] and after the last)."""
-        pulses = self._pulses if pulses is None else list(pulses)
+        pulses = self.pulses if pulses is None else list(pulses)
         cuts = sorted({t0 + tau * j / self._SEG for t0, tau, _ in pulses
                        for j in range(self._SEG + 1)})
         fv = [self._force(0.5 * (a + b), pulses) for a, b in zip(cuts[:-1], cuts[1:])]
@@ -221,8 +221,8 @@ class VirtualPlant:
         self.steps += self.k.hold(self.cf, self.ci, self.x, self.t, end, self.va, tb, fv,
                                   self.h_max, self._wk, self._kk, self._xs)
         self.t = end
-        if self._pulses:
-            self._pulses = [p for p in self._pulses if p[0] + p[1] > self.t]
+        if self.pulses:
+            self.pulses = [p for p in self.pulses if p[0] + p[1] > self.t]
 
     def sample(self) -> np.ndarray:
         """[pot, acc, gauge] (V, analog: before the ADC), their time derivatives (V/s) and
@@ -243,7 +243,7 @@ class VirtualPlant:
         qd += M(q)^-1 J^T impulse with J = d(tip displacement)/dq."""
         tau = self.tap_duration if duration is None else float(duration)
         if tau > 0:
-            self._pulses.append((self.t, tau, float(impulse)))
+            self.pulses.append((self.t, tau, float(impulse)))
             return
         self.k.tip_impulse(self.cf, self.x, float(impulse), self._wk)
 

@@ -192,7 +192,7 @@ def run_sampled(plant, dt: float, duration: float, controller=None,
     va_in = exp.samples(t - t0)
     # taps: half-sine pulses in the force schedule, ideal impulses at their sample
     imp = np.zeros(m)
-    pulses = list(plant._pulses)
+    pulses = list(plant.pulses)
     for tt, impulse, dur in exp.taps:
         tau = plant.tap_duration if dur is None else dur
         if tau > 0:
@@ -240,7 +240,7 @@ def run_sampled(plant, dt: float, duration: float, controller=None,
     plant.t = float(t[-1])
     plant.va = float(va_last)
     plant.steps += int(steps)
-    plant._pulses = [p for p in pulses if p[0] + p[1] > plant.t]
+    plant.pulses = [p for p in pulses if p[0] + p[1] > plant.t]
     return _result(plant, t, dt, Q, QD, R, steps, bad, method, wall0, label)
 
 

@@ -43,14 +43,16 @@ class Excitation:
 
     Parameters
     ----------
-    va : array (one value per sample, V), Signal (evaluated at the sample times), float or
-        None: added to the controller's command at each sample
+    va : array (one value per sample, V), Signal (evaluated at the sample times, counted
+        from the start of the run), float or None: added to the controller's command at
+        each sample
     centering : V per rad: ``-centering * q_r1`` (the joint angle read from the
         potentiometer) is added too, a weak term that keeps the joint from drifting during
         a long noise excitation (:class:`fsms.realtime.experiments.NoiseExcitation`)
     taps : ((t s, impulse N s, duration s or None), ...): transverse taps on the beam
-        tip, a half-sine force pulse of that duration (None: the plant's ``tap_duration``)
-        starting at t, or an ideal impulse (duration 0) at the first sample at or after t
+        tip, t counted from the start of the run: a half-sine force pulse of that duration
+        (None: the plant's ``tap_duration``) starting at t, or an ideal impulse (duration
+        0) at the first sample at or after t, before that sample is read
     """
 
     va: np.ndarray | Signal | float | None = None
@@ -232,9 +234,6 @@ def run_sampled(plant, dt: float, duration: float, controller=None,
         steps, va_last, bad = k.run(cf, ci, x, t0, dt, m, h, float(plant.va), tb, fv, imp,
                                     va_in, fb, conv, controller is not None, *arrays, Q, QD,
                                     R)
-        if controller is not None:
-            object.__setattr__(law, "x0", arrays[0])  # the observer's state at the end
-            object.__setattr__(law, "u0", float(arrays[-1][2]))
         method = "servo (virtual-rig plant, RK4 sub-steps)"
     # the plant is now at the last sample, the last command applied from there on
     plant.t = float(t[-1])

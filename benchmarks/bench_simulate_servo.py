@@ -10,9 +10,10 @@ For each path the command
 
 runs ``--repeat`` times in fresh processes (the first one may compile; the last one is the
 warm number) and its CPU time (user + system, of the child process) is taken from
-``getrusage``.  Then, in this process, the same simulation is called twice through the
-Python API (``simulate_servo`` / ``simulate`` with the same random excitation) and the CPU
-time of the second call is taken: the run alone, without interpreter start-up, imports and
+``getrusage``; the same command for 0.01 s gives the fixed cost of a command.  Then, in
+this process, the same simulation is called twice through the Python API
+(``simulate_servo`` / ``simulate`` with the same random excitation) and the CPU time of the
+second call is taken: the run alone, without interpreter start-up, imports and
 file writing.  ``--src`` measures another source tree (e.g. an older checkout's ``src``)
 for the commands.  The section ``## Servo joint and free joint, simulated s per CPU s`` of
 ``--out`` is replaced (or appended) with the numbers, date, machine and load average.
@@ -110,14 +111,18 @@ def report(duration: float, cmd: dict, api: dict, src: Path) -> str:
              "through the Python API (second call in one process).",
              "",
              "| path | command CPU [s] | command wall [s] | sim. s per CPU s (command) "
-             "| run CPU [s] | run wall [s] | sim. s per CPU s (run) |",
-             "|---|---:|---:|---:|---:|---:|---:|"]
+             "| same command, 0.01 s [CPU s] | run CPU [s] | run wall [s] "
+             "| sim. s per CPU s (run) |",
+             "|---|---:|---:|---:|---:|---:|---:|---:|"]
     for name, label in (("servo", "`--joint servo` (sampled plant, RK4 at 10 kHz)"),
                         ("free", "free joint, torque excitation (DOP853)")):
-        c_cpu, c_wall = cmd[name]
+        c_cpu, c_wall, fixed = cmd[name]
         r_cpu, r_wall = api[name]
         lines.append(f"| {label} | {c_cpu:.2f} | {c_wall:.2f} | {duration / c_cpu:.1f} "
-                     f"| {r_cpu:.3f} | {r_wall:.3f} | {duration / r_cpu:.0f} |")
+                     f"| {fixed:.2f} | {r_cpu:.3f} | {r_wall:.3f} | {duration / r_cpu:.0f} |")
+    lines += ["", "The same command for 0.01 s is what every run of the command pays besides "
+              "the simulation (interpreter start-up, imports, model and kernel loading, the "
+              "file)."]
     return "\n".join(lines) + "\n"
 
 
@@ -137,7 +142,10 @@ def main() -> None:
                                              Path(tmp) / f"{name}.h5")
                 print(f"{name} command {i + 1}: {cpu:.2f} s CPU, {wall:.2f} s wall, run "
                       f"{summary.get('wall_time_s', float('nan')):.3f} s wall", flush=True)
-            cmd[name] = (cpu, wall)
+            fixed, _, _ = command(a.src.resolve(), name == "servo", 0.01,
+                                  Path(tmp) / f"{name}_short.h5")
+            print(f"{name} command for 0.01 s: {fixed:.2f} s CPU", flush=True)
+            cmd[name] = (cpu, wall, fixed)
     api = in_process(a.duration)
     import fsms
 

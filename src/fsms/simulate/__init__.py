@@ -7,6 +7,9 @@
   :class:`MotionFunction`.
 - Scenarios: :func:`tip_impulse`, :func:`tip_deflection`, :func:`modal_damping`.
 - :func:`rhs_function`: the compiled ``f(t, x)`` for use with any integrator.
+- :func:`run_sampled`: the servo-driven rig (:class:`VirtualPlant`) sampled with a
+  controller in the loop (:class:`LinearLaw` compiled, or any controller), an
+  :class:`Excitation` (excitation, centering, taps), ADC/DAC.
 
 The package itself is callable: ``fsms.simulate(model, 10.0, ...)`` is
 ``fsms.simulate.simulate(model, 10.0, ...)``.
@@ -23,7 +26,9 @@ from .engine import (
     rhs_function,
     simulate,
 )
+from .plant import VirtualPlant
 from .result import SimulationResult
+from .sampled import Excitation, LinearLaw, run_sampled
 from .scenarios import BaseMotion, modal_damping, tip_deflection, tip_impulse
 from .signals import Signal, constant, random_signal, rest_to_rest, sweep, table
 
@@ -32,14 +37,18 @@ __all__ = [
     "METHODS",
     "AccelerationLaw",
     "BaseMotion",
+    "Excitation",
+    "LinearLaw",
     "MotionFunction",
     "Signal",
     "SimulationResult",
+    "VirtualPlant",
     "constant",
     "modal_damping",
     "random_signal",
     "rest_to_rest",
     "rhs_function",
+    "run_sampled",
     "simulate",
     "sweep",
     "table",

@@ -168,13 +168,13 @@ def advance(cf, ci, x, duration, va, ftip, h_max, wk, kk, xs):
         steps = 1
     h = duration / steps
     for _ in range(steps):
-        rhs(cf, ci, x, va, ftip, wk, kk, 0)
-        rk4_stage(x, kk, 0, 0.5 * h, xs, nx)
-        rhs(cf, ci, xs, va, ftip, wk, kk, nx)
-        rk4_stage(x, kk, nx, 0.5 * h, xs, nx)
-        rhs(cf, ci, xs, va, ftip, wk, kk, 2 * nx)
-        rk4_stage(x, kk, 2 * nx, h, xs, nx)
-        rhs(cf, ci, xs, va, ftip, wk, kk, 3 * nx)
+        # the four stages through one (inlined) right-hand side: one copy to compile
+        for i in range(nx):
+            xs[i] = x[i]
+        for stage in range(4):
+            rhs(cf, ci, xs, va, ftip, wk, kk, stage * nx)
+            if stage < 3:
+                rk4_stage(x, kk, stage * nx, h if stage == 2 else 0.5 * h, xs, nx)
         rk4_combine(x, kk, h, nx)
     return steps
 
@@ -250,7 +250,7 @@ def tip_impulse(cf, x, impulse, wk):
     wk[W_M] += cf[OFF_SV + SV_JADD]
     for i in range(N):
         wk[W_R + i] = cf[OFF_JT + i] * impulse
-    chol_solve(wk, W_M, W_R, N)
+    linalg.chol_solve(wk, W_M, W_R, N)  # once per tap: the shared compiled solve
     for i in range(N):
         x[N + i] += wk[W_R + i]
 

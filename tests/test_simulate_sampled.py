@@ -149,9 +149,14 @@ def test_small_amplitude_matches_the_linear_plant_with_zero_order_hold(rig, mode
             assert np.max(np.abs(res.outputs[s] - Y[:, i])) <= tol * scale, (hz, s)
 
 
-def test_whole_run_and_sample_by_sample_are_one_plant(rig, model):
+@pytest.mark.parametrize("acc_output", ["displacement", "acceleration"])
+def test_whole_run_and_sample_by_sample_are_one_plant(rig, model, acc_output):
     """The per-sample API of the plant (the virtual DAQ's) and a whole run: the same
-    numbers, half-sine and ideal taps included."""
+    numbers, half-sine and ideal taps included (in acceleration mode the accelerometer
+    reads the tip acceleration itself)."""
+    from dataclasses import replace
+
+    rig = replace(rig, sensors=replace(rig.sensors, acc_output=acc_output))
     m = 400
     rng = np.random.default_rng(0)
     va = rng.normal(0.0, 0.5, m)
@@ -168,10 +173,17 @@ def test_whole_run_and_sample_by_sample_are_one_plant(rig, model):
     run = run_sampled(VirtualPlant(rig, model), DT, (m - 1) * DT, experiment=Excitation(
         va=va, taps=((0.05, 0.05, None), (0.2, 0.02, 0.0))))
     got = np.column_stack([run.outputs[s] for s in ("pot", "acc", "gauge")])
-    # sample 200's ideal tap comes before its reading in the run, after it step by step
-    for rows in (slice(0, 200), slice(201, m)):
-        np.testing.assert_allclose(got[rows], ys[rows], rtol=1e-9,
-                                   atol=1e-12 * np.max(np.abs(ys)))
+    # sample 200's ideal tap comes before its reading in the run, after it step by step;
+    # the half-sine's force is held in 1 ms pieces from 50 to 58 ms, so each of those
+    # samples falls on a jump of the force, and which side is read is rounding (the run
+    # counts k dt, step by step sums the steps): seen only by an accelerometer in
+    # acceleration mode, which reads the tip acceleration itself
+    edges = list(range(50, 59)) if acc_output == "acceleration" else []
+    rows = np.setdiff1d(np.arange(m), [200] + edges)
+    np.testing.assert_allclose(got[rows], ys[rows], rtol=1e-9, atol=1e-12 * np.max(np.abs(ys)))
+    bad = np.flatnonzero(~np.isclose(got, ys, rtol=1e-9, atol=1e-12 * np.max(np.abs(ys)))
+                         .all(axis=1))
+    assert set(bad) <= {200, *edges}, bad
     np.testing.assert_allclose(run.q[-1], vp.x[:model.n], rtol=1e-9, atol=1e-15)
 
 

@@ -40,7 +40,13 @@ from fsms.jit.template import no_model, provided
 from fsms.rig import adc as _adc
 from fsms.rig import sensors as _sensors
 from fsms.rig import servo as _servo
-from fsms.rig.sensors import SEN_GAUGE_GAIN, SEN_POT_GAIN, SEN_POT_OFFSET, SEN_SIZE
+from fsms.rig.sensors import (
+    SEN_ACC_D,
+    SEN_GAUGE_GAIN,
+    SEN_POT_GAIN,
+    SEN_POT_OFFSET,
+    SEN_SIZE,
+)
 from fsms.rig.servo import SV_BADD, SV_JADD, SV_SIZE
 
 # the structure (sizes) and the flat model functions of the generated part
@@ -271,7 +277,14 @@ def begin_sample(cf, ci, x, k, t, va_held, tb, fv, imp, conv, Q, QD, R, z, wk, d
     for i in range(N):
         Q[k, i] = x[i]
         QD[k, i] = x[N + i]
-    acc = derivative_c(cf, ci, x, va_held, force_at(tb, fv, t), wk, dx, 0)
+    if cf[OFF_SEN + SEN_ACC_D] != 0.0:  # the reading has the tip acceleration in it
+        acc = derivative_c(cf, ci, x, va_held, force_at(tb, fv, t), wk, dx, 0)
+    else:  # only the strain (a function of q) and the chain's states
+        for i in range(N):
+            wk[W_QS + i] = x[i]
+            wk[W_QDS + i] = x[N + i]
+        sens_w(cf, wk)
+        acc = 0.0
     pot, accv, gauge = read_sensors(cf, ci, x, acc, wk)
     if conv[C_USE_ADC] != 0.0:
         pot = quantize(pot, conv[C_ADC_FS], conv[C_ADC_LSB])
@@ -311,6 +324,10 @@ def end_sample(cf, ci, x, k, t, t_next, u_law, va_in, fb, conv, tb, fv, h_max, R
     if not last:
         steps = hold(cf, ci, x, t, t_next, va, tb, fv, h_max, wk, kk, xs)
     return steps, va, bad
+
+
+begin_inlined = _inlined(begin_sample)  # the compiled loop pays no calls per sample
+end_inlined = _inlined(end_sample)
 
 
 @njit(inline="always")
@@ -375,13 +392,13 @@ def run(cf, ci, x, t0, dt, m, h_max, va_held, tb, fv, imp, va_in, fb, conv, use_
     va = va_held
     for k in range(m):
         t = t0 + k * dt
-        begin_sample(cf, ci, x, k, t, va, tb, fv, imp, conv, Q, QD, R, z, wk, dx)
+        begin_inlined(cf, ci, x, k, t, va, tb, fv, imp, conv, Q, QD, R, z, wk, dx)
         u = 0.0
         if use_law:
             u, b = linear_law(z, xl, sel, Ad, Bd, C, Du, L, K, F, law, innov, xf)
             bad += b
-        s, va, b = end_sample(cf, ci, x, k, t, t0 + (k + 1) * dt, u, va_in, fb, conv, tb,
-                              fv, h_max, R, z, k == m - 1, wk, kk, xs)
+        s, va, b = end_inlined(cf, ci, x, k, t, t0 + (k + 1) * dt, u, va_in, fb, conv, tb,
+                               fv, h_max, R, z, k == m - 1, wk, kk, xs)
         steps += s
         bad += b
     return steps, va, bad

@@ -1,9 +1,7 @@
 """The generated-code pipeline has one writer/loader (fsms.jit.modules) and one generator
 (fsms.model.codegen), and nothing rewrites generated source with regexes or placeholders.
 
-The checks read every module of src/fsms as a syntax tree.  Modules that other parts of
-issue 14 still convert are listed in LEGACY with a strict xfail: when their conversion
-lands the check passes, the xfail turns into a failure, and the entry is deleted.
+The checks read every module of src/fsms as a syntax tree.
 """
 
 from __future__ import annotations
@@ -23,11 +21,6 @@ from fsms import build_model, load_params
 ROOT = Path(__file__).resolve().parent.parent
 SRC = ROOT / "src" / "fsms"
 LOADER = "jit/modules.py"
-
-LEGACY = {
-    "simulate/plant.py": "part 3 (sampled plant) moves plant_kernels to "
-                         "fsms.jit.modules.load_generated",
-}
 
 _LOAD_CALLS = {"spec_from_file_location", "module_from_spec", "exec_module", "exec",
                "spec_from_loader", "run_path", "import_module"}
@@ -105,8 +98,8 @@ def _rewrites_source(tree: ast.Module) -> list[str]:
 @cache
 def _pipeline_files() -> tuple[str, ...]:
     """Modules that take part in generating code: they import the loader, the generator or
-    the kernel backend, or build generated source (a legacy entry)."""
-    out = set(LEGACY)
+    the kernel backend."""
+    out = set()
     for rel, tree in _modules().items():
         for n in ast.walk(tree):
             if isinstance(n, ast.ImportFrom) and n.module and (
@@ -142,17 +135,10 @@ def test_the_checks_see_what_they_look_for():
 
 
 def test_one_writer_and_loader_and_no_rewriting():
-    problems = {rel: v for rel in _modules() if rel not in LEGACY
-                for v in [_violations(rel)] if v}
+    problems = {rel: v for rel in _modules() for v in [_violations(rel)] if v}
     assert problems == {}
     assert "simulate/_backend.py" in _pipeline_files()
     assert "model/compile.py" in _pipeline_files()
-
-
-@pytest.mark.parametrize("rel", [pytest.param(rel, marks=pytest.mark.xfail(
-    strict=True, reason=f"{rel}: {why}")) for rel, why in LEGACY.items()])
-def test_legacy_module_converted(rel):
-    assert _violations(rel) == []
 
 
 def test_every_generated_module_goes_through_the_loader():

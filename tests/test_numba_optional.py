@@ -18,9 +18,6 @@ import pytest
 ROOT = Path(__file__).resolve().parent.parent
 SRC = ROOT / "src" / "fsms"
 
-_LEGACY: dict[str, str] = {}
-
-
 def _imports_numba(path: Path) -> list[str]:
     """Imports of numba in a module or in the source it generates (string literals)."""
     tree = ast.parse(path.read_text(encoding="utf-8"))
@@ -38,17 +35,10 @@ def _imports_numba(path: Path) -> list[str]:
 
 def test_only_the_backend_imports_numba():
     offenders = {p.relative_to(SRC).as_posix(): v for p in sorted(SRC.rglob("*.py"))
-                 if p.relative_to(SRC).as_posix() not in _LEGACY
-                 and not p.relative_to(SRC).as_posix().startswith("jit/")
+                 if not p.relative_to(SRC).as_posix().startswith("jit/")
                  for v in [_imports_numba(p)] if v}
     assert offenders == {}
     assert _imports_numba(SRC / "jit" / "backend.py")  # the check finds an import
-
-
-@pytest.mark.parametrize("rel", [pytest.param(r, marks=pytest.mark.xfail(
-    strict=True, reason=f"{r}: {why}")) for r, why in _LEGACY.items()])
-def test_legacy_numba_import_removed(rel):
-    assert _imports_numba(SRC / rel) == []
 
 
 def _run(args, tmp_path, how):

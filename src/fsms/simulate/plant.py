@@ -1,87 +1,95 @@
 """The rig as a sampled plant: model + velocity servo + sensor chain, stepped in fixed time.
 
 :class:`VirtualPlant` is the rig itself — the nonlinear equations of motion of a
-:class:`~fsms.model.compile.NumericModel`, the velocity servo with saturation
-(:func:`fsms.actuators.servo_derivatives`, same equations) and the sensor chain
-(potentiometer, accelerometer with its filter, strain-gauge bridge), stepped by classic
-RK4 in sub-steps of at most ``1/substep_hz``.  Its one method that matters is
-``step(dt, Va) -> sensor voltages``: what a DAQ board would read after holding ``Va`` for
-``dt``.  It is used offline (the ``servo`` joint mode of :func:`fsms.simulate.simulate`,
-closed-loop runs on the servoed plant, the paper's virtual experiments) and behind the DAQ
-interface of the real-time loop (:mod:`fsms.realtime.daq.virtual`, which runs it in its
-own process).  It lives here, upstream of both, so that neither simulation nor control
-imports the real-time package.
+:class:`~fsms.model.compile.NumericModel`, the velocity servo with saturation and the
+sensor chain (potentiometer, accelerometer with its filter, strain-gauge bridge; the
+equations of :mod:`fsms.rig`), stepped by classic RK4 in sub-steps of at most
+``1/substep_hz``.  It has two ways in, on the same compiled kernels and the same state:
+
+* sample by sample — ``step(dt, Va) -> sensor voltages``, ``advance``, ``sample``,
+  ``tap``: what a DAQ board would read after holding ``Va`` for ``dt``, used behind the DAQ
+  interface of the real-time loop (:mod:`fsms.realtime.daq.virtual`, which runs it in its
+  own process);
+* a whole run — :meth:`VirtualPlant.run` (:func:`fsms.simulate.sampled.run_sampled`):
+  every sample of a run in one compiled call, the controller in the loop, returning a
+  :class:`~fsms.simulate.result.SimulationResult` (the ``servo`` joint mode of
+  ``fsms simulate``, closed-loop runs on the servoed plant, the paper's virtual
+  experiments).
+
+It lives here, upstream of both, so that neither simulation nor control imports the
+real-time package.
 """
 
 from __future__ import annotations
 
-import hashlib
-import importlib.util
 import math
-import os
-import sys
+from dataclasses import replace
 from importlib import resources
+from types import ModuleType
 from typing import Any
 
 import numpy as np
 
-__all__ = ["SENSORS", "VirtualPlant", "plant_kernels"]
+from ..jit.modules import load_generated
+from ..model.codegen import flat_function
+from ..model.derive import model_key
+from ..rig.sensors import SENSOR_NAMES, sensor_vector
+from ..rig.servo import servo_state_names, servo_vector
+from ._backend import PLACES, model_functions
 
-SENSORS = ("pot", "acc", "gauge")
+__all__ = ["SENSORS", "VirtualPlant", "kernels"]
+
+SENSORS = SENSOR_NAMES
 
 # ---------------------------------------------------------------- compiled kernels
 
-_KERNEL_FUNCS = ("solve_spd", "servo_torque", "derivative", "advance", "sensor_values",
-                 "mass_matrix", "velocity_terms", "outputs")
-_KERNELS: dict[str, Any] = {}
+_MODULES: dict[str, ModuleType] = {}
+SENSED = ("strain", "tip_acceleration")  # the outputs the sensors read, at W_YS in order
 
 
-def plant_kernels(model) -> Any:
-    """The integration kernels of the virtual rig for ``model``'s structure.
+def _sensed_outputs(model) -> str:
+    """``sens_w``: the outputs of :data:`SENSED` alone, in flat form.  The same lowered
+    expressions as the model's ``outputs``; what the sensors do not read (positions of the
+    end effector: a sine and a cosine) is dead code the compiler drops from the RK4 stages."""
+    f = model.code.functions["outputs"]
+    rows = [list(model.output_names).index(name) for name in SENSED]
+    g = replace(f, name="sensed_outputs", results=tuple(f.results[i] for i in rows),
+                shape=(len(rows),))
+    return flat_function(g, "sens_w", PLACES, ("wk", "W_YS"), "@njit(inline='always')")
 
-    The kernel template (``_plant_kernel.py``) and the model's generated source are
-    written as one module file under ``cache_dir()/realtime`` and compiled with
-    ``numba.njit(cache=True)``, so only the first run of a structure compiles (plain
-    Python without numba, or with ``FSMS_JIT=0``: same numbers, too slow for real time).
-    """
-    from ..jit.backend import numba_module
-    from ..model.derive import cache_dir
 
-    numba = numba_module()
-    template = (resources.files(__package__) / "_plant_kernel.py").read_text("utf-8")
-    generated = model._ns.get("__source__")
-    if generated is None:  # pragma: no cover - models built by build_model carry it
-        from ..model.compile import generate_source
+def _generated_part(model) -> str:
+    """The structure's sizes and model functions (flat form), which the template reads."""
+    s = model.spec
+    sizes = {"N": model.n, "NL": model.n_links, "NM": model.n_modes, "NP": len(model.p),
+             "NOUT": len(model.output_names)}
+    functions = model_functions(model, "@njit(inline='always')") + [_sensed_outputs(model)]
+    key = model_key(s.formulation, s.n_links, s.n_modes)
+    return "\n".join(
+        [f"# generated by fsms.simulate.plant: the {key} part of the sampled-plant kernels",
+         "# (model functions from fsms.model.codegen), followed by the template",
+         "# fsms/simulate/_plant_kernel.py; do not edit",
+         "import math", "", "from fsms.jit.backend import njit", ""]
+        + [f"{name} = {value}" for name, value in sizes.items()]
+        + ["", "", "\n\n\n".join(functions)])
 
-        generated = generate_source(model.symbolic)
-    source = template + "\n\n# ---- generated model source\n" + generated
-    tag = f"numba {numba.__version__}" if numba is not None else "python"
-    digest = hashlib.sha1((source + tag).encode()).hexdigest()[:12]
-    if digest in _KERNELS:
-        return _KERNELS[digest]
-    folder = cache_dir() / "realtime"
-    try:
-        folder.mkdir(parents=True, exist_ok=True)
-    except OSError:
-        import tempfile
 
-        folder = __import__("pathlib").Path(tempfile.gettempdir()) / "fsms-realtime"
-        folder.mkdir(parents=True, exist_ok=True)
-    path = folder / f"plant_{digest}.py"
-    if not path.exists():
-        tmp = path.with_suffix(f".tmp{os.getpid()}")
-        tmp.write_text(source, encoding="utf-8")
-        os.replace(tmp, path)
-    name = f"_fsms_rt_plant_{digest}"
-    spec = importlib.util.spec_from_file_location(name, path)
-    mod = importlib.util.module_from_spec(spec)
-    sys.modules[name] = mod
-    spec.loader.exec_module(mod)
-    if numba is not None:
-        for fn in _KERNEL_FUNCS:
-            setattr(mod, fn, numba.njit(cache=True, nogil=True)(getattr(mod, fn)))
-    mod.JIT = tag
-    _KERNELS[digest] = mod
+def kernel_source(model) -> str:
+    """The full text of the sampled-plant kernel module of ``model``'s structure."""
+    template = resources.files(__package__).joinpath("_plant_kernel.py").read_text("utf-8")
+    return _generated_part(model) + "\n\n\n" + template
+
+
+def kernels(model) -> ModuleType:
+    """The sampled-plant kernels of ``model``'s structure (loaded once per process, by
+    :func:`fsms.jit.modules.load_generated`; plain Python without numba or with
+    ``FSMS_JIT=0``: same numbers, too slow for real time)."""
+    s = model.spec
+    key = model_key(s.formulation, s.n_links, s.n_modes)
+    mod = _MODULES.get(key)
+    if mod is None:
+        label = f"the sampled plant ({s.formulation} {s.n_links}-link {s.n_modes}-mode)"
+        mod = _MODULES[key] = load_generated("plant", kernel_source(model), label=label)
     return mod
 
 
@@ -109,21 +117,24 @@ class VirtualPlant:
     substep_hz : float
         Largest RK4 step is ``1/substep_hz`` s (default 10 kHz: the unitau servo's
         electrical pole at 5000 rad/s gives h*|lambda| = 0.5).
+    tap_duration : float
+        Contact time (s) of a tap: a half-sine force pulse (0: an ideal impulse).
     """
 
     sensors = SENSORS
+    _SEG = 8  # a tap's half-sine force is held piecewise constant over this many pieces
 
     def __init__(self, params, model=None, *, substep_hz: float = 10000.0,
                  tap_duration: float = 0.008):
-        from ..actuators import servo_state_names
         from ..model.compile import build_model
-        from ..sensors import acc_filter
 
         if params.servo is None:
             raise ValueError(f"rig '{params.name}' has no [servo] section: the virtual "
-                                 "rig needs one (the DAC output Va drives the servo)")
+                             "rig needs one (the DAC output Va drives the servo)")
         if not (substep_hz > 0 and math.isfinite(substep_hz)):
             raise ValueError(f"substep_hz must be > 0 (got {substep_hz})")
+        if not (tap_duration >= 0):
+            raise ValueError(f"tap_duration must be >= 0 s (got {tap_duration})")
         self.params = params
         if model is None:
             key = _model_key(params)
@@ -132,60 +143,41 @@ class VirtualPlant:
                 model = _MODELS[key] = build_model(params)
         self.model = model
         self.substep_hz = float(substep_hz)
-        if not (tap_duration >= 0):
-            raise ValueError(f"tap_duration must be >= 0 s (got {tap_duration})")
         self.tap_duration = float(tap_duration)
-        self.k = plant_kernels(self.model)
-        m, servo, sen = self.model, params.servo, params.sensors
+        self.k = kernels(model)
+        m = model
         self.n = m.n
-        names = servo_state_names(servo)
-        self.ns = len(names)
-        A, B, C, D = acc_filter(sen)
-        self.na = A.shape[0]
-        sv = np.zeros(14)
-        sv[0] = 1.0 if servo.mode == "current" else 0.0
-        sv[1] = servo.gear_ratio * servo.efficiency * servo.torque_constant
-        sv[2:6] = (servo.velocity_gain, servo.tach_gain, servo.integral_gain,
-                   servo.voltage_limit)
-        sv[6:10] = (servo.resistance, servo.inductance, servo.back_emf * servo.gear_ratio,
-                    servo.current_gain)
-        sv[10] = names.index("servo_current") if "servo_current" in names else -1
-        sv[11] = names.index("servo_integral") if "servo_integral" in names else -1
-        sv[12] = servo.reflected_inertia
-        sv[13] = servo.reflected_friction
+        self.ns = len(servo_state_names(params.servo))
+        sen = sensor_vector(params.sensors)
+        self.na = int(sen[3])
         out_names = list(m.output_names)
         for needed in ("strain", "tip_acceleration", "tip_displacement"):
             if needed not in out_names:  # pragma: no cover - every formulation has them
                 raise ValueError(f"model has no output '{needed}'")
-        pack = np.zeros(15)
-        pack[0:3] = (sen.pot_gain, sen.pot_offset, sen.gauge_gain)
-        pack[3] = out_names.index("strain")
-        pack[4] = out_names.index("tip_acceleration")
-        pack[5] = D[0, 0]
-        pack[6] = self.na
-        pack[7:7 + self.na * self.na] = 0.0
-        for i in range(self.na):
-            for j in range(self.na):
-                pack[7 + 2 * i + j] = A[i, j]
-            pack[11 + i] = B[i, 0]
-            pack[13 + i] = C[0, i]
-        self._tip_jacobian = self._output_jacobian("tip_displacement")
-        self._args = (self.n, self.ns, np.array(m.p), np.array(m.K), np.array(m.D),
-                      np.ascontiguousarray(np.array(m.B)[:, 0]), self._tip_jacobian, sv,
-                      pack, np.array(m.base_at_rest))
+        # a transverse tip force's generalized force: d(tip displacement)/dq at rest
+        self._tip_jacobian = np.ascontiguousarray(
+            m.output_jacobians(np.zeros(m.n))["tip_displacement"][0], dtype=float)
+        self.cf = np.ascontiguousarray(np.concatenate([
+            np.asarray(m.p, float), np.asarray(m.K, float).ravel(),
+            np.asarray(m.D, float).ravel(), np.asarray(m.B, float)[:, 0], self._tip_jacobian,
+            servo_vector(params.servo), sen, np.asarray(m.base_at_rest, float)]))
+        if self.cf.size != self.k.CF_SIZE:  # pragma: no cover - layout and kernels agree
+            raise RuntimeError("sampled-plant data layout does not match its kernels")
+        self.ci = np.array([self.ns, self.na], dtype=np.int64)
+        nx = 2 * self.n + self.ns + self.na
+        self._wk = np.zeros(self.k.W_SIZE)
+        self.k.init_work(self.cf, self._wk)
+        self._kk = np.zeros(4 * nx)
+        self._xs = np.zeros(nx)
+        self._dx = np.zeros(nx)
+        self._x2 = np.zeros(nx)
         self._out = np.zeros(7)
         self.reset()
 
-    def _output_jacobian(self, name: str) -> np.ndarray:
-        """d output / d q at rest (central differences; the outputs used are linear)."""
-        n, h = self.n, 1e-6
-        jac = np.zeros(n)
-        z = np.zeros(n)
-        for j in range(n):
-            e = np.zeros(n)
-            e[j] = h
-            jac[j] = (self.model.outputs(e, z)[name] - self.model.outputs(-e, z)[name]) / (2 * h)
-        return jac
+    @property
+    def h_max(self) -> float:
+        """The largest RK4 step, s."""
+        return 1.0 / self.substep_hz
 
     def reset(self, q0=None) -> None:
         """Back to rest at time 0 (optionally at joint/modal coordinates ``q0``)."""
@@ -195,44 +187,48 @@ class VirtualPlant:
         self.t = 0.0
         self.va = 0.0
         self.steps = 0
-        self._pulses: list[tuple[float, float, float]] = []  # (start, duration, impulse)
+        self.pulses: list[tuple[float, float, float]] = []  # (start, duration, impulse)
 
-    _SEG = 8  # a tap's half-sine force is held piecewise constant over this many pieces
-
-    def _force(self, t: float) -> float:
-        """Tip force (N) at ``t`` from the taps in progress."""
+    # -- tip force ---------------------------------------------------------------------
+    def _force(self, t: float, pulses=None) -> float:
+        """Tip force (N) at ``t`` from the taps ``pulses`` (default: those in progress)."""
         f = 0.0
-        for t0, tau, imp in self._pulses:
+        for t0, tau, imp in self.pulses if pulses is None else pulses:
             if t0 <= t < t0 + tau:
                 j = min(int((t - t0) / tau * self._SEG), self._SEG - 1)
                 f += imp * (math.cos(math.pi * j / self._SEG)
                             - math.cos(math.pi * (j + 1) / self._SEG)) / (2 * tau / self._SEG)
         return f
 
+    def force_schedule(self, pulses=None) -> tuple[np.ndarray, np.ndarray]:
+        """The tip force of ``pulses`` [(start s, duration s, impulse N s), ...] (default:
+        the taps in progress) as the kernels take it: breakpoints ``tb`` and the force
+        ``fv[i]`` on [tb[i], tb[i+1]) (zero before tb[0] and after the last)."""
+        pulses = self.pulses if pulses is None else list(pulses)
+        cuts = sorted({t0 + tau * j / self._SEG for t0, tau, _ in pulses
+                       for j in range(self._SEG + 1)})
+        fv = [self._force(0.5 * (a + b), pulses) for a, b in zip(cuts[:-1], cuts[1:])]
+        return np.array(cuts, dtype=float), np.array(fv + [0.0] if cuts else [], dtype=float)
+
+    # -- sample by sample --------------------------------------------------------------
     def advance(self, dt: float, va: float) -> None:
         """Hold ``Va`` (V) for ``dt`` s."""
         if not dt > 0:
             return
         self.va = float(va)
-        t, end = self.t, self.t + dt
-        cuts = sorted({t0 + tau * j / self._SEG for t0, tau, _ in self._pulses
-                       for j in range(self._SEG + 1)
-                       if t < t0 + tau * j / self._SEG < end})
-        h = 1.0 / self.substep_hz
-        for b in cuts + [end]:
-            if b > t:
-                self.steps += self.k.advance(self.x, b - t, self.va, self._force(0.5 * (t + b)),
-                                             h, *self._args)
-                t = b
+        end = self.t + dt
+        tb, fv = self.force_schedule()
+        self.steps += self.k.hold(self.cf, self.ci, self.x, self.t, end, self.va, tb, fv,
+                                  self.h_max, self._wk, self._kk, self._xs)
         self.t = end
-        if self._pulses:
-            self._pulses = [p for p in self._pulses if p[0] + p[1] > self.t]
+        if self.pulses:
+            self.pulses = [p for p in self.pulses if p[0] + p[1] > self.t]
 
     def sample(self) -> np.ndarray:
         """[pot, acc, gauge] (V, analog: before the ADC), their time derivatives (V/s) and
         the true strain, at the current state."""
-        return self.k.sensor_values(self.x, self.va, self._force(self.t), *self._args,
-                                    self._out).copy()
+        return self.k.sensor_values(self.cf, self.ci, self.x, self.va, self._force(self.t),
+                                    self._wk, self._dx, self._x2, self._out).copy()
 
     def step(self, dt: float, va: float) -> dict[str, float]:
         """Hold ``Va`` for ``dt`` s; the analog sensor voltages at the end (V)."""
@@ -247,15 +243,9 @@ class VirtualPlant:
         qd += M(q)^-1 J^T impulse with J = d(tip displacement)/dq."""
         tau = self.tap_duration if duration is None else float(duration)
         if tau > 0:
-            self._pulses.append((self.t, tau, float(impulse)))
+            self.pulses.append((self.t, tau, float(impulse)))
             return
-        q = np.ascontiguousarray(self.x[:self.n])
-        M = np.zeros((self.n, self.n))
-        self.k.mass_matrix(q, self._args[2], M)
-        M[0, 0] += self.params.servo.reflected_inertia
-        dv = np.zeros(self.n)  # the kernel's Cholesky: no BLAS threads in the plant process
-        self.k.solve_spd(M, self._tip_jacobian * float(impulse), dv)
-        self.x[self.n:2 * self.n] += dv
+        self.k.tip_impulse(self.cf, self.x, float(impulse), self._wk)
 
     def truth(self) -> dict[str, float]:
         """Physical state: joint angle/rate, tip displacement, strain (for tests/logs)."""
@@ -264,6 +254,13 @@ class VirtualPlant:
         return {"t": self.t, "q_r1": float(q[0]), "qd_r1": float(qd[0]),
                 "tip_displacement": out["tip_displacement"], "strain": out["strain"],
                 "Va": self.va}
+
+    # -- a whole run -------------------------------------------------------------------
+    def run(self, dt: float, duration: float, controller=None, experiment=None, **options):
+        """A sampled run from the current state: :func:`fsms.simulate.sampled.run_sampled`."""
+        from .sampled import run_sampled
+
+        return run_sampled(self, dt, duration, controller, experiment, **options)
 
     def __reduce__(self):  # rebuilt (not copied) when sent to a spawned process
         return (_rebuild_plant, (self.params, self.substep_hz, self.tap_duration))

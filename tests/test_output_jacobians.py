@@ -46,8 +46,9 @@ def _complex_step(name, q0, qd0, qdd0):
     return np.array(cols).T
 
 
-def _fd_rows(model, q0, names):
-    """The previous fsms.linear._output_rows: central differences with h = 1e-3."""
+def _fd_rows(model, q0, names, base=None):
+    """The previous fsms.linear._output_rows: central differences with h = 1e-3
+    (``base``: the steady base state, as fsms.linear passes it about a spin)."""
     n = model.n
     h = 1e-3
     Cs = {k: np.zeros((len(names), n)) for k in ("q", "qd", "qdd")}
@@ -60,8 +61,8 @@ def _fd_rows(model, q0, names):
             args_m = {"q": q0.copy(), "qd": z.copy(), "qdd": z.copy()}
             args_p[which] = args_p[which] + e
             args_m[which] = args_m[which] - e
-            yp = model.outputs(args_p["q"], args_p["qd"], args_p["qdd"])
-            ym = model.outputs(args_m["q"], args_m["qd"], args_m["qdd"])
+            yp = model.outputs(args_p["q"], args_p["qd"], args_p["qdd"], base)
+            ym = model.outputs(args_m["q"], args_m["qd"], args_m["qdd"], base)
             for i, name in enumerate(names):
                 Cs[which][i, j] = (yp[name] - ym[name]) / (2 * h)
     return Cs["q"], Cs["qd"], Cs["qdd"]

@@ -27,6 +27,7 @@ nav:
       - Convergence of the assumed modes: convergence.md
       - "Vibration control: matched vs mismatched": control.md
       - Design decisions: decisions.md
+      - "Architecture: one line per module": architecture.md
   - Benchmarks: benchmarks.md
   - API reference: api.md
 

@@ -97,7 +97,7 @@ def test_ideal_tap_matches_fsms_simulate_tip_impulse(rig):
     tip gradient and solve); with no motor inertia reflected to the joint they agree."""
     from dataclasses import replace
 
-    simulate = pytest.importorskip("fsms.simulate")
+    import fsms.simulate as simulate
     bare = replace(rig, servo=replace(rig.servo, rotor_inertia=0.0))
     plant = VirtualPlant(bare)
     plant.tap(0.1, duration=0.0)
@@ -375,7 +375,7 @@ def test_log_round_trip_and_identify_reader(tmp_path):
     assert log.fs == 1000.0 and log.stop_reason == "completed" and log.t.size == 2000
     assert log.units["a"] == "V" and log.config == {"x": [1, 2], "y": None}
     assert log.events == ({"t": 0.5, "kind": "tap"},)
-    identify = pytest.importorskip("fsms.identify")
+    import fsms.identify as identify
     rec = identify.read_record(path)
     assert rec.fs == pytest.approx(1000.0) and rec.n_samples == 2000 and "a" in rec.channels
 

@@ -311,13 +311,10 @@ def _write_csv(path: Path, table) -> None:
 
 
 def _plot(path: Path, table, name: str) -> None:
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    from .._figures import subplots
 
     g = [r["gain"] for r in table]
-    fig, ax = plt.subplots(figsize=(6, 3.5))
+    fig, ax = subplots(figsize=(6, 3.5))
     ax.plot(g, [r["zeta_median"] for r in table], "o-", label="median over draws")
     ax.plot(g, [r["zeta_worst"] for r in table], "s--", label="worst draw")
     ax.set_xlabel("gain g (1/s)")
@@ -328,4 +325,3 @@ def _plot(path: Path, table, name: str) -> None:
     fig.tight_layout()
     Path(path).parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(path, dpi=110)
-    plt.close(fig)

@@ -132,12 +132,9 @@ def _write_csv(path: Path, plant, res) -> None:
 
 
 def _plot(path: Path, closed, opened, summary) -> None:
-    import matplotlib
+    from .._figures import subplots
 
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    fig, ax = plt.subplots(2, 1, sharex=True, figsize=(8, 5.5))
+    fig, ax = subplots(2, 1, sharex=True, figsize=(8, 5.5))
     for res, lab in ((opened, f"open loop, zeta = {summary['zeta_open']:.3f}"),
                      (closed, f"{summary['law']}, zeta = {summary['zeta_closed']:.3f}")):
         ax[0].plot(res.sim.t, res.sim["q_f1"], lw=0.8, label=lab)
@@ -153,5 +150,3 @@ def _plot(path: Path, closed, opened, summary) -> None:
         fig.savefig(path, dpi=110)
     except OSError as exc:
         raise ValueError(f"cannot write {path}: {exc}") from None
-    finally:
-        plt.close(fig)

@@ -12,13 +12,8 @@ __all__ = ["plot_decay", "plot_frf", "plot_stabilization"]
 
 
 def _plt():
-    import matplotlib
-
-    if matplotlib.get_backend().lower() not in ("agg", "module://matplotlib_inline.backend_inline"):
-        try:
-            matplotlib.use("Agg")
-        except Exception:  # pragma: no cover
-            pass
+    # pyplot (these figures are returned to the user, who may show them); its backend is
+    # the user's choice -- headless, matplotlib falls back to Agg by itself
     import matplotlib.pyplot as plt
 
     return plt

@@ -31,15 +31,12 @@ def log_summary(log: LogData) -> dict[str, Any]:
 
 def plot_log(log: LogData | str | Path, out: str | Path, *, title: str | None = None) -> Path:
     """Four stacked plots of a run (PNG): q_f [mm], q_r1 [rad], Va [V], timing [µs]."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    from .._figures import subplots
 
     if not isinstance(log, LogData):
         log = read_log(log)
     t = log.t
-    fig, ax = plt.subplots(4, 1, sharex=True, figsize=(9, 8), constrained_layout=True)
+    fig, ax = subplots(4, 1, sharex=True, figsize=(9, 8), constrained_layout=True)
     T = 1.0 / log.fs if log.fs else 0.0
     rows = [("q_f", 1e3, "q_f [mm]"), ("q_r1", 1.0, "q_r1 [rad]"), ("Va", 1.0, "Va [V]")]
     for a, (name, scale, label) in zip(ax, rows):
@@ -67,6 +64,4 @@ def plot_log(log: LogData | str | Path, out: str | Path, *, title: str | None = 
         fig.savefig(out, dpi=110)
     except OSError as exc:
         raise ValueError(f"cannot write the plot {out}: {exc.strerror or exc}") from None
-    finally:
-        plt.close(fig)
     return out

@@ -75,11 +75,7 @@ def print_model_summary(summary: dict[str, Any]) -> None:
 
 def plot_mode_shapes(m, out: Path, q0: float = 0.0, joints: str = "locked", count: int = 3):
     """Plot the beam deflection and link of the first ``count`` modes in the horizontal plane."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
+    from .._figures import subplots
     from ..linear import modes
     from ..model.basis import shapes
 
@@ -89,7 +85,7 @@ def plot_mode_shapes(m, out: Path, q0: float = 0.0, joints: str = "locked", coun
     xi = np.linspace(0, 1, 200)
     psi = shapes(m.params.model.basis, m.n_modes, xi)
     dpsi_tip = shapes(m.params.model.basis, m.n_modes, 1.0, 1)[:, 0] / L
-    fig, ax = plt.subplots(figsize=(8, 4.5))
+    fig, ax = subplots(figsize=(8, 4.5))
     nl = len(res.dofs) - m.n_modes
     for k in range(min(count, res.shapes.shape[1])):
         vec = res.shapes[:, k]
@@ -115,7 +111,6 @@ def plot_mode_shapes(m, out: Path, q0: float = 0.0, joints: str = "locked", coun
     ax.grid(alpha=0.3)
     fig.tight_layout()
     fig.savefig(out, dpi=120)
-    plt.close(fig)
 
 
 def run_demo(out: Path, quiet: bool = False) -> dict[str, Any]:

@@ -50,6 +50,7 @@ from typing import Any
 
 import numpy as np
 
+from .._figures import subplots
 from .paper_numbers import AUDIT, compare
 
 __all__ = ["PENDING", "SECTIONS", "Section", "paper_report", "section_convergence",
@@ -80,18 +81,10 @@ class Section:
 # ----------------------------------------------------------------------------- helpers
 
 
-def _plt():
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    return plt
 
 
 def _save(fig, path: Path) -> Path:
     fig.savefig(path, dpi=110)
-    _plt().close(fig)
     return path
 
 
@@ -197,8 +190,7 @@ def section_convergence(out: Path, ns: tuple[int, ...] = CONVERGENCE_NS) -> Sect
     beam, link = rig.beam, rig.links[0]
     cases = (("locked", 0.0), ("free", 0.0))
     exact, rel = {}, {}
-    plt = _plt()
-    fig, axes = plt.subplots(1, 2, figsize=(10, 4))
+    fig, axes = subplots(1, 2, figsize=(10, 4))
     for ax, (joints, q0) in zip(axes, cases):
         tip = link_tip_matrix(link.mass, link.com, link.inertia, q0, joints)
         ex = exact_frequencies_hz(beam.EI, beam.mass_per_length, beam.length, tip, 2)
@@ -261,7 +253,6 @@ def section_transfer(out: Path) -> Section:
             damp[preset][joints] = md.damping_ratios.tolist()
     rig = load_params("unitau")
     m = build_model(rig)
-    plt = _plt()
     f = np.logspace(-1, np.log10(200), 800)
     tfs = {}
     for s in SENSORS:
@@ -271,7 +262,7 @@ def section_transfer(out: Path) -> Section:
         damp["unitau"][key] = [md["zeta"] for md in h.modes()]
         tfs[s] = h
         H = h(2j * np.pi * f)
-        fig, (a1, a2) = plt.subplots(2, 1, sharex=True, figsize=(7, 5))
+        fig, (a1, a2) = subplots(2, 1, sharex=True, figsize=(7, 5))
         a1.loglog(f, np.abs(H))
         a1.set_ylabel("|H| [V/V]")
         a2.semilogx(f, np.degrees(np.unwrap(np.angle(H))))
@@ -338,9 +329,8 @@ def section_simulation(out: Path, zeta: float = SIM_ZETA, deflection: float = SI
         "estimated": est, "q_r_final_rad": float(controlled["q_r1"][-1]),
         "qd_r_final_rad_s": float(controlled["qd_r1"][-1]),
     }
-    plt = _plt()
     t = np.asarray(controlled["t"])
-    fig, ax = plt.subplots(figsize=(7, 3.2))
+    fig, ax = subplots(figsize=(7, 3.2))
     ax.plot(t, np.asarray(runs["locked"].sim["q_f1"]) * 1e3, color="0.7", lw=0.8,
             label="joint held (law off)")
     ax.plot(t, np.asarray(controlled["q_f1"]) * 1e3, label="eq. 19 control")
@@ -350,7 +340,7 @@ def section_simulation(out: Path, zeta: float = SIM_ZETA, deflection: float = SI
     ax.grid(alpha=0.3)
     fig.tight_layout()
     sec.figures["Fig. 3: modal coordinate q_f(t)"] = _save(fig, out / "fig3_qf.png")
-    fig, ax = plt.subplots(figsize=(7, 3.2))
+    fig, ax = subplots(figsize=(7, 3.2))
     ax.plot(t, np.asarray(controlled["q_r1"]))
     ax.set_xlabel("t [s]")
     ax.set_ylabel("q_r [rad]")
@@ -446,7 +436,6 @@ def section_identification(out: Path, duration: float = IDENT_DURATION,
             frf_file(data, "Va", [s], plot=png)
             caption = f"Fig. {fig_no}: measured FRF {s} / Va"
         sec.figures[caption] = png
-        _plt().close("all")
     # the identified mode nearest each of the model's two lowest modes, if one is within
     # 20 % (a fit may add spare pole pairs: they stay in identified_modes only)
     model = build_model(rig)
@@ -518,7 +507,6 @@ def section_decay(out: Path, duration: float = DECAY_DURATION) -> Section:
                                source="virtual unitau rig"), out / "decay_open.h5")
     png = out / "fig8_decay_open.png"
     d = damping_file(data, "gauge", method="nls", plot=png)  # what `fsms damping` does
-    _plt().close("all")
     mode = d["modes"][0]
     sec.figures["Fig. 8: disturbance response without the active control (strain gauge)"] = png
     sec.numbers["zeta_open"] = float(mode["zeta"])
@@ -580,7 +568,6 @@ def section_control(out: Path, duration: float = CONTROL_DURATION) -> Section:
                                   duration=duration, plot=png)
         runs[label]["figure"] = png.name
         sec.figures[f"Fig. 9 ({label} design, target zeta {target:g}): q_f1 and q_r1"] = png
-    _plt().close("all")
     sec.numbers["zeta_closed_mismatched"] = runs["mismatched"]["zeta_closed"]
     sec.numbers["zeta_closed_matched"] = runs["matched"]["zeta_closed"]
     sec.numbers["zeta_closed_matched_high_gain"] = runs["matched, high gain"]["zeta_closed"]

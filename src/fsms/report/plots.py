@@ -6,23 +6,18 @@ from pathlib import Path
 
 import numpy as np
 
+from .._figures import subplots
+
 __all__ = ["bode_plot", "pole_zero_plot"]
 
 
-def _figure(*args, **kw):
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    return plt, plt.subplots(*args, **kw)
 
 
 def bode_plot(zpk, path: Path, f_hz: np.ndarray | None = None, title: str = "") -> None:
     """Magnitude and phase of a :class:`fsms.linear.ZPK` over ``f_hz`` (default 0.1-200 Hz)."""
     f = np.logspace(-1, np.log10(200), 800) if f_hz is None else np.asarray(f_hz, float)
     h = zpk(2j * np.pi * f)
-    plt, (fig, (a1, a2)) = _figure(2, 1, sharex=True, figsize=(7, 5.5))
+    fig, (a1, a2) = subplots(2, 1, sharex=True, figsize=(7, 5.5))
     a1.loglog(f, np.abs(h))
     a1.set_ylabel("|H|")
     a2.semilogx(f, np.degrees(np.unwrap(np.angle(h))))
@@ -38,12 +33,11 @@ def bode_plot(zpk, path: Path, f_hz: np.ndarray | None = None, title: str = "") 
         ax.grid(True, which="both", alpha=0.3)
     fig.tight_layout()
     fig.savefig(path, dpi=120)
-    plt.close(fig)
 
 
 def pole_zero_plot(zpk, path: Path, title: str = "") -> None:
     """Poles (x) and zeros (o) in the s-plane, rad/s."""
-    plt, (fig, ax) = _figure(figsize=(6, 5))
+    fig, ax = subplots(figsize=(6, 5))
     ax.plot(zpk.poles.real, zpk.poles.imag, "x", ms=8, label="poles")
     if zpk.zeros.size:
         ax.plot(zpk.zeros.real, zpk.zeros.imag, "o", mfc="none", ms=8, label="zeros")
@@ -56,4 +50,3 @@ def pole_zero_plot(zpk, path: Path, title: str = "") -> None:
     ax.grid(alpha=0.3)
     fig.tight_layout()
     fig.savefig(path, dpi=120)
-    plt.close(fig)

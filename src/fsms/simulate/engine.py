@@ -429,9 +429,12 @@ class _Progress:
             from rich.console import Console
             from rich.progress import Progress
 
-            self.bar = Progress(console=Console(stderr=True), transient=True)
-            self.bar.start()
-            self.task = self.bar.add_task(self.label, total=1.0)
+            console = Console(stderr=True)
+            self.rich = console.is_terminal  # off a terminal a transient bar leaves a blank line
+            if self.rich:
+                self.bar = Progress(console=console, transient=True)
+                self.bar.start()
+                self.task = self.bar.add_task(self.label, total=1.0)
         if self.bar is not None:
             self.bar.update(self.task, completed=frac)
 

@@ -167,11 +167,7 @@ class SimulationResult:
     def plot(self, path: str | Path | None = None, *, title: str | None = None):
         """Figure in the style of the paper's Figs. 3-4: modal coordinates q_f(t) above,
         joint angles q_r(t) below.  Saved to ``path`` when given; returns the figure."""
-        import matplotlib
-
-        if path is not None:
-            matplotlib.use("Agg", force=False)
-        import matplotlib.pyplot as plt
+        import matplotlib.pyplot as plt  # the user's backend: the figure is returned
 
         nl = self.n_links
         fig, axes = plt.subplots(2, 1, figsize=(7.0, 5.5), sharex=True)

@@ -1,5 +1,6 @@
 """The code base passes ruff (configuration in pyproject.toml)."""
 
+import os
 import shutil
 import subprocess
 from pathlib import Path
@@ -23,10 +24,10 @@ def test_library_code_leaves_matplotlib_backend_alone():
     import sys
 
     offenders = [str(p.relative_to(ROOT)) for p in (ROOT / "src" / "fsms").rglob("*.py")
-                 if "matplotlib.use(" in p.read_text(encoding="utf-8")]
+                 if "matplotlib." + "use(" in p.read_text(encoding="utf-8")]
     assert offenders == []
     # and a plot written to a file neither changes the backend nor registers a figure
-    code = ("import matplotlib; matplotlib.use('svg'); import matplotlib.pyplot as plt\n"
+    code = ("import matplotlib, matplotlib.pyplot as plt\n"
             "import numpy as np, sys\n"
             "from fsms.report.plots import bode_plot\n"
             "class H:  # the ZPK interface bode_plot reads\n"
@@ -38,6 +39,8 @@ def test_library_code_leaves_matplotlib_backend_alone():
             "assert plt.get_fignums() == []\n")
     tmp = ROOT / ".pytest_cache" / "bode-lint.png"
     tmp.parent.mkdir(exist_ok=True)
-    res = sp.run([sys.executable, "-c", code, str(tmp)], capture_output=True, text=True)
+    env = dict(os.environ, MPLBACKEND="svg")  # the user's backend: must stay
+    res = sp.run([sys.executable, "-c", code, str(tmp)], capture_output=True, text=True,
+                 env=env)
     assert res.returncode == 0, res.stderr
     assert tmp.stat().st_size > 1000

@@ -98,13 +98,13 @@ def test_decay_run_log_format_timing_and_damping(tmp_path):
     assert f == pytest.approx(2.08, rel=0.02)
     assert zeta == pytest.approx(linear_zeta(0.3), rel=0.15), (zeta, linear_zeta(0.3))
     # identify's reader takes the log as it is
-    identify = pytest.importorskip("fsms.identify")
+    import fsms.identify as identify
     rec = identify.read_record(tmp_path / "run.h5")
     assert rec.fs == pytest.approx(RATE) and rec.n_samples == res.samples  # the whole log
 
 
 def test_noise_run_feeds_the_frf(tmp_path):
-    identify = pytest.importorskip("fsms.identify")
+    import fsms.identify as identify
     res = _run(tmp_path, law="off", duration=5.0,
                experiment=NoiseExcitation(rms=1.0, f_lo=0.5, f_hi=60.0, seed=1))
     assert res.stop_reason == "completed"

@@ -22,13 +22,14 @@ except ImportError:  # pragma: no cover - older typer uses click itself
     from click import exceptions as _cx
 
 from . import __version__
+from .errors import InputError
 
 app = typer.Typer(add_completion=False, no_args_is_help=True, pretty_exceptions_enable=False,
                   help="fsms: flexible-structure-mounted manipulator systems. SI units, "
                        "radians; frequencies printed in Hz.")
 
 
-class UserError(Exception):
+class UserError(InputError):
     """A problem with what the user asked for; reported in one line, exit code 2."""
 
 

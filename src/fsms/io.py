@@ -26,6 +26,8 @@ from typing import Any
 
 import numpy as np
 
+from .errors import InputError
+
 __all__ = ["read_result", "read_signal_csv", "write_result", "write_result_csv",
            "write_result_hdf5"]
 
@@ -96,7 +98,7 @@ def write_result(res, path: str | Path) -> Path:
         return write_result_csv(res, path)
     if suffix in (".h5", ".hdf5"):
         return write_result_hdf5(res, path)
-    raise ValueError(f"cannot tell the file format of {str(path)!r}; use .csv, .h5 or .hdf5")
+    raise InputError(f"cannot tell the file format of {str(path)!r}; use .csv, .h5 or .hdf5")
 
 
 def _read_csv(path: Path):
@@ -119,7 +121,7 @@ def _read_csv(path: Path):
                 header = [h.strip() for h in line.strip().split(",")]
                 break
     if info is None or header is None:
-        raise ValueError(f"{path}: not an fsms simulation result (no '# fsms-result' line)")
+        raise InputError(f"{path}: not an fsms simulation result (no '# fsms-result' line)")
     data = np.loadtxt(path, delimiter=",", skiprows=skip, ndmin=2)
     if data.size == 0:
         data = np.zeros((0, len(header)))
@@ -137,7 +139,7 @@ def _read_csv(path: Path):
         energy = col["energy"]
         t = col["t"]
     except KeyError as exc:
-        raise ValueError(f"{path}: column {exc.args[0]!r} is missing") from None
+        raise InputError(f"{path}: column {exc.args[0]!r} is missing") from None
     return SimulationResult(t=t, q=q, qd=qd, qdd=qdd, u=u, base=base, energy=energy,
                             coupling_momentum=cm, outputs=outputs, dofs=tuple(dofs),
                             status=info["status"], message=info["message"],
@@ -151,7 +153,7 @@ def _read_hdf5(path: Path):
 
     with h5py.File(path, "r") as f:
         if "result" not in f.attrs:
-            raise ValueError(f"{path}: not an fsms simulation result")
+            raise InputError(f"{path}: not an fsms simulation result")
         info = json.loads(f.attrs["result"])
         meta = json.loads(f.attrs["metadata"])
         arrays = {k: np.array(f[k]) for k in ("t", "q", "qd", "qdd", "u", "base", "energy",
@@ -166,13 +168,13 @@ def read_result(path: str | Path):
     """Read a result written by :func:`write_result` (CSV or HDF5, by extension)."""
     path = Path(path)
     if not path.is_file():
-        raise ValueError(f"result file not found: {path}")
+        raise InputError(f"result file not found: {path}")
     suffix = path.suffix.lower()
     if suffix == ".csv":
         return _read_csv(path)
     if suffix in (".h5", ".hdf5"):
         return _read_hdf5(path)
-    raise ValueError(f"cannot tell the file format of {str(path)!r}; use .csv, .h5 or .hdf5")
+    raise InputError(f"cannot tell the file format of {str(path)!r}; use .csv, .h5 or .hdf5")
 
 
 def _is_number(text: str) -> bool:
@@ -195,50 +197,50 @@ def read_signal_csv(path: str | Path, *, interp: str = "zoh"):
 
     path = Path(path)
     if not path.is_file():
-        raise ValueError(f"input CSV not found: {path}")
+        raise InputError(f"input CSV not found: {path}")
     try:
         text = path.read_text(encoding="utf-8")
     except (OSError, UnicodeDecodeError) as exc:
-        raise ValueError(f"cannot read {path}: {exc}") from None
+        raise InputError(f"cannot read {path}: {exc}") from None
     rows = [(i + 1, r) for i, r in enumerate(csv.reader(text.splitlines()))
             if r and not r[0].lstrip().startswith("#")]
     if not rows:
-        raise ValueError(f"{path}: empty file")
+        raise InputError(f"{path}: empty file")
     first_line, header = rows[0]
     header = [h.strip() for h in header]
     if all(_is_number(h) for h in header):
-        raise ValueError(f"{path} line {first_line}: expected a header row naming the "
+        raise InputError(f"{path} line {first_line}: expected a header row naming the "
                          "columns (t, then one column per channel)")
     if len(header) < 2:
-        raise ValueError(f"{path}: need a time column and at least one signal column "
+        raise InputError(f"{path}: need a time column and at least one signal column "
                          f"(header has {len(header)})")
     data = []
     last_t = -math.inf
     for line, row in rows[1:]:
         if len(row) != len(header):
-            raise ValueError(f"{path} line {line}: {len(row)} values, header has "
+            raise InputError(f"{path} line {line}: {len(row)} values, header has "
                              f"{len(header)} columns")
         vals = []
         for name, cell in zip(header, row):
             cell = cell.strip()
             if cell == "":
-                raise ValueError(f"{path} line {line}: missing value in column {name!r}")
+                raise InputError(f"{path} line {line}: missing value in column {name!r}")
             try:
                 v = float(cell)
             except ValueError:
-                raise ValueError(f"{path} line {line}: column {name!r} is not a number "
+                raise InputError(f"{path} line {line}: column {name!r} is not a number "
                                  f"({cell!r})") from None
             if not math.isfinite(v):
-                raise ValueError(f"{path} line {line}: missing value in column {name!r} "
+                raise InputError(f"{path} line {line}: missing value in column {name!r} "
                                  f"({cell})")
             vals.append(v)
         if vals[0] <= last_t:
-            raise ValueError(f"{path} line {line}: time {vals[0]:g} s is not after the "
+            raise InputError(f"{path} line {line}: time {vals[0]:g} s is not after the "
                              f"previous {last_t:g} s (times must increase strictly)")
         last_t = vals[0]
         data.append(vals)
     if not data:
-        raise ValueError(f"{path}: no data rows")
+        raise InputError(f"{path}: no data rows")
     arr = np.array(data)
     signals = [table(arr[:, 0], arr[:, k], interp) for k in range(1, arr.shape[1])]
     return header[1:], signals

@@ -20,6 +20,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.linalg import eig
 
+from .errors import InputError
 from .model.compile import NumericModel
 from .model.damping import undamped_modes
 
@@ -87,10 +88,10 @@ def _check_q0(model: NumericModel, q0) -> np.ndarray:
     if q0.size == n_l:  # only the joint angles given: beam undeformed
         q0 = np.concatenate([q0, np.zeros(model.n_modes)])
     if q0.shape != (model.n,):
-        raise ValueError(f"q0 has the wrong size; expected {n_l} joint angles or {model.n} "
+        raise InputError(f"q0 has the wrong size; expected {n_l} joint angles or {model.n} "
                          f"coordinates, got {q0.size}")
     if not np.all(np.isfinite(q0)):
-        raise ValueError("q0 must be finite")
+        raise InputError("q0 must be finite")
     return q0
 
 
@@ -98,11 +99,11 @@ def _check_spin(model: NumericModel, spin) -> float:
     try:
         w = float(spin)
     except (TypeError, ValueError):
-        raise ValueError(f"spin must be a number in rad/s (got {spin!r})") from None
+        raise InputError(f"spin must be a number in rad/s (got {spin!r})") from None
     if not np.isfinite(w):
-        raise ValueError(f"spin must be finite (got {w})")
+        raise InputError(f"spin must be finite (got {w})")
     if w != 0.0 and not model.has_base_motion:
-        raise ValueError(f"spin needs formulation 'full' (the {model.spec.formulation} "
+        raise InputError(f"spin needs formulation 'full' (the {model.spec.formulation} "
                          "formulation has no macro-manipulator motion)")
     return w
 
@@ -142,7 +143,7 @@ def steady_state(model: NumericModel, q0=None, spin: float = 0.0, *,
         q[f] += dq
         if np.max(np.abs(dq)) <= tol * max(1.0, model.params.beam.length):
             return q, -residual(q)[:nl] / np.diag(np.asarray(model.B))[:nl]
-    raise ValueError(f"no steady state at spin {spin:g} rad/s: the beam diverges "
+    raise InputError(f"no steady state at spin {spin:g} rad/s: the beam diverges "
                      f"(last residual {np.max(np.abs(residual(q)[f])) / scale:.3g})")
 
 
@@ -167,7 +168,7 @@ def linearize(model: NumericModel, q0=None, joints: str = "free", *,
     rate instead (module docstring); its ``q0`` is the deflected steady state.
     """
     if joints not in JOINT_CONDITIONS:
-        raise ValueError(f"joints must be one of {', '.join(JOINT_CONDITIONS)} (got {joints!r})")
+        raise InputError(f"joints must be one of {', '.join(JOINT_CONDITIONS)} (got {joints!r})")
     q0 = _check_q0(model, q0)
     spin = _check_spin(model, spin)
     if spin != 0.0:
@@ -399,14 +400,14 @@ def transfer_function(model: NumericModel, input: str, output: str, q0=None, *,
     from scipy.linalg import eig, eigvals, matrix_balance
 
     if input not in PLANT_INPUTS:
-        raise ValueError(f"unknown input {input!r}; expected one of {', '.join(PLANT_INPUTS)}")
+        raise InputError(f"unknown input {input!r}; expected one of {', '.join(PLANT_INPUTS)}")
     if output not in PLANT_OUTPUTS:
-        raise ValueError(f"unknown output {output!r}; expected one of "
+        raise InputError(f"unknown output {output!r}; expected one of "
                          f"{', '.join(PLANT_OUTPUTS)}")
     if input == "Va" and model.params.servo is None:
-        raise ValueError("input 'Va' needs a [servo] section in the rig file")
+        raise InputError("input 'Va' needs a [servo] section in the rig file")
     if input.startswith("base") and not model.has_base_motion:
-        raise ValueError(f"input {input!r} needs formulation 'full' (the {model.spec.formulation}"
+        raise InputError(f"input {input!r} needs formulation 'full' (the {model.spec.formulation}"
                          " formulation has no macro-manipulator motion)")
     sys = plant(model, q0, spin=spin)
     i, o = PLANT_INPUTS.index(input), PLANT_OUTPUTS.index(output)

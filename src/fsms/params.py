@@ -15,6 +15,8 @@ from importlib import resources
 from pathlib import Path
 from typing import Any
 
+from .errors import ParamsError
+
 if sys.version_info >= (3, 11):
     import tomllib
 else:  # pragma: no cover - exercised only on Python 3.10
@@ -42,10 +44,6 @@ BASES = ("polynomial", "clamped-free", "junkins")
 FORMULATIONS = ("full", "paper", "lumped")
 MAX_MODES = 12
 MAX_LINKS = 3
-
-
-class ParamsError(ValueError):
-    """Invalid rig parameters; the message lists every problem found."""
 
 
 def _f(unit: str, doc: str, **kw: Any) -> Any:

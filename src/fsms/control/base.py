@@ -14,6 +14,8 @@ from __future__ import annotations
 from abc import ABC, abstractmethod
 from collections.abc import Mapping
 
+from ..errors import InputError
+
 __all__ = ["Controller", "ZeroController"]
 
 
@@ -25,9 +27,9 @@ class Controller(ABC):
 
     def __init__(self, dt: float, delay: float = 0.0):
         if not (dt > 0):
-            raise ValueError(f"controller sample period dt must be > 0 (got {dt})")
+            raise InputError(f"controller sample period dt must be > 0 (got {dt})")
         if delay < 0:
-            raise ValueError(f"controller delay must be >= 0 (got {delay})")
+            raise InputError(f"controller delay must be >= 0 (got {delay})")
         self.dt = float(dt)
         self.delay = float(delay)
         self.status = ""

@@ -15,6 +15,7 @@ import numpy as np
 from scipy.linalg import solve_discrete_are
 from scipy.signal import place_poles
 
+from ..errors import InputError
 from ..model.compile import NumericModel
 from .estimate import discretize
 from .laws import StateFeedback
@@ -38,16 +39,16 @@ def check_poles(poles: Sequence[complex]) -> np.ndarray:
     """Validate requested continuous-time poles (rad/s): conjugate pairs, stable."""
     p = np.atleast_1d(np.asarray(poles, dtype=complex))
     if p.size == 0:
-        raise ValueError("give at least one pole")
+        raise InputError("give at least one pole")
     if np.any(~np.isfinite(p)):
-        raise ValueError("poles must be finite")
+        raise InputError("poles must be finite")
     if np.any(p.real >= 0):
         bad = p[p.real >= 0][0]
-        raise ValueError(f"requested pole {bad:.4g} is not stable (real part must be < 0)")
+        raise InputError(f"requested pole {bad:.4g} is not stable (real part must be < 0)")
     cplx = p[np.abs(p.imag) > 1e-12]
     for z in cplx:
         if not np.any(np.isclose(cplx, np.conj(z), rtol=1e-9, atol=1e-12)):
-            raise ValueError(f"poles must come in conjugate pairs: {z:.4g} has no partner")
+            raise InputError(f"poles must come in conjugate pairs: {z:.4g} has no partner")
     return p
 
 
@@ -84,7 +85,7 @@ def place(model: NumericModel, dt: float, poles: Sequence[complex], *, q0=None,
     K[0, :nd] = res.gain_matrix[0]
     cl = np.log(np.linalg.eigvals(Ad - Bd @ res.gain_matrix).astype(complex)) / dt
     if np.any(cl.real >= 0):
-        raise ValueError("the requested design is not stable in closed loop")
+        raise InputError("the requested design is not stable in closed loop")
     return StateFeedback(model, dt, K, command=command, q_home=q0, estimator=estimator,
                          design={"design": "place", "poles": [[z.real, z.imag] for z in p],
                                  "closed_loop_poles": [[z.real, z.imag] for z in cl]})
@@ -96,7 +97,7 @@ def lqr(model: NumericModel, dt: float, q: float = 1.0, r: float = 1.0, *, q0=No
     """Discrete LQR minimising sum q E_beam + joint_weight q_r^2 + r u^2 per sample, where
     E_beam = 0.5 q_f^T K_ff q_f + 0.5 qd^T M qd is the vibration energy (J)."""
     if not (q > 0 and r > 0 and joint_weight >= 0):
-        raise ValueError(f"LQR weights must be q > 0, r > 0, joint_weight >= 0 (got q={q}, "
+        raise InputError(f"LQR weights must be q > 0, r > 0, joint_weight >= 0 (got q={q}, "
                          f"r={r}, joint_weight={joint_weight})")
     from ..linear import linearize
 

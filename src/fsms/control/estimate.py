@@ -14,6 +14,7 @@ from collections.abc import Mapping, Sequence
 import numpy as np
 from scipy.linalg import solve_discrete_are
 
+from ..errors import InputError
 from ..lti import zoh as discretize  # the name fsms.control.design imports
 from ..model.compile import NumericModel
 
@@ -44,7 +45,7 @@ class KalmanObserver:
 
         bad = [m for m in measurements if m not in ("pot", "acc", "gauge")]
         if bad or not measurements:
-            raise ValueError(f"observer measurements must be some of pot, acc, gauge (got "
+            raise InputError(f"observer measurements must be some of pot, acc, gauge (got "
                              f"{list(measurements)})")
         sys = plant(model, q0)
         self.model = model

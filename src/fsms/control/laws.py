@@ -25,6 +25,7 @@ from collections.abc import Mapping
 
 import numpy as np
 
+from ..errors import InputError
 from ..model.compile import NumericModel
 from ..model.damping import locked_modes  # re-exported: fsms.control.laws.locked_modes
 from ..rig.sensors import pot_angle
@@ -45,7 +46,7 @@ class _StateSource:
 
     def __init__(self, model: NumericModel, dt: float, estimator: str, q_home, command: str):
         if estimator not in ("ideal", "kalman"):
-            raise ValueError(f"estimator must be 'ideal' or 'kalman' (got {estimator!r})")
+            raise InputError(f"estimator must be 'ideal' or 'kalman' (got {estimator!r})")
         self.model, self.kind = model, estimator
         self.obs = KalmanObserver(model, dt, command=command, q0=q_home) \
             if estimator == "kalman" else None
@@ -66,7 +67,7 @@ class _StateSource:
                 q = np.array([y[d] for d in m.dofs], float)
                 qd = np.array([y["d" + d] for d in m.dofs], float)
             except KeyError as exc:
-                raise ValueError(f"estimator 'ideal' needs the true state in the measurements "
+                raise InputError(f"estimator 'ideal' needs the true state in the measurements "
                                  f"(missing {exc.args[0]!r})") from None
             return q, qd
         x = self.obs.correct(y)
@@ -103,21 +104,21 @@ class CouplingDamping(Controller):
                  estimator: str = "kalman", delay: float = 0.0):
         super().__init__(dt, delay)
         if form not in ("velocity", "acceleration", "torque"):
-            raise ValueError(f"form must be velocity, acceleration or torque (got {form!r})")
+            raise InputError(f"form must be velocity, acceleration or torque (got {form!r})")
         nl = model.n_links
         self.model, self.form = model, form
         self.q_home = np.zeros(nl) if q_home is None else np.atleast_1d(np.asarray(q_home, float))
         d = nl if modes is None else int(modes)
         if not 1 <= d <= model.n_modes:
-            raise ValueError(f"modes to damp must be 1..{model.n_modes} (got {d})")
+            raise InputError(f"modes to damp must be 1..{model.n_modes} (got {d})")
         self.omega, phi, _ = locked_modes(model, self.q_home)
         self.phi_d = phi[:, :d]
         if (gain is None) == (zeta is None):
-            raise ValueError("give either gain or zeta")
+            raise InputError("give either gain or zeta")
         g = np.broadcast_to(np.asarray(gain if gain is not None else 2 * np.asarray(zeta)
                                        * self.omega[:d], float), (d,)).copy()
         if np.any(g < 0) or not np.all(np.isfinite(g)):
-            raise ValueError(f"damping gains must be finite and >= 0 (got {g.tolist()})")
+            raise InputError(f"damping gains must be finite and >= 0 (got {g.tolist()})")
         self.g = g
         self.k_home, self.rate_limit = float(k_home), float(rate_limit)
         servo = model.params.servo
@@ -230,10 +231,10 @@ class ReactionNullSpace(CouplingDamping):
         kw.setdefault("modes", 1)
         super().__init__(model, dt, gain, zeta=zeta, **kw)
         if model.n_links < 2:
-            raise ValueError("reaction null-space control needs a redundant arm (2-3 links)")
+            raise InputError("reaction null-space control needs a redundant arm (2-3 links)")
         bad = [t for t in task if t not in model.output_names]
         if bad:
-            raise ValueError(f"unknown task coordinate(s) {bad}; use end_effector_x/_y")
+            raise InputError(f"unknown task coordinate(s) {bad}; use end_effector_x/_y")
         self.task, self.k_task, self.project = tuple(task), float(k_task), bool(project)
         self.trajectory = trajectory  # callable t -> (x_des, xd_des) arrays, or None: hold
         self._t = 0.0
@@ -274,7 +275,7 @@ class ReactionNullSpace(CouplingDamping):
         x_des = np.atleast_1d(np.asarray(x_des, float)).ravel()
         xd_des = np.atleast_1d(np.asarray(xd_des, float)).ravel()
         if x_des.size != len(self.task) or xd_des.size != len(self.task):
-            raise ValueError(f"trajectory must return (x_des, xd_des) with {len(self.task)} "
+            raise InputError(f"trajectory must return (x_des, xd_des) with {len(self.task)} "
                              f"value(s) each, one per task coordinate {self.task}")
         v = xd_des + self.k_task * (x_des - x)
         if self.project:

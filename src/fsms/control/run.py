@@ -14,6 +14,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ..errors import InputError
 from ..model.compile import NumericModel
 from ..rig.sensors import gauge_voltage, pot_voltage
 from ..simulate.result import SimulationResult
@@ -111,7 +112,7 @@ def closed_loop(plant: NumericModel, controller: Controller, duration: float, *,
         if controller.status:
             statuses.add(controller.status)
     else:
-        raise ValueError(f"closed-loop runs cannot drive {outs[0]!r} commands")
+        raise InputError(f"closed-loop runs cannot drive {outs[0]!r} commands")
     arr = np.asarray(cmds, float).reshape(-1, len(outs))
     return ClosedLoopResult(sim, np.asarray(t_cmd), {k: arr[:, i] for i, k in enumerate(outs)},
                             tuple(sorted(statuses)))

@@ -28,6 +28,7 @@ from typing import Any
 
 import numpy as np
 
+from ..errors import InputError
 from ..params import Params
 from .batch import (
     ENGINES,
@@ -53,28 +54,28 @@ def parse_grid(text: str) -> np.ndarray:
     """``gain=0:200:11`` (start:stop:count, inclusive) or ``gain=1,5,20`` -> gains."""
     m = re.fullmatch(r"\s*gain\s*=\s*(.+)", text or "")
     if m is None:
-        raise ValueError(f"--grid: cannot read {text!r} (use gain=START:STOP:COUNT or "
+        raise InputError(f"--grid: cannot read {text!r} (use gain=START:STOP:COUNT or "
                          "gain=G1,G2,..)")
     body = m.group(1).strip()
     try:
         if ":" in body:
             a, b, n = body.split(":")
             if int(n) < 1:
-                raise ValueError
+                raise InputError
             g = np.linspace(float(a), float(b), int(n))
         else:
             g = np.array([float(v) for v in body.split(",")])
     except ValueError:
-        raise ValueError(f"--grid: cannot read {text!r} (use gain=START:STOP:COUNT)") from None
+        raise InputError(f"--grid: cannot read {text!r} (use gain=START:STOP:COUNT)") from None
     _check_gains(g)
     return g
 
 
 def _check_gains(g: np.ndarray) -> None:
     if g.size == 0 or not np.all(np.isfinite(g)):
-        raise ValueError("gains must be finite numbers")
+        raise InputError("gains must be finite numbers")
     if np.any(g < 0):
-        raise ValueError(f"gains must be >= 0 (got {float(g.min()):g})")
+        raise InputError(f"gains must be >= 0 (got {float(g.min()):g})")
 
 
 def parse_uncertainty(text: str | None) -> list[tuple[str, float, str]]:
@@ -89,11 +90,11 @@ def parse_uncertainty(text: str | None) -> list[tuple[str, float, str]]:
         m = re.fullmatch(rf"\s*([\w.]+)\s*=\s*({_NUM})\s*(%?)\s*(?::\s*(uniform|normal))?\s*",
                          item)
         if m is None:
-            raise ValueError(f"--uncertainty: cannot read {item!r} (use e.g. beam.E=15% or "
+            raise InputError(f"--uncertainty: cannot read {item!r} (use e.g. beam.E=15% or "
                              "links.0.mass=10%:normal)")
         s = float(m.group(2)) / (100.0 if m.group(3) else 1.0)
         if not (0 <= s < 1):
-            raise ValueError(f"--uncertainty: {m.group(1)} must be 0..<100% (got {item!r})")
+            raise InputError(f"--uncertainty: {m.group(1)} must be 0..<100% (got {item!r})")
         out.append((m.group(1), s, m.group(4) or "uniform"))
     return out
 
@@ -106,7 +107,7 @@ def parse_constraints(text: str | None) -> list[tuple[str, str, float]]:
     for item in text.split(","):
         m = re.fullmatch(rf"\s*(\w+)\s*(<=|>=)\s*({_NUM})\s*", item)
         if m is None or m.group(1) not in CONSTRAINED:
-            raise ValueError(f"--constraints: cannot read {item!r} (use e.g. "
+            raise InputError(f"--constraints: cannot read {item!r} (use e.g. "
                              f"peak_joint_rad<=0.2; metrics: {', '.join(CONSTRAINED)})")
         out.append((m.group(1), m.group(2), float(m.group(3))))
     return out
@@ -120,13 +121,13 @@ def parse_limits(text: str | None) -> dict[str, float]:
     for item in text.split(","):
         m = re.fullmatch(rf"\s*(\w+)\s*=\s*({_NUM})\s*", item)
         if m is None or m.group(1) not in LIMITS:
-            raise ValueError(f"--limits: cannot read {item!r} (use e.g. rate=3,accel=200,"
+            raise InputError(f"--limits: cannot read {item!r} (use e.g. rate=3,accel=200,"
                              f"torque=0.5; limits: {', '.join(LIMITS)})")
         out[m.group(1)] = float(m.group(2))
     try:
         batch_limits(out)
     except ValueError as exc:
-        raise ValueError(f"--limits: {exc}") from None
+        raise InputError(f"--limits: {exc}") from None
     return out
 
 
@@ -175,14 +176,14 @@ def _connect(address: str, timeout: float = 3.0):
     try:
         from dask.distributed import Client
     except ImportError:
-        raise ValueError("--scheduler needs dask[distributed] (pip install fsms[distributed])") \
+        raise InputError("--scheduler needs dask[distributed] (pip install fsms[distributed])") \
             from None
     if not re.fullmatch(r"(tcp://|tls://|inproc://)?[\w.\-]+(:\d+)?(/[\w\-/]*)?", address):
-        raise ValueError(f"cannot reach scheduler {address} (not an address)")
+        raise InputError(f"cannot reach scheduler {address} (not an address)")
     try:
         return Client(address, timeout=timeout)
     except Exception:  # noqa: BLE001 - OSError, TimeoutError, ValueError from comm
-        raise ValueError(f"cannot reach scheduler {address}") from None
+        raise InputError(f"cannot reach scheduler {address}") from None
 
 
 def tune(params: Params, *, gains, n_draws: int = 1, uncertainty: str | None = None,
@@ -198,15 +199,15 @@ def tune(params: Params, *, gains, n_draws: int = 1, uncertainty: str | None = N
     gains = np.atleast_1d(np.asarray(gains, float))
     _check_gains(gains)
     if not (rate > 0 and math.isfinite(rate)):
-        raise ValueError(f"--rate must be > 0 (got {rate})")
+        raise InputError(f"--rate must be > 0 (got {rate})")
     if not (duration > 0 and math.isfinite(duration)):
-        raise ValueError(f"--duration must be > 0 (got {duration})")
+        raise InputError(f"--duration must be > 0 (got {duration})")
     if n_draws < 1:
-        raise ValueError(f"number of draws must be >= 1 (got {n_draws})")
+        raise InputError(f"number of draws must be >= 1 (got {n_draws})")
     if workers is not None and workers < 1:
-        raise ValueError(f"--workers must be >= 1 (got {workers})")
+        raise InputError(f"--workers must be >= 1 (got {workers})")
     if engine not in ENGINES:
-        raise ValueError(f"--engine must be one of {', '.join(ENGINES)} (got {engine!r})")
+        raise InputError(f"--engine must be one of {', '.join(ENGINES)} (got {engine!r})")
     lims = parse_limits(limits) if isinstance(limits, str) or limits is None else \
         dict(limits)
     batch_limits(lims)

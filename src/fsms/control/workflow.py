@@ -9,6 +9,7 @@ from typing import Any
 
 import numpy as np
 
+from ..errors import InputError
 from ..model.compile import build_model
 from ..params import Params
 from .base import ZeroController
@@ -27,11 +28,11 @@ def _controller(law: str, design, dt: float, *, gain, zeta, poles, q, r, q0):
         if gain is None and zeta is None:
             zeta = 0.05
         if gain is not None and gain < 0:
-            raise ValueError(f"--gain must be >= 0 (got {gain:g})")
+            raise InputError(f"--gain must be >= 0 (got {gain:g})")
         if zeta is not None and zeta < 0:
-            raise ValueError(f"--zeta must be >= 0 (got {zeta:g})")
+            raise InputError(f"--zeta must be >= 0 (got {zeta:g})")
         if law == "velocity" and not servo:
-            raise ValueError("law 'velocity' needs a rig with a [servo] (use --law coupling)")
+            raise InputError("law 'velocity' needs a rig with a [servo] (use --law coupling)")
         if law == "rns":
             return ReactionNullSpace(design, dt, gain, zeta=zeta, q_home=q0)
         form = "velocity" if servo else "acceleration"
@@ -40,13 +41,13 @@ def _controller(law: str, design, dt: float, *, gain, zeta, poles, q, r, q0):
     command = "Va" if servo else "torque"
     if law == "place":
         if not poles:
-            raise ValueError("law 'place' needs --poles (rad/s, conjugate pairs)")
+            raise InputError("law 'place' needs --poles (rad/s, conjugate pairs)")
         return place(design, dt, check_poles(poles), q0=q0, command=command,
                      estimator="kalman" if servo else "ideal")
     if law == "lqr":
         return lqr(design, dt, q if q is not None else 1e3, r if r is not None else 1.0,
                    q0=q0, command=command, estimator="kalman" if servo else "ideal")
-    raise ValueError(f"unknown law {law!r}; expected one of {', '.join(LAWS)}")
+    raise InputError(f"unknown law {law!r}; expected one of {', '.join(LAWS)}")
 
 
 def control_run(plant_params: Params, law: str, *, design_params: Params | None = None,
@@ -56,11 +57,11 @@ def control_run(plant_params: Params, law: str, *, design_params: Params | None 
                 out: Path | None = None, plot: Path | None = None) -> dict[str, Any]:
     """Run the closed loop and the same impulse open loop; the numbers of Figs. 8-9."""
     if law not in LAWS:
-        raise ValueError(f"unknown law {law!r}; expected one of {', '.join(LAWS)}")
+        raise InputError(f"unknown law {law!r}; expected one of {', '.join(LAWS)}")
     if not (rate > 0 and math.isfinite(rate)):
-        raise ValueError(f"--rate must be > 0 Hz (got {rate})")
+        raise InputError(f"--rate must be > 0 Hz (got {rate})")
     if not (duration > 0 and math.isfinite(duration)):
-        raise ValueError(f"--duration must be > 0 s (got {duration})")
+        raise InputError(f"--duration must be > 0 s (got {duration})")
     plant = build_model(plant_params)
     design = build_model(design_params) if design_params is not None else plant
     dt = 1.0 / rate
@@ -128,7 +129,7 @@ def _write_csv(path: Path, plant, res) -> None:
             w.writerow(list(cols))
             w.writerows(np.column_stack([np.asarray(c, float)[:n] for c in cols.values()]))
     except OSError as exc:
-        raise ValueError(f"cannot write {path}: {exc}") from None
+        raise InputError(f"cannot write {path}: {exc}") from None
 
 
 def _plot(path: Path, closed, opened, summary) -> None:
@@ -149,4 +150,4 @@ def _plot(path: Path, closed, opened, summary) -> None:
     try:
         fig.savefig(path, dpi=110)
     except OSError as exc:
-        raise ValueError(f"cannot write {path}: {exc}") from None
+        raise InputError(f"cannot write {path}: {exc}") from None

@@ -23,6 +23,8 @@ from typing import Any
 
 import numpy as np
 
+from ..errors import DataError, InputError
+
 __all__ = [
     "DataError",
     "Record",
@@ -38,18 +40,14 @@ _UNIT_RE = re.compile(r"^\s*(?P<name>.*?)\s*[\[(](?P<unit>[^\])]*)[\])]\s*$")
 _UNIFORM_RTOL = 1e-3  # time steps may vary by 0.1 % (rounding of printed time stamps)
 
 
-class DataError(ValueError):
-    """A problem with measured data; the message is one line."""
-
-
 def check_fs(fs: Any, name: str = "fs") -> float:
     """The sampling rate as a positive finite float (Hz), or a one-line ``ValueError``."""
     try:
         value = float(fs)
     except (TypeError, ValueError):
-        raise ValueError(f"{name} must be a number in Hz (got {fs!r})") from None
+        raise InputError(f"{name} must be a number in Hz (got {fs!r})") from None
     if not (math.isfinite(value) and value > 0):
-        raise ValueError(f"{name} must be positive and finite in Hz (got {fs!r})")
+        raise InputError(f"{name} must be positive and finite in Hz (got {fs!r})")
     return value
 
 

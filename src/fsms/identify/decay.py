@@ -26,6 +26,7 @@ import numpy as np
 from scipy import signal as sg
 from scipy.optimize import least_squares
 
+from ..errors import InputError
 from .data import check_fs
 from .modal import Mode
 
@@ -93,12 +94,12 @@ def detect_decay_start(x, fs: float, *, threshold: float = 5.0) -> tuple[int, in
     fs = check_fs(fs)
     x = np.asarray(x, dtype=float)
     if x.ndim != 1 or x.size < 16:
-        raise ValueError(f"the decay record needs at least 16 samples (got {x.size})")
+        raise InputError(f"the decay record needs at least 16 samples (got {x.size})")
     bad = ~np.isfinite(x)
     if bad.any():
-        raise ValueError(f"the decay record has {int(bad.sum())} NaN/inf samples")
+        raise InputError(f"the decay record has {int(bad.sum())} NaN/inf samples")
     if np.ptp(x) == 0:
-        raise ValueError("the decay record is constant: no decay to analyse")
+        raise InputError("the decay record is constant: no decay to analyse")
     xc = x - np.median(x[-max(8, x.size // 10):])
     env = np.abs(sg.hilbert(xc))
     i_max = int(np.argmax(env))
@@ -124,7 +125,7 @@ def detect_decay_start(x, fs: float, *, threshold: float = 5.0) -> tuple[int, in
     w = xc[onset: onset + period + 1]
     start = onset + int(np.argmax(np.abs(w)))
     if stop - start < 16:
-        raise ValueError("the decay is too short above the noise (fewer than 16 samples); "
+        raise InputError("the decay is too short above the noise (fewer than 16 samples); "
                          "check the record or lower the threshold")
     return start, stop, noise
 
@@ -160,7 +161,7 @@ def _logdec(x, fs, level, noise):
             tpk.append((i + d) / fs)
             apk.append(c0 + c1 * d + c2 * d * d)
     if len(tpk) < 4:
-        raise ValueError("logdec: fewer than 4 peaks above the noise; use a longer decay "
+        raise InputError("logdec: fewer than 4 peaks above the noise; use a longer decay "
                          "or another method")
     tpk, apk = np.array(tpk), np.array(apk)
     n_half = np.round((tpk - tpk[0]) * 2 * f0)  # half-cycle index
@@ -193,7 +194,7 @@ def _hilbert(x, fs, level):
     env = np.abs(a)[trim:-trim]
     ph = np.unwrap(np.angle(a))[trim:-trim]
     if tt.size < 8:
-        raise ValueError("hilbert: decay too short")
+        raise InputError("hilbert: decay too short")
     s_env, c_env, sd_env, dof = _line_fit(tt, np.log(env), level)
     wd, _, sd_wd, _ = _line_fit(tt, ph, level)
     sigma = -s_env
@@ -272,7 +273,7 @@ def _pencil(x, fs, n_modes: int):
     s = np.log(z.astype(complex)) * fsd
     cand = [si for si in s if si.imag > 0 and si.imag < 2 * math.pi * f_max]
     if len(cand) < n_modes:
-        raise ValueError(f"pencil: found {len(cand)} oscillating poles, fewer than "
+        raise InputError(f"pencil: found {len(cand)} oscillating poles, fewer than "
                          f"n_modes={n_modes}")
     # amplitudes by linear least squares on the full-rate record, keep the strongest
     tt = np.arange(n0) / fs
@@ -312,19 +313,19 @@ def damping_from_decay(x, fs: float, *, method: str = "nls", n_modes: int = 1,
     """
     fs = check_fs(fs)
     if method not in DECAY_METHODS:
-        raise ValueError(f"method must be one of {', '.join(DECAY_METHODS)} (got {method!r})")
+        raise InputError(f"method must be one of {', '.join(DECAY_METHODS)} (got {method!r})")
     n_modes = int(n_modes)
     if n_modes < 1:
-        raise ValueError(f"n_modes must be >= 1 (got {n_modes})")
+        raise InputError(f"n_modes must be >= 1 (got {n_modes})")
     if n_modes > 1 and method in ("logdec", "hilbert"):
-        raise ValueError(f"method '{method}' is single-mode; use 'pencil' or 'nls' for "
+        raise InputError(f"method '{method}' is single-mode; use 'pencil' or 'nls' for "
                          f"n_modes={n_modes}")
     x = np.asarray(x, dtype=float)
     s0, s1, noise = detect_decay_start(x, fs)
     start = s0 if start is None else int(start)
     stop = s1 if stop is None else int(stop)
     if not 0 <= start < stop <= x.size or stop - start < 16:
-        raise ValueError(f"start/stop must give at least 16 samples inside the record "
+        raise InputError(f"start/stop must give at least 16 samples inside the record "
                          f"(got {start}..{stop} of {x.size})")
     xc = x - np.median(x[-max(8, x.size // 10):]) if stop < x.size else x - 0.0
     seg = xc[start:stop]

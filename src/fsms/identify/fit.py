@@ -28,6 +28,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from scipy.optimize import least_squares
 
+from ..errors import InputError
 from .modal import Mode
 
 __all__ = ["PAPER_STRUCTURES", "TFFit", "fit_tf", "paper_structure", "simulation_fit",
@@ -47,7 +48,7 @@ PAPER_STRUCTURES = {"eq13": {"n_poles": 5, "n_zeros": 3, "zeros_at_origin": 1},
 def paper_structure(name: str) -> dict:
     """Keyword arguments of :func:`fit_tf` for paper eq. 13 or 14 (``'eq13'``/``'eq14'``)."""
     if name not in PAPER_STRUCTURES:
-        raise ValueError(f"structure must be one of {', '.join(PAPER_STRUCTURES)} "
+        raise InputError(f"structure must be one of {', '.join(PAPER_STRUCTURES)} "
                          f"(got {name!r})")
     return dict(PAPER_STRUCTURES[name])
 
@@ -260,13 +261,13 @@ def _weights(frf, i, mode, keep, smooth: int):
     if isinstance(mode, np.ndarray) or isinstance(mode, (list, tuple)):
         sig = np.asarray(mode, dtype=float)
         if sig.shape != H.shape:
-            raise ValueError(f"sigma has the wrong shape; expected {H.shape} instead of "
+            raise InputError(f"sigma has the wrong shape; expected {H.shape} instead of "
                              f"{sig.shape}")
     elif mode in ("variance", "auto"):
         var = np.asarray(frf.variance[i, keep], dtype=float)
         if not np.any(np.isfinite(var) & (var > 0)):
             if mode == "variance":
-                raise ValueError("this FRF has no variance estimates; use weighting='none'")
+                raise InputError("this FRF has no variance estimates; use weighting='none'")
             var = np.ones(H.shape)
         raw = np.where(np.isfinite(var) & (var > 0), var, np.nanmedian(var[var > 0]))
         if smooth > 1 and frf.method == "welch":
@@ -287,7 +288,7 @@ def _weights(frf, i, mode, keep, smooth: int):
     elif mode in ("none", None):
         sig = np.ones(H.shape)
     else:
-        raise ValueError(f"weighting must be 'variance', 'coherence', 'none' or an array "
+        raise InputError(f"weighting must be 'variance', 'coherence', 'none' or an array "
                          f"(got {mode!r})")
     good = np.isfinite(sig) & (sig > 0)
     fill = np.median(sig[good]) if good.any() else 1.0
@@ -300,7 +301,7 @@ def _jackknife(groups, gf, f, i, model, p, sig, bounds):
     idx = np.searchsorted(gf, f)
     idx = np.clip(idx, 0, gf.size - 1)
     if not np.allclose(gf[idx], f, rtol=1e-12, atol=1e-12 * max(1.0, float(gf[-1]))):
-        raise ValueError("jackknife: the FRF lines do not match its segment groups")
+        raise InputError("jackknife: the FRF lines do not match its segment groups")
     gxx, gyy, gxy = groups["Gxx"][:, idx], groups["Gyy"][:, i, idx], groups["Gxy"][:, i, idx]
     txx, tyy, txy = gxx.sum(0), gyy.sum(0), gxy.sum(0)
     est = groups.get("estimator", "H1")
@@ -363,7 +364,7 @@ def _lpm_lines(lp: dict, f: np.ndarray) -> np.ndarray:
     lf = np.asarray(lp["f"])
     idx = np.clip(np.searchsorted(lf, f - 0.5 * lp["df"]), 0, lf.size - 1)  # nearest
     if not np.allclose(lf[idx], f, rtol=1e-12, atol=1e-9 * lp["df"]):
-        raise ValueError("the FRF lines do not match its LPM weights")
+        raise InputError("the FRF lines do not match its LPM weights")
     return idx
 
 
@@ -517,7 +518,7 @@ def _ml_start(roots, b, x, Hc, sig, nb, m0, discrete, stable, delay, tau_int, fr
         off_hz, kernel = _window_kernel(np.asarray(win), frf.fs)
         wg = w[None, :] + 2 * np.pi * off_hz[:, None]
     elif leakage is True:
-        raise ValueError("leakage=True needs a Welch FRF that records its window, or an LPM "
+        raise InputError("leakage=True needs a Welch FRF that records its window, or an LPM "
                          "FRF")
     if kernel is None:
         xg, wg = x, w
@@ -602,18 +603,18 @@ def fit_tf(frf, n_poles: int, n_zeros: int, *, output: int | str = 0,
     """
     n_poles, n_zeros, zeros_at_origin = int(n_poles), int(n_zeros), int(zeros_at_origin)
     if n_poles < 1:
-        raise ValueError(f"n_poles must be >= 1 (got {n_poles})")
+        raise InputError(f"n_poles must be >= 1 (got {n_poles})")
     if n_zeros < 0 or (n_zeros > n_poles and not discrete):
-        raise ValueError(f"n_zeros must be between 0 and n_poles={n_poles} (got {n_zeros}); "
+        raise InputError(f"n_zeros must be between 0 and n_poles={n_poles} (got {n_zeros}); "
                          "only discrete fits may have more (a causal FIR extension)")
     if not 0 <= zeros_at_origin <= n_zeros:
-        raise ValueError(f"zeros_at_origin must be between 0 and n_zeros={n_zeros}")
+        raise InputError(f"zeros_at_origin must be between 0 and n_zeros={n_zeros}")
     if method not in _METHODS:
-        raise ValueError(f"method must be one of {', '.join(_METHODS)} (got {method!r})")
+        raise InputError(f"method must be one of {', '.join(_METHODS)} (got {method!r})")
     if not 0 < level < 1:
-        raise ValueError(f"level must be between 0 and 1 (got {level})")
+        raise InputError(f"level must be between 0 and 1 (got {level})")
     if init not in ("auto", "sk"):
-        raise ValueError(f"init must be 'auto' or 'sk' (got {init!r})")
+        raise InputError(f"init must be 'auto' or 'sk' (got {init!r})")
     i = frf.output_index(output)
     keep = np.ones(frf.f.size, bool)
     if fmin is not None:
@@ -627,7 +628,7 @@ def fit_tf(frf, n_poles: int, n_zeros: int, *, output: int | str = 0,
     m0 = zeros_at_origin - max(0, n_zeros - n_poles)
     n_par = nb + n_poles + int(delay is True)
     if keep.sum() * 2 <= n_par:
-        raise ValueError(f"{int(keep.sum())} frequency lines in range: too few for "
+        raise InputError(f"{int(keep.sum())} frequency lines in range: too few for "
                          f"{n_par} parameters")
     w = frf.w[keep]
     H = frf.H[i, keep]
@@ -635,9 +636,9 @@ def fit_tf(frf, n_poles: int, n_zeros: int, *, output: int | str = 0,
     if discrete:
         dt = 1 / frf.fs if dt is None else float(dt)
         if not dt > 0:
-            raise ValueError(f"dt must be positive (got {dt})")
+            raise InputError(f"dt must be positive (got {dt})")
         if np.any(w * dt > math.pi * (1 + 1e-9)):
-            raise ValueError("discrete fit: lines above the Nyquist frequency of dt")
+            raise InputError("discrete fit: lines above the Nyquist frequency of dt")
         ws = 1.0
         x = np.exp(1j * w * dt)
     else:
@@ -646,7 +647,7 @@ def fit_tf(frf, n_poles: int, n_zeros: int, *, output: int | str = 0,
         x = 1j * w / ws
     fixed_delay = 0.0 if isinstance(delay, bool) else float(delay)
     if not isinstance(delay, bool) and not (math.isfinite(fixed_delay) and fixed_delay >= 0):
-        raise ValueError(f"delay must be True/False or a non-negative number of s (got {delay})")
+        raise InputError(f"delay must be True/False or a non-negative number of s (got {delay})")
     # delay in internal units: continuous exp(-x tau ws), discrete exp(-i w tau)
     tau_int = fixed_delay * ws if not discrete else fixed_delay
     Hc = H * (np.exp(x * tau_int) if not discrete else np.exp(1j * w * tau_int))
@@ -736,10 +737,10 @@ def fit_tf(frf, n_poles: int, n_zeros: int, *, output: int | str = 0,
     groups = frf.info.get("groups") if isinstance(frf.info, dict) else None
     lpm = frf.info.get("lpm") if isinstance(frf.info, dict) else None
     if covariance not in ("auto", "jackknife", "sandwich", "lpm"):
-        raise ValueError(f"covariance must be 'auto', 'jackknife', 'sandwich' or 'lpm' "
+        raise InputError(f"covariance must be 'auto', 'jackknife', 'sandwich' or 'lpm' "
                          f"(got {covariance!r})")
     if covariance == "lpm" and lpm is None:
-        raise ValueError("covariance='lpm' needs an LPM FRF (estimate_frf(..., "
+        raise InputError("covariance='lpm' needs an LPM FRF (estimate_frf(..., "
                          "estimator='LPM'))")
     if lpm is not None and covariance in ("auto", "lpm"):
         _, Jc = model.eval(p, jac=True)
@@ -747,7 +748,7 @@ def fit_tf(frf, n_poles: int, n_zeros: int, *, output: int | str = 0,
         chi2 = float(r @ r / max(1, w.size - p.size / 2))  # r: the weighted residuals
         cov = JtJ_inv @ Mid @ JtJ_inv * (1.0 if absolute_sigma else max(1.0, chi2))
     if covariance == "jackknife" and (groups is None or len(groups["counts"]) < 4):
-        raise ValueError("covariance='jackknife' needs a Welch FRF with >= 4 segment groups")
+        raise InputError("covariance='jackknife' needs a Welch FRF with >= 4 segment groups")
     cov_dof = math.inf
     if method == "ml" and groups is not None and len(groups["counts"]) >= 4 and \
             covariance in ("auto", "jackknife"):

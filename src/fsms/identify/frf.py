@@ -25,6 +25,7 @@ from dataclasses import dataclass, field, replace
 import numpy as np
 from scipy import signal as _sig
 
+from ..errors import InputError
 from .data import DataError, Record, check_fs
 
 __all__ = ["ESTIMATORS", "FRF", "canonical_estimator", "detect_period", "estimate_frf",
@@ -86,7 +87,7 @@ class FRF:
         f = np.asarray(self.f, dtype=float)
         H = np.atleast_2d(np.asarray(self.H, dtype=complex))
         if f.ndim != 1 or H.shape[-1] != f.size:
-            raise ValueError(f"H has the wrong shape; expected (n_out, {f.size}) instead of "
+            raise InputError(f"H has the wrong shape; expected (n_out, {f.size}) instead of "
                              f"{H.shape}")
         coh = np.broadcast_to(np.atleast_2d(np.asarray(self.coherence, dtype=float)), H.shape)
         var = np.broadcast_to(np.atleast_2d(np.asarray(self.variance, dtype=float)), H.shape)
@@ -140,11 +141,11 @@ class FRF:
     def output_index(self, output: int | str) -> int:
         if isinstance(output, str):
             if output not in self.output_names:
-                raise ValueError(f"output '{output}' not in this FRF; available: "
+                raise InputError(f"output '{output}' not in this FRF; available: "
                                  f"{', '.join(self.output_names)}")
             return self.output_names.index(output)
         if not -self.n_outputs <= int(output) < self.n_outputs:
-            raise ValueError(f"output index {output} out of range for {self.n_outputs} outputs")
+            raise InputError(f"output index {output} out of range for {self.n_outputs} outputs")
         return int(output) % self.n_outputs
 
     def select(self, fmin: float | None = None, fmax: float | None = None, *,
@@ -156,9 +157,9 @@ class FRF:
         if fmax is not None:
             keep &= self.f <= fmax
         if fmin is not None and fmax is not None and fmin >= fmax:
-            raise ValueError(f"fmin must be below fmax (got {fmin} >= {fmax} Hz)")
+            raise InputError(f"fmin must be below fmax (got {fmin} >= {fmax} Hz)")
         if not keep.any():
-            raise ValueError(f"no frequency lines between {fmin} and {fmax} Hz (data cover "
+            raise InputError(f"no frequency lines between {fmin} and {fmax} Hz (data cover "
                              f"{self.f[0]:.6g} to {self.f[-1]:.6g} Hz)")
         rows = (list(range(self.n_outputs)) if outputs is None
                 else [self.output_index(o) for o in outputs])
@@ -219,13 +220,13 @@ def _window(window, nperseg: int) -> np.ndarray:
             not isinstance(window, tuple):
         w = np.asarray(window, dtype=float)
         if w.shape != (nperseg,):
-            raise ValueError(f"window has the wrong length; expected {nperseg} instead of "
+            raise InputError(f"window has the wrong length; expected {nperseg} instead of "
                              f"{w.size}")
         return w
     try:
         return _sig.get_window(window, nperseg)
     except (ValueError, TypeError) as exc:
-        raise ValueError(f"window: {exc}") from None
+        raise InputError(f"window: {exc}") from None
 
 
 def _effective_averages(w: np.ndarray, step: int, n_seg: int) -> float:
@@ -263,23 +264,23 @@ def _check_finite(u: np.ndarray, Y: np.ndarray) -> None:
     for name, arr in (("input", u), ("output", Y)):
         # a sum is NaN/inf when any sample is (or on overflow): one cheap pass, then count
         if not np.isfinite(np.sum(arr)) and not np.isfinite(arr).all():
-            raise ValueError(f"{name} has {int((~np.isfinite(arr)).sum())} NaN/inf samples")
+            raise InputError(f"{name} has {int((~np.isfinite(arr)).sum())} NaN/inf samples")
 
 
 def _as_signals(u, ys, check_finite: bool = True) -> tuple[np.ndarray, np.ndarray]:
     u = np.asarray(u, dtype=float)
     if u.ndim != 1:
-        raise ValueError(f"the input must be 1-D; got shape {u.shape}")
+        raise InputError(f"the input must be 1-D; got shape {u.shape}")
     Y = np.atleast_2d(np.asarray(ys, dtype=float))
     if Y.shape[-1] != u.size:
         if Y.shape[0] == u.size:
             Y = Y.T
         else:
-            raise ValueError(f"outputs have {Y.shape[-1]} samples, the input has {u.size}")
+            raise InputError(f"outputs have {Y.shape[-1]} samples, the input has {u.size}")
     if check_finite:
         _check_finite(u, Y)
     if u.min() == u.max():
-        raise ValueError("the input channel is constant: it excites nothing, no FRF can be "
+        raise InputError("the input channel is constant: it excites nothing, no FRF can be "
                          "estimated")
     return u, Y
 
@@ -405,7 +406,7 @@ def detect_period(u, *, min_period: int = 8, rtol: float = 0.05) -> tuple[int, i
     x = u - u.mean()
     norm = np.linalg.norm(x)
     if norm == 0:
-        raise ValueError("the input channel is constant: it excites nothing")
+        raise InputError("the input channel is constant: it excites nothing")
     for p in range(n // min_period, 1, -1):
         if n % p:
             continue
@@ -430,7 +431,7 @@ def detect_period(u, *, min_period: int = 8, rtol: float = 0.05) -> tuple[int, i
         local = percentile_filter(inband, 75, size=17, mode="nearest")
         if np.mean(inband < 1e-2 * local) >= 0.25:
             return n, 1
-    raise ValueError("no periodicity found in the input: it is neither repeated whole "
+    raise InputError("no periodicity found in the input: it is neither repeated whole "
                      "periods nor a leakage-free multisine (give --period, or use Welch)")
 
 
@@ -439,7 +440,7 @@ def canonical_estimator(name, allowed: Sequence[str] = ESTIMATORS) -> str:
     for e in allowed:
         if str(name).lower() == e.lower():
             return e
-    raise ValueError(f"estimator must be one of {', '.join(allowed)} (got {name!r})")
+    raise InputError(f"estimator must be one of {', '.join(allowed)} (got {name!r})")
 
 
 def excited(power: np.ndarray, rel: float) -> np.ndarray:
@@ -463,7 +464,7 @@ def _periodic(u: np.ndarray, Y: np.ndarray, fs: float, period: int | None, estim
     else:
         period = int(period)
         if period < 4 or period > n:
-            raise ValueError(f"period must be between 4 and {n} samples (got {period})")
+            raise InputError(f"period must be between 4 and {n} samples (got {period})")
         n_per = n // period
     x = u[: n_per * period].reshape(n_per, period)
     Ys = Y[:, : n_per * period].reshape(Y.shape[0], n_per, period)
@@ -472,7 +473,7 @@ def _periodic(u: np.ndarray, Y: np.ndarray, fs: float, period: int | None, estim
     Um, Ym = Uk.mean(axis=0), Yk.mean(axis=1)
     lines = _excited_lines(Um, line_threshold)
     if lines.size < 2:
-        raise ValueError("the input excites fewer than 2 frequency lines")
+        raise InputError("the input excites fewer than 2 frequency lines")
     f_all = np.fft.rfftfreq(period, 1 / fs)
     H = Ym[:, lines] / Um[lines]
     if n_per >= 2:
@@ -492,7 +493,7 @@ def _periodic(u: np.ndarray, Y: np.ndarray, fs: float, period: int | None, estim
         # one period: the output's unexcited lines carry the noise (odd-multisine analysis)
         others = np.setdiff1d(np.arange(1, f_all.size), lines)
         if others.size < 2:
-            raise ValueError("a single period with every line excited: no noise estimate "
+            raise InputError("a single period with every line excited: no noise estimate "
                              "possible (record more periods)")
         variance = np.empty(H.shape)
         for k in range(Y.shape[0]):
@@ -533,20 +534,20 @@ def _lpm(u: np.ndarray, Y: np.ndarray, fs: float, order: int, half_width: int | 
     """
     R = int(order)
     if R < 0:
-        raise ValueError(f"lpm_order must be >= 0 (got {order})")
+        raise InputError(f"lpm_order must be >= 0 (got {order})")
     p = 2 * (R + 1)
     n = R + 2 if half_width is None else int(half_width)  # default: q = 3 dof per line
     m = 2 * n + 1
     q = m - p
     if q < 1:
-        raise ValueError(f"lpm_half_width must be at least {R + 1} for order {R} (got {n}): "
+        raise InputError(f"lpm_half_width must be at least {R + 1} for order {R} (got {n}): "
                          f"2n + 1 lines must exceed the {p} local parameters")
     N = u.size
     U = np.fft.rfft(u - u.mean())
     Yf = np.fft.rfft(Y - Y.mean(axis=1, keepdims=True), axis=-1)
     n_line = U.size - 1  # usable lines 1 .. n_line (no DC)
     if n_line < m:
-        raise ValueError(f"the record has {N} samples: too short for a local window of "
+        raise InputError(f"the record has {N} samples: too short for a local window of "
                          f"{m} lines (lpm_half_width={n})")
     df = fs / N
     k_all = np.arange(1, n_line + 1)
@@ -557,7 +558,7 @@ def _lpm(u: np.ndarray, Y: np.ndarray, fs: float, order: int, half_width: int | 
         sel &= k_all * df <= fmax
     k_lines = k_all[sel]
     if k_lines.size == 0:
-        raise ValueError(f"no frequency lines between {fmin} and {fmax} Hz")
+        raise InputError(f"no frequency lines between {fmin} and {fmax} Hz")
     start = np.clip(k_lines - n, 1, n_line - m + 1)  # windows stay inside 1 .. n_line
     n_out = Y.shape[0]
     L = k_lines.size
@@ -596,7 +597,7 @@ def _lpm(u: np.ndarray, Y: np.ndarray, fs: float, order: int, half_width: int | 
     if ok.any():
         ok[ok] = excited(suu[ok], line_threshold)
     if not ok.any():
-        raise ValueError("the input excites no frequency line in range: no FRF can be "
+        raise InputError("the input excites no frequency line in range: no FRF can be "
                          "estimated")
     # noise variance smoothed over neighbouring lines (running median, scaled to the mean
     # of the Gamma(q)/q law of a q-dof estimate): weights and intervals must not follow each
@@ -717,11 +718,11 @@ def estimate_frf(u, y, fs: float, *, estimator: str = "H1", window="hann",
     names = tuple(output_names) if output_names is not None else tuple(
         f"y{i}" for i in range(n_out)) if n_out > 1 else ("y",)
     if len(names) != n_out:
-        raise ValueError(f"output_names has {len(names)} names for {n_out} outputs")
+        raise InputError(f"output_names has {len(names)} names for {n_out} outputs")
     units = tuple(output_units) if output_units is not None else ("",) * n_out
     if estimator == "LPM":
         if periodic or period is not None:
-            raise ValueError("estimator 'LPM' is for non-periodic records; periodic data "
+            raise InputError("estimator 'LPM' is for non-periodic records; periodic data "
                              "use whole-period DFTs (periodic=True with H1/H2/Hv)")
         f, H, coh, var, navg, Gxx, info = _lpm(u, Y, fs, lpm_order, lpm_half_width, fmin,
                                                fmax, lpm_smooth, line_threshold)
@@ -737,15 +738,15 @@ def estimate_frf(u, y, fs: float, *, estimator: str = "H1", window="hann",
             nperseg = min(u.size, 1024)
         nperseg = int(nperseg)
         if nperseg < 4:
-            raise ValueError(f"nperseg must be at least 4 (got {nperseg})")
+            raise InputError(f"nperseg must be at least 4 (got {nperseg})")
         if u.size < nperseg:
-            raise ValueError(f"the record has {u.size} samples, fewer than one segment "
+            raise InputError(f"the record has {u.size} samples, fewer than one segment "
                              f"(nperseg={nperseg})")
         noverlap = nperseg // 2 if noverlap is None else int(noverlap)
         if not 0 <= noverlap < nperseg:
-            raise ValueError(f"noverlap must be in [0, nperseg) (got {noverlap})")
+            raise InputError(f"noverlap must be in [0, nperseg) (got {noverlap})")
         if detrend not in ("constant", "linear", False, None, "none"):
-            raise ValueError(f"detrend must be 'constant', 'linear' or False (got {detrend!r})")
+            raise InputError(f"detrend must be 'constant', 'linear' or False (got {detrend!r})")
         w = _window(window, nperseg)
         Gxx, Gyy, Gxy, n_seg, groups = _spectra(u, Y, w, noverlap,
                                         detrend if detrend not in (None, "none") else False,
@@ -754,10 +755,10 @@ def estimate_frf(u, y, fs: float, *, estimator: str = "H1", window="hann",
         if not (np.isfinite(Gxx).all() and np.isfinite(Gyy).all()
                 and np.isfinite(u[used:]).all() and np.isfinite(Y[:, used:]).all()):
             _check_finite(u, Y)
-            raise ValueError("the spectra overflow (samples near the float range): scale "
+            raise InputError("the spectra overflow (samples near the float range): scale "
                              "the data")
         if np.all(Gxx[1:] <= 1e-300):
-            raise ValueError("the input channel has no power: it excites nothing")
+            raise InputError("the input channel has no power: it excites nothing")
         H, coh = _estimate(Gxx, Gyy, Gxy, estimator)
         navg = _effective_averages(w, nperseg - noverlap, n_seg)
         with np.errstate(divide="ignore", invalid="ignore"):

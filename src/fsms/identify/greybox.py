@@ -22,6 +22,7 @@ import numpy as np
 from scipy.optimize import least_squares
 from scipy.stats import norm
 
+from ..errors import InputError
 from .frf import FRF
 
 __all__ = ["GreyBoxFit", "fit_greybox"]
@@ -68,7 +69,7 @@ def _responses(obj, s: np.ndarray, n_expected: int) -> list[np.ndarray]:
         out.append(np.asarray(it, dtype=complex).reshape(-1, s.size))
     rows = [r for a in out for r in a]
     if len(rows) != n_expected:
-        raise ValueError(f"the model returned {len(rows)} responses; expected {n_expected} "
+        raise InputError(f"the model returned {len(rows)} responses; expected {n_expected} "
                          f"(one per FRF output)")
     return rows
 
@@ -101,17 +102,17 @@ def fit_greybox(model: Callable[[np.ndarray], object], frfs: FRF | Sequence[FRF]
     """
     frfs = [frfs] if isinstance(frfs, FRF) else list(frfs)
     if not frfs:
-        raise ValueError("give at least one FRF")
+        raise InputError("give at least one FRF")
     x0 = np.asarray(x0, dtype=float)
     n_p = x0.size
     names = tuple(names) if names is not None else tuple(f"p{i}" for i in range(n_p))
     if len(names) != n_p:
-        raise ValueError(f"names has {len(names)} entries for {n_p} parameters")
+        raise InputError(f"names has {len(names)} entries for {n_p} parameters")
     lo, hi = (np.full(n_p, -np.inf), np.full(n_p, np.inf)) if bounds is None else (
         np.broadcast_to(np.asarray(bounds[0], float), (n_p,)).copy(),
         np.broadcast_to(np.asarray(bounds[1], float), (n_p,)).copy())
     if np.any(lo >= hi) or np.any(x0 < lo) or np.any(x0 > hi):
-        raise ValueError("x0 must lie inside bounds, with lower < upper")
+        raise InputError("x0 must lie inside bounds, with lower < upper")
     sel = [f.select(fmin, fmax) if (fmin is not None or fmax is not None) else f for f in frfs]
     s_list = [1j * f.w for f in sel]
     H_rows, sig_rows, s_rows = [], [], []
@@ -126,7 +127,7 @@ def fit_greybox(model: Callable[[np.ndarray], object], frfs: FRF | Sequence[FRF]
             elif weighting == "none":
                 sd = np.full(f.f.size, np.median(np.abs(f.H[k])) or 1.0)
             else:
-                raise ValueError(f"weighting must be 'variance' or 'none' (got {weighting!r})")
+                raise InputError(f"weighting must be 'variance' or 'none' (got {weighting!r})")
             sig_rows.append(sd)
             s_rows.append(s)
     sp = _Search(x0, lo, hi)  # positive parameters are searched in log scale
@@ -146,7 +147,7 @@ def fit_greybox(model: Callable[[np.ndarray], object], frfs: FRF | Sequence[FRF]
         elif len(sel) == 1:
             rows += _responses(obj, s_list[0], sel[0].n_outputs)
         else:
-            raise ValueError(f"the model must return one system per FRF ({len(sel)}) or per "
+            raise InputError(f"the model must return one system per FRF ({len(sel)}) or per "
                              f"output ({len(H_rows)})")
         # sd is the complex standard deviation: each of re/im has sd / sqrt(2)
         e = np.concatenate([(g - h) / sd * math.sqrt(2)

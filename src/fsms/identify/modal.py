@@ -14,6 +14,8 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.stats import norm, t
 
+from ..errors import InputError
+
 __all__ = ["Mode", "StabilizationChart", "modes_from_poles", "stabilization"]
 
 
@@ -122,7 +124,7 @@ def stabilization(frf, orders=range(2, 21, 2), *, output: int | str = 0,
     for n in orders:
         n = int(n)
         if n < 1:
-            raise ValueError(f"orders must be >= 1 (got {n})")
+            raise InputError(f"orders must be >= 1 (got {n})")
         res = fit_tf(sel, n, n - 1, output=output, method="sk", stable=False)
         f = np.array([m.f_hz for m in res.modes])
         z = np.array([m.zeta for m in res.modes])

@@ -34,6 +34,7 @@ from dataclasses import dataclass, field, fields, replace
 
 import numpy as np
 
+from ..errors import InputError
 from ..lti import zoh
 from .frf import FRF
 from .greybox import _conditioned_covariance, _Search, _strong_correlations
@@ -92,7 +93,7 @@ def _locate(params, path: str):
         hint = ""
         if path.startswith("micro.links") and _LINK.match(path) is None:
             hint = " (links are written micro.links[0].mass)"
-        raise ValueError(f"unknown parameter '{path}'{hint}; valid for this rig: "
+        raise InputError(f"unknown parameter '{path}'{hint}; valid for this rig: "
                          f"{', '.join(valid)}")
     if path == "beam.EI":
         return params.beam, "EI", "pos"
@@ -143,10 +144,10 @@ def parse_free(items: Sequence[str]) -> dict[str, tuple[float, float] | None]:
         lo, colon, hi = rng.partition(":")
         try:
             if not colon:
-                raise ValueError
+                raise InputError
             out[path] = (float(lo), float(hi))
         except ValueError:
-            raise ValueError(f"--free {item!r}: expected PATH or PATH=LO:HI (e.g. "
+            raise InputError(f"--free {item!r}: expected PATH or PATH=LO:HI (e.g. "
                              f"beam.E=5e10:9e10)") from None
     return out
 
@@ -157,10 +158,10 @@ def _bounds(params, free) -> tuple[list[str], np.ndarray, np.ndarray, np.ndarray
     if not isinstance(free, Mapping):
         free = {p: None for p in free}
     if not free:
-        raise ValueError("give at least one parameter to fit (free)")
+        raise InputError("give at least one parameter to fit (free)")
     names = list(free)
     if "beam.EI" in free and ("beam.E" in free or "beam.I" in free):
-        raise ValueError("free beam.EI or beam.E / beam.I, not both (EI = E * I)")
+        raise InputError("free beam.EI or beam.E / beam.I, not both (EI = E * I)")
     x0, lo, hi = [], [], []
     for path in names:
         obj, attr, rule = _locate(params, path)
@@ -168,23 +169,23 @@ def _bounds(params, free) -> tuple[list[str], np.ndarray, np.ndarray, np.ndarray
         b = free[path]
         if b is None:  # a decade either way
             if v == 0:
-                raise ValueError(f"give bounds for {path}: its value is 0")
+                raise InputError(f"give bounds for {path}: its value is 0")
             b = (v / 10, v * 10) if v > 0 else (v * 10, v / 10)
         try:
             a, c = (float(b[0]), float(b[1]))
         except (TypeError, ValueError, IndexError):
-            raise ValueError(f"bounds for {path} must be (lower, upper) (got {b!r})") from None
+            raise InputError(f"bounds for {path} must be (lower, upper) (got {b!r})") from None
         if not (math.isfinite(a) and math.isfinite(c)):
-            raise ValueError(f"bounds for {path} must be finite (got {a:g}, {c:g})")
+            raise InputError(f"bounds for {path} must be finite (got {a:g}, {c:g})")
         if a >= c:
-            raise ValueError(f"bounds for {path}: lower {a:g} must be below upper {c:g}")
+            raise InputError(f"bounds for {path}: lower {a:g} must be below upper {c:g}")
         if rule == "pos" and a <= 0:
-            raise ValueError(f"bounds for {path}: it must be > 0, so the lower bound must be "
+            raise InputError(f"bounds for {path}: it must be > 0, so the lower bound must be "
                              f"> 0 (got {a:g})")
         if rule == "nonneg" and a < 0:
-            raise ValueError(f"bounds for {path}: it must be >= 0 (lower bound {a:g})")
+            raise InputError(f"bounds for {path}: it must be >= 0 (lower bound {a:g})")
         if not a <= v <= c:
-            raise ValueError(f"{path} = {v:g} (the rig's value, where the fit starts) lies "
+            raise InputError(f"{path} = {v:g} (the rig's value, where the fit starts) lies "
                              f"outside its bounds [{a:g}, {c:g}]")
         x0.append(v)
         lo.append(a)
@@ -229,11 +230,11 @@ def _check_names(input: str, outputs: Sequence[str], hint: str = "") -> None:
     from ..linear import PLANT_INPUTS, PLANT_OUTPUTS
 
     if input not in PLANT_INPUTS:
-        raise ValueError(f"unknown input {input!r}; the model's inputs are "
+        raise InputError(f"unknown input {input!r}; the model's inputs are "
                          f"{', '.join(PLANT_INPUTS)}{hint}")
     for o in outputs:
         if o not in PLANT_OUTPUTS:
-            raise ValueError(f"sensor {o!r} is not an output of the model; outputs: "
+            raise InputError(f"sensor {o!r} is not an output of the model; outputs: "
                              f"{', '.join(PLANT_OUTPUTS)}{hint}")
 
 
@@ -247,10 +248,10 @@ class _PlantResponse:
 
         _check_names(input, outputs)
         if input == "Va" and params.servo is None:
-            raise ValueError("input 'Va' needs a [servo] section in the rig file")
+            raise InputError("input 'Va' needs a [servo] section in the rig file")
         self.base = build_model(params)
         if input.startswith("base") and not self.base.has_base_motion:
-            raise ValueError(f"input {input!r} needs formulation 'full'")
+            raise InputError(f"input {input!r} needs formulation 'full'")
         self.i_in = PLANT_INPUTS.index(input)
         self.rows = [PLANT_OUTPUTS.index(o) for o in outputs]
         self.delayed = np.array([o in ("pot", "acc", "gauge") for o in outputs])
@@ -384,21 +385,21 @@ def _frf_rows(frfs) -> list[tuple[str, FRF, int]]:
     if isinstance(frfs, FRF):
         return [(n, frfs, i) for i, n in enumerate(frfs.output_names)]
     if not isinstance(frfs, Mapping):
-        raise ValueError("frfs must be an FRF or a mapping sensor name -> FRF")
+        raise InputError("frfs must be an FRF or a mapping sensor name -> FRF")
     out = []
     for sensor, frf in frfs.items():
         if not isinstance(frf, FRF):
-            raise ValueError(f"frfs[{sensor!r}] must be an FRF (from estimate_frf), got "
+            raise InputError(f"frfs[{sensor!r}] must be an FRF (from estimate_frf), got "
                              f"{type(frf).__name__}")
         if sensor in frf.output_names:
             out.append((sensor, frf, frf.output_names.index(sensor)))
         elif frf.n_outputs == 1:
             out.append((sensor, frf, 0))
         else:
-            raise ValueError(f"frfs[{sensor!r}] has outputs {', '.join(frf.output_names)}; "
+            raise InputError(f"frfs[{sensor!r}] has outputs {', '.join(frf.output_names)}; "
                              f"name the one to fit or select it (frf.select(outputs=...))")
     if not out:
-        raise ValueError("give at least one FRF")
+        raise InputError("give at least one FRF")
     return out
 
 
@@ -407,7 +408,7 @@ def _sigma(frf: FRF, row: int, keep: np.ndarray, weighting: str, smooth: int):
     from .fit import _weights
 
     if weighting not in ("auto", "variance", "coherence", "none"):
-        raise ValueError(f"weighting must be 'auto', 'variance', 'coherence' or 'none' "
+        raise InputError(f"weighting must be 'auto', 'variance', 'coherence' or 'none' "
                          f"(got {weighting!r})")
     sig, raw = _weights(frf, row, weighting, keep, smooth)
     if raw is not None and frf.method == "welch" and smooth > 5:
@@ -452,11 +453,11 @@ def _sensor_data(sensor, frf, row, fmin, fmax, sampling, weighting, smooth, leak
     if sampling == "zoh":
         keep &= frf.f < frf.fs / 2
     if not keep.any():
-        raise ValueError(f"{sensor}: no frequency lines to fit between {fmin} and {fmax} Hz")
+        raise InputError(f"{sensor}: no frequency lines to fit between {fmin} and {fmax} Hz")
     sig, raw, honest = _sigma(frf, row, keep, weighting, smooth)
     win = frf.info.get("window") if isinstance(frf.info, dict) else None
     if leakage is True and win is None:
-        raise ValueError(f"leakage=True needs Welch FRFs that record their window "
+        raise InputError(f"leakage=True needs Welch FRFs that record their window "
                          f"({sensor}'s does not)")
     key = (id(frf), keep.tobytes())
     if key not in shared:
@@ -593,24 +594,24 @@ def fit_physical(params, frfs, free, *, input: str = "Va", q0=None,
     from ..params import ParamsError
 
     if covariance not in ("auto", "jackknife", "sandwich"):
-        raise ValueError(f"covariance must be 'auto', 'jackknife' or 'sandwich' "
+        raise InputError(f"covariance must be 'auto', 'jackknife' or 'sandwich' "
                          f"(got {covariance!r})")
     if sampling not in SAMPLING:
-        raise ValueError(f"sampling must be one of {', '.join(SAMPLING)} (got {sampling!r})")
+        raise InputError(f"sampling must be one of {', '.join(SAMPLING)} (got {sampling!r})")
     if not 0 < level < 1:
-        raise ValueError(f"level must be between 0 and 1 (got {level})")
+        raise InputError(f"level must be between 0 and 1 (got {level})")
     if fmin is not None and fmax is not None and fmin >= fmax:
-        raise ValueError(f"fmin must be below fmax (got {fmin} >= {fmax} Hz)")
+        raise InputError(f"fmin must be below fmax (got {fmin} >= {fmax} Hz)")
     rows = _frf_rows(frfs)
     names, x0, lo, hi = _bounds(params, free)
     sensors = tuple(r[0] for r in rows)
     if len(set(sensors)) != len(sensors):
-        raise ValueError(f"sensor given twice: {', '.join(sensors)}")
+        raise InputError(f"sensor given twice: {', '.join(sensors)}")
     dt = None
     if sampling == "zoh":
         rates = {r[1].fs for r in rows}
         if len(rates) != 1:
-            raise ValueError("sampling='zoh' needs FRFs at one sampling rate")
+            raise InputError("sampling='zoh' needs FRFs at one sampling rate")
         dt = 1.0 / rates.pop()
     resp = _PlantResponse(params, input, sensors, q0, sampling, dt)
 
@@ -621,7 +622,7 @@ def fit_physical(params, frfs, free, *, input: str = "Va", q0=None,
     honest = all(d.honest for d in data)
     n_lines = sum(h.size for h in Hs)
     if 2 * n_lines <= len(names):
-        raise ValueError(f"{n_lines} frequency lines: too few for {len(names)} parameters")
+        raise InputError(f"{n_lines} frequency lines: too few for {len(names)} parameters")
 
     sp = _Search(x0, lo, hi)
     logp, to_theta, qlo, qhi = sp.logp, sp.theta, sp.qlo, sp.qhi
@@ -631,7 +632,7 @@ def fit_physical(params, frfs, free, *, input: str = "Va", q0=None,
         try:
             return _with_values(params, dict(zip(names, to_theta(q))))
         except ParamsError as exc:
-            raise ValueError(f"the bounds allow an invalid rig ({exc}); tighten them") \
+            raise InputError(f"the bounds allow an invalid rig ({exc}); tighten them") \
                 from None
 
     def responses(q):
@@ -684,7 +685,7 @@ def fit_physical(params, frfs, free, *, input: str = "Va", q0=None,
     cov_q = cov_q * scale
     jk = None if covariance == "sandwich" else _jackknife_steps(J, rows, data, G)
     if covariance == "jackknife" and jk is None:
-        raise ValueError("covariance='jackknife' needs Welch FRFs with >= 4 segment groups "
+        raise InputError("covariance='jackknife' needs Welch FRFs with >= 4 segment groups "
                          "(from estimate_frf)")
     dof = math.inf
     if jk is not None:
@@ -782,7 +783,7 @@ def greybox_file(data, params, input: str, outputs: Sequence[str], free, *,
             with open(out, "w", encoding="utf-8") as fh:
                 fh.write(to_toml(res.params))
         except OSError as exc:
-            raise ValueError(f"cannot write {out}: {exc}") from None
+            raise InputError(f"cannot write {out}: {exc}") from None
     d = res.to_dict()
     d.update({"rig": rig.name, "input": in_name, "fs": rec.fs, "band_hz": [fmin, fmax],
               "out": None if out is None else str(out),

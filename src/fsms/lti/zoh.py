@@ -11,6 +11,8 @@ from __future__ import annotations
 import numpy as np
 from scipy.linalg import expm
 
+from ..errors import InputError
+
 __all__ = ["zoh"]
 
 
@@ -23,15 +25,15 @@ def zoh(A, B, dt: float) -> tuple[np.ndarray, np.ndarray]:
     A = np.asarray(A, float)
     B = np.asarray(B, float)
     if A.ndim < 2 or A.shape[-1] != A.shape[-2]:
-        raise ValueError(f"A must be square (got shape {A.shape})")
+        raise InputError(f"A must be square (got shape {A.shape})")
     if not (dt > 0 and np.isfinite(dt)):
-        raise ValueError(f"dt must be > 0 (got {dt})")
+        raise InputError(f"dt must be > 0 (got {dt})")
     vector = B.ndim == A.ndim - 1
     if vector:
         B = B[..., None]
     n, m = A.shape[-1], B.shape[-1]
     if B.shape[:-1] != A.shape[:-1]:
-        raise ValueError(f"B has the wrong shape; expected {A.shape[:-1] + (m,)} "
+        raise InputError(f"B has the wrong shape; expected {A.shape[:-1] + (m,)} "
                          f"instead of {B.shape}")
     blk = np.zeros(A.shape[:-2] + (n + m, n + m))
     blk[..., :n, :n] = A

@@ -28,6 +28,7 @@ import numpy as np
 from numpy.polynomial import Legendre
 from scipy.optimize import brentq
 
+from ..errors import InputError
 from ..params import BASES, MAX_MODES, Beam
 
 __all__ = ["BeamConstants", "beam_constants", "clamped_free_roots", "shapes"]
@@ -130,11 +131,11 @@ def shapes(basis: str, n: int, xi: np.ndarray | float, deriv: int = 0) -> np.nda
     Derivatives are with respect to xi = x / L_f (divide by L_f**deriv for x).
     """
     if basis not in _EVALUATORS:
-        raise ValueError(f"unknown basis {basis!r}; expected one of {', '.join(BASES)}")
+        raise InputError(f"unknown basis {basis!r}; expected one of {', '.join(BASES)}")
     if not 1 <= n <= MAX_MODES:
-        raise ValueError(f"number of modes must be between 1 and {MAX_MODES} (got {n})")
+        raise InputError(f"number of modes must be between 1 and {MAX_MODES} (got {n})")
     if deriv not in (0, 1, 2):
-        raise ValueError(f"deriv must be 0, 1 or 2 (got {deriv})")
+        raise InputError(f"deriv must be 0, 1 or 2 (got {deriv})")
     xi = np.atleast_1d(np.asarray(xi, dtype=float))
     return _EVALUATORS[basis](xi, n, deriv)
 

@@ -23,6 +23,8 @@ import json
 from dataclasses import dataclass
 from pathlib import Path
 
+from ..errors import InputError
+
 __all__ = ["DIGEST", "FUNCTIONS", "Function", "ModelCode", "array_module", "flat_function",
            "lower"]
 
@@ -87,7 +89,7 @@ class ModelCode:
         d = json.loads(text)
         funcs = {k: Function.from_dict(v) for k, v in d["functions"].items()}
         if set(funcs) != set(FUNCTIONS):
-            raise ValueError("model code lacks functions")
+            raise InputError("model code lacks functions")
         return cls(tuple(d["dofs"]), tuple(d["params"]), tuple(d["outputs"]),
                    d["formulation"], int(d["n_links"]), int(d["n_modes"]),
                    bool(d["has_base"]), funcs)

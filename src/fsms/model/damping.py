@@ -13,6 +13,8 @@ import math
 
 import numpy as np
 
+from ..errors import InputError
+
 __all__ = ["locked_modes", "modal_damping", "undamped_modes"]
 
 
@@ -44,9 +46,9 @@ def modal_damping(model, zeta) -> np.ndarray:
     if z.size == 1:
         z = np.full(nm, float(z[0]))
     if z.shape != (nm,):
-        raise ValueError(f"damping has the wrong size; expected 1 or {nm} ratios, got {z.size}")
+        raise InputError(f"damping has the wrong size; expected 1 or {nm} ratios, got {z.size}")
     if not np.all(np.isfinite(z)) or np.any(z < 0):
-        raise ValueError("damping ratios must be finite and >= 0")
+        raise InputError("damping ratios must be finite and >= 0")
     D = np.zeros((model.n, model.n))
     p = model.params
     if p.model.formulation == "lumped":

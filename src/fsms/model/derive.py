@@ -44,6 +44,7 @@ from pathlib import Path
 import sympy as sp
 
 from .. import __version__
+from ..errors import InputError
 
 __all__ = ["SymbolicModel", "cache_dir", "derive", "derive_uncached", "model_key"]
 
@@ -445,13 +446,13 @@ def derive_uncached(formulation: str, n_links: int, n_modes: int) -> SymbolicMod
         return _derive_full(n_links, n_modes)
     if formulation == "paper":
         if n_links != 1:
-            raise ValueError(f"formulation 'paper' has exactly 1 link (got {n_links})")
+            raise InputError(f"formulation 'paper' has exactly 1 link (got {n_links})")
         return _derive_paper(n_modes)
     if formulation == "lumped":
         if n_links != 1 or n_modes != 1:
-            raise ValueError("formulation 'lumped' has exactly 1 link and 1 mode")
+            raise InputError("formulation 'lumped' has exactly 1 link and 1 mode")
         return _derive_lumped()
-    raise ValueError(f"unknown formulation {formulation!r}; expected full, paper or lumped")
+    raise InputError(f"unknown formulation {formulation!r}; expected full, paper or lumped")
 
 
 # ------------------------------------------------------------------ cache

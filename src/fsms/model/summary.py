@@ -7,6 +7,7 @@ from typing import Any
 
 import numpy as np
 
+from ..errors import InputError
 from ..params import Params
 from .compile import NumericModel, build_model
 
@@ -22,7 +23,7 @@ def coefficients(m: NumericModel, q_r: float = 0.0) -> dict[str, float]:
     q_r in the full kinematics), ``b`` is the input coefficient psi'(L_f) of eq. 9f.
     """
     if m.n_links != 1 or m.n_modes != 1:
-        raise ValueError("eq. 9 coefficients are defined for 1 link and 1 mode")
+        raise InputError("eq. 9 coefficients are defined for 1 link and 1 mode")
     M0 = m.mass_matrix([0.0, 0.0])
     Mpi = m.mass_matrix([math.pi, 0.0])
     Mq = m.mass_matrix([q_r, 0.0])
@@ -49,7 +50,7 @@ def model_summary(rig: Params, q0: list[float] | None = None) -> dict[str, Any]:
     m = build_model(rig)
     q_r = np.zeros(m.n_links) if q0 is None else np.asarray(q0, float)
     if q_r.size != m.n_links:
-        raise ValueError(f"--q0 needs {m.n_links} joint angle(s) for this rig (got {q_r.size})")
+        raise InputError(f"--q0 needs {m.n_links} joint angle(s) for this rig (got {q_r.size})")
     q = np.concatenate([q_r, np.zeros(m.n_modes)])
     out: dict[str, Any] = {
         "params": rig.name,

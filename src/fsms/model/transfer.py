@@ -35,6 +35,8 @@ from dataclasses import dataclass
 import numpy as np
 import sympy as sp
 
+from ..errors import InputError
+
 __all__ = ["ServoTransfer", "numeric_symbols", "servo_transfer"]
 
 s = sp.Symbol("s")
@@ -107,9 +109,9 @@ def numeric_symbols(model, q0: float = 0.0) -> dict[str, float]:
     params = model.params
     servo = params.servo
     if model.n_links != 1 or model.n_modes != 1:
-        raise ValueError("the symbolic servo transfer functions are for 1 link and 1 mode")
+        raise InputError("the symbolic servo transfer functions are for 1 link and 1 mode")
     if servo is None or servo.mode != "velocity":
-        raise ValueError("the symbolic servo transfer functions need a velocity [servo]")
+        raise InputError("the symbolic servo transfer functions need a velocity [servo]")
     lin = linearize(model, [q0], "free")
     j_add, b_add = joint_additions(servo)
     Cq, _, _ = _output_rows(model, np.asarray(lin.q0), ("strain", "tip_displacement"))

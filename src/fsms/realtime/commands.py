@@ -11,6 +11,8 @@ from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
 
+from ..errors import InputError
+
 if sys.version_info >= (3, 11):
     import tomllib
 else:  # pragma: no cover
@@ -27,18 +29,18 @@ def load_daq_config(path: str | Path | None) -> dict[str, Any]:
     try:
         data = tomllib.loads(p.read_text(encoding="utf-8"))
     except FileNotFoundError:
-        raise ValueError(f"--daq-config: file not found: {p}") from None
+        raise InputError(f"--daq-config: file not found: {p}") from None
     except (OSError, UnicodeDecodeError) as exc:
-        raise ValueError(f"--daq-config: cannot read {p}: {exc}") from None
+        raise InputError(f"--daq-config: cannot read {p}: {exc}") from None
     except tomllib.TOMLDecodeError as exc:
-        raise ValueError(f"--daq-config: {p.name}: TOML syntax error: {exc}") from None
+        raise InputError(f"--daq-config: {p.name}: TOML syntax error: {exc}") from None
     bad = [k for k in data if k not in ("daq", "safety", "virtual")]
     if bad:
-        raise ValueError(f"--daq-config: {p.name}: " + "; ".join(
+        raise InputError(f"--daq-config: {p.name}: " + "; ".join(
             f"unknown table [{k}] (expected [daq], [safety], [virtual])" for k in bad))
     for k, v in data.items():
         if not isinstance(v, dict):
-            raise ValueError(f"--daq-config: {p.name}: [{k}] must be a table")
+            raise InputError(f"--daq-config: {p.name}: [{k}] must be a table")
     data["_path"] = str(p)
     return data
 
@@ -60,7 +62,7 @@ def rt_run(*, backend: str = "virtual", rig: str = "unitau", controller: str | N
     from .loop import RealtimeSettings, _validate_rate, run
 
     if backend not in BACKENDS:
-        raise ValueError(f"--backend: unknown DAQ back end {backend!r}; expected one of "
+        raise InputError(f"--backend: unknown DAQ back end {backend!r}; expected one of "
                          f"{', '.join(BACKENDS)}")
     _validate_rate(rate, duration)
     dt = 1.0 / rate
@@ -74,16 +76,16 @@ def rt_run(*, backend: str = "virtual", rig: str = "unitau", controller: str | N
 
     if controller is not None:
         if law is not None or gain is not None:
-            raise ValueError("give either --controller FILE or --law/--gain, not both")
+            raise InputError("give either --controller FILE or --law/--gain, not both")
         ctrl, rest = load_controller_file(controller, dt, model=model)
         bad = [k for k in rest if k != "experiment"]
         if bad:
-            raise ValueError(f"--controller: {Path(controller).name}: " + "; ".join(
+            raise InputError(f"--controller: {Path(controller).name}: " + "; ".join(
                 f"unknown table [{k}] (expected [controller], [experiment])" for k in bad))
         exp_options = dict(rest.get("experiment", {}))
     else:
         if gain is not None and law is None:
-            raise ValueError("--gain needs --law (strain, strain-rate or coupling)")
+            raise InputError("--gain needs --law (strain, strain-rate or coupling)")
         ctrl = builtin_controller(law or "off", gain, dt,
                                   model=model() if law == "coupling" else None)
     cfg = load_daq_config(daq_config)
@@ -111,7 +113,7 @@ def rt_replay(log: str | Path, out: str | Path | None = None) -> dict[str, Any]:
 
     p = Path(log)
     if not p.is_file():
-        raise ValueError(f"LOG: file not found: {p}")
+        raise InputError(f"LOG: file not found: {p}")
     data = read_log(p)
     target = Path(out) if out is not None else p.with_suffix(".png")
     plot_log(data, target)

@@ -27,6 +27,8 @@ from typing import Any
 
 import numpy as np
 
+from ..errors import InputError
+
 __all__ = ["EXPERIMENTS", "DecayTest", "Experiment", "NoiseExcitation", "decay_damping",
            "fig89", "make_experiment", "noise_modes"]
 
@@ -70,7 +72,7 @@ class NoiseExcitation(Experiment):
         if not (centering >= 0):
             problems.append(f"experiment.centering must be >= 0 1/s (got {centering})")
         if problems:
-            raise ValueError("; ".join(problems))
+            raise InputError("; ".join(problems))
         self.rms, self.f_lo, self.f_hi = float(rms), float(f_lo), float(f_hi)
         self.centering = float(centering)
         self.seed = seed
@@ -81,7 +83,7 @@ class NoiseExcitation(Experiment):
 
         super().prepare(rate_hz, duration, rig)
         if self.f_hi >= rate_hz / 2:
-            raise ValueError(f"experiment.f_hi {self.f_hi:g} Hz must be below half the loop "
+            raise InputError(f"experiment.f_hi {self.f_hi:g} Hz must be below half the loop "
                              f"rate ({rate_hz / 2:g} Hz)")
         n = int(math.ceil(duration * rate_hz)) + 2
         rng = np.random.default_rng(self.seed)
@@ -116,9 +118,9 @@ class DecayTest(Experiment):
 
     def __init__(self, impulse: float = 0.15, t_tap: float = 0.5):
         if not (math.isfinite(impulse) and impulse != 0):
-            raise ValueError(f"experiment.impulse must be a non-zero N s (got {impulse})")
+            raise InputError(f"experiment.impulse must be a non-zero N s (got {impulse})")
         if not (t_tap >= 0):
-            raise ValueError(f"experiment.t_tap must be >= 0 s (got {t_tap})")
+            raise InputError(f"experiment.t_tap must be >= 0 s (got {t_tap})")
         self.impulse = float(impulse)
         self.t_tap = float(t_tap)
         self._done = False
@@ -126,7 +128,7 @@ class DecayTest(Experiment):
     def prepare(self, rate_hz, duration, rig):
         super().prepare(rate_hz, duration, rig)
         if self.t_tap >= duration:
-            raise ValueError(f"experiment.t_tap {self.t_tap:g} s must fall inside the run "
+            raise InputError(f"experiment.t_tap {self.t_tap:g} s must fall inside the run "
                              f"(--duration {duration:g} s)")
         self._k_tap = int(math.ceil(self.t_tap * rate_hz - 1e-9))
 
@@ -151,11 +153,11 @@ def make_experiment(name: str | None, options: Mapping[str, Any] | None = None,
     options.pop("name", None)
     if name in (None, "none"):
         if options:
-            raise ValueError(f"experiment 'none' takes no options (got {', '.join(options)})")
+            raise InputError(f"experiment 'none' takes no options (got {', '.join(options)})")
         return Experiment()
     classes = {"noise": NoiseExcitation, "decay": DecayTest}
     if name not in classes:
-        raise ValueError(f"--experiment: unknown experiment {name!r}; expected one of "
+        raise InputError(f"--experiment: unknown experiment {name!r}; expected one of "
                          f"{', '.join(EXPERIMENTS)}")
     cls = classes[name]
     import inspect
@@ -163,14 +165,14 @@ def make_experiment(name: str | None, options: Mapping[str, Any] | None = None,
     known = [p for p in inspect.signature(cls).parameters]
     bad = [k for k in options if k not in known]
     if bad:
-        raise ValueError(f"experiment '{name}': unknown option(s) {', '.join(bad)} "
+        raise InputError(f"experiment '{name}': unknown option(s) {', '.join(bad)} "
                          f"(known: {', '.join(known)})")
     if name == "noise" and seed is not None and "seed" not in options:
         options["seed"] = seed
     try:
         return cls(**options)
     except TypeError as exc:
-        raise ValueError(f"experiment '{name}': {exc}") from None
+        raise InputError(f"experiment '{name}': {exc}") from None
 
 
 # ---------------------------------------------------------------- quick analyses
@@ -189,7 +191,7 @@ def decay_damping(t, x, t_tap: float, fs: float, *, band: tuple[float, float] | 
     sel = (t > t_tap) & np.isfinite(x)
     t, x = t[sel], x[sel] - np.median(x[sel])
     if x.size < 64:
-        raise ValueError("decay: too few samples after the tap")
+        raise InputError("decay: too few samples after the tap")
     if band is None:
         spec = np.abs(np.fft.rfft(x * np.hanning(x.size)))
         f = np.fft.rfftfreq(x.size, 1 / fs)
@@ -200,14 +202,14 @@ def decay_damping(t, x, t_tap: float, fs: float, *, band: tuple[float, float] | 
     y = sg.sosfiltfilt(sos, x)
     pk, _ = sg.find_peaks(y)
     if pk.size < 4:
-        raise ValueError("decay: fewer than 4 peaks")
+        raise InputError("decay: fewer than 4 peaks")
     a = y[pk]
     top = np.argmax(a)
     pk, a = pk[top:], a[top:]
     keep = (a <= upper * a[0] * 1.0001) & (a >= lower * a[0])
     pk, a = pk[keep], a[keep]
     if pk.size < 4:
-        raise ValueError("decay: fewer than 4 peaks between the amplitude bounds")
+        raise InputError("decay: fewer than 4 peaks between the amplitude bounds")
     tp = t[pk]
     slope, _ = np.polyfit(tp, np.log(a), 1)
     wd = 2 * np.pi * (pk.size - 1) / (tp[-1] - tp[0])

@@ -47,6 +47,7 @@ from pathlib import Path
 from typing import Any
 
 from ..control.base import Controller, ZeroController
+from ..errors import InputError
 
 if sys.version_info >= (3, 11):
     import tomllib
@@ -86,7 +87,7 @@ class StrainRateFeedback(Controller):
     def __init__(self, dt: float, gain: float, cutoff_hz: float = 100.0):
         super().__init__(dt)
         if not (cutoff_hz > 0):
-            raise ValueError(f"cutoff_hz must be > 0 (got {cutoff_hz})")
+            raise InputError(f"cutoff_hz must be > 0 (got {cutoff_hz})")
         self.gain = float(gain)
         self.cutoff_hz = float(cutoff_hz)
         wc = 2 * math.pi * cutoff_hz
@@ -123,7 +124,7 @@ def builtin_controller(law: str, gain: float | None, dt: float, *, model=None,
     """One of the laws ``off``, ``strain``, ``strain-rate``, ``coupling`` at period dt
     (``coupling`` needs the rig's ``model``)."""
     if law not in LAWS:
-        raise ValueError(f"--law: unknown law {law!r}; expected one of {', '.join(LAWS)} "
+        raise InputError(f"--law: unknown law {law!r}; expected one of {', '.join(LAWS)} "
                          "(or give --controller FILE.toml)")
     if law == "off":
         return ZeroController(dt)
@@ -132,25 +133,25 @@ def builtin_controller(law: str, gain: float | None, dt: float, *, model=None,
 
         bad = [k for k in options if k not in _COUPLING_OPTIONS]
         if bad:
-            raise ValueError(f"law 'coupling': unknown option(s) {', '.join(bad)}")
+            raise InputError(f"law 'coupling': unknown option(s) {', '.join(bad)}")
         if model is None:
-            raise ValueError("law 'coupling' needs the rig's model")
+            raise InputError("law 'coupling' needs the rig's model")
         if (gain is None) == ("zeta" not in options):
-            raise ValueError("--gain: law 'coupling' needs a gain g (1/s) or, in a file, zeta")
+            raise InputError("--gain: law 'coupling' needs a gain g (1/s) or, in a file, zeta")
         if gain is not None and not (math.isfinite(gain) and gain >= 0):
-            raise ValueError(f"--gain must be finite and >= 0 (got {gain})")
+            raise InputError(f"--gain must be finite and >= 0 (got {gain})")
         return CouplingDamping(model, dt, gain=gain, **options)
     if gain is None:
-        raise ValueError(f"--gain: law '{law}' needs a gain")
+        raise InputError(f"--gain: law '{law}' needs a gain")
     if not math.isfinite(gain):
-        raise ValueError(f"--gain must be finite (got {gain})")
+        raise InputError(f"--gain must be finite (got {gain})")
     if law == "strain":
         if options:
-            raise ValueError(f"law 'strain' takes no options (got {', '.join(options)})")
+            raise InputError(f"law 'strain' takes no options (got {', '.join(options)})")
         return StrainFeedback(dt, gain)
     bad = [k for k in options if k != "cutoff_hz"]
     if bad:
-        raise ValueError(f"law 'strain-rate': unknown option(s) {', '.join(bad)}")
+        raise InputError(f"law 'strain-rate': unknown option(s) {', '.join(bad)}")
     return StrainRateFeedback(dt, gain, **options)
 
 
@@ -161,7 +162,7 @@ def controller_from_config(data: Mapping[str, Any], dt: float, where: str = "con
     ``model`` (a callable returning the rig's NumericModel, or the model) is passed to
     the ``coupling`` law and to classes whose constructor takes ``model``."""
     if not isinstance(data, Mapping):
-        raise ValueError(f"{where}: [controller] must be a table")
+        raise InputError(f"{where}: [controller] must be a table")
     problems: list[str] = []
     has_law, has_class = "law" in data, "class" in data
     if has_law == has_class:
@@ -169,7 +170,7 @@ def controller_from_config(data: Mapping[str, Any], dt: float, where: str = "con
                         f"'{where}.class' (module:Class)" if not has_law else
                         f"give either '{where}.law' or '{where}.class', not both")
     if problems:
-        raise ValueError("; ".join(problems))
+        raise InputError("; ".join(problems))
     if has_law:
         known = {"law", "gain", "cutoff_hz", *_COUPLING_OPTIONS}
         problems += [f"unknown key '{where}.{k}'" for k in data if k not in known]
@@ -184,7 +185,7 @@ def controller_from_config(data: Mapping[str, Any], dt: float, where: str = "con
         if gain is not None and (not isinstance(gain, (int, float)) or isinstance(gain, bool)):
             problems.append(f"{where}.gain must be a number (got {gain!r})")
         if problems:
-            raise ValueError("; ".join(problems))
+            raise InputError("; ".join(problems))
         opts = {k: v for k, v in data.items() if k not in ("law", "gain")}
         if law == "coupling":
             return builtin_controller(law, None if gain is None else float(gain), dt,
@@ -199,12 +200,12 @@ def controller_from_config(data: Mapping[str, Any], dt: float, where: str = "con
     if not isinstance(options, Mapping):
         problems.append(f"{where}.options must be a table")
     if problems:
-        raise ValueError("; ".join(problems))
+        raise InputError("; ".join(problems))
     mod_name, cls_name = spec.split(":", 1)
     try:
         cls = getattr(importlib.import_module(mod_name), cls_name)
     except (ImportError, AttributeError) as exc:
-        raise ValueError(f"{where}.class: cannot import {spec!r} ({exc})") from None
+        raise InputError(f"{where}.class: cannot import {spec!r} ({exc})") from None
     kwargs = dict(options)
     try:
         import inspect
@@ -216,9 +217,9 @@ def controller_from_config(data: Mapping[str, Any], dt: float, where: str = "con
     try:
         ctrl = cls(dt=dt, **kwargs)
     except TypeError as exc:
-        raise ValueError(f"{where}.class: cannot build {spec}: {exc}") from None
+        raise InputError(f"{where}.class: cannot build {spec}: {exc}") from None
     if not isinstance(ctrl, Controller):
-        raise ValueError(f"{where}.class: {spec} is not an fsms.control.Controller")
+        raise InputError(f"{where}.class: {spec} is not an fsms.control.Controller")
     return ctrl
 
 
@@ -233,17 +234,17 @@ def load_controller_file(path: str | Path, dt: float, model=None
     try:
         data = tomllib.loads(p.read_text(encoding="utf-8"))
     except FileNotFoundError:
-        raise ValueError(f"--controller: file not found: {p}") from None
+        raise InputError(f"--controller: file not found: {p}") from None
     except (OSError, UnicodeDecodeError) as exc:
-        raise ValueError(f"--controller: cannot read {p}: {exc}") from None
+        raise InputError(f"--controller: cannot read {p}: {exc}") from None
     except tomllib.TOMLDecodeError as exc:
-        raise ValueError(f"--controller: {p.name}: TOML syntax error: {exc}") from None
+        raise InputError(f"--controller: {p.name}: TOML syntax error: {exc}") from None
     if "controller" not in data:
-        raise ValueError(f"--controller: {p.name}: missing [controller] table")
+        raise InputError(f"--controller: {p.name}: missing [controller] table")
     try:
         ctrl = controller_from_config(data["controller"], dt, model=model)
     except ValueError as exc:
-        raise ValueError(f"--controller: {p.name}: {exc}") from None
+        raise InputError(f"--controller: {p.name}: {exc}") from None
     rest = {k: v for k, v in data.items() if k != "controller"}
     return ctrl, rest
 
@@ -252,8 +253,8 @@ def check_controller(ctrl: Controller, rate_hz: float) -> None:
     """The controller must run at the loop period and command ``Va``."""
     T = 1.0 / rate_hz
     if abs(ctrl.dt - T) > 1e-9 * T:
-        raise ValueError(f"controller sample period {ctrl.dt:g} s does not match the loop "
+        raise InputError(f"controller sample period {ctrl.dt:g} s does not match the loop "
                          f"period {T:g} s (--rate {rate_hz:g})")
     if "Va" not in tuple(getattr(ctrl, "outputs", ("Va",))):
-        raise ValueError(f"controller {type(ctrl).__name__} does not command 'Va' "
+        raise InputError(f"controller {type(ctrl).__name__} does not command 'Va' "
                          f"(outputs {tuple(ctrl.outputs)}); the real-time loop drives Va")

@@ -36,6 +36,8 @@ from typing import Any
 
 import numpy as np
 
+from ..errors import InputError
+
 __all__ = ["FORMAT", "LogData", "SampleRing", "check_log_path", "read_log", "repair_log",
            "timing_summary"]
 
@@ -173,18 +175,18 @@ def check_log_path(path: str | os.PathLike) -> Path:
     """The log path if a file can be created there, else ``ValueError`` (one line)."""
     p = Path(path)
     if p.suffix.lower() not in (".h5", ".hdf5"):
-        raise ValueError(f"--log: the run log is HDF5; give a .h5 path (got '{p}')")
+        raise InputError(f"--log: the run log is HDF5; give a .h5 path (got '{p}')")
     if p.is_dir():
-        raise ValueError(f"--log: '{p}' is a directory")
+        raise InputError(f"--log: '{p}' is a directory")
     parent = p.parent if str(p.parent) else Path(".")
     if not parent.is_dir():
-        raise ValueError(f"--log: cannot write '{p}': directory '{parent}' does not exist")
+        raise InputError(f"--log: cannot write '{p}': directory '{parent}' does not exist")
     existed = p.exists()
     try:
         with open(p, "ab"):
             pass
     except OSError as exc:
-        raise ValueError(f"--log: cannot write '{p}': {exc.strerror or exc}") from None
+        raise InputError(f"--log: cannot write '{p}': {exc.strerror or exc}") from None
     if not existed:
         try:
             p.unlink()
@@ -432,7 +434,7 @@ def read_log(path: str | os.PathLike) -> LogData:
         with h5py.File(p, "r") as fh:
             attrs = {k: _attr(v) for k, v in fh.attrs.items()}
             if attrs.get("format") != FORMAT:
-                raise ValueError(f"{p.name}: not an fsms real-time run log "
+                raise InputError(f"{p.name}: not an fsms real-time run log "
                                  f"(format {attrs.get('format')!r})")
             g = fh["samples"]
             lengths = [g[k].shape[0] for k in g]
@@ -448,7 +450,7 @@ def read_log(path: str | os.PathLike) -> LogData:
                 units[k] = _attr(g[k].attrs.get("unit", ""))
             config = json.loads(_attr(fh["config"][()])) if "config" in fh else {}
     except OSError as exc:
-        raise ValueError(f"{p.name}: cannot read the run log ({' '.join(str(exc).split())})") \
+        raise InputError(f"{p.name}: cannot read the run log ({' '.join(str(exc).split())})") \
             from None
     events = tuple(json.loads(attrs.get("events", "[]") or "[]"))
     summary = json.loads(attrs.get("summary", "{}") or "{}")

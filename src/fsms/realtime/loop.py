@@ -48,6 +48,8 @@ from typing import Any
 
 import numpy as np
 
+from ..errors import InputError
+
 __all__ = ["MAX_RATE_HZ", "RealtimeSettings", "RunResult", "mp_context", "realtime_setup",
            "run", "wait_until"]
 
@@ -87,13 +89,13 @@ class RealtimeSettings:
 
     def __post_init__(self):
         if self.mode not in ("auto", "on", "off"):
-            raise ValueError(f"--realtime must be auto, on or off (got {self.mode!r})")
+            raise InputError(f"--realtime must be auto, on or off (got {self.mode!r})")
         if not 1 <= self.priority <= 99 or not 1 <= self.plant_priority <= 99:
-            raise ValueError("real-time priorities must be 1..99")
+            raise InputError("real-time priorities must be 1..99")
         if self.spin_us is not None and not (0 <= self.spin_us <= 1e5):
-            raise ValueError(f"spin_us must be 0..100000 (got {self.spin_us})")
+            raise InputError(f"spin_us must be 0..100000 (got {self.spin_us})")
         if not (isinstance(self.max_catchup, int) and self.max_catchup >= 1):
-            raise ValueError(f"max_catchup must be an integer >= 1 (got {self.max_catchup})")
+            raise InputError(f"max_catchup must be an integer >= 1 (got {self.max_catchup})")
 
     def for_process(self, role: str) -> dict[str, Any] | None:
         if self.mode == "off":
@@ -621,10 +623,10 @@ class _Interrupt:
 def _validate_rate(rate_hz: float, duration: float) -> None:
     if not (isinstance(rate_hz, (int, float)) and math.isfinite(rate_hz)
             and 1.0 <= rate_hz <= MAX_RATE_HZ):
-        raise ValueError(f"--rate must be 1..{MAX_RATE_HZ:g} Hz (got {rate_hz})")
+        raise InputError(f"--rate must be 1..{MAX_RATE_HZ:g} Hz (got {rate_hz})")
     if not (isinstance(duration, (int, float)) and math.isfinite(duration)
             and 0 < duration <= 86400):
-        raise ValueError(f"--duration must be > 0 and at most 86400 s (got {duration})")
+        raise InputError(f"--duration must be > 0 and at most 86400 s (got {duration})")
 
 
 def run(*, backend: str = "virtual", rig: Any = "unitau", controller=None,
@@ -684,7 +686,7 @@ def run(*, backend: str = "virtual", rig: Any = "unitau", controller=None,
     bad = [k for k in daq_config if k not in ("daq", "safety", "virtual", "controller",
                                               "experiment")]
     if bad:
-        raise ValueError("DAQ config: " + "; ".join(f"unknown table [{k}]" for k in bad))
+        raise InputError("DAQ config: " + "; ".join(f"unknown table [{k}]" for k in bad))
     if limits is None:
         limits = limits_from_dict(daq_config.get("safety"))
     elif not isinstance(limits, Limits):
@@ -695,7 +697,7 @@ def run(*, backend: str = "virtual", rig: Any = "unitau", controller=None,
     experiment.prepare(rate_hz, duration, params)
     log_path = check_log_path(log)
     if preflight <= 0:
-        raise ValueError(f"preflight must be > 0 s (got {preflight})")
+        raise InputError(f"preflight must be > 0 s (got {preflight})")
     daq = make_daq(backend, rig=params, config=daq_config, rate_hz=rate_hz, faults=faults,
                    seed=seed)
     mon_opts = monitor
@@ -783,7 +785,7 @@ def run(*, backend: str = "virtual", rig: Any = "unitau", controller=None,
             elif kind in ("refused", "failed"):
                 loop_p.join(5)
                 msg = data["reason"] if kind == "refused" else data
-                raise ValueError(msg)
+                raise InputError(msg)
             elif kind == "stopped":
                 raise RuntimeError(data.get("reason", "loop stopped"))
 
@@ -1002,7 +1004,7 @@ def _machine_lock(timeout: float, on_event=None):
                 fh.seek(0)
                 holder = fh.read().strip() or "?"
                 fh.close()
-                raise ValueError(f"another real-time run (pid {holder}) holds this machine "
+                raise InputError(f"another real-time run (pid {holder}) holds this machine "
                                  f"({path}); waited {timeout:g} s") from None
             if not told and on_event is not None:
                 on_event({"t": None, "kind": "waiting",

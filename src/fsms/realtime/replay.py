@@ -7,6 +7,7 @@ from typing import Any
 
 import numpy as np
 
+from ..errors import InputError
 from .log import LogData, read_log
 
 __all__ = ["log_summary", "plot_log"]
@@ -63,5 +64,5 @@ def plot_log(log: LogData | str | Path, out: str | Path, *, title: str | None = 
     try:
         fig.savefig(out, dpi=110)
     except OSError as exc:
-        raise ValueError(f"cannot write the plot {out}: {exc.strerror or exc}") from None
+        raise InputError(f"cannot write the plot {out}: {exc.strerror or exc}") from None
     return out

@@ -28,6 +28,8 @@ from collections.abc import Mapping
 from dataclasses import asdict, dataclass, fields
 from typing import Any
 
+from ..errors import InputError
+
 __all__ = ["Limits", "Ramp", "SafetyMonitor", "limits_from_dict"]
 
 
@@ -63,7 +65,7 @@ class Limits:
         if not problems and self.watchdog <= 0:
             problems.append("safety.watchdog must be > 0")
         if problems:
-            raise ValueError("; ".join(problems))
+            raise InputError("; ".join(problems))
 
     def to_dict(self) -> dict[str, Any]:
         return asdict(self)
@@ -76,7 +78,7 @@ def limits_from_dict(data: Mapping[str, Any] | None, base: Limits | None = None)
     known = {f.name for f in fields(Limits)}
     bad = [k for k in data if k not in known]
     if bad:
-        raise ValueError("; ".join(f"unknown key 'safety.{k}' (known: {', '.join(sorted(known))})"
+        raise InputError("; ".join(f"unknown key 'safety.{k}' (known: {', '.join(sorted(known))})"
                                    for k in bad))
     merged = {**base.to_dict(), **data}
     return Limits(**merged)

@@ -7,6 +7,8 @@ from typing import Any
 
 import numpy as np
 
+from ..errors import InputError
+
 __all__ = ["equations_text", "plot_mode_shapes", "print_model_summary", "run_demo"]
 
 
@@ -145,7 +147,7 @@ def run_demo(out: Path, quiet: bool = False) -> dict[str, Any]:
     try:
         plot_mode_shapes(table1, out)
     except OSError as exc:
-        raise ValueError(f"cannot write the plot to {out}: {exc}") from None
+        raise InputError(f"cannot write the plot to {out}: {exc}") from None
     con.print(f"\nmode shapes of table1 (joint locked) written to {out}")
     return {"coefficients_paper": c_paper, "coefficients_eq17": c_eq17, "modes": rows,
             "plot": str(out)}

@@ -24,6 +24,8 @@ import math
 import numpy as np
 from scipy.optimize import brentq
 
+from ..errors import InputError
+
 __all__ = ["exact_frequencies_hz", "link_tip_matrix"]
 
 
@@ -67,7 +69,7 @@ def exact_frequencies_hz(EI: float, rho: float, L: float, tip, k: int) -> np.nda
     sigma = 0.5 * (tip[0, 1] + tip[1, 0]) / (rho * L**2)
     j = tip[1, 1] / (rho * L**3)
     if mu < 0 or j < 0 or sigma * sigma > mu * j * (1 + 1e-12) + 1e-300:
-        raise ValueError("tip inertia matrix must be positive semi-definite")
+        raise InputError("tip inertia matrix must be positive semi-definite")
     u = np.array(_roots(k, mu, sigma, j))
     return u**2 * math.sqrt(EI / (rho * L**4)) / (2 * math.pi)
 
@@ -83,6 +85,6 @@ def link_tip_matrix(m: float, c: float, J_c: float, q0: float, joint: str) -> np
         return np.array([[m, S], [S, Jo]])
     if joint == "free":
         if Jo <= 0:
-            raise ValueError("a free joint needs m c^2 + J_c > 0")
+            raise InputError("a free joint needs m c^2 + J_c > 0")
         return np.array([[m - S * S / Jo, 0.0], [0.0, 0.0]])
-    raise ValueError(f"joint must be 'locked' or 'free' (got {joint!r})")
+    raise InputError(f"joint must be 'locked' or 'free' (got {joint!r})")

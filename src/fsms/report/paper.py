@@ -51,6 +51,7 @@ from typing import Any
 import numpy as np
 
 from .._figures import subplots
+from ..errors import InputError
 from .paper_numbers import AUDIT, compare
 
 __all__ = ["PENDING", "SECTIONS", "Section", "paper_report", "section_convergence",
@@ -728,7 +729,7 @@ def paper_report(out_dir: str | Path, progress: Callable[[str, int, int], None] 
     if sections is not None:
         unknown = set(sections) - {k for k, _ in SECTIONS}
         if unknown:
-            raise ValueError(f"unknown report section(s): {', '.join(sorted(unknown))}; "
+            raise InputError(f"unknown report section(s): {', '.join(sorted(unknown))}; "
                              f"expected some of {', '.join(k for k, _ in SECTIONS)}")
     t_start = time.perf_counter()
     done: list[Section] = []

@@ -36,6 +36,7 @@ from typing import Any
 import numpy as np
 
 from .. import __version__
+from ..errors import InputError
 from ..jit import backend as jit
 from ..jit.integrate import dense_root
 from ..model.compile import NumericModel
@@ -86,11 +87,11 @@ def normalize_joints(model: NumericModel, joints) -> list[str]:
         joints = "free"
     items = [joints] * nl if isinstance(joints, str) else list(joints)
     if len(items) != nl:
-        raise ValueError(f"joints has the wrong length; expected {nl} modes (one per joint), "
+        raise InputError(f"joints has the wrong length; expected {nl} modes (one per joint), "
                          f"got {len(items)}")
     for j, mode in enumerate(items):
         if mode not in JOINT_MODES:
-            raise ValueError(f"unknown joint mode {mode!r} for joint {j + 1}; expected "
+            raise InputError(f"unknown joint mode {mode!r} for joint {j + 1}; expected "
                              f"{', '.join(JOINT_MODES)}")
     return list(items)
 
@@ -114,23 +115,23 @@ def _as_signal(value, what: str) -> Signal | None:
         return value
     if isinstance(value, (int, float)) and not isinstance(value, bool):
         return constant(value)
-    raise ValueError(f"{what} must be a Signal or a number (got {type(value).__name__})")
+    raise InputError(f"{what} must be a Signal or a number (got {type(value).__name__})")
 
 
 def _per_joint(value, nl: int, what: str) -> list:
     """Spread an input over the joints: one item for 1 joint, else a sequence of nl."""
     if isinstance(value, (Signal, int, float)) and not isinstance(value, bool):
         if nl != 1:
-            raise ValueError(f"{what}: give one entry per joint ({nl} joints), e.g. a list "
+            raise InputError(f"{what}: give one entry per joint ({nl} joints), e.g. a list "
                              "with None for joints without input")
         return [value]
     if isinstance(value, Sequence) and not isinstance(value, str):
         items = list(value)
         if len(items) != nl:
-            raise ValueError(f"{what} has the wrong length; expected {nl} (one per joint), "
+            raise InputError(f"{what} has the wrong length; expected {nl} (one per joint), "
                              f"got {len(items)}")
         return items
-    raise ValueError(f"{what} must be a Signal, a number, a sequence per joint, a CSV path "
+    raise InputError(f"{what} must be a Signal, a number, a sequence per joint, a CSV path "
                      f"or a callable (got {type(value).__name__})")
 
 
@@ -177,7 +178,7 @@ def _inputs(model: NumericModel, joints, torque, prescribed, base) -> _Inputs:
             else:
                 tj = [j for j, m in enumerate(normalize_joints(model, joints)) if m == "torque"]
             if len(sigs) != len(tj):
-                raise ValueError(f"{torque}: {len(sigs)} torque columns ({', '.join(names)}), "
+                raise InputError(f"{torque}: {len(sigs)} torque columns ({', '.join(names)}), "
                                  f"expected {len(tj)} (one per torque joint)")
             for j, sg in zip(tj, sigs):
                 torque_sig[j] = sg
@@ -210,18 +211,18 @@ def _inputs(model: NumericModel, joints, torque, prescribed, base) -> _Inputs:
         modes = normalize_joints(model, joints)
     for j, m in enumerate(modes):
         if given_t[j] and torque_fn is None and m != "torque":
-            raise ValueError(f"joint {j + 1} is {m!r}; a torque input needs the joint mode "
+            raise InputError(f"joint {j + 1} is {m!r}; a torque input needs the joint mode "
                              "'torque'")
         if m == "prescribed" and not given_p[j]:
-            raise ValueError(f"joint {j + 1} is 'prescribed' but no motion is given "
+            raise InputError(f"joint {j + 1} is 'prescribed' but no motion is given "
                              "(prescribed=...)")
         if given_p[j] and presc_sig[j] is not None and m != "prescribed":
-            raise ValueError(f"joint {j + 1} is {m!r}; a prescribed motion needs the joint "
+            raise InputError(f"joint {j + 1} is {m!r}; a prescribed motion needs the joint "
                              "mode 'prescribed'")
     if (accel_fn is not None or motion_fn is not None) and "prescribed" not in modes:
-        raise ValueError("a prescribed-motion law is given but no joint is 'prescribed'")
+        raise InputError("a prescribed-motion law is given but no joint is 'prescribed'")
     if torque_fn is not None and "torque" not in modes:
-        raise ValueError("a torque function is given but no joint is 'torque'")
+        raise InputError("a torque function is given but no joint is 'torque'")
 
     codes = np.array([_MODE_CODE[m] for m in modes], dtype=np.int64)
     for j, m in enumerate(modes):
@@ -241,9 +242,9 @@ def _inputs(model: NumericModel, joints, torque, prescribed, base) -> _Inputs:
             terms += [(nl + j, k, d) for k, d in presc_sig[j].terms]
     if base is not None:
         if not isinstance(base, BaseMotion):
-            raise ValueError(f"base must be a BaseMotion (got {type(base).__name__})")
+            raise InputError(f"base must be a BaseMotion (got {type(base).__name__})")
         if base.moving and not model.has_base_motion:
-            raise ValueError(f"formulation {model.spec.formulation!r} has no base-motion terms;"
+            raise InputError(f"formulation {model.spec.formulation!r} has no base-motion terms;"
                              " macro motion needs formulation 'full'")
         if base.radial is not None:
             signals["base_radial"] = base.radial
@@ -259,7 +260,7 @@ def _call_vec(fn, t: float, x: np.ndarray, n: int, what: str, nargs: int) -> np.
     v = fn(t, x) if nargs >= 2 else fn(t)
     a = np.atleast_1d(np.asarray(v, dtype=float)).ravel()
     if a.size != n:
-        raise ValueError(f"{what} returned {a.size} values, expected {n}")
+        raise InputError(f"{what} returned {a.size} values, expected {n}")
     return a
 
 
@@ -287,10 +288,10 @@ class _Callables:
         try:
             s, s1, s2 = (np.atleast_1d(np.asarray(v, float)).ravel() for v in out)
         except (TypeError, ValueError):
-            raise ValueError("a prescribed motion function must return (s, s', s'')") from None
+            raise InputError("a prescribed motion function must return (s, s', s'')") from None
         for v in (s, s1, s2):
             if v.size != len(self.pj):
-                raise ValueError(f"motion function returned {v.size} values per item, "
+                raise InputError(f"motion function returned {v.size} values per item, "
                                  f"expected {len(self.pj)}")
         return s, s1, s2
 
@@ -310,11 +311,11 @@ def _finite_number(name: str, v, *, positive: bool = False, allow_inf: bool = Fa
     try:
         f = float(v)
     except (TypeError, ValueError):
-        raise ValueError(f"{name} must be a number (got {v!r})") from None
+        raise InputError(f"{name} must be a number (got {v!r})") from None
     if math.isnan(f) or (math.isinf(f) and not allow_inf):
-        raise ValueError(f"{name} must be finite (got {f})")
+        raise InputError(f"{name} must be finite (got {f})")
     if positive and not f > 0:
-        raise ValueError(f"{name} must be > 0 (got {f:g})")
+        raise InputError(f"{name} must be > 0 (got {f:g})")
     return f
 
 
@@ -322,10 +323,10 @@ def _initial_state(model: NumericModel, x0, q0, qd0) -> np.ndarray:
     n = model.n
     if x0 is not None:
         if q0 is not None or qd0 is not None:
-            raise ValueError("give either x0 or q0/qd0, not both")
+            raise InputError("give either x0 or q0/qd0, not both")
         x = np.atleast_1d(np.asarray(x0, dtype=float)).ravel()
         if x.size != 2 * n:
-            raise ValueError(f"x0 has the wrong size; expected {2 * n} (q and qd of "
+            raise InputError(f"x0 has the wrong size; expected {2 * n} (q and qd of "
                              f"{', '.join(model.dofs)}), got {x.size}")
     else:
         q = _q0(model, q0)
@@ -336,14 +337,14 @@ def _initial_state(model: NumericModel, x0, q0, qd0) -> np.ndarray:
             if qd.size == model.n_links:
                 qd = np.concatenate([qd, np.zeros(model.n_modes)])
             if qd.size != n:
-                raise ValueError(f"qd0 has the wrong size; expected {model.n_links} joint "
+                raise InputError(f"qd0 has the wrong size; expected {model.n_links} joint "
                                  f"rates or {n} rates, got {qd.size}")
         x = np.concatenate([q, qd])
     bad = np.flatnonzero(~np.isfinite(x))
     if bad.size:
         names = list(model.dofs) + ["qd_" + d[2:] for d in model.dofs]
         i = int(bad[0])
-        raise ValueError(f"initial state must be finite ({names[i]} = {x[i]})")
+        raise InputError(f"initial state must be finite ({names[i]} = {x[i]})")
     return x
 
 
@@ -353,7 +354,7 @@ def _damping(model: NumericModel, damping) -> np.ndarray:
     arr = np.asarray(damping, dtype=float)
     if arr.ndim == 2:
         if arr.shape != (model.n, model.n) or not np.all(np.isfinite(arr)):
-            raise ValueError(f"damping matrix must be finite, {model.n} x {model.n}")
+            raise InputError(f"damping matrix must be finite, {model.n} x {model.n}")
         return arr
     return modal_damping(model, damping)
 
@@ -366,12 +367,12 @@ def _limits(model: NumericModel, limits, on_limit: str, x: np.ndarray,
     if limits is None:
         return lim, act
     if on_limit not in ("stop", "lock"):
-        raise ValueError(f"on_limit must be 'stop' or 'lock' (got {on_limit!r})")
+        raise InputError(f"on_limit must be 'stop' or 'lock' (got {on_limit!r})")
     items = list(limits)
     if nl == 1 and len(items) == 2 and all(isinstance(v, (int, float)) for v in items):
         items = [tuple(items)]
     if len(items) != nl:
-        raise ValueError(f"limits has the wrong length; expected {nl} (lo, hi) pairs "
+        raise InputError(f"limits has the wrong length; expected {nl} (lo, hi) pairs "
                          "or None per joint")
     for j, item in enumerate(items):
         if item is None:
@@ -379,11 +380,11 @@ def _limits(model: NumericModel, limits, on_limit: str, x: np.ndarray,
         try:
             lo, hi = (float(v) for v in item)
         except (TypeError, ValueError):
-            raise ValueError(f"limits of joint {j + 1} must be (lo, hi) in rad") from None
+            raise InputError(f"limits of joint {j + 1} must be (lo, hi) in rad") from None
         if math.isnan(lo) or math.isnan(hi) or not lo < hi:
-            raise ValueError(f"limits of joint {j + 1} need lo < hi (got {lo:g}, {hi:g})")
+            raise InputError(f"limits of joint {j + 1} need lo < hi (got {lo:g}, {hi:g})")
         if not lo < x[j] < hi:
-            raise ValueError(f"joint {j + 1} starts at {x[j]:g} rad, outside its limits "
+            raise InputError(f"joint {j + 1} starts at {x[j]:g} rad, outside its limits "
                              f"({lo:g}, {hi:g})")
         if modes[j] in ("locked", "prescribed"):
             continue
@@ -696,7 +697,7 @@ def rhs_function(model: NumericModel, *, joints=None, torque=None, prescribed=No
     """
     inp = _inputs(model, joints, torque, prescribed, base)
     if inp.python:
-        raise ValueError("rhs_function needs Signal inputs; Python callables are only "
+        raise InputError("rhs_function needs Signal inputs; Python callables are only "
                          "supported by simulate()")
     q = _q0(model, q0)
     K = be.kernels(model)
@@ -764,16 +765,16 @@ def simulate(model: NumericModel, duration: float, *, x0=None, q0=None, qd0=None
     """
     wall0 = time.perf_counter()
     if not isinstance(model, NumericModel):
-        raise ValueError(f"model must be a NumericModel from fsms.build_model (got "
+        raise InputError(f"model must be a NumericModel from fsms.build_model (got "
                          f"{type(model).__name__})")
     duration = _finite_number("duration", duration, positive=True)
     dt = _finite_number("dt", dt, positive=True)
     t0 = _finite_number("t0", t0)
     if method not in METHODS:
-        raise ValueError(f"unknown method {method!r}; expected {', '.join(METHODS)}")
+        raise InputError(f"unknown method {method!r}; expected {', '.join(METHODS)}")
     rtol = _finite_number("rtol", rtol, positive=True)
     if rtol >= 1:
-        raise ValueError(f"rtol must be < 1 (got {rtol:g})")
+        raise InputError(f"rtol must be < 1 (got {rtol:g})")
     nx = 2 * model.n
     if atol is None:
         atol_arr = np.full(nx, rtol * 1e-6)
@@ -782,13 +783,13 @@ def simulate(model: NumericModel, duration: float, *, x0=None, q0=None, qd0=None
         if atol_arr.size == 1:
             atol_arr = np.full(nx, float(atol_arr[0]))
         if atol_arr.size != nx or not np.all(np.isfinite(atol_arr)) or np.any(atol_arr <= 0):
-            raise ValueError(f"atol must be one positive number or {nx} of them")
+            raise InputError(f"atol must be one positive number or {nx} of them")
     max_step = _finite_number("max_step", max_step, positive=True, allow_inf=True)
     if not isinstance(max_steps, (int, np.integer)) or max_steps < 1:
-        raise ValueError(f"max_steps must be a positive integer (got {max_steps!r})")
+        raise InputError(f"max_steps must be a positive integer (got {max_steps!r})")
     n_samples = int(math.floor(duration / dt * (1 + 1e-12))) + 1
     if n_samples < 2:
-        raise ValueError(f"duration {duration:g} s is shorter than one sample interval "
+        raise InputError(f"duration {duration:g} s is shorter than one sample interval "
                          f"dt = {dt:g} s")
 
     inp = _inputs(model, joints, torque, prescribed, base)
@@ -796,7 +797,7 @@ def simulate(model: NumericModel, duration: float, *, x0=None, q0=None, qd0=None
     nl = model.n_links
     for j, m in enumerate(inp.modes):
         if m == "locked" and x[model.n + j] != 0:
-            raise ValueError(f"joint {j + 1} is locked but its initial rate is "
+            raise InputError(f"joint {j + 1} is locked but its initial rate is "
                              f"{x[model.n + j]:g} rad/s")
     q_joint0 = x[:nl].copy()
     calls = _Callables(inp, nl)
@@ -827,7 +828,7 @@ def simulate(model: NumericModel, duration: float, *, x0=None, q0=None, qd0=None
         elif isinstance(substeps, (int, np.integer)) and substeps >= 1:
             n_sub = int(substeps)
         else:
-            raise ValueError(f"substeps must be 'auto' or a positive integer (got {substeps!r})")
+            raise InputError(f"substeps must be 'auto' or a positive integer (got {substeps!r})")
 
     K = be.kernels(model)
     cf, ci0 = be.pack(model, inp.codes, inp.terms, q_joint0, D, moving)

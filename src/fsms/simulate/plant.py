@@ -30,6 +30,7 @@ from typing import Any
 
 import numpy as np
 
+from ..errors import InputError
 from ..jit.modules import load_generated
 from ..model.codegen import flat_function
 from ..model.derive import model_key
@@ -129,12 +130,12 @@ class VirtualPlant:
         from ..model.compile import build_model
 
         if params.servo is None:
-            raise ValueError(f"rig '{params.name}' has no [servo] section: the virtual "
+            raise InputError(f"rig '{params.name}' has no [servo] section: the virtual "
                              "rig needs one (the DAC output Va drives the servo)")
         if not (substep_hz > 0 and math.isfinite(substep_hz)):
-            raise ValueError(f"substep_hz must be > 0 (got {substep_hz})")
+            raise InputError(f"substep_hz must be > 0 (got {substep_hz})")
         if not (tap_duration >= 0):
-            raise ValueError(f"tap_duration must be >= 0 s (got {tap_duration})")
+            raise InputError(f"tap_duration must be >= 0 s (got {tap_duration})")
         self.params = params
         if model is None:
             key = _model_key(params)
@@ -153,7 +154,7 @@ class VirtualPlant:
         out_names = list(m.output_names)
         for needed in ("strain", "tip_acceleration", "tip_displacement"):
             if needed not in out_names:  # pragma: no cover - every formulation has them
-                raise ValueError(f"model has no output '{needed}'")
+                raise InputError(f"model has no output '{needed}'")
         # a transverse tip force's generalized force: d(tip displacement)/dq at rest
         self._tip_jacobian = np.ascontiguousarray(
             m.output_jacobians(np.zeros(m.n))["tip_displacement"][0], dtype=float)

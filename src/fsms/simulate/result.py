@@ -10,6 +10,8 @@ from typing import Any
 
 import numpy as np
 
+from ..errors import InputError
+
 __all__ = ["BASE_NAMES", "SimulationResult"]
 
 BASE_NAMES = ("base_r", "base_rdot", "base_rddot", "base_thetadot", "base_thetaddot")
@@ -71,7 +73,7 @@ class SimulationResult:
         m = self.t.shape[0]
         for name in ("q", "qd", "qdd", "u", "base", "energy", "coupling_momentum"):
             if getattr(self, name).shape[0] != m:
-                raise ValueError(f"{name} has {getattr(self, name).shape[0]} samples, "
+                raise InputError(f"{name} has {getattr(self, name).shape[0]} samples, "
                                  f"t has {m}")
 
     # ----------------------------------------------------------------- conveniences

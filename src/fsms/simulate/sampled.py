@@ -29,6 +29,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from ..errors import InputError
 from ..rig.adc import lsb
 from ..rig.sensors import SENSOR_NAMES
 from .result import SimulationResult
@@ -61,15 +62,15 @@ class Excitation:
 
     def __post_init__(self):
         if not math.isfinite(self.centering):
-            raise ValueError(f"centering must be finite (got {self.centering})")
+            raise InputError(f"centering must be finite (got {self.centering})")
         taps = []
         for tap in self.taps:
             t, imp, *rest = tap
             dur = rest[0] if rest else None
             if not (math.isfinite(t) and t >= 0 and math.isfinite(imp)):
-                raise ValueError(f"tap {tap!r}: needs a time >= 0 s and a finite impulse")
+                raise InputError(f"tap {tap!r}: needs a time >= 0 s and a finite impulse")
             if dur is not None and not dur >= 0:
-                raise ValueError(f"tap {tap!r}: the duration must be >= 0 s")
+                raise InputError(f"tap {tap!r}: the duration must be >= 0 s")
             taps.append((float(t), float(imp), None if dur is None else float(dur)))
         object.__setattr__(self, "taps", tuple(taps))
 
@@ -84,7 +85,7 @@ class Excitation:
         if v.ndim == 0:
             return np.full(m, float(v))
         if v.shape != (m,):
-            raise ValueError(f"excitation has {v.size} samples, the run has {m}")
+            raise InputError(f"excitation has {v.size} samples, the run has {m}")
         return np.ascontiguousarray(v)
 
 
@@ -121,7 +122,7 @@ class LinearLaw:
         sel = np.ascontiguousarray(np.asarray(list(self.sel), dtype=np.int64))
         ns = sel.size
         if np.any(sel < 0) or np.any(sel >= nz):
-            raise ValueError(f"LinearLaw.sel must index the {nz} measurements")
+            raise InputError(f"LinearLaw.sel must index the {nz} measurements")
 
         def mat(a, shape, name):
             a = np.zeros(shape) if a is None else np.asarray(a, float)
@@ -129,7 +130,7 @@ class LinearLaw:
                 return np.zeros(shape)
             a = a.reshape(shape) if a.size == int(np.prod(shape)) else a
             if a.shape != shape:
-                raise ValueError(f"LinearLaw.{name} has shape {a.shape}; expected {shape}")
+                raise InputError(f"LinearLaw.{name} has shape {a.shape}; expected {shape}")
             return np.ascontiguousarray(a)
 
         F = mat(self.F, (nz,), "F")
@@ -178,14 +179,14 @@ def run_sampled(plant, dt: float, duration: float, controller=None,
     """
     wall0 = time.perf_counter()
     if not (dt > 0 and math.isfinite(dt)):
-        raise ValueError(f"dt must be > 0 s (got {dt})")
+        raise InputError(f"dt must be > 0 s (got {dt})")
     if samples is None:
         if not (duration > 0 and math.isfinite(duration)):
-            raise ValueError(f"duration must be > 0 s (got {duration})")
+            raise InputError(f"duration must be > 0 s (got {duration})")
         samples = sample_times(duration, dt)
     m = int(samples)
     if m < 1:
-        raise ValueError(f"a run needs at least one sample (got {m})")
+        raise InputError(f"a run needs at least one sample (got {m})")
     exp = experiment if experiment is not None else Excitation()
     k, params = plant.k, plant.params
     n = plant.n
@@ -209,7 +210,7 @@ def run_sampled(plant, dt: float, duration: float, controller=None,
     if exp.centering:
         s = params.sensors
         if s.pot_gain == 0:
-            raise ValueError("centering needs a potentiometer gain (sensors.pot_gain = 0)")
+            raise InputError("centering needs a potentiometer gain (sensors.pot_gain = 0)")
         # -centering * (pot - pot_offset) / pot_gain: the angle read from the pot
         fb[0] = -exp.centering / s.pot_gain
         fb[nz] = exp.centering * s.pot_offset / s.pot_gain

@@ -18,6 +18,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ..errors import InputError
 from ..linear import _check_q0 as _q0  # one place validates a configuration
 from ..model.compile import NumericModel
 from ..model.damping import modal_damping  # re-exported: fsms.simulate.modal_damping
@@ -58,7 +59,7 @@ class BaseMotion:
         for name in ("slew", "radial"):
             v = getattr(self, name)
             if v is not None and not isinstance(v, Signal):
-                raise ValueError(f"BaseMotion.{name} must be a Signal (got {type(v).__name__})")
+                raise InputError(f"BaseMotion.{name} must be a Signal (got {type(v).__name__})")
 
     @property
     def moving(self) -> bool:
@@ -78,9 +79,9 @@ def spin_up(rate: float, ramp_time: float, until: float) -> Signal:
     """
     w, T, t_end = (float(v) for v in (rate, ramp_time, until))
     if not all(math.isfinite(v) for v in (w, T, t_end)):
-        raise ValueError("spin_up: rate, ramp_time and until must be finite")
+        raise InputError("spin_up: rate, ramp_time and until must be finite")
     if T <= 0:
-        raise ValueError(f"spin_up: ramp_time must be > 0 s (got {T:g})")
+        raise InputError(f"spin_up: ramp_time must be > 0 s (got {T:g})")
     # one cubic piece each (c3, c2, c1, c0 in powers of t - start); outside its interval a
     # piece holds its end value with zero rate, so the sum is the whole profile
     terms = [(ks.PPOLY, (1.0, 0.0, T, 0.0, 0.5 * w / T, 0.0, 0.0))]
@@ -195,7 +196,7 @@ def tip_impulse(model: NumericModel, impulse: float, *, q0=None,
     """
     J = float(impulse)
     if not math.isfinite(J):
-        raise ValueError(f"impulse must be finite (got {impulse!r})")
+        raise InputError(f"impulse must be finite (got {impulse!r})")
     q = _q0(model, q0)
     g = tip_gradient(model, q)
     free = _free_set(model, joints)
@@ -215,7 +216,7 @@ def tip_deflection(model: NumericModel, deflection: float, *, q0=None) -> np.nda
     """
     d = float(deflection)
     if not math.isfinite(d):
-        raise ValueError(f"deflection must be finite (got {deflection!r})")
+        raise InputError(f"deflection must be finite (got {deflection!r})")
     q = _q0(model, q0)
     nl = model.n_links
     g = tip_gradient(model, q)[nl:]

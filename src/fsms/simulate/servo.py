@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from ..errors import InputError
 from ..model.compile import NumericModel
 from .result import SimulationResult
 from .sampled import Excitation, run_sampled
@@ -28,17 +29,17 @@ def simulate_servo(model: NumericModel, duration: float, va: Signal | float | No
     from .plant import VirtualPlant
 
     if model.params.servo is None:
-        raise ValueError("joint mode 'servo' needs a [servo] section in the rig file")
+        raise InputError("joint mode 'servo' needs a [servo] section in the rig file")
     if not (duration > 0 and np.isfinite(duration)):
-        raise ValueError(f"duration must be > 0 s (got {duration})")
+        raise InputError(f"duration must be > 0 s (got {duration})")
     if not (dt > 0 and np.isfinite(dt)):
-        raise ValueError(f"dt must be > 0 s (got {dt})")
+        raise InputError(f"dt must be > 0 s (got {dt})")
     n = model.n
     vp = VirtualPlant(model.params, model, substep_hz=substep_hz)
     if x0 is not None:
         x0 = np.asarray(x0, float)
         if x0.shape != (2 * n,) or not np.all(np.isfinite(x0)):
-            raise ValueError(f"x0 must be {2 * n} finite numbers")
+            raise InputError(f"x0 must be {2 * n} finite numbers")
         vp.reset(x0[:n])
         vp.x[n:2 * n] = x0[n:]
     elif q0 is not None:

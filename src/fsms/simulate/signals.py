@@ -20,6 +20,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ..errors import InputError
 from . import _signals as ks
 
 __all__ = ["Signal", "constant", "random_signal", "rest_to_rest", "sweep", "table"]
@@ -34,16 +35,16 @@ def _finite(name: str, value: float) -> float:
     try:
         v = float(value)
     except (TypeError, ValueError):
-        raise ValueError(f"{name} must be a number (got {value!r})") from None
+        raise InputError(f"{name} must be a number (got {value!r})") from None
     if not math.isfinite(v):
-        raise ValueError(f"{name} must be finite (got {v})")
+        raise InputError(f"{name} must be finite (got {v})")
     return v
 
 
 def _positive(name: str, value: float) -> float:
     v = _finite(name, value)
     if v <= 0:
-        raise ValueError(f"{name} must be > 0 (got {v:g})")
+        raise InputError(f"{name} must be > 0 (got {v:g})")
     return v
 
 
@@ -160,19 +161,19 @@ def _times_values(t, values, name: str) -> tuple[np.ndarray, np.ndarray]:
     ts = np.asarray(t, dtype=float).ravel()
     vs = np.asarray(values, dtype=float).ravel()
     if ts.size != vs.size:
-        raise ValueError(f"{name}: times and values have different lengths "
+        raise InputError(f"{name}: times and values have different lengths "
                          f"({ts.size} and {vs.size})")
     if ts.size == 0:
-        raise ValueError(f"{name}: no samples")
+        raise InputError(f"{name}: no samples")
     if not np.all(np.isfinite(ts)):
-        raise ValueError(f"{name}: times must be finite")
+        raise InputError(f"{name}: times must be finite")
     bad = np.flatnonzero(~np.isfinite(vs))
     if bad.size:
-        raise ValueError(f"{name}: value {bad[0]} (t = {ts[bad[0]]:g} s) is not finite")
+        raise InputError(f"{name}: value {bad[0]} (t = {ts[bad[0]]:g} s) is not finite")
     dec = np.flatnonzero(np.diff(ts) <= 0)
     if dec.size:
         i = dec[0] + 1
-        raise ValueError(f"{name}: times must increase strictly; sample {i} has t = "
+        raise InputError(f"{name}: times must increase strictly; sample {i} has t = "
                          f"{ts[i]:g} s after {ts[i - 1]:g} s")
     return ts, vs
 
@@ -183,13 +184,13 @@ def table(t, values, interp: str = "zoh") -> Signal:
     first and second derivatives; use it for prescribed motion).  Outside the samples the
     first / last value is held."""
     if interp not in INTERPOLATIONS:
-        raise ValueError(f"interp must be one of {', '.join(INTERPOLATIONS)} (got {interp!r})")
+        raise InputError(f"interp must be one of {', '.join(INTERPOLATIONS)} (got {interp!r})")
     ts, vs = _times_values(t, values, "table")
     m = ts.size
     if interp == "zoh":
         return Signal(((ks.ZOH, tuple([float(m), *ts, *vs])),))
     if m < 2:
-        raise ValueError(f"table: {interp} interpolation needs at least 2 samples")
+        raise InputError(f"table: {interp} interpolation needs at least 2 samples")
     if interp == "linear":
         return Signal(((ks.LINEAR, tuple([float(m), *ts, *vs])),))
     from scipy.interpolate import CubicSpline
@@ -207,7 +208,7 @@ def rest_to_rest(distance: float, duration: float, start: float = 0.0, *,
     (s = tau - sin(2 pi tau) / (2 pi)); both start and end with zero rate and acceleration.
     """
     if profile not in PROFILES:
-        raise ValueError(f"profile must be one of {', '.join(PROFILES)} (got {profile!r})")
+        raise InputError(f"profile must be one of {', '.join(PROFILES)} (got {profile!r})")
     return Signal(((ks.PROFILE, (_finite("start", start), _positive("duration", duration),
                                  _finite("distance", distance), float(PROFILES[profile]))),))
 
@@ -227,9 +228,9 @@ def sweep(amplitude: float, f0_hz: float, f1_hz: float, duration: float, start: 
     T = _positive("duration", duration)
     ramp = _finite("ramp", ramp)
     if not 0 <= ramp <= T / 2:
-        raise ValueError(f"ramp must be between 0 and duration/2 = {T / 2:g} s (got {ramp:g})")
+        raise InputError(f"ramp must be between 0 and duration/2 = {T / 2:g} s (got {ramp:g})")
     if method not in ("linear", "log"):
-        raise ValueError(f"method must be 'linear' or 'log' (got {method!r})")
+        raise InputError(f"method must be 'linear' or 'log' (got {method!r})")
     code = ks.CHIRP_LOG if method == "log" else ks.CHIRP_LINEAR
     return Signal(((ks.CHIRP, (_finite("start", start), T, amplitude, f0, f1, float(code),
                                ramp, _finite("phase", phase))),))
@@ -252,17 +253,17 @@ def random_signal(rms: float, band_hz: Sequence[float], duration: float, fs: flo
     try:
         lo, hi = (float(v) for v in band_hz)
     except (TypeError, ValueError):
-        raise ValueError(f"band_hz must be two frequencies (f_lo, f_hi) in Hz "
+        raise InputError(f"band_hz must be two frequencies (f_lo, f_hi) in Hz "
                          f"(got {band_hz!r})") from None
     if not (0 <= lo < hi < fs / 2):
-        raise ValueError(f"band_hz must satisfy 0 <= f_lo < f_hi < fs/2 = {fs / 2:g} Hz "
+        raise InputError(f"band_hz must satisfy 0 <= f_lo < f_hi < fs/2 = {fs / 2:g} Hz "
                          f"(got {lo:g}, {hi:g})")
     ramp = _finite("ramp", ramp)
     if not 0 <= ramp <= T / 2:
-        raise ValueError(f"ramp must be between 0 and duration/2 = {T / 2:g} s (got {ramp:g})")
+        raise InputError(f"ramp must be between 0 and duration/2 = {T / 2:g} s (got {ramp:g})")
     n = int(round(T * fs)) + 1
     if n < 8:
-        raise ValueError(f"random_signal: duration * fs gives only {n} samples")
+        raise InputError(f"random_signal: duration * fs gives only {n} samples")
     rng = np.random.default_rng(seed)
     pad = int(fs / max(hi - lo, 1e-9) * 4) + 64  # let the filter settle outside the record
     white = rng.standard_normal(n + 2 * pad)

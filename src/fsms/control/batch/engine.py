@@ -27,6 +27,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ...errors import InputError
 from ...jit import backend as jit
 from .kernels.common import FIT_FLOOR
 from .linear import LANES, run_linear
@@ -103,22 +104,22 @@ def simulate_batch(sys_: BatchSystems, gains, draw=None, *, duration: float = 10
     ``threads``: default :func:`default_threads` (always 1 without numba).
     """
     if engine not in ENGINES:
-        raise ValueError(f"engine must be one of {', '.join(ENGINES)} (got {engine!r})")
+        raise InputError(f"engine must be one of {', '.join(ENGINES)} (got {engine!r})")
     gains = np.ascontiguousarray(np.atleast_1d(np.asarray(gains, float)))
     if np.any(~np.isfinite(gains)) or np.any(gains < 0):
-        raise ValueError("damping gains must be finite and >= 0")
+        raise InputError("damping gains must be finite and >= 0")
     draw = np.zeros(gains.size, np.int64) if draw is None else \
         np.ascontiguousarray(np.asarray(draw, np.int64))
     if draw.shape != gains.shape or (draw.size and (draw.min() < 0
                                                     or draw.max() >= sys_.n_draws)):
-        raise ValueError("draw indices must match the gains and lie in 0..n_draws-1")
+        raise InputError("draw indices must match the gains and lie in 0..n_draws-1")
     if not (dt > 0 and duration > 0):
-        raise ValueError("dt and duration must be > 0")
+        raise InputError("dt and duration must be > 0")
     if int(energy_every) < 1:
-        raise ValueError("energy_every must be >= 1")
+        raise InputError("energy_every must be >= 1")
     threads = default_threads() if threads is None else int(threads)
     if threads < 1:
-        raise ValueError(f"threads must be >= 1 (got {threads})")
+        raise InputError(f"threads must be >= 1 (got {threads})")
     if not jit.available():
         threads = 1  # Python kernels hold the GIL
     lim = batch_limits(limits)

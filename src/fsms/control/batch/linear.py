@@ -47,6 +47,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
+from ...errors import InputError
 from ...jit.modules import cold_functions, compile_notice, load_generated
 from ...linear import LinearModel
 from ...lti import zoh
@@ -74,7 +75,7 @@ class LinearBatch:
 
     def __init__(self, s: BatchSystems):
         if s.M_plant is None or s.M_design is None:
-            raise ValueError("the linear engine needs the mass matrices at home "
+            raise InputError("the linear engine needs the mass matrices at home "
                              "(pack the systems with batch_systems)")
         n, nd = s.model.n, s.n_draws
         S = 2 * n

@@ -7,6 +7,7 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
+from ...errors import InputError
 from ...model.compile import NumericModel
 from ...params import Params
 
@@ -54,7 +55,7 @@ def batch_systems(design: NumericModel, plants: list[Params] | None = None, *,
     from ..laws import locked_modes
 
     if design.n_links != 1:
-        raise ValueError(f"the batch simulator handles 1-link rigs (got {design.n_links} links)")
+        raise InputError(f"the batch simulator handles 1-link rigs (got {design.n_links} links)")
     n = design.n
     qh = np.array([float(q_home)])
     _, phi_c, _ = locked_modes(design, qh)
@@ -66,10 +67,10 @@ def batch_systems(design: NumericModel, plants: list[Params] | None = None, *,
     for pr in plants:
         m = design if pr is design.params else NumericModel(pr, design._ns)
         if m.n != n:
-            raise ValueError("every plant draw must have the design model's structure")
+            raise InputError("every plant draw must have the design model's structure")
         if np.any(np.asarray(m.B)[1:, 0] != 0.0):
             # the kernels drive the beam through the joint's acceleration only
-            raise ValueError(f"the batch simulator needs a model whose joint torque does not "
+            raise InputError(f"the batch simulator needs a model whose joint torque does not "
                              f"act on the beam coordinates directly (rig '{pr.name}', "
                              f"formulation '{pr.model.formulation}' has B_f != 0; use the "
                              "'full' formulation)")
@@ -92,10 +93,10 @@ def batch_limits(limits=None) -> np.ndarray:
     limits = dict(limits or {})
     bad = sorted(set(limits) - set(LIMITS))
     if bad:
-        raise ValueError(f"unknown limit(s) {', '.join(bad)}; expected {', '.join(LIMITS)}")
+        raise InputError(f"unknown limit(s) {', '.join(bad)}; expected {', '.join(LIMITS)}")
     out = np.array([float(limits.get(k, np.inf)) for k in LIMITS])
     if np.any(np.isnan(out)) or np.any(out <= 0):
-        raise ValueError("joint limits must be > 0 (rate rad/s, accel rad/s^2, torque N m)")
+        raise InputError("joint limits must be > 0 (rate rad/s, accel rad/s^2, torque N m)")
     return out
 
 
@@ -110,7 +111,7 @@ def perturbed(params: Params, path: str, factor: float) -> Params:
             link = params.links[j]
             v = getattr(link, parts[2])
         except (ValueError, IndexError, AttributeError):
-            raise ValueError(f"unknown parameter {path!r}") from None
+            raise InputError(f"unknown parameter {path!r}") from None
         links = list(params.links)
         links[j] = replace(link, **{parts[2]: float(v) * factor})
         return replace(params, links=tuple(links))
@@ -118,7 +119,7 @@ def perturbed(params: Params, path: str, factor: float) -> Params:
         sec = getattr(params, parts[0], None)
         if sec is None or not hasattr(sec, parts[1]) or \
                 not isinstance(getattr(sec, parts[1]), (int, float)):
-            raise ValueError(f"unknown parameter {path!r}")
+            raise InputError(f"unknown parameter {path!r}")
         return replace(params, **{parts[0]: replace(sec, **{parts[1]: float(
             getattr(sec, parts[1])) * factor})})
-    raise ValueError(f"unknown parameter {path!r} (use e.g. beam.E or links.0.mass)")
+    raise InputError(f"unknown parameter {path!r} (use e.g. beam.E or links.0.mass)")

@@ -25,17 +25,11 @@ from abc import ABC, abstractmethod
 from collections.abc import Mapping
 from typing import Any
 
+from ...errors import DAQConfigError, DAQError
+
 __all__ = ["BACKENDS", "DAQ", "DAQConfigError", "DAQError", "make_daq"]
 
 BACKENDS = ("virtual", "nidaqmx")
-
-
-class DAQError(RuntimeError):
-    """The device or driver failed during a run (the loop stops with this as the reason)."""
-
-
-class DAQConfigError(ValueError):
-    """Unknown back end, bad configuration, missing driver or device (exit 2, one line)."""
 
 
 class DAQ(ABC):

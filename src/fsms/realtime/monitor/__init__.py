@@ -26,6 +26,8 @@ from urllib.parse import parse_qs, urlparse
 
 import numpy as np
 
+from ...errors import InputError
+
 __all__ = ["MonitorOptions", "MonitorServer", "check_monitor"]
 
 PLOTTED = ("q_f", "q_r1", "Va", "period", "compute", "lateness", "state")
@@ -48,12 +50,12 @@ def check_monitor(opts: MonitorOptions) -> None:
         ipaddress.ip_address(opts.host)
     except ValueError:
         if opts.host != "localhost":
-            raise ValueError(f"--monitor-host must be an IP address (got {opts.host!r})") \
+            raise InputError(f"--monitor-host must be an IP address (got {opts.host!r})") \
                 from None
     if not (isinstance(opts.port, int) and 0 <= opts.port <= 65535):
-        raise ValueError(f"--monitor-port must be 0..65535 (got {opts.port!r})")
+        raise InputError(f"--monitor-port must be 0..65535 (got {opts.port!r})")
     if not (opts.window_s > 0 and opts.points_hz > 0 and opts.linger_s >= 0):
-        raise ValueError("monitor window, points rate and linger must be positive")
+        raise InputError("monitor window, points rate and linger must be positive")
 
 
 class _Server(ThreadingHTTPServer):
@@ -87,7 +89,7 @@ class MonitorServer:
         try:
             self.httpd = _Server((opts.host, opts.port), handler)
         except OSError as exc:
-            raise ValueError(f"--monitor: cannot listen on {opts.host}:{opts.port} "
+            raise InputError(f"--monitor: cannot listen on {opts.host}:{opts.port} "
                              f"({exc.strerror or exc})") from None
         self.port = self.httpd.server_address[1]
         self._thread: threading.Thread | None = None

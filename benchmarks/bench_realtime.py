@@ -183,7 +183,7 @@ def offline_zeta(ctrl, rate: float, duration: float, t_tap: float, impulse: floa
     """The same controller against the same VirtualPlant, ideal timing, in-process: sample
     at k T, the command takes effect ``delay`` later (the loop's median read-to-write)."""
     from fsms import load_params
-    from fsms.realtime.estimate import Estimator, tip_per_strain
+    from fsms.realtime.conditioning import Estimator, tip_per_strain
     from fsms.realtime.experiments import decay_damping
     from fsms.sensors import adc
     from fsms.simulate.plant import VirtualPlant

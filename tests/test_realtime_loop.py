@@ -255,11 +255,11 @@ def test_a_start_up_stall_does_not_refuse_the_run(tmp_path):
 
 
 def test_refusal_names_the_cause():
-    from fsms.realtime.loop import _refusal
+    from fsms.realtime.cycle import refusal
 
-    slow = _refusal(1000.0, 1e-3, 900e-6, 1e-6, 3)
+    slow = refusal(1000.0, 1e-3, 900e-6, 1e-6, 3)
     assert "cannot hold 1000 Hz" in slow and "try at most about 700 Hz" in slow
-    busy = _refusal(1000.0, 1e-3, 50e-6, 3e-3, 3)
+    busy = refusal(1000.0, 1e-3, 50e-6, 3e-3, 3)
     assert "kept waiting by other load" in busy and "try at most" not in busy
 
 

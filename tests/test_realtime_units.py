@@ -16,9 +16,9 @@ from scipy.integrate import solve_ivp
 
 from fsms import load_params
 from fsms.actuators import joint_additions, servo_derivatives, servo_state_names
+from fsms.realtime.conditioning import Estimator
 from fsms.realtime.daq import DAQConfigError
 from fsms.realtime.daq.virtual import Fault, VirtualDAQ, parse_fault
-from fsms.realtime.estimate import Estimator
 from fsms.realtime.experiments import NoiseExcitation, decay_damping, make_experiment
 from fsms.realtime.laws import (
     StrainFeedback,

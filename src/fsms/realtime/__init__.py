@@ -1,8 +1,10 @@
 """Real-time digital control of an FSMS rig (the paper's DACS, section 5).
 
 Run
-    :func:`run` (the loop in its own process, supervised: watchdog, Ctrl-C, monitor) ->
-    :class:`RunResult`; :class:`RealtimeSettings` (SCHED_FIFO, CPU pinning, mlockall).
+    :func:`run` (:mod:`~fsms.realtime.supervisor`: the loop of :mod:`~fsms.realtime.cycle`
+    in its own process, supervised: watchdog, Ctrl-C, monitor) -> :class:`RunResult`;
+    :class:`RealtimeSettings` (:mod:`~fsms.realtime.rtos`: SCHED_FIFO, CPU pinning,
+    mlockall).
 DAQ back ends
     :class:`DAQ`, :func:`make_daq`, ``virtual`` (:class:`VirtualDAQ` on a
     :class:`VirtualPlant` in a separate process; :class:`Fault` injection) and ``nidaqmx``
@@ -22,12 +24,14 @@ See ``docs/realtime.md`` for running on hardware.
 from .daq import BACKENDS, DAQ, DAQConfigError, DAQError, make_daq
 from .daq.nidaqmx import NIDAQ
 from .daq.virtual import Fault, VirtualDAQ, VirtualPlant, parse_fault
-from .experiments import DecayTest, Experiment, NoiseExcitation, fig89
+from .experiments import DecayTest, Experiment, NoiseExcitation
 from .laws import LAWS, builtin_controller
 from .log import LogData, read_log, repair_log
-from .loop import RealtimeSettings, RunResult, run
+from .procedures import fig89
 from .replay import plot_log
+from .rtos import RealtimeSettings
 from .safety import Limits
+from .supervisor import RunResult, run
 
 __all__ = [
     "BACKENDS",

@@ -12,6 +12,17 @@ from pathlib import Path
 from typing import Any
 
 from ..errors import InputError
+from ..model.compile import build_model
+from ..params import load_params
+from .daq import BACKENDS
+from .daq.virtual import parse_fault
+from .experiments import make_experiment
+from .laws import builtin_controller, load_controller_file
+from .log import read_log
+from .monitor import MonitorOptions
+from .replay import log_summary, plot_log
+from .rtos import RealtimeSettings
+from .supervisor import run, validate_rate
 
 if sys.version_info >= (3, 11):
     import tomllib
@@ -53,25 +64,16 @@ def rt_run(*, backend: str = "virtual", rig: str = "unitau", controller: str | N
            realtime: str = "auto", seed: int | None = None,
            on_event: Callable | None = None, on_progress: Callable | None = None,
            on_start: Callable | None = None):
-    """``fsms rt run``: validate everything, then :func:`fsms.realtime.loop.run`."""
-    from ..params import load_params
-    from .daq import BACKENDS
-    from .daq.virtual import parse_fault
-    from .experiments import make_experiment
-    from .laws import builtin_controller, load_controller_file
-    from .loop import RealtimeSettings, _validate_rate, run
-
+    """``fsms rt run``: validate everything, then :func:`fsms.realtime.supervisor.run`."""
     if backend not in BACKENDS:
         raise InputError(f"--backend: unknown DAQ back end {backend!r}; expected one of "
                          f"{', '.join(BACKENDS)}")
-    _validate_rate(rate, duration)
+    validate_rate(rate, duration)
     dt = 1.0 / rate
     params = load_params(rig)
     exp_options: dict[str, Any] = {}
 
     def model():
-        from ..model.compile import build_model
-
         return build_model(params)
 
     if controller is not None:
@@ -95,8 +97,6 @@ def rt_run(*, backend: str = "virtual", rig: str = "unitau", controller: str | N
     exp = make_experiment(exp_name, exp_options if exp_name else {}, seed=seed)
     mon = None
     if monitor:
-        from .monitor import MonitorOptions
-
         mon = MonitorOptions(host=monitor_host, port=monitor_port)
     return run(backend=backend, rig=params, controller=ctrl, rate_hz=rate, duration=duration,
                log=log, experiment=exp, daq_config=cfg, faults=fault_list,
@@ -108,9 +108,6 @@ def rt_run(*, backend: str = "virtual", rig: str = "unitau", controller: str | N
 
 def rt_replay(log: str | Path, out: str | Path | None = None) -> dict[str, Any]:
     """``fsms rt replay``: plot a run log (PNG next to it by default); its summary."""
-    from .log import read_log
-    from .replay import log_summary, plot_log
-
     p = Path(log)
     if not p.is_file():
         raise InputError(f"LOG: file not found: {p}")

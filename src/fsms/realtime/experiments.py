@@ -15,8 +15,8 @@ command, whether the controller's command is applied, and when to tap the beam:
 ``decay`` (:class:`DecayTest`)
     impulse-decay test (Figs. 8-9): the rig at rest, one tap of ``impulse`` N s on the
     beam tip at ``t_tap`` s, then the free (``--law off``) or controlled decay.  The log
-    feeds ``fsms damping LOG --signal q_f`` directly.  :func:`fig89` runs it twice,
-    controller off and on.
+    feeds ``fsms damping LOG --signal q_f`` directly.  :func:`fsms.realtime.procedures.fig89`
+    runs it twice, controller off and on.
 """
 
 from __future__ import annotations
@@ -30,7 +30,7 @@ import numpy as np
 from ..errors import InputError
 
 __all__ = ["EXPERIMENTS", "DecayTest", "Experiment", "NoiseExcitation", "decay_damping",
-           "fig89", "make_experiment", "noise_modes"]
+           "make_experiment", "noise_modes"]
 
 EXPERIMENTS = ("none", "noise", "decay")
 
@@ -240,26 +240,4 @@ def noise_modes(log, input: str = "Va", output: str = "gauge", fmax: float = 60.
             out.append(float(f[i] + d * (f[1] - f[0])))
         else:
             out.append(float(f[i]))
-    return out
-
-
-def fig89(log_off, log_on, *, gain: float = 0.3, law: str = "strain", duration: float = 12.0,
-          rate_hz: float = 1000.0, impulse: float = 0.15, rig: str = "unitau",
-          **run_options) -> dict[str, Any]:
-    """The paper's Figs. 8-9 on a rig: two impulse-decay runs, controller off then on.
-
-    Returns both run results and the damping ratios ``zeta_off``/``zeta_on`` (quick
-    log-decrement estimate of ``q_f``; ``fsms damping LOG --signal q_f`` for the full one).
-    """
-    from .laws import builtin_controller
-    from .loop import run
-
-    out = {}
-    for key, path, ctl_law in (("off", log_off, "off"), ("on", log_on, law)):
-        ctrl = builtin_controller(ctl_law, None if ctl_law == "off" else gain, 1.0 / rate_hz)
-        res = run(rig=rig, controller=ctrl, rate_hz=rate_hz, duration=duration, log=path,
-                  experiment=DecayTest(impulse=impulse), **run_options)
-        out[key] = res
-        out[f"zeta_{key}"] = res.analysis.get("zeta")
-        out[f"f_{key}_hz"] = res.analysis.get("f_hz")
     return out

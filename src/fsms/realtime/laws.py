@@ -47,6 +47,7 @@ from pathlib import Path
 from typing import Any
 
 from ..control.base import Controller, ZeroController
+from ..control.laws import CouplingDamping
 from ..errors import InputError
 
 if sys.version_info >= (3, 11):
@@ -129,8 +130,6 @@ def builtin_controller(law: str, gain: float | None, dt: float, *, model=None,
     if law == "off":
         return ZeroController(dt)
     if law == "coupling":
-        from ..control.laws import CouplingDamping
-
         bad = [k for k in options if k not in _COUPLING_OPTIONS]
         if bad:
             raise InputError(f"law 'coupling': unknown option(s) {', '.join(bad)}")

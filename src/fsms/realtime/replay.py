@@ -7,6 +7,7 @@ from typing import Any
 
 import numpy as np
 
+from .._figures import subplots
 from ..errors import InputError
 from .log import LogData, read_log
 
@@ -32,8 +33,6 @@ def log_summary(log: LogData) -> dict[str, Any]:
 
 def plot_log(log: LogData | str | Path, out: str | Path, *, title: str | None = None) -> Path:
     """Four stacked plots of a run (PNG): q_f [mm], q_r1 [rad], Va [V], timing [µs]."""
-    from .._figures import subplots
-
     if not isinstance(log, LogData):
         log = read_log(log)
     t = log.t

@@ -45,7 +45,8 @@ import math
 from collections.abc import Mapping
 from typing import Any
 
-from . import DAQ, DAQConfigError, DAQError
+from ...errors import DAQConfigError, DAQError
+from .base import DAQ
 
 __all__ = ["NIDAQ", "parse_ni_config"]
 

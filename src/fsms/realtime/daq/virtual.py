@@ -35,23 +35,30 @@ shared-memory mailbox (samples):
 
 from __future__ import annotations
 
+import gc
 import math
 import os
 import re
+import signal
 import struct
 import time
 from collections import deque
 from collections.abc import Mapping
 from dataclasses import dataclass
+from multiprocessing import shared_memory
+from multiprocessing.connection import wait
 from typing import Any
 
 import numpy as np
 
+from ...errors import DAQConfigError, DAQError
 from ...jit.backend import backend as _jit_backend
+from ...params import load_params
 from ...rig.adc import lsb as _lsb
 from ...rig.adc import quantize as _adc
 from ...simulate.plant import SENSORS, VirtualPlant
-from . import DAQ, DAQConfigError, DAQError
+from ..rtos import mp_context, parent_death_signal, realtime_setup
+from .base import DAQ
 
 __all__ = ["FAULT_KINDS", "Fault", "VirtualDAQ", "VirtualPlant", "parse_fault"]
 
@@ -180,29 +187,18 @@ _OPTIONS = {
 def _serve(plant: VirtualPlant, loop_conn, sup_conn, mailbox, opts: dict,
            rt: dict | None, parent_ends=(), parent_pid: int | None = None) -> None:
     """Main of the plant process."""
-    import signal
-
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C is the supervisor's business
     for c in parent_ends:  # copies inherited through fork: without closing them the
         try:               # pipes never report the supervisor's death
             c.close()
         except OSError:
             pass
-    try:  # die with the supervisor (Linux)
-        import ctypes
-
-        ctypes.CDLL(None).prctl(1, signal.SIGKILL, 0, 0, 0)  # PR_SET_PDEATHSIG
-    except Exception:  # noqa: BLE001
-        pass
-    from ..loop import realtime_setup
-
+    parent_death_signal(signal.SIGKILL)  # die with the supervisor (Linux)
     try:
         report = realtime_setup(rt, name="fsms-rt-plant")
     except RuntimeError as exc:
         report = {"error": str(exc)}
     sup_conn.send(("rt", report))
-    import gc
-
     gc.collect()  # a full collection of the heap inherited through fork takes ~6 ms:
     gc.freeze()   # keep it out of the way of the replies (steady state allocates only
     gc.disable()  # short-lived objects that reference counting frees)
@@ -268,8 +264,6 @@ def _serve(plant: VirtualPlant, loop_conn, sup_conn, mailbox, opts: dict,
         mb[_MB_TRUTH] = tr[0]
         mb[_MB_TRUTH + 1] = tr[plant.n]
         mb[_MB_ID] = ident  # last: the client waits for it
-
-    from multiprocessing.connection import wait
 
     conns = [c for c in (loop_conn, sup_conn) if c is not None]
     running = True
@@ -349,8 +343,6 @@ class VirtualDAQ(DAQ):
 
     def __init__(self, rig, options: Mapping[str, Any] | None = None, *,
                  rate_hz: float = 1000.0, faults=(), seed: int | None = None):
-        from ...params import load_params
-
         options = dict(options or {})
         problems = [f"unknown key 'virtual.{k}'" for k in options if k not in _OPTIONS]
         opts = {k: v[0] for k, v in _OPTIONS.items()}
@@ -396,10 +388,6 @@ class VirtualDAQ(DAQ):
 
     # -- supervisor side -----------------------------------------------------------
     def prepare(self, rt: dict | None = None) -> None:
-        from multiprocessing import shared_memory
-
-        from ..loop import mp_context
-
         if self._proc is not None:
             return
         try:
@@ -435,6 +423,16 @@ class VirtualDAQ(DAQ):
             if "error" in data:
                 self.shutdown()
                 raise DAQConfigError(f"virtual rig: {data['error']}")
+
+    @property
+    def model(self):
+        """The compiled model of the simulated rig (after :meth:`prepare`; else None)."""
+        return self._plant.model if self._plant is not None else None
+
+    @property
+    def helper_pid(self) -> int | None:
+        """Process id of the plant process (after :meth:`prepare`; else None)."""
+        return self._proc.pid if self._proc is not None else None
 
     def emergency_zero(self) -> dict[str, float] | None:
         if self._proc is None or not self._proc.is_alive():

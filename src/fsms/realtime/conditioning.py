@@ -1,4 +1,4 @@
-"""Signals the loop estimates from the raw sensor voltages each cycle.
+"""Signal conditioning: what the loop estimates from the raw sensor voltages each cycle.
 
 * ``q_r1`` (rad) = (pot - pot_offset) / pot_gain, or from the encoder when there is one;
 * ``qd_r1`` (rad/s): the joint angle differentiated through a first-order low-pass at
@@ -15,6 +15,9 @@ from __future__ import annotations
 import math
 from collections.abc import Mapping
 
+import numpy as np
+
+from ..linear import modes
 from ..rig.sensors import gauge_strain, pot_angle
 
 __all__ = ["Estimator", "tip_per_strain"]
@@ -22,10 +25,6 @@ __all__ = ["Estimator", "tip_per_strain"]
 
 def tip_per_strain(model) -> float:
     """Tip displacement (m) per unit strain at the gauge in the first locked beam mode."""
-    import numpy as np
-
-    from ..linear import modes
-
     md = modes(model, joints="locked")
     shape = np.zeros(model.n)
     shape[model.n_links:] = md.shapes[:, 0]

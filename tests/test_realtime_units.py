@@ -14,7 +14,7 @@ import numpy as np
 import pytest
 from scipy.integrate import solve_ivp
 
-from fsms import load_params
+from fsms import build_model, load_params
 from fsms.actuators import joint_additions, servo_derivatives, servo_state_names
 from fsms.realtime.conditioning import Estimator
 from fsms.realtime.daq import DAQConfigError
@@ -131,6 +131,37 @@ def test_plant_step_interface_and_no_servo(rig, plant):
         VirtualPlant(load_params("table1"))
     with pytest.raises(DAQConfigError, match="no \\[servo\\]"):  # the board says so too
         VirtualDAQ(load_params("table1")).prepare()
+
+
+def test_virtual_daq_accessors_name_the_plant_and_its_process(rig):
+    """The public accessors the supervisor reads (no private attributes across modules)."""
+    daq = VirtualDAQ(rig)
+    assert daq.model is None and daq.helper_pid is None  # nothing built before prepare()
+    daq.prepare()
+    try:
+        assert daq.model is not None and daq.model.n == build_model(rig).n
+        assert daq.helper_pid > 0 and daq.helper_pid != os.getpid()
+        os.kill(daq.helper_pid, 0)  # the plant process is alive
+    finally:
+        daq.shutdown()
+
+
+def test_rtos_is_a_leaf():
+    """The OS helpers import nothing from fsms but its errors (the DAQ back ends and the
+    loop both need them: the former import cycle daq <-> loop)."""
+    import ast
+    from pathlib import Path
+
+    import fsms.realtime.rtos as rtos
+
+    tree = ast.parse(Path(rtos.__file__).read_text(encoding="utf-8"))
+    relative = {("." * n.level) + (n.module or "") for n in ast.walk(tree)
+                if isinstance(n, ast.ImportFrom) and n.level}
+    absolute = {a.name for n in ast.walk(tree) if isinstance(n, ast.Import) for a in n.names}
+    absolute |= {n.module for n in ast.walk(tree)
+                 if isinstance(n, ast.ImportFrom) and not n.level}
+    assert relative == {"..errors"}
+    assert not any(m.startswith("fsms") for m in absolute)
 
 
 # ---------------------------------------------------------------- faults, safety

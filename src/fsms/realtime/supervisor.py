@@ -252,30 +252,9 @@ def run(*, backend: str = "virtual", rig: Any = "unitau", controller=None,
         loop_conn.close()
 
         # ---------------- dry run: refuse before any output is driven
-        rt_report, pre = {}, None
-        limit = time.monotonic() + 60.0 + preflight
         early = _Interrupt(ctl).__enter__()  # Ctrl-C now: abort before anything moves
-        while pre is None:
-            if ctl[C_STOP]:
-                raise KeyboardInterrupt("interrupted before the run started")
-            if not sup_conn.poll(0.05):
-                if not loop_p.is_alive():
-                    raise RuntimeError("the loop process died during start-up (exit code "
-                                       f"{loop_p.exitcode})")
-                if time.monotonic() > limit:
-                    raise RuntimeError("the loop process did not finish its dry run")
-                continue
-            kind, data = sup_conn.recv()
-            if kind == "rt":
-                rt_report = data
-            elif kind == "preflight":
-                pre = data
-            elif kind in ("refused", "failed"):
-                loop_p.join(5)
-                msg = data["reason"] if kind == "refused" else data
-                raise InputError(msg)
-            elif kind == "stopped":
-                raise RuntimeError(data.get("reason", "loop stopped"))
+        rt_report, pre = _await_dry_run(ctl, sup_conn, loop_p,
+                                        time.monotonic() + 60.0 + preflight)
 
         if ctl[C_STOP]:
             raise KeyboardInterrupt("interrupted before the run started")
@@ -316,74 +295,11 @@ def run(*, backend: str = "virtual", rig: Any = "unitau", controller=None,
                       "monitor_url": monitor_srv.url if monitor_srv else None})
 
         # ---------------- supervise
-        events: list[dict] = []
-        stopped = None
-        watchdog_at = None
-        last_progress = 0.0
         with _Interrupt(ctl):
-            while True:
-                if sup_conn.poll(0.01):
-                    try:
-                        kind, data = sup_conn.recv()
-                    except (EOFError, OSError):
-                        kind, data = "eof", None
-                    if kind == "event":
-                        events.append(data)
-                        _send(log_sup, ("event", data))
-                        if monitor_srv:
-                            monitor_srv.event(data)
-                        if on_event:
-                            on_event(data)
-                    elif kind == "stopped":
-                        stopped = data
-                    elif kind == "eof":
-                        pass
-                if stopped is not None or not loop_p.is_alive():
-                    break
-                now_ns = time.monotonic_ns()
-                last = ctl[C_LAST_NS]
-                if ctl[C_STATE] in (S_RUNNING, S_STOPPING) and last and \
-                        now_ns - last > limits.watchdog * 1e9:
-                    if watchdog_at is None:
-                        watchdog_at = time.monotonic()
-                        stall = (now_ns - last) * 1e-9
-                        ev = {"t": None, "kind": "watchdog", "stalled_s": stall}
-                        events.append(ev)
-                        _send(log_sup, ("event", ev))
-                        if ctl[C_STOP] == 0:
-                            ctl[C_STOP] = 3
-                    elif time.monotonic() - watchdog_at > limits.ramp_time + 1.0:
-                        loop_p.kill()  # it does not answer: kill it, zero the outputs below
-                        stopped = {"reason": f"watchdog: loop stalled for more than "
-                                             f"{limits.watchdog:g} s and was killed"}
-                        break
-                elif watchdog_at is not None and last and now_ns - last < limits.watchdog * 1e9:
-                    watchdog_at = None
-                if not logger_p.is_alive() and ctl[C_STOP] == 0:
-                    ctl[C_STOP] = 5
-                if monitor_srv and monitor_srv.stop_requested and ctl[C_STOP] == 0:
-                    ctl[C_STOP] = 2
-                if on_progress and time.monotonic() - last_progress > 0.25:
-                    last_progress = time.monotonic()
-                    on_progress(ctl[C_HEART] / rate_hz, duration)
-            loop_p.join(5.0)
-            if loop_p.is_alive():
-                loop_p.kill()
-                loop_p.join(2.0)
-            if stopped is None:
-                code = loop_p.exitcode
-                why = (f"loop process killed by signal {signal.Signals(-code).name}"
-                       if code is not None and code < 0 else
-                       f"loop process exited (code {code}) without stopping")
-                stopped = {"reason": why}
-            while sup_conn.poll(0):  # late events
-                try:
-                    kind, data = sup_conn.recv()
-                except (EOFError, OSError):
-                    break
-                if kind == "event":
-                    events.append(data)
-                    _send(log_sup, ("event", data))
+            stopped, events = _watch(ctl, sup_conn, log_sup, loop_p, logger_p, limits,
+                                     monitor_srv, on_event, on_progress, rate_hz, duration)
+            stopped = _join_loop(loop_p, stopped)
+            _late_events(sup_conn, log_sup, events)
             reason = stopped.get("reason") or "stopped"
             # outputs to zero whatever happened in the loop process
             final = daq.emergency_zero()
@@ -393,37 +309,8 @@ def run(*, backend: str = "virtual", rig: Any = "unitau", controller=None,
             extra = {"stop_reason": reason, "outputs_at_stop": final,
                      "zeroed_by_loop": stopped.get("zeroed_by_loop", False),
                      "plant": daq.status() if hasattr(daq, "status") else None}
-            summary = {}
-            if logger_p.is_alive() and _send(log_sup, ("finish", reason, extra)):
-                try:
-                    if log_sup.poll(60.0):
-                        kind, data = log_sup.recv()
-                        summary = data if kind == "done" else {"logger_error": data}
-                except (EOFError, OSError):
-                    pass
-                logger_p.join(10.0)
-            if not summary:  # the logger died: cut the file to its flushed samples
-                logger_p.join(5.0)
-                try:
-                    repair_log(log_path, reason)
-                    data = read_log(log_path)
-                    summary = timing_summary(data["period"], data["compute"],
-                                             data["lateness"], data["overrun"], rate_hz,
-                                             data.samples.get("missed"))
-                    summary.update(samples=int(data.t.size), **extra)
-                except (OSError, ValueError, KeyError):
-                    summary = dict(extra)
-        analysis = {}
-        try:
-            data = read_log(log_path)
-            analysis = experiment.analyse(data) if data.t.size else {}
-            if analysis:
-                import h5py  # lazy: heavy, and only when the experiment has an analysis
-
-                with h5py.File(log_path, "r+") as fh:
-                    fh.attrs["analysis"] = _json(analysis)
-        except Exception as exc:  # noqa: BLE001 - the run itself is over and logged
-            analysis = {"error": f"{type(exc).__name__}: {exc}"}
+            summary = _close_log(log_sup, logger_p, log_path, reason, extra, rate_hz)
+        analysis = _analyse(log_path, experiment)
         if monitor_srv:
             monitor_srv.finish(reason)
         return RunResult(log=log_path, samples=int(summary.get("samples", 0)),
@@ -460,6 +347,168 @@ def run(*, backend: str = "virtual", rig: Any = "unitau", controller=None,
             except OSError:
                 pass
         release_lock(lock)
+
+
+def _await_dry_run(ctl, sup_conn, loop_p, limit: float) -> tuple[dict, dict]:
+    """Wait (until ``limit``, monotonic s) for the loop's dry run to pass: the loop's
+    real-time report and the dry run's timing.  A refused rate or a failed device is an
+    :class:`InputError` (one line); Ctrl-C a ``KeyboardInterrupt``."""
+    rt_report, pre = {}, None
+    while pre is None:
+        if ctl[C_STOP]:
+            raise KeyboardInterrupt("interrupted before the run started")
+        if not sup_conn.poll(0.05):
+            if not loop_p.is_alive():
+                raise RuntimeError("the loop process died during start-up (exit code "
+                                   f"{loop_p.exitcode})")
+            if time.monotonic() > limit:
+                raise RuntimeError("the loop process did not finish its dry run")
+            continue
+        kind, data = sup_conn.recv()
+        if kind == "rt":
+            rt_report = data
+        elif kind == "preflight":
+            pre = data
+        elif kind in ("refused", "failed"):
+            loop_p.join(5)
+            msg = data["reason"] if kind == "refused" else data
+            raise InputError(msg)
+        elif kind == "stopped":
+            raise RuntimeError(data.get("reason", "loop stopped"))
+    return rt_report, pre
+
+
+def _watch(ctl, sup_conn, log_sup, loop_p, logger_p, limits, monitor_srv, on_event,
+           on_progress, rate_hz: float, duration: float) -> tuple[dict | None, list[dict]]:
+    """Watch the running loop until it says it stopped, dies, or the watchdog kills it.
+
+    Forwards the loop's events (log, monitor, ``on_event``); turns a stalled heartbeat
+    (``limits.watchdog`` s) into a stop request and, when the loop still does not answer
+    after the stop ramp's time, kills it; a dead logger and the monitor's stop button into
+    stop requests.  Returns the loop's ``stopped`` message (None: it died without one) and
+    the events."""
+    events: list[dict] = []
+    stopped = None
+    watchdog_at = None
+    last_progress = 0.0
+    while True:
+        if sup_conn.poll(0.01):
+            try:
+                kind, data = sup_conn.recv()
+            except (EOFError, OSError):
+                kind, data = "eof", None
+            if kind == "event":
+                events.append(data)
+                _send(log_sup, ("event", data))
+                if monitor_srv:
+                    monitor_srv.event(data)
+                if on_event:
+                    on_event(data)
+            elif kind == "stopped":
+                stopped = data
+            elif kind == "eof":
+                pass
+        if stopped is not None or not loop_p.is_alive():
+            break
+        now_ns = time.monotonic_ns()
+        last = ctl[C_LAST_NS]
+        if ctl[C_STATE] in (S_RUNNING, S_STOPPING) and last and \
+                now_ns - last > limits.watchdog * 1e9:
+            if watchdog_at is None:
+                watchdog_at = time.monotonic()
+                stall = (now_ns - last) * 1e-9
+                ev = {"t": None, "kind": "watchdog", "stalled_s": stall}
+                events.append(ev)
+                _send(log_sup, ("event", ev))
+                if ctl[C_STOP] == 0:
+                    ctl[C_STOP] = 3
+            elif time.monotonic() - watchdog_at > limits.ramp_time + 1.0:
+                loop_p.kill()  # it does not answer: kill it, zero the outputs below
+                stopped = {"reason": f"watchdog: loop stalled for more than "
+                                     f"{limits.watchdog:g} s and was killed"}
+                break
+        elif watchdog_at is not None and last and now_ns - last < limits.watchdog * 1e9:
+            watchdog_at = None
+        if not logger_p.is_alive() and ctl[C_STOP] == 0:
+            ctl[C_STOP] = 5
+        if monitor_srv and monitor_srv.stop_requested and ctl[C_STOP] == 0:
+            ctl[C_STOP] = 2
+        if on_progress and time.monotonic() - last_progress > 0.25:
+            last_progress = time.monotonic()
+            on_progress(ctl[C_HEART] / rate_hz, duration)
+    return stopped, events
+
+
+def _join_loop(loop_p, stopped: dict | None) -> dict:
+    """Wait for the loop process to end (kill it after 5 s); its stop message, or why it
+    ended without one."""
+    loop_p.join(5.0)
+    if loop_p.is_alive():
+        loop_p.kill()
+        loop_p.join(2.0)
+    if stopped is None:
+        code = loop_p.exitcode
+        why = (f"loop process killed by signal {signal.Signals(-code).name}"
+               if code is not None and code < 0 else
+               f"loop process exited (code {code}) without stopping")
+        stopped = {"reason": why}
+    return stopped
+
+
+def _late_events(sup_conn, log_sup, events: list[dict]) -> None:
+    """Events the loop sent after the watch ended: into the log and ``events``."""
+    while sup_conn.poll(0):
+        try:
+            kind, data = sup_conn.recv()
+        except (EOFError, OSError):
+            break
+        if kind == "event":
+            events.append(data)
+            _send(log_sup, ("event", data))
+
+
+def _close_log(log_sup, logger_p, log_path: Path, reason: str, extra: dict,
+               rate_hz: float) -> dict:
+    """Tell the logger to finish the file; its summary.  When the logger died, cut the
+    file to its flushed samples and compute the summary from them."""
+    summary = {}
+    if logger_p.is_alive() and _send(log_sup, ("finish", reason, extra)):
+        try:
+            if log_sup.poll(60.0):
+                kind, data = log_sup.recv()
+                summary = data if kind == "done" else {"logger_error": data}
+        except (EOFError, OSError):
+            pass
+        logger_p.join(10.0)
+    if not summary:  # the logger died: cut the file to its flushed samples
+        logger_p.join(5.0)
+        try:
+            repair_log(log_path, reason)
+            data = read_log(log_path)
+            summary = timing_summary(data["period"], data["compute"],
+                                     data["lateness"], data["overrun"], rate_hz,
+                                     data.samples.get("missed"))
+            summary.update(samples=int(data.t.size), **extra)
+        except (OSError, ValueError, KeyError):
+            summary = dict(extra)
+    return summary
+
+
+def _analyse(log_path: Path, experiment) -> dict:
+    """The experiment's analysis of the finished log, also saved in the log's attributes
+    (an error becomes ``{"error": ...}``: the run itself is over and logged)."""
+    analysis = {}
+    try:
+        data = read_log(log_path)
+        analysis = experiment.analyse(data) if data.t.size else {}
+        if analysis:
+            import h5py  # lazy: heavy, and only when the experiment has an analysis
+
+            with h5py.File(log_path, "r+") as fh:
+                fh.attrs["analysis"] = _json(analysis)
+    except Exception as exc:  # noqa: BLE001 - the run itself is over and logged
+        analysis = {"error": f"{type(exc).__name__}: {exc}"}
+    return analysis
 
 
 def _send(conn, msg) -> bool:

@@ -3,24 +3,40 @@
 Describe a rig (:func:`load_params`), build its model (:func:`build_model`), analyse its
 linear modes (:func:`modes`), and simulate it (``fsms.simulate(model, duration, ...)``,
 :mod:`fsms.simulate`).
+
+``import fsms`` is light (no SymPy, SciPy, numba, matplotlib, h5py or python-control): the
+names that need them are imported on first use (PEP 562), so ``fsms --help`` and
+``fsms params`` start fast.
 """
 
-__version__ = "0.1.0"
+from __future__ import annotations
 
-from .linear import Modes, linearize, modes  # noqa: E402
-from .model import NumericModel, build_model  # noqa: E402
-from .params import Params, ParamsError, list_presets, load_params  # noqa: E402
+import importlib
 
-_LAZY = {"simulate", "SimulationResult"}  # the simulation engine imports numba: on first use
+from ._version import __version__
+from .params import Params, ParamsError, list_presets, load_params
+
+# name -> module that owns it, imported on first access
+_LAZY = {
+    "Modes": "lti", "linearize": "lti", "modes": "lti",
+    "NumericModel": "model", "build_model": "model",
+    "SimulationResult": "simulate",
+    "simulate": "simulate",  # the package itself (callable: fsms.simulate(model, ...))
+}
 
 
 def __getattr__(name: str):
-    if name in _LAZY:
-        import importlib
+    owner = _LAZY.get(name)
+    if owner is None:
+        raise AttributeError(f"module 'fsms' has no attribute {name!r}")
+    module = importlib.import_module(f".{owner}", __name__)
+    value = module if name == owner else getattr(module, name)
+    globals()[name] = value  # once: later accesses are plain attribute reads
+    return value
 
-        _simulate = importlib.import_module(".simulate", __name__)
-        return _simulate if name == "simulate" else getattr(_simulate, name)
-    raise AttributeError(f"module 'fsms' has no attribute {name!r}")
+
+def __dir__() -> list[str]:
+    return sorted(set(globals()) | set(_LAZY))
 
 
 __all__ = [

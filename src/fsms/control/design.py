@@ -16,6 +16,8 @@ from scipy.linalg import solve_discrete_are
 from scipy.signal import place_poles
 
 from ..errors import InputError
+from ..lti.linearize import linearize
+from ..lti.plant import PLANT_INPUTS, plant
 from ..model.compile import NumericModel
 from .estimate import discretize
 from .laws import StateFeedback
@@ -25,8 +27,6 @@ __all__ = ["check_poles", "design_model", "lqr", "place"]
 
 def design_model(model: NumericModel, dt: float, q0=None, command: str = "Va"):
     """(Ad, Bd, n_design, n_total) of the sampled plant for input ``command``."""
-    from ..linear import PLANT_INPUTS, plant
-
     sys = plant(model, q0)
     n_filter = sum(1 for s in sys.state_labels if s.startswith("acc_filter"))
     A, B = np.asarray(sys.A), np.asarray(sys.B)[:, [PLANT_INPUTS.index(command)]]
@@ -99,7 +99,6 @@ def lqr(model: NumericModel, dt: float, q: float = 1.0, r: float = 1.0, *, q0=No
     if not (q > 0 and r > 0 and joint_weight >= 0):
         raise InputError(f"LQR weights must be q > 0, r > 0, joint_weight >= 0 (got q={q}, "
                          f"r={r}, joint_weight={joint_weight})")
-    from ..linear import linearize
 
     Ad, Bd, nd, ntot = design_model(model, dt, q0, command)
     lin = linearize(model, q0, "free")

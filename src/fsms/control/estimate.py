@@ -16,6 +16,8 @@ from scipy.linalg import solve_discrete_are
 
 from ..errors import InputError
 from ..lti import zoh as discretize  # the name fsms.control.design imports
+from ..lti.linearize import linearize
+from ..lti.plant import PLANT_INPUTS, PLANT_OUTPUTS, plant
 from ..model.compile import NumericModel
 
 __all__ = ["KalmanObserver", "discretize"]
@@ -41,8 +43,6 @@ class KalmanObserver:
                  measurements: Sequence[str] = ("gauge", "pot"), command: str = "Va",
                  q0=None, meas_noise: Mapping[str, float] | None = None,
                  process_noise: tuple[float, float] = (0.05, 0.05)):
-        from ..linear import PLANT_INPUTS, PLANT_OUTPUTS, plant
-
         bad = [m for m in measurements if m not in ("pot", "acc", "gauge")]
         if bad or not measurements:
             raise InputError(f"observer measurements must be some of pot, acc, gauge (got "
@@ -61,7 +61,6 @@ class KalmanObserver:
         self.Ad, Bd = discretize(A, B, self.dt)
         self.Bd = Bd[:, iu]
         # process noise: on the command channel and a force on every modal coordinate
-        from ..linear import linearize
 
         n, nl = self.n, model.n_links
         Minv = np.linalg.inv(np.asarray(linearize(model, q0, "free").M))

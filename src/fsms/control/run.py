@@ -15,9 +15,14 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..errors import InputError
+from ..identify import damping_from_decay
 from ..model.compile import NumericModel
 from ..rig.sensors import gauge_voltage, pot_voltage
+from ..simulate import AccelerationLaw, simulate
+from ..simulate import tip_impulse as impulse_state
+from ..simulate.plant import VirtualPlant
 from ..simulate.result import SimulationResult
+from ..simulate.sampled import Excitation, LinearLaw, run_sampled
 from .base import Controller, ZeroController
 from .laws import StateFeedback
 
@@ -68,9 +73,6 @@ def closed_loop(plant: NumericModel, controller: Controller, duration: float, *,
     per sample ``k dt`` with the true state at that instant and its output is held over
     the sample (ZOH, as a D/A would), while the loop itself acts continuously.
     """
-    from ..simulate import AccelerationLaw, simulate
-    from ..simulate import tip_impulse as impulse_state
-
     outs = tuple(controller.outputs)
     nl = plant.n_links
     if x0 is None:
@@ -133,8 +135,6 @@ def _velocity_loop(plant: NumericModel, controller: Controller, duration: float,
     controller.  The samples are kept, so the engine's post-processing at the grid times
     sees the same held commands.
     """
-    from ..simulate import AccelerationLaw, simulate
-
     nl, dt = plant.n_links, controller.dt
     kv = VELOCITY_LOOP_GAIN
     holds: dict[int, np.ndarray] = {}
@@ -174,8 +174,6 @@ def linear_law(controller: Controller, model: NumericModel):
     ``None`` for the open loop, a :class:`~fsms.simulate.sampled.LinearLaw` for a
     state-feedback law on ``Va`` (Kalman observer or the true state), or ``controller``
     itself when it is not linear (then called from Python once per sample)."""
-    from ..simulate.sampled import LinearLaw
-
     if isinstance(controller, ZeroController):
         return None
     if not isinstance(controller, StateFeedback) or controller.command != "Va" \
@@ -199,9 +197,6 @@ def _servo_loop(plant: NumericModel, controller: Controller, duration: float, x0
     """The velocity-servoed rig (servo states, reflected rotor inertia, sensor chain: the
     virtual rig's compiled plant) with ``Va`` held over each controller sample, by the
     sampled-plant runner (the controller compiled into its loop when it is linear)."""
-    from ..simulate.plant import VirtualPlant
-    from ..simulate.sampled import Excitation, run_sampled
-
     vp = VirtualPlant(plant.params, plant)
     if x0 is not None:
         vp.reset(np.asarray(x0, float)[: plant.n])
@@ -220,8 +215,6 @@ def decay_metrics(res: ClosedLoopResult, *, signal: str = "q_f1", method: str = 
                   ) -> dict[str, float]:
     """Damping and frequency of the decay of ``signal`` (by the identification code), peaks
     of the joint motion and commands."""
-    from ..identify import damping_from_decay
-
     sim = res.sim
     t = np.asarray(sim.t)
     fs = 1.0 / float(t[1] - t[0])

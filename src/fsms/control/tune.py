@@ -28,7 +28,9 @@ from typing import Any
 
 import numpy as np
 
+from .._figures import subplots
 from ..errors import InputError
+from ..model.compile import build_model
 from ..params import Params
 from .batch import (
     ENGINES,
@@ -163,8 +165,6 @@ def _arrays(s: BatchSystems) -> dict[str, Any]:
 def run_chunk(design: Params, arrays: dict[str, Any], gains: np.ndarray, draw: np.ndarray,
               duration: float, dt: float, engine: str = "nonlinear", limits=None) -> np.ndarray:
     """One chunk of systems (a Dask task): metrics as a (len(gains), len(METRICS)) array."""
-    from ..model.compile import build_model
-
     model = build_model(design)
     sys_ = BatchSystems(model, **arrays)
     res = simulate_batch(sys_, gains, draw, duration=duration, dt=dt, engine=engine,
@@ -194,8 +194,6 @@ def tune(params: Params, *, gains, n_draws: int = 1, uncertainty: str | None = N
          chunk: int = 2048, out: Path | None = None, plot: Path | None = None,
          progress: Callable[[int, int], None] | None = None) -> dict[str, Any]:
     """Evaluate every gain on every draw; the table per gain and the best gain."""
-    from ..model.compile import build_model
-
     gains = np.atleast_1d(np.asarray(gains, float))
     _check_gains(gains)
     if not (rate > 0 and math.isfinite(rate)):
@@ -312,8 +310,6 @@ def _write_csv(path: Path, table) -> None:
 
 
 def _plot(path: Path, table, name: str) -> None:
-    from .._figures import subplots
-
     g = [r["gain"] for r in table]
     fig, ax = subplots(figsize=(6, 3.5))
     ax.plot(g, [r["zeta_median"] for r in table], "o-", label="median over draws")

@@ -9,6 +9,7 @@ from typing import Any
 
 import numpy as np
 
+from .._figures import subplots
 from ..errors import InputError
 from ..model.compile import build_model
 from ..params import Params
@@ -133,8 +134,6 @@ def _write_csv(path: Path, plant, res) -> None:
 
 
 def _plot(path: Path, closed, opened, summary) -> None:
-    from .._figures import subplots
-
     fig, ax = subplots(2, 1, sharex=True, figsize=(8, 5.5))
     for res, lab in ((opened, f"open loop, zeta = {summary['zeta_open']:.3f}"),
                      (closed, f"{summary['law']}, zeta = {summary['zeta_closed']:.3f}")):

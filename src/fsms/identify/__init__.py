@@ -25,14 +25,15 @@ Free decay
 Frequencies are rad/s in the API; ``fs`` and anything named ``*_hz`` are in Hz.
 """
 
-from .data import DataError, Record, read_frf, read_record, write_frf, write_record
+from .data import DataError, Record, read_record, write_frf, write_record
 from .decay import DECAY_METHODS, DecayFit, damping_from_decay, detect_decay_start
 from .fit import PAPER_STRUCTURES, TFFit, fit_tf, paper_structure, simulate, simulation_fit
-from .frf import ESTIMATORS, FRF, detect_period, estimate_frf, frf_from_record
+from .frf import ESTIMATORS, FRF, detect_period, estimate_frf, frf_from_record, read_frf
 from .greybox import GreyBoxFit, fit_greybox
-from .modal import Mode, StabilizationChart, modes_from_poles, stabilization
+from .modal import Mode, modes_from_poles
 from .physical import PhysicalFit, fit_physical, parameter_paths
 from .run import damping_file, frf_file, identify_file
+from .stabilization import StabilizationChart, stabilization
 
 __all__ = [
     "DECAY_METHODS",

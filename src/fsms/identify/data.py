@@ -29,7 +29,6 @@ __all__ = [
     "DataError",
     "Record",
     "check_fs",
-    "read_frf",
     "read_record",
     "write_frf",
     "write_record",
@@ -609,56 +608,3 @@ def write_frf(frf, path: str | Path) -> Path:
     else:
         raise DataError(f"{path.name}: cannot write an FRF as '{path.suffix}'; use .uff or .h5")
     return path
-
-
-def read_frf(path: str | Path):
-    """Read an FRF written by :func:`write_frf` (UFF 58 function types 4 and 6, or HDF5)."""
-    from .frf import FRF
-
-    path = Path(path)
-    where = f"{path.name}: "
-    if not path.is_file():
-        raise DataError(f"{path}: file not found")
-    suffix = path.suffix.lower()
-    if suffix in (".uff", ".unv"):
-        sets = read_uff58(path)
-        frfs = [s for s in sets if int(s.get("func_type", 0)) in (4, 3, 2)]
-        cohs = {str(s.get("id1", "")).strip(): s for s in sets
-                if int(s.get("func_type", 0)) == 6}
-        if not frfs:
-            raise DataError(f"{where}no UFF 58 frequency response functions (types 2-4)")
-        f = np.real(np.asarray(frfs[0]["x"], dtype=complex))
-        H, coh, names, units = [], [], [], []
-        for s in frfs:
-            if len(s["x"]) != f.size:
-                raise DataError(f"{where}FRFs have different frequency axes")
-            key = str(s.get("id1", "")).strip()
-            H.append(np.asarray(s["data"], dtype=complex))
-            c = cohs.get(key)
-            coh.append(np.real(np.asarray(c["data"])) if c is not None else np.full(f.size,
-                                                                                    np.nan))
-            names.append(key.split("/")[0] or str(s.get("rsp_ent_name", "y")).strip())
-            units.append(str(s.get("ordinate_axis_units_lab", "")).strip().replace("-", ""))
-        inp = str(frfs[0].get("id1", "u/u")).split("/")[-1].strip() or "u"
-        df = float(np.median(np.diff(f))) if f.size > 1 else 1.0
-        return FRF(f, np.array(H), np.array(coh), np.full((len(H), f.size), np.nan),
-                   fs=2 * float(f[-1]) if f[-1] > 0 else 1.0, n_averages=math.nan,
-                   estimator=str(frfs[0].get("id2", "H1")).strip() or "H1", input_name=inp,
-                   output_names=tuple(names), output_units=tuple(units), method="uff",
-                   info={"df": df})
-    if suffix in (".h5", ".hdf5"):
-        import h5py
-
-        try:
-            with h5py.File(path, "r") as fh:
-                a = fh.attrs
-                return FRF(fh["f"][()], fh["H"][()], fh["coherence"][()], fh["variance"][()],
-                           float(a["fs"]), float(a["n_averages"]), str(a["estimator"]),
-                           str(a["input_name"]), tuple(str(x) for x in a["output_names"]),
-                           str(a["input_unit"]), tuple(str(x) for x in a["output_units"]),
-                           tuple(float(x) for x in a["line_correlation"]),
-                           fh["Gxx"][()] if "Gxx" in fh else None, str(a["method"]))
-        except (OSError, KeyError) as exc:
-            raise DataError(f"{where}not an fsms FRF file ({' '.join(str(exc).split())})") \
-                from None
-    raise DataError(f"{where}cannot read an FRF from '{path.suffix}'; use .uff or .h5")

@@ -29,6 +29,8 @@ import numpy as np
 from scipy.optimize import least_squares
 
 from ..errors import InputError
+from .data import check_fs
+from .frf import _estimate
 from .modal import Mode
 
 __all__ = ["PAPER_STRUCTURES", "TFFit", "fit_tf", "paper_structure", "simulation_fit",
@@ -305,8 +307,6 @@ def _jackknife(groups, gf, f, i, model, p, sig, bounds):
     gxx, gyy, gxy = groups["Gxx"][:, idx], groups["Gyy"][:, i, idx], groups["Gxy"][:, i, idx]
     txx, tyy, txy = gxx.sum(0), gyy.sum(0), gxy.sum(0)
     est = groups.get("estimator", "H1")
-    from .frf import _estimate
-
     # linearized (one Gauss-Newton step) delete-a-group estimates around the full fit
     G0, J = model.eval(p, jac=True)
     J = (J / sig).T
@@ -858,8 +858,6 @@ def simulate(fit: TFFit, u, fs: float, *, periodic: bool = False) -> np.ndarray:
     linear interpolation of ``u`` for a continuous model, ``lfilter`` for a discrete one.
     """
     from scipy import signal as sg
-
-    from .data import check_fs
 
     fs = check_fs(fs)
     u = np.asarray(u, dtype=float)

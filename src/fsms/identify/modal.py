@@ -1,4 +1,4 @@
-"""Modal parameters with confidence intervals, and the stabilization chart.
+"""Modal parameters with confidence intervals (the stabilization chart: :mod:`.stabilization`).
 
 A :class:`Mode` holds a natural frequency (rad/s) and damping ratio with their standard
 deviations; intervals are normal-theory ``estimate +- z sd`` at the stored confidence level
@@ -14,9 +14,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.stats import norm, t
 
-from ..errors import InputError
-
-__all__ = ["Mode", "StabilizationChart", "modes_from_poles", "stabilization"]
+__all__ = ["Mode", "modes_from_poles"]
 
 
 @dataclass(frozen=True)
@@ -90,55 +88,3 @@ def modes_from_poles(poles, *, min_imag: float = 0.0) -> list[Mode]:
     out = [Mode(float(abs(p)), float(-p.real / abs(p))) for p in poles
            if p.imag > min_imag]
     return sorted(out, key=lambda m: m.omega)
-
-
-@dataclass(frozen=True)
-class StabilizationChart:
-    """Poles of fits of increasing order; ``stable[i][k]`` flags pole k of ``orders[i]``.
-
-    A pole is stable when a pole of the previous order lies within ``f_tol`` (relative) in
-    frequency and ``zeta_tol`` (relative) in damping.
-    """
-
-    orders: tuple[int, ...]
-    f_hz: tuple[np.ndarray, ...]
-    zeta: tuple[np.ndarray, ...]
-    stable: tuple[np.ndarray, ...]
-    frf: object = None
-    output: int = 0
-
-
-def stabilization(frf, orders=range(2, 21, 2), *, output: int | str = 0,
-                  fmin: float | None = None, fmax: float | None = None,
-                  f_tol: float = 0.01, zeta_tol: float = 0.05) -> StabilizationChart:
-    """Fit rational models of each order (Levy + Sanathanan-Koerner) and flag stable poles.
-
-    Use it to choose a model order: physical modes stay put as the order grows, noise poles
-    wander.  ``orders`` are denominator orders; the numerator has order ``n - 1``.
-    """
-    from .fit import fit_tf
-
-    sel = frf.select(fmin, fmax) if (fmin is not None or fmax is not None) else frf
-    fs_l, zs_l, st_l, used = [], [], [], []
-    prev_f = prev_z = None
-    for n in orders:
-        n = int(n)
-        if n < 1:
-            raise InputError(f"orders must be >= 1 (got {n})")
-        res = fit_tf(sel, n, n - 1, output=output, method="sk", stable=False)
-        f = np.array([m.f_hz for m in res.modes])
-        z = np.array([m.zeta for m in res.modes])
-        if prev_f is None or prev_f.size == 0 or f.size == 0:
-            st = np.zeros(f.size, bool)
-        else:
-            df = np.abs(f[:, None] - prev_f[None, :]) / prev_f[None, :]
-            dz = np.abs(z[:, None] - prev_z[None, :]) / np.maximum(np.abs(prev_z[None, :]),
-                                                                    1e-12)
-            st = np.any((df < f_tol) & (dz < zeta_tol), axis=1)
-        fs_l.append(f)
-        zs_l.append(z)
-        st_l.append(st)
-        used.append(n)
-        prev_f, prev_z = f, z
-    return StabilizationChart(tuple(used), tuple(fs_l), tuple(zs_l), tuple(st_l), sel,
-                              sel.output_index(output))

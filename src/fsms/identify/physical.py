@@ -36,7 +36,25 @@ import numpy as np
 
 from ..errors import InputError
 from ..lti import zoh
-from .frf import FRF
+from ..lti.plant import PLANT_INPUTS, PLANT_OUTPUTS, plant
+from ..model.compile import build_model
+from ..params import (
+    _RULES,
+    Beam,
+    Link,
+    Lumped,
+    Macro,
+    ParamsError,
+    Sensors,
+    Servo,
+    load_params,
+    params_from_dict,
+    to_dict,
+    to_toml,
+)
+from .data import read_record
+from .fit import _sandwich, _weights, _window_kernel
+from .frf import FRF, _estimate, excited, frf_from_record
 from .greybox import _conditioned_covariance, _Search, _strong_correlations
 
 __all__ = ["PhysicalFit", "fit_physical", "greybox_file", "parameter_paths",
@@ -54,15 +72,11 @@ _LINK = re.compile(r"^micro\.links\[(\d+)\]\.(\w+)$")
 
 
 def _rules():
-    from ..params import _RULES
-
     return _RULES
 
 
 def parameter_paths(params) -> list[str]:
     """The dotted paths :func:`fit_physical` can free for this rig, in file order."""
-    from ..params import Beam, Link, Lumped, Macro, Sensors, Servo
-
     rules = _rules()
     out: list[str] = []
 
@@ -113,8 +127,6 @@ def with_parameters(params, values: Mapping[str, float]):
 
 
 def _with_values(params, values: Mapping[str, float]):
-    from ..params import params_from_dict, to_dict
-
     values = dict(values)
     if "beam.EI" in values:
         ei = values.pop("beam.EI")
@@ -227,8 +239,6 @@ class _Grid:
 
 def _check_names(input: str, outputs: Sequence[str], hint: str = "") -> None:
     """The input and sensors must be the plant's (``hint`` is appended to the message)."""
-    from ..linear import PLANT_INPUTS, PLANT_OUTPUTS
-
     if input not in PLANT_INPUTS:
         raise InputError(f"unknown input {input!r}; the model's inputs are "
                          f"{', '.join(PLANT_INPUTS)}{hint}")
@@ -243,9 +253,6 @@ class _PlantResponse:
 
     def __init__(self, params, input: str, outputs: Sequence[str], q0, sampling: str,
                  dt: float | None):
-        from .. import build_model
-        from ..linear import PLANT_INPUTS, PLANT_OUTPUTS
-
         _check_names(input, outputs)
         if input == "Va" and params.servo is None:
             raise InputError("input 'Va' needs a [servo] section in the rig file")
@@ -258,14 +265,10 @@ class _PlantResponse:
         self.q0, self.sampling, self.dt = q0, sampling, dt
 
     def model(self, params):
-        from ..model.compile import NumericModel
-
-        return NumericModel(params, self.base._ns, self.base._symbolic)
+        return self.base.with_params(params)
 
     def __call__(self, params, grids: Sequence[_Grid]) -> list[np.ndarray]:
         """Model response of output k on grid k: (K,) complex, kernel-smoothed."""
-        from ..linear import plant
-
         sys = plant(self.model(params), self.q0)
         A, b = np.asarray(sys.A), np.asarray(sys.B)[:, self.i_in]
         C, d = np.asarray(sys.C)[self.rows], np.asarray(sys.D)[self.rows, self.i_in]
@@ -405,8 +408,6 @@ def _frf_rows(frfs) -> list[tuple[str, FRF, int]]:
 
 def _sigma(frf: FRF, row: int, keep: np.ndarray, weighting: str, smooth: int):
     """(sigma per line, raw variance or None, honest) of one FRF output."""
-    from .fit import _weights
-
     if weighting not in ("auto", "variance", "coherence", "none"):
         raise InputError(f"weighting must be 'auto', 'variance', 'coherence' or 'none' "
                          f"(got {weighting!r})")
@@ -443,8 +444,6 @@ class _SensorData:
 def _sensor_data(sensor, frf, row, fmin, fmax, sampling, weighting, smooth, leakage,
                  shared) -> _SensorData:
     """The lines of one sensor to fit, their weights and the model's evaluation grid."""
-    from .fit import _window_kernel
-
     keep = np.isfinite(frf.H[row]) & (frf.f > 0)
     if fmin is not None:
         keep &= frf.f >= fmin
@@ -495,8 +494,6 @@ def _messages(names, corr, null, insensitive, corr_warn) -> list[str]:
 def _jackknife_steps(J, rows, data, G):
     """Linearized delete-a-group estimates (one Gauss-Newton step from the fit, in the
     search variables) over the Welch segment groups every FRF keeps; None without them."""
-    from .frf import _estimate
-
     R = None
     for (_, frf, row), dat, g in zip(rows, data, G):
         keep, sd = dat.keep, dat.sig
@@ -591,7 +588,6 @@ def fit_physical(params, frfs, free, *, input: str = "Va", q0=None,
     from scipy.stats import norm
     from scipy.stats import t as student_t
 
-    from ..params import ParamsError
 
     if covariance not in ("auto", "jackknife", "sandwich"):
         raise InputError(f"covariance must be 'auto', 'jackknife' or 'sandwich' "
@@ -669,7 +665,6 @@ def fit_physical(params, frfs, free, *, input: str = "Va", q0=None,
     mid = np.zeros((q.size, q.size))
     chi2_num = 0.0
     pos = 0
-    from .fit import _sandwich
 
     for g, dat in zip(G, data):
         hh, sd, raw, K = dat.H, dat.sig, dat.raw, dat.H.size
@@ -747,10 +742,6 @@ def greybox_file(data, params, input: str, outputs: Sequence[str], free, *,
     are named as the plant's input and outputs, or mapped ``COLUMN=NAME``; ``free`` takes
     ``PATH`` or ``PATH=LO:HI`` strings (or a mapping); ``out`` writes the fitted rig as
     TOML."""
-    from ..params import load_params, to_toml
-    from .data import read_record
-    from .frf import excited, frf_from_record
-
     rig = load_params(params) if isinstance(params, str) else params
 
     def split(item: str) -> tuple[str, str]:

@@ -13,7 +13,8 @@ import numpy as np
 from .data import read_record, write_frf
 from .decay import damping_from_decay
 from .fit import fit_tf, simulation_fit
-from .frf import frf_from_record
+from .frf import ESTIMATORS, canonical_estimator, detect_period, frf_from_record
+from .plot import plot_decay, plot_frf
 
 __all__ = ["damping_file", "frf_file", "identify_file"]
 
@@ -37,8 +38,6 @@ def frf_file(data, input: str, outputs: list[str], *, fs: float | None = None,
     if out is not None:
         write_frf(frf, out)
     if plot is not None:
-        from .plot import plot_frf
-
         _save(plot_frf(frf, title=Path(data).name), plot)
     d = frf.to_dict()
     d["info"] = {k: v for k, v in frf.info.items() if k in ("nperseg", "noverlap",
@@ -64,7 +63,6 @@ def identify_file(data, input: str, output: str, poles: int, zeros: int, *,
     """
     rec = read_record(data, fs)
     u, y = rec.signal(input), rec.signal(output)
-    from .frf import ESTIMATORS, canonical_estimator
 
     estimator = canonical_estimator(estimator, ("auto",) + ESTIMATORS)
     if periodic is None:
@@ -84,8 +82,6 @@ def identify_file(data, input: str, output: str, poles: int, zeros: int, *,
     else:
         fp, ym = simulation_fit(fit, u, y, rec.fs)
     if plot is not None:
-        from .plot import plot_frf
-
         _save(plot_frf(frf, [fit], title=Path(data).name), plot)
     d = fit.to_dict()
     d.update({"fit_percent": fp, "periodic": bool(periodic), "n_lines": int(fit.w.size),
@@ -96,8 +92,6 @@ def identify_file(data, input: str, output: str, poles: int, zeros: int, *,
 
 
 def _is_periodic(u) -> bool:
-    from .frf import detect_period
-
     try:
         detect_period(u)
     except ValueError:
@@ -117,7 +111,5 @@ def damping_file(data, signal: str, *, fs: float | None = None, method: str = "n
     x = rec.signal(signal)
     res = damping_from_decay(x, rec.fs, method=method, n_modes=n_modes)
     if plot is not None:
-        from .plot import plot_decay
-
         _save(plot_decay(x, rec.fs, res), plot)
     return res.to_dict()

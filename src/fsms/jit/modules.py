@@ -41,6 +41,7 @@ from contextlib import contextmanager
 from pathlib import Path
 from types import ModuleType
 
+from .._paths import cache_dir
 from . import backend
 
 __all__ = ["cold_functions", "compile_notice", "jit_dir", "load_generated", "module_hash"]
@@ -178,8 +179,6 @@ def _private_dir() -> Path | None:
 
 def jit_dir() -> Path | None:
     """Folder of the generated modules: ``cache_dir()/jit``, a private fallback, or None."""
-    from ..model.derive import cache_dir
-
     primary = cache_dir() / "jit"
     if _usable(primary):
         return primary

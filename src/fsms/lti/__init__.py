@@ -1,5 +1,16 @@
-"""Linear time-invariant models: discretisation (more of fsms.linear moves here)."""
+"""Linear time-invariant models of a rig.
 
+- :mod:`~fsms.lti.linearize`: linearisation at rest or about a steady spin, linear modes;
+- :mod:`~fsms.lti.plant`: servo + mechanism + sensors as a python-control ``StateSpace``;
+- :mod:`~fsms.lti.transfer`: transfer functions (:class:`ZPK`) with the sensor delay;
+- :mod:`~fsms.lti.zoh`: zero-order-hold discretisation;
+- :mod:`~fsms.lti.symbolic`: the paper's symbolic transfer functions (eqs. 11-14; SymPy).
+"""
+
+from .linearize import JOINT_CONDITIONS, LinearModel, Modes, linearize, modes, steady_state
+from .plant import PLANT_INPUTS, PLANT_OUTPUTS, plant
+from .transfer import ZPK, transfer_function
 from .zoh import zoh
 
-__all__ = ["zoh"]
+__all__ = ["JOINT_CONDITIONS", "PLANT_INPUTS", "PLANT_OUTPUTS", "ZPK", "LinearModel", "Modes",
+           "linearize", "modes", "plant", "steady_state", "transfer_function", "zoh"]

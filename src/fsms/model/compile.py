@@ -18,12 +18,14 @@ from typing import Any
 
 import numpy as np
 
+from .._paths import cache_dir
+from ..errors import InputError
 from ..jit.modules import load_generated
 from ..params import Params
 from . import codegen
 from .basis import beam_constants
 from .damping import modal_damping
-from .derive import SymbolicModel, cache_dir, derive, model_key
+from .derive import SymbolicModel, derive, model_key
 
 __all__ = ["NumericModel", "build_model", "generate_source", "parameter_vector"]
 
@@ -218,6 +220,30 @@ class NumericModel:
         """Eq. 10's coupling momentum M_fr qd_r on each mode (kg m/s)."""
         nl = self.n_links
         return self.mass_matrix(q)[nl:, :nl] @ np.asarray(qd, float)[:nl]
+
+    # -- the compiled model itself ---------------------------------------------------
+    @property
+    def source(self) -> str:
+        """Python source of the model's numeric functions in array form (what kernels that
+        still take text are built from)."""
+        return self._ns["__source__"]
+
+    @property
+    def param_names(self) -> tuple[str, ...]:
+        """Names of the parameter symbols, in the order of :attr:`p`."""
+        return tuple(self._ns["PARAMS"])
+
+    def with_params(self, params: Params) -> NumericModel:
+        """The same compiled model bound to other parameters (another rig of the same
+        structure: formulation, links, modes), without deriving or compiling again."""
+        s = self.spec
+        got = (params.model.formulation, params.n_links, params.model.modes)
+        if got != (s.formulation, s.n_links, s.n_modes):
+            raise InputError(f"with_params needs a rig of the same structure: this model is "
+                             f"{s.formulation} with {s.n_links} links and {s.n_modes} modes, "
+                             f"'{params.name}' is {got[0]} with {got[1]} links and {got[2]} "
+                             "modes")
+        return NumericModel(params, self._ns, self._symbolic)
 
     # -- symbolic side ----------------------------------------------------------------
     @cached_property

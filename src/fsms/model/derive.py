@@ -43,7 +43,8 @@ from pathlib import Path
 
 import sympy as sp
 
-from .. import __version__
+from .._paths import cache_dir  # re-exported: it always lived here
+from .._version import __version__
 from ..errors import InputError
 
 __all__ = ["SymbolicModel", "cache_dir", "derive", "derive_uncached", "model_key"]
@@ -456,15 +457,6 @@ def derive_uncached(formulation: str, n_links: int, n_modes: int) -> SymbolicMod
 
 
 # ------------------------------------------------------------------ cache
-
-
-def cache_dir() -> Path:
-    """Where derived and compiled models are kept (``FSMS_CACHE_DIR`` overrides)."""
-    env = os.environ.get("FSMS_CACHE_DIR")
-    if env:
-        return Path(env)
-    base = os.environ.get("XDG_CACHE_HOME") or os.path.join(os.path.expanduser("~"), ".cache")
-    return Path(base) / "fsms"
 
 
 def _source_digest() -> str:

@@ -31,7 +31,7 @@ def coefficients(m: NumericModel, q_r: float = 0.0) -> dict[str, float]:
         b = float(m.params.lumped.b)
         psi = float(m.params.lumped.psi_tip)
     else:
-        names = m._ns["PARAMS"]
+        names = m.param_names
         b = float(m.p[names.index("dpsiL_1")])
         psi = float(m.p[names.index("psiL_1")])
     return {

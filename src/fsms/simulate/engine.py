@@ -35,20 +35,24 @@ from typing import Any
 
 import numpy as np
 
-from .. import __version__
+from .._version import __version__
 from ..errors import InputError
+from ..io import read_signal_csv
 from ..jit import backend as jit
 from ..jit.integrate import dense_root
+from ..lti.linearize import check_q0 as _q0  # one place validates a configuration
+from ..lti.linearize import modes as linear_modes
 from ..model.compile import NumericModel
+from ..params import to_dict
 from . import _backend as be
+from .joints import JOINT_MODES, normalize_joints
 from .result import SimulationResult
-from .scenarios import BaseMotion, _q0, modal_damping
+from .scenarios import BaseMotion, modal_damping
 from .signals import Signal, constant
 
 __all__ = ["JOINT_MODES", "METHODS", "AccelerationLaw", "MotionFunction", "rhs_function",
            "simulate"]
 
-JOINT_MODES = ("free", "locked", "torque", "prescribed")
 METHODS = ("adaptive", "dop853", "rk45", "rk4", "stiff", "radau", "bdf", "lsoda")
 _IMPLICIT = {"radau": "Radau", "bdf": "BDF", "lsoda": "LSODA"}
 _MODE_CODE = {"free": be.J_TORQUE, "torque": be.J_TORQUE, "locked": be.J_LOCKED,
@@ -78,22 +82,6 @@ class MotionFunction:
 
     fn: Callable[[float], Any]
     label: str = ""
-
-
-def normalize_joints(model: NumericModel, joints) -> list[str]:
-    """One mode name per micro joint, validated."""
-    nl = model.n_links
-    if joints is None:
-        joints = "free"
-    items = [joints] * nl if isinstance(joints, str) else list(joints)
-    if len(items) != nl:
-        raise InputError(f"joints has the wrong length; expected {nl} modes (one per joint), "
-                         f"got {len(items)}")
-    for j, mode in enumerate(items):
-        if mode not in JOINT_MODES:
-            raise InputError(f"unknown joint mode {mode!r} for joint {j + 1}; expected "
-                             f"{', '.join(JOINT_MODES)}")
-    return list(items)
 
 
 def _n_params(fn) -> int:
@@ -169,8 +157,6 @@ def _inputs(model: NumericModel, joints, torque, prescribed, base) -> _Inputs:
 
     if torque is not None:
         if isinstance(torque, (str, Path)):
-            from ..io import read_signal_csv
-
             names, sigs = read_signal_csv(torque, interp="zoh")
             described["torque_csv"] = str(torque)
             if joints is None or isinstance(joints, str):
@@ -394,8 +380,6 @@ def _limits(model: NumericModel, limits, on_limit: str, x: np.ndarray,
 
 
 def _auto_substeps(model: NumericModel, q: np.ndarray, modes: list[str], dt: float) -> int:
-    from ..linear import modes as linear_modes
-
     w = 0.0
     conds = ["locked"] if all(m in ("locked", "prescribed") for m in modes) else ["free",
                                                                                    "locked"]
@@ -939,8 +923,6 @@ def _assemble(model, K, cf, ci0, inp: _Inputs, calls: _Callables, grid, run: _Ru
 
 def _metadata(model, inp, method, rtol, atol, dt, n_sub, x0, t0, duration, damping, D, lim,
               act, on_limit, run: _Run, wall, integ_time, label) -> dict[str, Any]:
-    from ..params import to_dict
-
     s = model.spec
     md: dict[str, Any] = {
         "fsms_version": __version__, "backend": jit.backend(),

@@ -33,10 +33,12 @@ import numpy as np
 from ..errors import InputError
 from ..jit.modules import load_generated
 from ..model.codegen import flat_function
+from ..model.compile import build_model
 from ..model.derive import model_key
 from ..rig.sensors import SENSOR_NAMES, sensor_vector
 from ..rig.servo import servo_state_names, servo_vector
 from ._backend import PLACES, model_functions
+from .sampled import run_sampled
 
 __all__ = ["SENSORS", "VirtualPlant", "kernels"]
 
@@ -127,8 +129,6 @@ class VirtualPlant:
 
     def __init__(self, params, model=None, *, substep_hz: float = 10000.0,
                  tap_duration: float = 0.008):
-        from ..model.compile import build_model
-
         if params.servo is None:
             raise InputError(f"rig '{params.name}' has no [servo] section: the virtual "
                              "rig needs one (the DAC output Va drives the servo)")
@@ -259,8 +259,6 @@ class VirtualPlant:
     # -- a whole run -------------------------------------------------------------------
     def run(self, dt: float, duration: float, controller=None, experiment=None, **options):
         """A sampled run from the current state: :func:`fsms.simulate.sampled.run_sampled`."""
-        from .sampled import run_sampled
-
         return run_sampled(self, dt, duration, controller, experiment, **options)
 
     def __reduce__(self):  # rebuilt (not copied) when sent to a spawned process

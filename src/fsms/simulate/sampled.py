@@ -30,6 +30,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from ..errors import InputError
+from ..jit.backend import backend
 from ..rig.adc import lsb
 from ..rig.sensors import SENSOR_NAMES
 from .result import SimulationResult
@@ -288,8 +289,6 @@ def _result(plant, t, dt, Q, QD, R, steps, bad, method, wall0, label) -> Simulat
     outs["servo_voltage"] = R[:, k.R_E]
     U = np.zeros((m, nl))
     U[:, 0] = R[:, k.R_TAU]
-    from ..jit.backend import backend
-
     meta = {"method": method, "joints": ["servo"] + ["free"] * (nl - 1), "dt": dt,
             "substep_hz": plant.substep_hz, "params": model.params.name,
             "steps": int(steps), "non_finite_commands": int(bad), "backend": backend(),

@@ -19,10 +19,12 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..errors import InputError
-from ..linear import _check_q0 as _q0  # one place validates a configuration
+from ..lti.linearize import check_q0 as _q0  # one place validates a configuration
+from ..lti.linearize import modes, steady_state
 from ..model.compile import NumericModel
 from ..model.damping import modal_damping  # re-exported: fsms.simulate.modal_damping
 from . import _signals as ks
+from .joints import normalize_joints
 from .signals import Signal
 
 __all__ = ["BaseMotion", "base_motion_warning", "deflection_warning", "modal_damping",
@@ -91,8 +93,6 @@ def spin_up(rate: float, ramp_time: float, until: float) -> Signal:
 
 
 def _first_locked_frequency(model: NumericModel, q0) -> float:
-    from ..linear import modes
-
     return float(modes(model, q0, "locked").omega[0])
 
 
@@ -162,8 +162,6 @@ def deflection_warning(model: NumericModel, tip_slope, joint_angles, *,
 def spin_warning(model: NumericModel, q0, spin: float) -> str | None:
     """One line if the steady state at the constant slew rate ``spin`` (rad/s) leaves the
     validity envelope (rate or static deflection), else None."""
-    from ..linear import steady_state
-
     msg = _rate_message(model, spin, q0)
     if msg is not None:
         return msg
@@ -179,11 +177,9 @@ def tip_gradient(model: NumericModel, q0=None) -> np.ndarray:
 
 
 def _free_set(model: NumericModel, joints) -> list[int]:
-    from .engine import normalize_joints
-
-    modes = normalize_joints(model, joints)
+    per_joint = normalize_joints(model, joints)
     return [i for i in range(model.n)
-            if i >= model.n_links or modes[i] in ("free", "torque")]
+            if i >= model.n_links or per_joint[i] in ("free", "torque")]
 
 
 def tip_impulse(model: NumericModel, impulse: float, *, q0=None,

@@ -15,6 +15,7 @@ import numpy as np
 
 from ..errors import InputError
 from ..model.compile import NumericModel
+from .plant import VirtualPlant
 from .result import SimulationResult
 from .sampled import Excitation, run_sampled
 from .signals import Signal
@@ -26,8 +27,6 @@ def simulate_servo(model: NumericModel, duration: float, va: Signal | float | No
                    dt: float = 1e-3, x0=None, q0=None, tip_impulse: float = 0.0,
                    substep_hz: float = 10000.0, label: str = "") -> SimulationResult:
     """Simulate the servo-driven rig for ``duration`` s; ``va`` is the servo reference (V)."""
-    from .plant import VirtualPlant
-
     if model.params.servo is None:
         raise InputError("joint mode 'servo' needs a [servo] section in the rig file")
     if not (duration > 0 and np.isfinite(duration)):

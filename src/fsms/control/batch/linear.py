@@ -43,20 +43,17 @@ from __future__ import annotations
 
 from importlib import resources
 from types import ModuleType
-from typing import TYPE_CHECKING
 
 import numpy as np
 
 from ...errors import InputError
 from ...jit.modules import cold_functions, compile_notice, load_generated
-from ...linear import LinearModel
 from ...lti import zoh
+from ...lti.linearize import LinearModel
 from ..dls import dls_inverse_1
 from .kernels.layout import LANES, row_layout
+from .ranges import Ranges
 from .systems import BatchSystems
-
-if TYPE_CHECKING:  # the engine imports this module
-    from .engine import Ranges
 
 __all__ = ["LANES", "LinearBatch", "discrete_closed_loop", "generated_part", "kernel",
            "kernel_source", "run_linear"]

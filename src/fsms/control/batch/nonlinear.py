@@ -10,7 +10,6 @@ from __future__ import annotations
 
 from importlib import resources
 from types import ModuleType
-from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -18,10 +17,8 @@ from ...errors import InputError
 from ...jit.modules import cold_functions, compile_notice, load_generated
 from ...model.compile import NumericModel
 from ...simulate._backend import model_functions
+from .ranges import Ranges
 from .systems import BatchSystems
-
-if TYPE_CHECKING:  # the engine imports this module
-    from .engine import Ranges
 
 __all__ = ["generated_part", "kernel", "kernel_source", "run_nonlinear"]
 

@@ -8,8 +8,11 @@ from dataclasses import dataclass, replace
 import numpy as np
 
 from ...errors import InputError
+from ...lti.linearize import linearize
 from ...model.compile import NumericModel
 from ...params import Params
+from ...simulate.scenarios import tip_impulse as impulse_state
+from ..laws import locked_modes
 
 __all__ = ["LIMITS", "BatchSystems", "batch_limits", "batch_systems", "perturbed"]
 
@@ -50,10 +53,6 @@ def batch_systems(design: NumericModel, plants: list[Params] | None = None, *,
                   tip_impulse: float = 0.005, q_home: float = 0.0, k_home: float = 0.3,
                   singular_fraction: float = 0.1) -> BatchSystems:
     """Pack the plant draws ``plants`` (default: the design rig itself) for the kernels."""
-    from ...linear import linearize
-    from ...simulate import tip_impulse as impulse_state
-    from ..laws import locked_modes
-
     if design.n_links != 1:
         raise InputError(f"the batch simulator handles 1-link rigs (got {design.n_links} links)")
     n = design.n
@@ -65,7 +64,7 @@ def batch_systems(design: NumericModel, plants: list[Params] | None = None, *,
     plants = [design.params] if plants is None else list(plants)
     rows = []
     for pr in plants:
-        m = design if pr is design.params else NumericModel(pr, design._ns)
+        m = design if pr is design.params else design.with_params(pr)
         if m.n != n:
             raise InputError("every plant draw must have the design model's structure")
         if np.any(np.asarray(m.B)[1:, 0] != 0.0):

@@ -7,7 +7,13 @@ from typing import Any
 
 import numpy as np
 
+from .._figures import subplots
 from ..errors import InputError
+from ..lti.linearize import modes
+from ..model.basis import shapes
+from ..model.compile import build_model
+from ..model.summary import coefficients
+from ..params import load_params
 
 __all__ = ["equations_text", "plot_mode_shapes", "print_model_summary", "run_demo"]
 
@@ -77,10 +83,6 @@ def print_model_summary(summary: dict[str, Any]) -> None:
 
 def plot_mode_shapes(m, out: Path, q0: float = 0.0, joints: str = "locked", count: int = 3):
     """Plot the beam deflection and link of the first ``count`` modes in the horizontal plane."""
-    from .._figures import subplots
-    from ..linear import modes
-    from ..model.basis import shapes
-
     res = modes(m, [q0] * m.n_links, joints)
     beam = m.params.beam
     L = beam.length
@@ -119,8 +121,6 @@ def run_demo(out: Path, quiet: bool = False) -> dict[str, Any]:
     """Derive the paper's model, print it with its modes, plot the table1 mode shapes."""
     from rich.console import Console
 
-    from .. import build_model, load_params, modes
-    from ..model.summary import coefficients
 
     con = Console(quiet=quiet)
     paper = build_model(load_params("paper"))

@@ -51,7 +51,23 @@ from typing import Any
 import numpy as np
 
 from .._figures import subplots
+from .._version import __version__
+from ..control.laws import CouplingDamping
+from ..control.run import closed_loop, decay_metrics, open_loop_controller
+from ..control.workflow import control_run
 from ..errors import InputError
+from ..identify import Record, damping_file, frf_file, identify_file, write_record
+from ..lti.linearize import modes
+from ..lti.transfer import transfer_function
+from ..model.compile import build_model
+from ..model.summary import coefficients
+from ..params import BASES, load_params, replace_beam, to_toml
+from ..realtime.experiments import NoiseExcitation
+from ..simulate import BaseMotion, tip_deflection
+from ..simulate.plant import VirtualPlant
+from ..simulate.sampled import Excitation
+from .demo import equations_text
+from .exact_beam import exact_frequencies_hz, link_tip_matrix
 from .paper_numbers import AUDIT, compare
 
 __all__ = ["PENDING", "SECTIONS", "Section", "paper_report", "section_convergence",
@@ -127,10 +143,6 @@ def _p(text: str) -> str:
 
 def section_equations(out: Path) -> Section:
     """Paper sec. 2: eqs. 8-9 derived by fsms, eqs. 17-18 vs Table 1, the audit."""
-    from .. import build_model, load_params
-    from ..model.summary import coefficients
-    from .demo import equations_text
-
     sec = Section("equations", "Equations of motion (sec. 2, eqs. 8-9, 17-18)")
     paper, eq17 = load_params("paper"), load_params("paper-eq17")
     m_paper, m_eq17 = build_model(paper), build_model(eq17)
@@ -146,7 +158,6 @@ def section_equations(out: Path) -> Section:
     }
     from dataclasses import fields
 
-    from ..simulate import BaseMotion
 
     sec.numbers["structure"] = {
         "macro_dof": len(fields(BaseMotion)),  # the macro coordinates fsms moves the base in
@@ -182,10 +193,6 @@ def section_equations(out: Path) -> Section:
 
 def section_convergence(out: Path, ns: tuple[int, ...] = CONVERGENCE_NS) -> Section:
     """Frequencies vs number of assumed modes and basis, against the exact solution."""
-    from .. import build_model, load_params, modes
-    from ..params import BASES
-    from .exact_beam import exact_frequencies_hz, link_tip_matrix
-
     sec = Section("convergence", "Convergence of the assumed-modes model")
     rig = load_params("table1")
     beam, link = rig.beam, rig.links[0]
@@ -238,9 +245,6 @@ def section_convergence(out: Path, ns: tuple[int, ...] = CONVERGENCE_NS) -> Sect
 
 def section_transfer(out: Path) -> Section:
     """Linear model of the unitau rig: modes and Bode plots from Va to each sensor."""
-    from .. import build_model, load_params, modes
-    from ..linear import transfer_function
-
     sec = Section("transfer", "Linear model and transfer functions of the unitau rig "
                   "(sec. 3, eqs. 13-14; Figs. 5-7)")
     freqs: dict[str, dict[str, list[float]]] = {}
@@ -302,11 +306,6 @@ def section_transfer(out: Path) -> Section:
 def section_simulation(out: Path, zeta: float = SIM_ZETA, deflection: float = SIM_DEFLECTION,
                        duration: float = SIM_DURATION) -> Section:
     """Sec. 4, Figs. 2-4: the printed model (eqs. 17-18) under the control law of eq. 19."""
-    from .. import build_model, load_params
-    from ..control.laws import CouplingDamping
-    from ..control.run import closed_loop, decay_metrics, open_loop_controller
-    from ..simulate import tip_deflection
-
     sec = Section("simulation", "Simulation of the control law (sec. 4, eqs. 17-19; Figs. 2-4)")
     m = build_model(load_params("paper-eq17"))
     dt = 1e-3
@@ -377,8 +376,6 @@ PLANT_SUBSTEP_HZ = 5000.0  # RK4 rate of the virtual rig (h |lambda_max| < 1 for
 
 
 def _virtual_plant(rig):
-    from ..simulate.plant import VirtualPlant
-
     return VirtualPlant(rig, substep_hz=PLANT_SUBSTEP_HZ)
 
 
@@ -387,11 +384,6 @@ def section_identification(out: Path, duration: float = IDENT_DURATION,
     """Sec. 5, Figs. 5-7: random-noise identification on the virtual unitau rig."""
     import warnings
 
-    from .. import build_model, load_params
-    from ..identify import Record, frf_file, identify_file, write_record
-    from ..linear import transfer_function
-    from ..realtime.experiments import NoiseExcitation
-    from ..simulate.sampled import Excitation
 
     sec = Section("identification", "Random-noise identification on the virtual unitau rig "
                   "(sec. 5; Figs. 5-7)")
@@ -488,10 +480,6 @@ DECAY_RATE_HZ = 1000.0
 
 def section_decay(out: Path, duration: float = DECAY_DURATION) -> Section:
     """Sec. 5, Fig. 8: impulse decay of the virtual unitau rig with the controller off."""
-    from .. import load_params
-    from ..identify import Record, damping_file, write_record
-    from ..simulate.sampled import Excitation
-
     sec = Section("decay", "Impulse decay of the virtual unitau rig (sec. 5; Fig. 8)")
     rig = load_params("unitau")
     plant = _virtual_plant(rig)
@@ -538,8 +526,6 @@ def mismatched_unitau():
     tachometer gain 20 % low and a velocity-loop gain 20 % high."""
     import dataclasses as dc
 
-    from .. import load_params
-    from ..params import replace_beam
 
     rig = load_params("unitau")
     return dc.replace(replace_beam(rig, E=rig.beam.E * 1.15), name="unitau-mismatched",
@@ -549,12 +535,8 @@ def mismatched_unitau():
 
 def section_control(out: Path, duration: float = CONTROL_DURATION) -> Section:
     """Sec. 5, Fig. 9: impulse decays with the coupling-momentum law (velocity-servo form)."""
-    from .. import load_params
-    from ..control.workflow import control_run
-
     sec = Section("closed-loop decays", "Impulse decays with the active control (sec. 5; "
                   "Fig. 9)")
-    from ..params import to_toml
 
     rig = load_params("unitau")
     mismatched = mismatched_unitau()
@@ -645,8 +627,6 @@ def _paper_table(rows: list[dict[str, Any]]) -> str:
 
 
 def _html(sections: list[Section], rows: list[dict[str, Any]], summary: dict[str, Any]) -> str:
-    from .. import __version__
-
     parts = [
         "<!DOCTYPE html><html lang='en'><head><meta charset='utf-8'>",
         "<title>fsms: reproduction of the reference paper</title>",

@@ -18,7 +18,7 @@ from fsms.control.laws import CouplingDamping, locked_modes
 from fsms.control.run import closed_loop
 from fsms.control.tune import tune
 from fsms.linear import PLANT_INPUTS, plant
-from fsms.model.compile import NumericModel, build_model
+from fsms.model.compile import build_model
 from fsms.params import load_params
 from fsms.simulate import tip_impulse
 
@@ -31,7 +31,7 @@ def rig():
     p = load_params("table1").with_model(modes=2)
     m = build_model(p)
     pp = perturbed(perturbed(p, "beam.E", 1.1), "links.0.mass", 0.95)
-    return p, m, pp, NumericModel(pp, m._ns)
+    return p, m, pp, m.with_params(pp)
 
 
 def energy_zeta(model, q, qd, every=10):

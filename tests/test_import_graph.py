@@ -44,63 +44,70 @@ def _is_type_checking(node: ast.AST) -> bool:
         or (isinstance(test, ast.Attribute) and test.attr == "TYPE_CHECKING"))
 
 
-def import_graph(src: Path, package: str = "fsms"):
-    """``(edges, lazy)``: ``edges[a][b]`` is the list of ``(line, in_function, marked)`` of
-    the imports of module b in module a; ``lazy`` lists the function-level imports of
-    package modules without a ``# lazy:`` comment, as ``"file:line: statement"``."""
-    mods = _modules(src, package)
+def _imports_of(mod: str, path: Path, is_pkg: bool, mods, package: str, src: Path):
+    """``(edges, unmarked)`` of one module (see :func:`import_graph`)."""
+    text = path.read_text(encoding="utf-8")
+    lines = text.splitlines()
+    here = mod if is_pkg else mod.rpartition(".")[0]
+    edges: dict[str, list[tuple[int, bool, bool]]] = {}
+    unmarked: list[str] = []
 
     def resolve(name: str) -> str | None:
         while name and name not in mods:  # `import fsms.a.b.C`-style: the module part
             name = name.rpartition(".")[0]
         return name or None
 
-    edges: dict[str, dict[str, list[tuple[int, bool, bool]]]] = {m: {} for m in mods}
-    unmarked: list[str] = []
-    for mod, (path, is_pkg) in mods.items():
-        text = path.read_text(encoding="utf-8")
-        lines = text.splitlines()
-        here = mod if is_pkg else mod.rpartition(".")[0]
-
-        def targets(node) -> list[str]:
-            if isinstance(node, ast.Import):
-                names = [a.name for a in node.names]
+    def targets(node) -> list[str]:
+        if isinstance(node, ast.Import):
+            names = [a.name for a in node.names]
+        else:
+            if node.level:
+                base = here.split(".")
+                if node.level > 1:
+                    base = base[:-(node.level - 1)]
+                stem = ".".join(base + ([node.module] if node.module else []))
             else:
-                if node.level:
-                    base = here.split(".")
-                    if node.level > 1:
-                        base = base[:-(node.level - 1)]
-                    stem = ".".join(base + ([node.module] if node.module else []))
-                else:
-                    stem = node.module or ""
-                # `from pkg import sub` imports the submodule; `from mod import name` the module
-                names = [f"{stem}.{a.name}" if f"{stem}.{a.name}" in mods else stem
-                         for a in node.names]
-            out = []
-            for n in names:
-                if n == package or n.startswith(package + "."):
-                    t = resolve(n)
-                    if t and t != mod and t not in out:
-                        out.append(t)
-            return out
+                stem = node.module or ""
+            # `from pkg import sub` imports the submodule; `from mod import name` the module
+            names = [f"{stem}.{a.name}" if f"{stem}.{a.name}" in mods else stem
+                     for a in node.names]
+        out = []
+        for n in names:
+            if n == package or n.startswith(package + "."):
+                t = resolve(n)
+                if t and t != mod and t not in out:
+                    out.append(t)
+        return out
 
-        def visit(node, in_function: bool) -> None:
-            for child in ast.iter_child_nodes(node):
-                if _is_type_checking(child):
-                    continue
-                if isinstance(child, (ast.Import, ast.ImportFrom)):
-                    found = targets(child)
-                    span = lines[child.lineno - 1:child.end_lineno]
-                    marked = any(LAZY_MARK in ln for ln in span)
-                    for t in found:
-                        edges[mod].setdefault(t, []).append((child.lineno, in_function, marked))
-                    if found and in_function and not marked:
-                        unmarked.append(f"{path.relative_to(src)}:{child.lineno}: "
-                                        f"{lines[child.lineno - 1].strip()}")
-                visit(child, in_function or isinstance(
-                    child, (ast.FunctionDef, ast.AsyncFunctionDef, ast.Lambda)))
+    def visit(node, in_function: bool) -> None:
+        for child in ast.iter_child_nodes(node):
+            if _is_type_checking(child):
+                continue
+            if isinstance(child, (ast.Import, ast.ImportFrom)):
+                found = targets(child)
+                span = lines[child.lineno - 1:child.end_lineno]
+                marked = any(LAZY_MARK in ln for ln in span)
+                for t in found:
+                    edges.setdefault(t, []).append((child.lineno, in_function, marked))
+                if found and in_function and not marked:
+                    unmarked.append(f"{path.relative_to(src)}:{child.lineno}: "
+                                    f"{lines[child.lineno - 1].strip()}")
+            visit(child, in_function or isinstance(
+                child, (ast.FunctionDef, ast.AsyncFunctionDef, ast.Lambda)))
 
-        visit(ast.parse(text, filename=str(path)), False)
+    visit(ast.parse(text, filename=str(path)), False)
+    return edges, unmarked
+
+
+def import_graph(src: Path, package: str = "fsms"):
+    """``(edges, lazy)``: ``edges[a][b]`` is the list of ``(line, in_function, marked)`` of
+    the imports of module b in module a; ``lazy`` lists the function-level imports of
+    package modules without a ``# lazy:`` comment, as ``"file:line: statement"``."""
+    mods = _modules(src, package)
+    edges, unmarked = {}, []
+    for mod, (path, is_pkg) in mods.items():
+        edges[mod], lazy = _imports_of(mod, path, is_pkg, mods, package, src)
+        unmarked += lazy
     return edges, unmarked
 
 

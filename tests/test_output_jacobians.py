@@ -10,7 +10,8 @@ import numpy as np
 import pytest
 import sympy as sp
 
-from fsms import build_model, linear, load_params
+from fsms import build_model, load_params
+from fsms.lti import statespace as lti_plant
 
 
 @cache
@@ -47,7 +48,8 @@ def _complex_step(name, q0, qd0, qdd0):
 
 
 def _fd_rows(model, q0, names, base=None):
-    """The previous fsms.linear._output_rows: central differences with h = 1e-3
+    """The previous output rows (now fsms.lti.statespace.output_rows): central differences,
+    h = 1e-3
     (``base``: the steady base state, as fsms.linear passes it about a spin)."""
     n = model.n
     h = 1e-3
@@ -106,15 +108,15 @@ def test_linearisation_matches_the_previous_finite_differences(angle, monkeypatc
     m = _model()
     q0 = _q0(m, angle)
     names = ("tip_displacement", "strain", "tip_acceleration")
-    new = linear._output_rows(m, q0, names)
+    new = lti_plant.output_rows(m, q0, names)
     old = _fd_rows(m, q0, names)
     for a, b in zip(new, old):
         scale = max(np.abs(b).max(), 1e-300)
         assert np.max(np.abs(a - b)) <= 1e-6 * scale
     # and the whole linear plant built on them
-    sys_new = linear.plant(m, q0)
-    monkeypatch.setattr(linear, "_output_rows", _fd_rows)
-    sys_old = linear.plant(m, q0)
+    sys_new = lti_plant.plant(m, q0)
+    monkeypatch.setattr(lti_plant, "output_rows", _fd_rows)
+    sys_old = lti_plant.plant(m, q0)
     for a, b in ((sys_new.C, sys_old.C), (sys_new.D, sys_old.D)):
         scale = np.maximum(np.abs(b).max(axis=1, keepdims=True), 1e-300)
         assert np.max(np.abs(a - b) / scale) <= 1e-6

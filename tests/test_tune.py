@@ -10,7 +10,7 @@ from fsms.control.batch import batch_systems, perturbed, simulate_batch
 from fsms.control.laws import CouplingDamping
 from fsms.control.run import closed_loop
 from fsms.control.tune import parse_constraints, parse_grid, parse_uncertainty, tune
-from fsms.model.compile import NumericModel, build_model
+from fsms.model.compile import build_model
 from fsms.params import load_params
 from fsms.simulate import tip_impulse
 
@@ -24,7 +24,7 @@ def rig():
 def test_batch_matches_closed_loop_matched_and_mismatched(rig):
     p, m = rig
     plant_p = perturbed(perturbed(p, "beam.E", 1.1), "links.0.mass", 0.95)
-    plant = NumericModel(plant_p, m._ns)
+    plant = m.with_params(plant_p)
     S = batch_systems(m, [p, plant_p], tip_impulse=0.005)
     gains = np.array([8.0, 8.0, 0.0])
     res = simulate_batch(S, gains, [0, 1, 1], duration=1.0, dt=1e-3, record=3)

@@ -16,8 +16,8 @@ from scipy.linalg import solve_discrete_are
 from scipy.signal import place_poles
 
 from ..errors import InputError
-from ..lti.linearize import linearize
-from ..lti.plant import PLANT_INPUTS, plant
+from ..lti.linearization import linearize
+from ..lti.statespace import PLANT_INPUTS, plant
 from ..model.compile import NumericModel
 from .estimate import discretize
 from .laws import StateFeedback

@@ -16,8 +16,8 @@ from scipy.linalg import solve_discrete_are
 
 from ..errors import InputError
 from ..lti import zoh as discretize  # the name fsms.control.design imports
-from ..lti.linearize import linearize
-from ..lti.plant import PLANT_INPUTS, PLANT_OUTPUTS, plant
+from ..lti.linearization import linearize
+from ..lti.statespace import PLANT_INPUTS, PLANT_OUTPUTS, plant
 from ..model.compile import NumericModel
 
 __all__ = ["KalmanObserver", "discretize"]

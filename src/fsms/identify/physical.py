@@ -36,7 +36,7 @@ import numpy as np
 
 from ..errors import InputError
 from ..lti import zoh
-from ..lti.plant import PLANT_INPUTS, PLANT_OUTPUTS, plant
+from ..lti.statespace import PLANT_INPUTS, PLANT_OUTPUTS, plant
 from ..model.compile import build_model
 from ..params import (
     _RULES,

@@ -1,14 +1,14 @@
 """Linear time-invariant models of a rig.
 
-- :mod:`~fsms.lti.linearize`: linearisation at rest or about a steady spin, linear modes;
-- :mod:`~fsms.lti.plant`: servo + mechanism + sensors as a python-control ``StateSpace``;
+- :mod:`~fsms.lti.linearization`: linearisation at rest or about a steady spin, linear modes;
+- :mod:`~fsms.lti.statespace`: servo + mechanism + sensors as a python-control ``StateSpace``;
 - :mod:`~fsms.lti.transfer`: transfer functions (:class:`ZPK`) with the sensor delay;
 - :mod:`~fsms.lti.zoh`: zero-order-hold discretisation;
 - :mod:`~fsms.lti.symbolic`: the paper's symbolic transfer functions (eqs. 11-14; SymPy).
 """
 
-from .linearize import JOINT_CONDITIONS, LinearModel, Modes, linearize, modes, steady_state
-from .plant import PLANT_INPUTS, PLANT_OUTPUTS, plant
+from .linearization import JOINT_CONDITIONS, LinearModel, Modes, linearize, modes, steady_state
+from .statespace import PLANT_INPUTS, PLANT_OUTPUTS, plant
 from .transfer import ZPK, transfer_function
 from .zoh import zoh
 

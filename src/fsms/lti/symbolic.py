@@ -37,8 +37,8 @@ import sympy as sp
 
 from ..errors import InputError
 from ..rig.servo import joint_additions
-from .linearize import linearize
-from .plant import output_rows
+from .linearization import linearize
+from .statespace import output_rows
 
 __all__ = ["ServoTransfer", "numeric_symbols", "servo_transfer"]
 

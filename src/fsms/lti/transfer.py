@@ -10,7 +10,7 @@ from scipy.linalg import eig, eigvals, matrix_balance
 
 from ..errors import InputError
 from ..model.compile import NumericModel
-from .plant import PLANT_INPUTS, PLANT_OUTPUTS, plant
+from .statespace import PLANT_INPUTS, PLANT_OUTPUTS, plant
 
 __all__ = ["ZPK", "transfer_function"]
 

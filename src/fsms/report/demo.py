@@ -9,7 +9,7 @@ import numpy as np
 
 from .._figures import subplots
 from ..errors import InputError
-from ..lti.linearize import modes
+from ..lti.linearization import modes
 from ..model.basis import shapes
 from ..model.compile import build_model
 from ..model.summary import coefficients

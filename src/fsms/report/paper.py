@@ -57,7 +57,7 @@ from ..control.run import closed_loop, decay_metrics, open_loop_controller
 from ..control.workflow import control_run
 from ..errors import InputError
 from ..identify import Record, damping_file, frf_file, identify_file, write_record
-from ..lti.linearize import modes
+from ..lti.linearization import modes
 from ..lti.transfer import transfer_function
 from ..model.compile import build_model
 from ..model.summary import coefficients

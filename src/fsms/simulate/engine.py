@@ -40,8 +40,8 @@ from ..errors import InputError
 from ..io import read_signal_csv
 from ..jit import backend as jit
 from ..jit.integrate import dense_root
-from ..lti.linearize import check_q0 as _q0  # one place validates a configuration
-from ..lti.linearize import modes as linear_modes
+from ..lti.linearization import check_q0 as _q0  # one place validates a configuration
+from ..lti.linearization import modes as linear_modes
 from ..model.compile import NumericModel
 from ..params import to_dict
 from . import _backend as be

@@ -19,8 +19,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..errors import InputError
-from ..lti.linearize import check_q0 as _q0  # one place validates a configuration
-from ..lti.linearize import modes, steady_state
+from ..lti.linearization import check_q0 as _q0  # one place validates a configuration
+from ..lti.linearization import modes, steady_state
 from ..model.compile import NumericModel
 from ..model.damping import modal_damping  # re-exported: fsms.simulate.modal_damping
 from . import _signals as ks

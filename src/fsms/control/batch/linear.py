@@ -49,7 +49,7 @@ import numpy as np
 from ...errors import InputError
 from ...jit.modules import cold_functions, compile_notice, load_generated
 from ...lti import zoh
-from ...lti.linearize import LinearModel
+from ...lti.linearization import LinearModel
 from ..dls import dls_inverse_1
 from .kernels.layout import LANES, row_layout
 from .ranges import Ranges

@@ -8,7 +8,7 @@ from dataclasses import dataclass, replace
 import numpy as np
 
 from ...errors import InputError
-from ...lti.linearize import linearize
+from ...lti.linearization import linearize
 from ...model.compile import NumericModel
 from ...params import Params
 from ...simulate.scenarios import tip_impulse as impulse_state

@@ -8,7 +8,7 @@ import numpy as np
 from ..model.compile import NumericModel
 from ..rig.sensors import acc_filter
 from ..rig.servo import joint_additions, servo_linear
-from .linearize import linearize, spin_base
+from .linearization import linearize, spin_base
 
 __all__ = ["PLANT_INPUTS", "PLANT_OUTPUTS", "output_rows", "plant"]
 

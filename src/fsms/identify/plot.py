@@ -1,29 +1,23 @@
 """Plots: measured vs identified FRF (paper Figs. 5-7), decays (Figs. 8-9), stabilization.
 
-Every function draws on new or given matplotlib axes and returns the figure; frequency axes
-are labelled in Hz.
+Every function returns a new :class:`matplotlib.figure.Figure` made outside pyplot
+(:mod:`fsms._figures`): nothing changes the user's backend or pyplot's figure list; save it
+with ``fig.savefig``, or show it in a notebook.  Frequency axes are labelled in Hz.
 """
 
 from __future__ import annotations
 
 import numpy as np
 
+from .._figures import subplots
+
 __all__ = ["plot_decay", "plot_frf", "plot_stabilization"]
-
-
-def _plt():
-    # pyplot (these figures are returned to the user, who may show them); its backend is
-    # the user's choice -- headless, matplotlib falls back to Agg by itself
-    import matplotlib.pyplot as plt
-
-    return plt
 
 
 def plot_frf(frf, fits=(), *, output: int | str = 0, title: str | None = None):
     """Magnitude (dB), phase (deg) and coherence of a measured FRF with fitted models."""
-    plt = _plt()
     i = frf.output_index(output)
-    fig, (a1, a2, a3) = plt.subplots(3, 1, sharex=True, figsize=(7, 7),
+    fig, (a1, a2, a3) = subplots(3, 1, sharex=True, figsize=(7, 7),
                                      gridspec_kw={"height_ratios": [3, 2, 1]})
     H = frf.H[i]
     a1.semilogx(frf.f, 20 * np.log10(np.abs(H)), ".", ms=3, label=f"measured ({frf.estimator})")
@@ -54,10 +48,9 @@ def plot_frf(frf, fits=(), *, output: int | str = 0, title: str | None = None):
 
 def plot_decay(x, fs: float, fit, *, title: str | None = None):
     """The decay record with the fitted model/envelope over the analysed span."""
-    plt = _plt()
     x = np.asarray(x, dtype=float)
     t = np.arange(x.size) / fs
-    fig, ax = plt.subplots(figsize=(7, 3.5))
+    fig, ax = subplots(figsize=(7, 3.5))
     ax.plot(t, x, lw=0.6, color="0.4", label="measured")
     tt = t[fit.start: fit.stop]
     ax.plot(tt, fit.model[: tt.size], lw=1.0, label=f"fit ({fit.method})")
@@ -74,8 +67,7 @@ def plot_decay(x, fs: float, fit, *, title: str | None = None):
 
 def plot_stabilization(chart, *, title: str | None = None):
     """Stabilization chart: pole frequencies per model order over the FRF magnitude."""
-    plt = _plt()
-    fig, ax = plt.subplots(figsize=(7, 4))
+    fig, ax = subplots(figsize=(7, 4))
     for n, f, st in zip(chart.orders, chart.f_hz, chart.stable):
         ax.plot(f[~st], np.full((~st).sum(), n), "o", mfc="none", color="0.6", ms=4)
         ax.plot(f[st], np.full(st.sum(), n), "s", color="C3", ms=4)

@@ -21,10 +21,7 @@ __all__ = ["damping_file", "frf_file", "identify_file"]
 
 def _save(fig, plot):
     if plot is not None:
-        fig.savefig(plot, dpi=120)
-        import matplotlib.pyplot as plt
-
-        plt.close(fig)
+        fig.savefig(plot, dpi=120)  # a pyplot-free Figure: nothing to close
 
 
 def frf_file(data, input: str, outputs: list[str], *, fs: float | None = None,

@@ -1,4 +1,7 @@
-"""Plots of linear models: Bode and pole-zero maps (matplotlib, written to files)."""
+"""Plots of linear models: Bode and pole-zero maps, written to a file when given a path.
+
+Each returns its :class:`matplotlib.figure.Figure`, made outside pyplot (:mod:`fsms._figures`).
+"""
 
 from __future__ import annotations
 
@@ -11,10 +14,8 @@ from .._figures import subplots
 __all__ = ["bode_plot", "pole_zero_plot"]
 
 
-
-
-def bode_plot(zpk, path: Path, f_hz: np.ndarray | None = None, title: str = "") -> None:
-    """Magnitude and phase of a :class:`fsms.linear.ZPK` over ``f_hz`` (default 0.1-200 Hz)."""
+def bode_plot(zpk, path: Path | None = None, f_hz: np.ndarray | None = None, title: str = ""):
+    """Magnitude and phase of a :class:`fsms.lti.ZPK` over ``f_hz`` (default 0.1-200 Hz)."""
     f = np.logspace(-1, np.log10(200), 800) if f_hz is None else np.asarray(f_hz, float)
     h = zpk(2j * np.pi * f)
     fig, (a1, a2) = subplots(2, 1, sharex=True, figsize=(7, 5.5))
@@ -32,10 +33,12 @@ def bode_plot(zpk, path: Path, f_hz: np.ndarray | None = None, title: str = "") 
     for ax in (a1, a2):
         ax.grid(True, which="both", alpha=0.3)
     fig.tight_layout()
-    fig.savefig(path, dpi=120)
+    if path is not None:
+        fig.savefig(path, dpi=120)
+    return fig
 
 
-def pole_zero_plot(zpk, path: Path, title: str = "") -> None:
+def pole_zero_plot(zpk, path: Path | None = None, title: str = ""):
     """Poles (x) and zeros (o) in the s-plane, rad/s."""
     fig, ax = subplots(figsize=(6, 5))
     ax.plot(zpk.poles.real, zpk.poles.imag, "x", ms=8, label="poles")
@@ -49,4 +52,6 @@ def pole_zero_plot(zpk, path: Path, title: str = "") -> None:
     ax.legend()
     ax.grid(alpha=0.3)
     fig.tight_layout()
-    fig.savefig(path, dpi=120)
+    if path is not None:
+        fig.savefig(path, dpi=120)
+    return fig

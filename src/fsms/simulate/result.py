@@ -169,10 +169,10 @@ class SimulationResult:
     def plot(self, path: str | Path | None = None, *, title: str | None = None):
         """Figure in the style of the paper's Figs. 3-4: modal coordinates q_f(t) above,
         joint angles q_r(t) below.  Saved to ``path`` when given; returns the figure."""
-        import matplotlib.pyplot as plt  # the user's backend: the figure is returned
+        from .._figures import subplots  # lazy: matplotlib only when plotting
 
         nl = self.n_links
-        fig, axes = plt.subplots(2, 1, figsize=(7.0, 5.5), sharex=True)
+        fig, axes = subplots(2, 1, figsize=(7.0, 5.5), sharex=True)
         for i in range(nl, len(self.dofs)):
             axes[0].plot(self.t, self.q[:, i], lw=1.0, label=self.dofs[i])
         axes[0].set_ylabel("modal coordinate q_f [m]")
@@ -190,5 +190,4 @@ class SimulationResult:
         fig.tight_layout()
         if path is not None:
             fig.savefig(path, dpi=120)
-            plt.close(fig)
         return fig

@@ -289,3 +289,15 @@ def test_lazy_reexports_are_listed():
     for name in fsms.__all__:
         assert name in dir(fsms), name
         assert getattr(fsms, name) is not None, name
+
+
+def test_subpackages_as_attributes():
+    """``import fsms`` then ``fsms.linear.plant`` (as before the top level became lazy)."""
+    code = ("import fsms, sys\n"
+            "assert 'fsms.lti' not in sys.modules\n"
+            "assert callable(fsms.linear.plant) and fsms.lti.transfer_function\n"
+            "assert not hasattr(fsms, 'no_such_module')\n"
+            "print('ok')")
+    res = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                         env={"PYTHONPATH": str(SRC), "PATH": "/usr/bin:/bin"}, timeout=120)
+    assert res.stdout.strip() == "ok", res.stderr

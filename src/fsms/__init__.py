@@ -12,6 +12,7 @@ names that need them are imported on first use (PEP 562), so ``fsms --help`` and
 from __future__ import annotations
 
 import importlib
+import importlib.util
 
 from ._version import __version__
 from .params import Params, ParamsError, list_presets, load_params
@@ -28,7 +29,11 @@ _LAZY = {
 def __getattr__(name: str):
     owner = _LAZY.get(name)
     if owner is None:
-        raise AttributeError(f"module 'fsms' has no attribute {name!r}")
+        # a subpackage used as an attribute after `import fsms` (fsms.linear.plant, ...):
+        # imported eagerly before, so code written then keeps working
+        if name.startswith("_") or importlib.util.find_spec(f"{__name__}.{name}") is None:
+            raise AttributeError(f"module 'fsms' has no attribute {name!r}")
+        owner = name
     module = importlib.import_module(f".{owner}", __name__)
     value = module if name == owner else getattr(module, name)
     globals()[name] = value  # once: later accesses are plain attribute reads

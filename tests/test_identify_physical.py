@@ -148,17 +148,17 @@ def test_parameter_without_influence_is_flagged():
 def test_rank_decision_is_scale_aware():
     """The rank test sees column-scaled sensitivities: a well-determined parameter with a
     tiny column (units) is resolved; an exact combination with a big one is not."""
-    from fsms.identify.greybox import _conditioned_covariance
+    from fsms.identify.greybox import conditioned_covariance
 
     rng = np.random.default_rng(0)
     a, b = rng.standard_normal(200), rng.standard_normal(200)
     J = np.column_stack([a, 1e-7 * b])  # independent, very different sensitivities
-    c = _conditioned_covariance(J, J.T @ J)
+    c = conditioned_covariance(J, J.T @ J)
     assert not c.unbounded.any() and np.all(np.isfinite(np.diag(c.cov)))
     np.testing.assert_allclose(c.cov, np.linalg.inv(J.T @ J), rtol=1e-8)
     # columns 2 and 3 act only through their sum (up to rounding in the Jacobian)
     J3 = np.column_stack([a, 1e3 * b, 1e3 * b * (1 + 1e-12 * rng.standard_normal(200))])
-    c = _conditioned_covariance(J3, J3.T @ J3)
+    c = conditioned_covariance(J3, J3.T @ J3)
     assert c.unbounded.tolist() == [False, True, True]
     assert c.cov[1, 2] / np.sqrt(c.cov[1, 1] * c.cov[2, 2]) < -0.999
     # the resolved parameter's variance is the sandwich's, untouched by the lost direction

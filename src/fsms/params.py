@@ -23,6 +23,8 @@ else:  # pragma: no cover - exercised only on Python 3.10
     import tomli as tomllib
 
 __all__ = [
+    "field_rule",
+    "field_rules",
     "BASES",
     "FORMULATIONS",
     "Beam",
@@ -534,3 +536,14 @@ def replace_beam(p: Params, **changes: Any) -> Params:
     if p.beam is None:
         raise ParamsError("this rig has no [beam] section")
     return replace(p, beam=replace(p.beam, **changes))
+
+
+def field_rule(section: str, name: str) -> str:
+    """The validation rule of field ``name`` of section ``section`` ("beam", "link",
+    "macro", "lumped", "servo", "sensors"): "pos" (> 0), "nonneg" (>= 0) or "any" (finite)."""
+    return _RULES[section][name]
+
+
+def field_rules() -> dict[str, dict[str, str]]:
+    """Every section's fields and their validation rules (a copy; see :func:`field_rule`)."""
+    return {k: dict(v) for k, v in _RULES.items()}

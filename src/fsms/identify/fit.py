@@ -30,7 +30,7 @@ from scipy.optimize import least_squares
 
 from ..errors import InputError
 from .data import check_fs
-from .frf import _estimate
+from .frf import spectra_estimate
 from .modal import Mode
 
 __all__ = ["PAPER_STRUCTURES", "TFFit", "fit_tf", "paper_structure", "simulation_fit",
@@ -258,7 +258,10 @@ def _levy_sk(x, H, sig, nb, m0, n, iters, tol):
     return b, a, n_done, converged
 
 
-def _weights(frf, i, mode, keep, smooth: int):
+def fit_weights(frf, i, mode, keep, smooth: int):
+    """``(sigma, raw variance)`` weighting output ``i`` of ``frf`` on the lines ``keep``:
+    given (an array), or from the FRF's error model by ``mode`` (smoothed over ``smooth``
+    lines)."""
     H = frf.H[i, keep]
     if isinstance(mode, np.ndarray) or isinstance(mode, (list, tuple)):
         sig = np.asarray(mode, dtype=float)
@@ -315,7 +318,7 @@ def _jackknife(groups, gf, f, i, model, p, sig, bounds):
     scale[scale == 0] = 1
     R = []
     for g in range(gxx.shape[0]):
-        Hg = _estimate(txx - gxx[g], tyy - gyy[g], txy - gxy[g], est)[0]
+        Hg = spectra_estimate(txx - gxx[g], tyy - gyy[g], txy - gxy[g], est)[0]
         e = (Hg - G0) / sig
         R.append(np.concatenate([e.real, e.imag]))
     steps = np.linalg.lstsq(Jr / scale, np.array(R).T, rcond=None)[0].T / scale
@@ -326,7 +329,7 @@ def _jackknife(groups, gf, f, i, model, p, sig, bounds):
     return (G - 1) / G * d.T @ d
 
 
-def _window_kernel(win: np.ndarray, fs: float, half_bins: int = 4, per_bin: int = 4):
+def window_kernel(win: np.ndarray, fs: float, half_bins: int = 4, per_bin: int = 4):
     """Offsets (Hz) and weights of the spectral window |W(nu)|**2 (normalized to sum 1).
 
     ``E[Gxy](f) = integral |W(f - nu)|**2 G(nu) Suu(nu) dnu`` for a stationary process, so
@@ -340,7 +343,7 @@ def _window_kernel(win: np.ndarray, fs: float, half_bins: int = 4, per_bin: int 
     return k / per_bin * fs / n, c / c.sum()
 
 
-def _sandwich(Jr: np.ndarray, rho: tuple[float, ...], K: int,
+def sandwich(Jr: np.ndarray, rho: tuple[float, ...], K: int,
               v: np.ndarray | None = None) -> np.ndarray:
     """J' R J for residuals stacked [re(K); im(K)] with band correlation rho per block.
 
@@ -515,7 +518,7 @@ def _ml_start(roots, b, x, Hc, sig, nb, m0, discrete, stable, delay, tau_int, fr
         j0 = int(jg.min())
         wg, gather = 2 * np.pi * float(lp["df"]) * np.arange(j0, int(jg.max()) + 1), jg - j0
     elif smooth and win is not None:
-        off_hz, kernel = _window_kernel(np.asarray(win), frf.fs)
+        off_hz, kernel = window_kernel(np.asarray(win), frf.fs)
         wg = w[None, :] + 2 * np.pi * off_hz[:, None]
     elif leakage is True:
         raise InputError("leakage=True needs a Welch FRF that records its window, or an LPM "
@@ -632,7 +635,7 @@ def fit_tf(frf, n_poles: int, n_zeros: int, *, output: int | str = 0,
                          f"{n_par} parameters")
     w = frf.w[keep]
     H = frf.H[i, keep]
-    sig, var_raw = _weights(frf, i, weighting, keep, sigma_smooth)
+    sig, var_raw = fit_weights(frf, i, weighting, keep, sigma_smooth)
     if discrete:
         dt = 1 / frf.fs if dt is None else float(dt)
         if not dt > 0:
@@ -726,11 +729,11 @@ def fit_tf(frf, n_poles: int, n_zeros: int, *, output: int | str = 0,
             v = var_raw / sig**2 / 2
             e = model.eval(p) - H
             chi2_raw = float(np.sum(np.abs(e) ** 2 / var_raw) / max(1, w.size - p.size / 2))
-            Mid = _sandwich(Jr, frf.line_correlation, w.size, v)
+            Mid = sandwich(Jr, frf.line_correlation, w.size, v)
             cov = JtJ_inv @ Mid @ JtJ_inv * (1.0 if absolute_sigma else max(1.0, chi2_raw))
             chi2 = chi2_raw
         else:
-            Mid = _sandwich(Jr, frf.line_correlation, w.size)
+            Mid = sandwich(Jr, frf.line_correlation, w.size)
             cov = JtJ_inv @ Mid @ JtJ_inv * (1.0 if absolute_sigma else chi2)
     except np.linalg.LinAlgError:
         cov = np.full((p.size, p.size), np.nan)

@@ -374,7 +374,9 @@ def _spectra(u: np.ndarray, Y: np.ndarray, w: np.ndarray, noverlap: int, detrend
     return Gxx, Gyy, Gxy, n_seg, groups
 
 
-def _estimate(Gxx, Gyy, Gxy, estimator: str):
+def spectra_estimate(Gxx, Gyy, Gxy, estimator: str):
+    """``(H, coherence)`` of the estimator ``estimator`` (H1, H2, Hv) from auto and cross
+    spectra (the fits and the grey-box jackknife re-estimate from spectra this way)."""
     with np.errstate(divide="ignore", invalid="ignore"):
         coh = np.abs(Gxy) ** 2 / (Gxx * Gyy)
         if estimator == "H1":
@@ -483,8 +485,8 @@ def _periodic(u: np.ndarray, Y: np.ndarray, fs: float, period: int | None, estim
         Gyy = np.mean(np.abs(Yk[:, :, lines]) ** 2, axis=1)
         Gxy = np.mean(np.conj(Uk[:, lines]) * Yk[:, :, lines], axis=1)
         if estimator != "H1":
-            H = _estimate(Gxx, Gyy, Gxy, estimator)[0]
-        _, coh = _estimate(Gxx, Gyy, Gxy, "H1")
+            H = spectra_estimate(Gxx, Gyy, Gxy, estimator)[0]
+        _, coh = spectra_estimate(Gxx, Gyy, Gxy, "H1")
         variance = (var_y + np.abs(H) ** 2 * var_u) / (n_per * np.abs(Um[lines]) ** 2)
         navg = float(n_per)
         noise_from = "periods"
@@ -758,7 +760,7 @@ def estimate_frf(u, y, fs: float, *, estimator: str = "H1", window="hann",
                              "the data")
         if np.all(Gxx[1:] <= 1e-300):
             raise InputError("the input channel has no power: it excites nothing")
-        H, coh = _estimate(Gxx, Gyy, Gxy, estimator)
+        H, coh = spectra_estimate(Gxx, Gyy, Gxy, estimator)
         navg = _effective_averages(w, nperseg - noverlap, n_seg)
         with np.errstate(divide="ignore", invalid="ignore"):
             var = np.abs(H) ** 2 * (1 - coh) / (coh * navg)

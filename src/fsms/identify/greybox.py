@@ -130,7 +130,7 @@ def fit_greybox(model: Callable[[np.ndarray], object], frfs: FRF | Sequence[FRF]
                 raise InputError(f"weighting must be 'variance' or 'none' (got {weighting!r})")
             sig_rows.append(sd)
             s_rows.append(s)
-    sp = _Search(x0, lo, hi)  # positive parameters are searched in log scale
+    sp = SearchSpace(x0, lo, hi)  # positive parameters are searched in log scale
     to_theta = sp.theta
 
     def resid(q):
@@ -166,14 +166,14 @@ def fit_greybox(model: Callable[[np.ndarray], object], frfs: FRF | Sequence[FRF]
     r = sol.fun
     dof = max(1, r.size - n_p)
     chi2 = float(r @ r / dof)
-    cond = _conditioned_covariance(np.asarray(sol.jac))
+    cond = conditioned_covariance(np.asarray(sol.jac))
     D = sp.dtheta(q)  # d theta / d q
     cov = cond.cov * chi2 * np.outer(D, D)
     std = np.sqrt(np.clip(np.diag(cov), 0, None))
     with np.errstate(invalid="ignore", divide="ignore"):
         corr = cov / np.outer(std, std)
     std[cond.insensitive | cond.unbounded] = np.inf
-    for msg in _strong_correlations(corr, names, 0.999):
+    for msg in strong_correlations(corr, names, 0.999):
         warnings.warn(f"fit_greybox: {msg}", RuntimeWarning, stacklevel=2)
     e_all = resid(q)
     n = e_all.size // 2
@@ -191,7 +191,7 @@ def fit_greybox(model: Callable[[np.ndarray], object], frfs: FRF | Sequence[FRF]
 # ------------------------------------------------- helpers shared with physical.py
 
 
-class _Search:
+class SearchSpace:
     """Search variables for bounded parameters: ``q = log(theta / x0)`` where the lower
     bound and the start are positive (intervals stay positive), ``q = (theta - x0) /
     scale`` otherwise (scale |x0|, half the bound span, or 1)."""
@@ -231,7 +231,7 @@ LOADING_TOL = 1e-4
 
 
 class Conditioning(NamedTuple):
-    """What :func:`_conditioned_covariance` found: the covariance in the search variables,
+    """What :func:`conditioned_covariance` found: the covariance in the search variables,
     parameters without influence, weak directions (for warnings) and parameters that lie
     in a direction the data do not resolve at all (reported as unbounded)."""
 
@@ -241,7 +241,7 @@ class Conditioning(NamedTuple):
     unbounded: np.ndarray
 
 
-def _conditioned_covariance(J: np.ndarray, mid: np.ndarray | None = None) -> Conditioning:
+def conditioned_covariance(J: np.ndarray, mid: np.ndarray | None = None) -> Conditioning:
     """``(J'J)^-1 mid (J'J)^-1`` (``mid = J'J``: ``(J'J)^-1``) through an SVD of the
     column-scaled Jacobian, positive semi-definite by construction; columns without
     influence are flagged (their rows NaN).  ``null`` holds the weak directions of the
@@ -284,7 +284,7 @@ def _conditioned_covariance(J: np.ndarray, mid: np.ndarray | None = None) -> Con
     return Conditioning(cov, insensitive, null, unbounded)
 
 
-def _strong_correlations(corr: np.ndarray, names, threshold: float) -> list[str]:
+def strong_correlations(corr: np.ndarray, names, threshold: float) -> list[str]:
     """One message per parameter pair whose estimates correlate beyond ``threshold``."""
     out = []
     n = len(names)

@@ -39,7 +39,6 @@ from ..lti import zoh
 from ..lti.statespace import PLANT_INPUTS, PLANT_OUTPUTS, plant
 from ..model.compile import build_model
 from ..params import (
-    _RULES,
     Beam,
     Link,
     Lumped,
@@ -47,15 +46,16 @@ from ..params import (
     ParamsError,
     Sensors,
     Servo,
+    field_rules,
     load_params,
     params_from_dict,
     to_dict,
     to_toml,
 )
 from .data import read_record
-from .fit import _sandwich, _weights, _window_kernel
-from .frf import FRF, _estimate, excited, frf_from_record
-from .greybox import _conditioned_covariance, _Search, _strong_correlations
+from .fit import fit_weights, sandwich, window_kernel
+from .frf import FRF, excited, frf_from_record, spectra_estimate
+from .greybox import SearchSpace, conditioned_covariance, strong_correlations
 
 __all__ = ["PhysicalFit", "fit_physical", "greybox_file", "parameter_paths",
            "parse_free", "with_parameters"]
@@ -71,13 +71,9 @@ _LINK = re.compile(r"^micro\.links\[(\d+)\]\.(\w+)$")
 # ---------------------------------------------------------------- parameter paths
 
 
-def _rules():
-    return _RULES
-
-
 def parameter_paths(params) -> list[str]:
     """The dotted paths :func:`fit_physical` can free for this rig, in file order."""
-    rules = _rules()
+    rules = field_rules()
     out: list[str] = []
 
     def add(prefix, cls, section):
@@ -113,9 +109,9 @@ def _locate(params, path: str):
         return params.beam, "EI", "pos"
     m = _LINK.match(path)
     if m:
-        return params.links[int(m.group(1))], m.group(2), _rules()["link"][m.group(2)]
+        return params.links[int(m.group(1))], m.group(2), field_rules()["link"][m.group(2)]
     section, name = path.split(".")
-    return getattr(params, section), name, _rules()[section][name]
+    return getattr(params, section), name, field_rules()[section][name]
 
 
 def with_parameters(params, values: Mapping[str, float]):
@@ -411,7 +407,7 @@ def _sigma(frf: FRF, row: int, keep: np.ndarray, weighting: str, smooth: int):
     if weighting not in ("auto", "variance", "coherence", "none"):
         raise InputError(f"weighting must be 'auto', 'variance', 'coherence' or 'none' "
                          f"(got {weighting!r})")
-    sig, raw = _weights(frf, row, weighting, keep, smooth)
+    sig, raw = fit_weights(frf, row, weighting, keep, smooth)
     if raw is not None and frf.method == "welch" and smooth > 5:
         # the wide running median flattens the variance peaks of lightly damped modes
         # (leakage errors grow with |H|: 10^3 x the median there); a 5-line median keeps
@@ -462,7 +458,7 @@ def _sensor_data(sensor, frf, row, fmin, fmax, sampling, weighting, smooth, leak
     if key not in shared:
         w = frf.w[keep]
         if win is not None and leakage in (True, "auto"):
-            off, cw = _window_kernel(np.asarray(win), frf.fs)
+            off, cw = window_kernel(np.asarray(win), frf.fs)
             wg = w[None, :] + 2 * np.pi * off[:, None]
             # the kernel of the lowest lines reaches f = 0, where a free joint's integrator
             # has its pole: those points are dropped (weights renormalized per line)
@@ -481,7 +477,7 @@ def _messages(names, corr, null, insensitive, corr_warn) -> list[str]:
     msgs = [f"{names[j]} does not affect the fitted responses: it is not identifiable from "
             f"these FRFs" for j in np.flatnonzero(insensitive)]
     pairs = [m + (" (or free beam.EI)" if "beam.E and beam.I" in m else "")
-             for m in _strong_correlations(corr, names, corr_warn)]
+             for m in strong_correlations(corr, names, corr_warn)]
     msgs += pairs
     for v in null:  # combinations of more parameters than the pairs above
         who = [names[j] for j in np.flatnonzero(np.abs(v) > 0.2)]
@@ -507,14 +503,14 @@ def _jackknife_steps(J, rows, data, G):
         txx, tyy, txy = gxx.sum(0), gyy.sum(0), gxy.sum(0)
         e = []
         for k in range(gxx.shape[0]):
-            Hk = _estimate(txx - gxx[k], tyy - gyy[k], txy - gxy[k], groups["estimator"])[0]
+            Hk = spectra_estimate(txx - gxx[k], tyy - gyy[k], txy - gxy[k], groups["estimator"])[0]
             ek = (g - Hk) / sd * math.sqrt(2)
             e.append(np.concatenate([ek.real, ek.imag]))
         e = np.array(e)
         if R is not None and R.shape[0] != e.shape[0]:
             return None
         R = e if R is None else np.hstack([R, e])
-    P = _conditioned_covariance(J)[0]
+    P = conditioned_covariance(J)[0]
     return -(P @ J.T @ R.T).T
 
 
@@ -620,7 +616,7 @@ def fit_physical(params, frfs, free, *, input: str = "Va", q0=None,
     if 2 * n_lines <= len(names):
         raise InputError(f"{n_lines} frequency lines: too few for {len(names)} parameters")
 
-    sp = _Search(x0, lo, hi)
+    sp = SearchSpace(x0, lo, hi)
     logp, to_theta, qlo, qhi = sp.logp, sp.theta, sp.qlo, sp.qhi
     state = {"nfev": 0}
 
@@ -671,10 +667,10 @@ def fit_physical(params, frfs, free, *, input: str = "Va", q0=None,
         Jb = np.vstack([J[pos:pos + K], J[pos + K:pos + 2 * K]])
         pos += 2 * K
         v = None if raw is None else raw / sd**2
-        mid += _sandwich(Jb, dat.rho, K, v)
+        mid += sandwich(Jb, dat.rho, K, v)
         chi2_num += float(np.sum(np.abs(g - hh) ** 2 / (sd**2 if raw is None else raw)))
     chi2 = chi2_num / max(1.0, n_lines - q.size / 2)
-    cond = _conditioned_covariance(J, mid)
+    cond = conditioned_covariance(J, mid)
     cov_q, insensitive, null = cond.cov, cond.insensitive, cond.null
     scale = 1.0 if absolute_sigma else (max(1.0, chi2) if honest else chi2)
     cov_q = cov_q * scale

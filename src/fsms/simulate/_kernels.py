@@ -358,7 +358,7 @@ def _rk4_substep(cf, ci, wk, t, h, x, u_hold, a_ext, kk, xs):
 
 
 @njit(signature=SIG_CROSSING)
-def _crossing(lim, lim_act, ci, xa, xb):
+def crossing(lim, lim_act, ci, xa, xb):
     """First limited joint (not locked or prescribed) whose angle reaches a limit between
     the states xa and xb.  Returns (joint, limit) or (-1, 0)."""
     for j in range(NL):
@@ -424,7 +424,7 @@ def run_rk4(cf, ci, x0, t0, dt, n_samples, n_sub, lim, lim_act, X, ev_t, ev_j, a
             for i in range(NX):
                 if not math.isfinite(x[i]):
                     return ST_NONFINITE, k + 1, ts, n_ev, nfev
-            j, val = _crossing(lim, lim_act, ci, xold, x)
+            j, val = crossing(lim, lim_act, ci, xold, x)
             if j < 0:
                 continue
             # locate on the Hermite cubic through the substep, then step there exactly
@@ -788,7 +788,7 @@ def run_adaptive(method, cf, ci, x0, t0, t1, t_eval, tstops, rtol, atol, h_init,
                 status = ST_SINGULAR
                 break
             nfev += 1
-        jev, val = _crossing(lim, lim_act, ci, y, ynew)
+        jev, val = crossing(lim, lim_act, ci, y, ynew)
         if jev >= 0 or (ke < t_eval.shape[0] and t_eval[ke] <= tnew):
             if J is not None:
                 hermite_data(F, ynew, f, fnew, NX)

@@ -573,7 +573,7 @@ def _run_python(K, method, cf, ci, x0, grid, tstops, rtol, atol, max_step, max_s
                 steps += 1
                 if not np.all(np.isfinite(x)):
                     return _Run(X, k + 1, -3, ts, steps=steps, nfev=nfev, events=events)
-                j, val = K._crossing(lim, act, ci, xold, x)
+                j, val = K.crossing(lim, act, ci, xold, x)
                 if j >= 0:
                     f1 = f(ts + h, x)
                     hermite = np.concatenate([x, k1, f1])  # dense_root's cubic Hermite

@@ -30,7 +30,7 @@ def test_docs_build_strict(tmp_path):
         assert (tmp_path / "site" / page).is_file(), page
     api = (tmp_path / "site" / "api" / "index.html").read_text()
     for name in ("fsms.params.load_params", "fsms.model.compile.build_model",
-                 "fsms.linear.transfer_function", "fsms.linear.plant"):
+                 "fsms.lti.transfer.transfer_function", "fsms.lti.statespace.plant"):
         assert f'id="{name}"' in api, f"{name} missing from the API reference"
     assert "WARNING" not in res.stderr
 

@@ -31,9 +31,9 @@ from .fit import PAPER_STRUCTURES, TFFit, fit_tf, paper_structure, simulate, sim
 from .frf import ESTIMATORS, FRF, detect_period, estimate_frf, frf_from_record, read_frf
 from .greybox import GreyBoxFit, fit_greybox
 from .modal import Mode, modes_from_poles
+from .order import StabilizationChart, stabilization
 from .physical import PhysicalFit, fit_physical, parameter_paths
 from .run import damping_file, frf_file, identify_file
-from .stabilization import StabilizationChart, stabilization
 
 __all__ = [
     "DECAY_METHODS",

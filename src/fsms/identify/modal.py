@@ -1,4 +1,4 @@
-"""Modal parameters with confidence intervals (the stabilization chart: :mod:`.stabilization`).
+"""Modal parameters with confidence intervals (the stabilization chart: :mod:`.order`).
 
 A :class:`Mode` holds a natural frequency (rad/s) and damping ratio with their standard
 deviations; intervals are normal-theory ``estimate +- z sd`` at the stored confidence level

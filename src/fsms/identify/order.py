@@ -1,4 +1,5 @@
-"""The stabilization chart: rational fits of growing order, poles that stay put flagged.
+"""Model order: the stabilization chart, rational fits of growing order with the poles that
+stay put flagged.
 
 Above :mod:`.fit` (it fits) and :mod:`.modal` (a fit's modes): neither imports it.
 """

@@ -194,3 +194,24 @@ def test_energy_along_trajectory():
     work = x[-1]
     assert abs(work) > 1e-4 * e0  # the torques did work that matters
     assert abs(e1 - e0 - work) < 1e-9 * e0
+
+
+def test_with_params_is_the_model_built_for_those_params():
+    """``with_params`` rebinds the compiled model: the same numbers as building the other
+    rig from scratch (cache off: an independent derivation and compile)."""
+    from fsms.errors import InputError
+    from fsms.params import replace_beam
+
+    p = load_params("table1").with_model(modes=2)
+    m = build_model(p)
+    p2 = replace_beam(p, E=1.3 * p.beam.E, mass_per_length=0.9 * p.beam.mass_per_length)
+    ref = build_model(p2, cache=False)
+    got = m.with_params(p2)
+    q = np.array([0.4, 0.003, -0.001])
+    np.testing.assert_allclose(got.mass_matrix(q), ref.mass_matrix(q), rtol=1e-13)
+    for name in ("K", "D", "B", "p"):
+        np.testing.assert_allclose(getattr(got, name), getattr(ref, name), rtol=1e-13)
+    assert got.params is p2 and got.source == m.source and got.param_names == m.param_names
+    assert len(got.param_names) == got.p.size and "def mass_matrix" in got.source
+    with pytest.raises(InputError, match="same structure"):
+        m.with_params(p.with_model(modes=3))

@@ -39,7 +39,7 @@ def plant(model: NumericModel, q0=None, *, spin: float = 0.0):
     ``tip_acceleration`` (m/s^2), ``q_r1`` (rad) and ``torque`` (servo torque on joint 1).
     Sensor transport delay is not included (see :func:`fsms.lti.transfer.transfer_function`).
     """
-    import control  # heavy optional import (python-control): only when a plant is built
+    import control  # heavy (python-control): imported when a plant is first built
 
     params = model.params
     servo, sensors = params.servo, params.sensors

@@ -8,7 +8,7 @@ Prints the modes seen by each sensor and writes OUT_DIR/bode-{pot,acc,gauge}.png
 from _common import out_dir
 
 import fsms
-from fsms.linear import transfer_function
+from fsms.lti import transfer_function
 from fsms.report.plots import bode_plot
 
 out = out_dir()

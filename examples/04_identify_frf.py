@@ -14,7 +14,7 @@ from _common import out_dir
 import fsms
 from fsms.identify import Record, fit_tf, frf_from_record, read_record, write_record
 from fsms.identify.plot import plot_frf
-from fsms.linear import plant
+from fsms.lti import plant
 
 out = out_dir()
 m = fsms.build_model(fsms.load_params("unitau"))

@@ -14,7 +14,7 @@ from _common import out_dir
 import fsms
 from fsms.identify import damping_from_decay
 from fsms.identify.plot import plot_decay
-from fsms.linear import plant
+from fsms.lti import plant
 
 out = out_dir()
 sys = plant(fsms.build_model(fsms.load_params("unitau")))

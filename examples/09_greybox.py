@@ -13,12 +13,12 @@ unitau file.  Writes OUT_DIR/fitted.toml (the fitted rig) and OUT_DIR/fit-gauge.
 import control
 import numpy as np
 from _common import out_dir
+from matplotlib.figure import Figure
 
 import fsms
 from fsms.identify import Record, fit_physical, frf_from_record, read_record, write_record
 from fsms.identify.physical import with_parameters
-from fsms.identify.plot import _plt
-from fsms.linear import plant
+from fsms.lti import plant
 
 out = out_dir()
 nominal = fsms.load_params("unitau")
@@ -54,8 +54,8 @@ print("NRMSE " + ", ".join(f"{s} {res.nrmse[s]:.3f}" for s in res.sensors)
       + f"; chi2 {res.chi2_reduced:.2f}; {res.covariance} intervals")
 (out / "fitted.toml").write_text(fsms.params.to_toml(res.params))
 
-plt = _plt()
-fig, (a1, a2) = plt.subplots(2, 1, sharex=True, figsize=(7, 5))
+fig = Figure(figsize=(7, 5))  # outside pyplot: nothing to close, no backend needed
+a1, a2 = fig.subplots(2, 1, sharex=True)
 k = sensors.index("gauge")
 f = res.f["gauge"]
 band = (frf.f >= 0.3) & (frf.f <= 45)

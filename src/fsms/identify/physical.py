@@ -36,8 +36,26 @@ import numpy as np
 
 from ..errors import InputError
 from ..lti import zoh
-from .frf import FRF
-from .greybox import _conditioned_covariance, _Search, _strong_correlations
+from ..lti.statespace import PLANT_INPUTS, PLANT_OUTPUTS, plant
+from ..model.compile import build_model
+from ..params import (
+    Beam,
+    Link,
+    Lumped,
+    Macro,
+    ParamsError,
+    Sensors,
+    Servo,
+    field_rules,
+    load_params,
+    params_from_dict,
+    to_dict,
+    to_toml,
+)
+from .data import read_record
+from .fit import fit_weights, sandwich, window_kernel
+from .frf import FRF, excited, frf_from_record, spectra_estimate
+from .greybox import SearchSpace, conditioned_covariance, strong_correlations
 
 __all__ = ["PhysicalFit", "fit_physical", "greybox_file", "parameter_paths",
            "parse_free", "with_parameters"]
@@ -53,17 +71,9 @@ _LINK = re.compile(r"^micro\.links\[(\d+)\]\.(\w+)$")
 # ---------------------------------------------------------------- parameter paths
 
 
-def _rules():
-    from ..params import _RULES
-
-    return _RULES
-
-
 def parameter_paths(params) -> list[str]:
     """The dotted paths :func:`fit_physical` can free for this rig, in file order."""
-    from ..params import Beam, Link, Lumped, Macro, Sensors, Servo
-
-    rules = _rules()
+    rules = field_rules()
     out: list[str] = []
 
     def add(prefix, cls, section):
@@ -99,9 +109,9 @@ def _locate(params, path: str):
         return params.beam, "EI", "pos"
     m = _LINK.match(path)
     if m:
-        return params.links[int(m.group(1))], m.group(2), _rules()["link"][m.group(2)]
+        return params.links[int(m.group(1))], m.group(2), field_rules()["link"][m.group(2)]
     section, name = path.split(".")
-    return getattr(params, section), name, _rules()[section][name]
+    return getattr(params, section), name, field_rules()[section][name]
 
 
 def with_parameters(params, values: Mapping[str, float]):
@@ -113,8 +123,6 @@ def with_parameters(params, values: Mapping[str, float]):
 
 
 def _with_values(params, values: Mapping[str, float]):
-    from ..params import params_from_dict, to_dict
-
     values = dict(values)
     if "beam.EI" in values:
         ei = values.pop("beam.EI")
@@ -227,8 +235,6 @@ class _Grid:
 
 def _check_names(input: str, outputs: Sequence[str], hint: str = "") -> None:
     """The input and sensors must be the plant's (``hint`` is appended to the message)."""
-    from ..linear import PLANT_INPUTS, PLANT_OUTPUTS
-
     if input not in PLANT_INPUTS:
         raise InputError(f"unknown input {input!r}; the model's inputs are "
                          f"{', '.join(PLANT_INPUTS)}{hint}")
@@ -243,9 +249,6 @@ class _PlantResponse:
 
     def __init__(self, params, input: str, outputs: Sequence[str], q0, sampling: str,
                  dt: float | None):
-        from .. import build_model
-        from ..linear import PLANT_INPUTS, PLANT_OUTPUTS
-
         _check_names(input, outputs)
         if input == "Va" and params.servo is None:
             raise InputError("input 'Va' needs a [servo] section in the rig file")
@@ -258,14 +261,10 @@ class _PlantResponse:
         self.q0, self.sampling, self.dt = q0, sampling, dt
 
     def model(self, params):
-        from ..model.compile import NumericModel
-
-        return NumericModel(params, self.base._ns, self.base._symbolic)
+        return self.base.with_params(params)
 
     def __call__(self, params, grids: Sequence[_Grid]) -> list[np.ndarray]:
         """Model response of output k on grid k: (K,) complex, kernel-smoothed."""
-        from ..linear import plant
-
         sys = plant(self.model(params), self.q0)
         A, b = np.asarray(sys.A), np.asarray(sys.B)[:, self.i_in]
         C, d = np.asarray(sys.C)[self.rows], np.asarray(sys.D)[self.rows, self.i_in]
@@ -405,12 +404,10 @@ def _frf_rows(frfs) -> list[tuple[str, FRF, int]]:
 
 def _sigma(frf: FRF, row: int, keep: np.ndarray, weighting: str, smooth: int):
     """(sigma per line, raw variance or None, honest) of one FRF output."""
-    from .fit import _weights
-
     if weighting not in ("auto", "variance", "coherence", "none"):
         raise InputError(f"weighting must be 'auto', 'variance', 'coherence' or 'none' "
                          f"(got {weighting!r})")
-    sig, raw = _weights(frf, row, weighting, keep, smooth)
+    sig, raw = fit_weights(frf, row, weighting, keep, smooth)
     if raw is not None and frf.method == "welch" and smooth > 5:
         # the wide running median flattens the variance peaks of lightly damped modes
         # (leakage errors grow with |H|: 10^3 x the median there); a 5-line median keeps
@@ -443,8 +440,6 @@ class _SensorData:
 def _sensor_data(sensor, frf, row, fmin, fmax, sampling, weighting, smooth, leakage,
                  shared) -> _SensorData:
     """The lines of one sensor to fit, their weights and the model's evaluation grid."""
-    from .fit import _window_kernel
-
     keep = np.isfinite(frf.H[row]) & (frf.f > 0)
     if fmin is not None:
         keep &= frf.f >= fmin
@@ -463,7 +458,7 @@ def _sensor_data(sensor, frf, row, fmin, fmax, sampling, weighting, smooth, leak
     if key not in shared:
         w = frf.w[keep]
         if win is not None and leakage in (True, "auto"):
-            off, cw = _window_kernel(np.asarray(win), frf.fs)
+            off, cw = window_kernel(np.asarray(win), frf.fs)
             wg = w[None, :] + 2 * np.pi * off[:, None]
             # the kernel of the lowest lines reaches f = 0, where a free joint's integrator
             # has its pole: those points are dropped (weights renormalized per line)
@@ -482,7 +477,7 @@ def _messages(names, corr, null, insensitive, corr_warn) -> list[str]:
     msgs = [f"{names[j]} does not affect the fitted responses: it is not identifiable from "
             f"these FRFs" for j in np.flatnonzero(insensitive)]
     pairs = [m + (" (or free beam.EI)" if "beam.E and beam.I" in m else "")
-             for m in _strong_correlations(corr, names, corr_warn)]
+             for m in strong_correlations(corr, names, corr_warn)]
     msgs += pairs
     for v in null:  # combinations of more parameters than the pairs above
         who = [names[j] for j in np.flatnonzero(np.abs(v) > 0.2)]
@@ -495,8 +490,6 @@ def _messages(names, corr, null, insensitive, corr_warn) -> list[str]:
 def _jackknife_steps(J, rows, data, G):
     """Linearized delete-a-group estimates (one Gauss-Newton step from the fit, in the
     search variables) over the Welch segment groups every FRF keeps; None without them."""
-    from .frf import _estimate
-
     R = None
     for (_, frf, row), dat, g in zip(rows, data, G):
         keep, sd = dat.keep, dat.sig
@@ -510,14 +503,14 @@ def _jackknife_steps(J, rows, data, G):
         txx, tyy, txy = gxx.sum(0), gyy.sum(0), gxy.sum(0)
         e = []
         for k in range(gxx.shape[0]):
-            Hk = _estimate(txx - gxx[k], tyy - gyy[k], txy - gxy[k], groups["estimator"])[0]
+            Hk = spectra_estimate(txx - gxx[k], tyy - gyy[k], txy - gxy[k], groups["estimator"])[0]
             ek = (g - Hk) / sd * math.sqrt(2)
             e.append(np.concatenate([ek.real, ek.imag]))
         e = np.array(e)
         if R is not None and R.shape[0] != e.shape[0]:
             return None
         R = e if R is None else np.hstack([R, e])
-    P = _conditioned_covariance(J)[0]
+    P = conditioned_covariance(J)[0]
     return -(P @ J.T @ R.T).T
 
 
@@ -591,7 +584,6 @@ def fit_physical(params, frfs, free, *, input: str = "Va", q0=None,
     from scipy.stats import norm
     from scipy.stats import t as student_t
 
-    from ..params import ParamsError
 
     if covariance not in ("auto", "jackknife", "sandwich"):
         raise InputError(f"covariance must be 'auto', 'jackknife' or 'sandwich' "
@@ -624,7 +616,7 @@ def fit_physical(params, frfs, free, *, input: str = "Va", q0=None,
     if 2 * n_lines <= len(names):
         raise InputError(f"{n_lines} frequency lines: too few for {len(names)} parameters")
 
-    sp = _Search(x0, lo, hi)
+    sp = SearchSpace(x0, lo, hi)
     logp, to_theta, qlo, qhi = sp.logp, sp.theta, sp.qlo, sp.qhi
     state = {"nfev": 0}
 
@@ -669,17 +661,16 @@ def fit_physical(params, frfs, free, *, input: str = "Va", q0=None,
     mid = np.zeros((q.size, q.size))
     chi2_num = 0.0
     pos = 0
-    from .fit import _sandwich
 
     for g, dat in zip(G, data):
         hh, sd, raw, K = dat.H, dat.sig, dat.raw, dat.H.size
         Jb = np.vstack([J[pos:pos + K], J[pos + K:pos + 2 * K]])
         pos += 2 * K
         v = None if raw is None else raw / sd**2
-        mid += _sandwich(Jb, dat.rho, K, v)
+        mid += sandwich(Jb, dat.rho, K, v)
         chi2_num += float(np.sum(np.abs(g - hh) ** 2 / (sd**2 if raw is None else raw)))
     chi2 = chi2_num / max(1.0, n_lines - q.size / 2)
-    cond = _conditioned_covariance(J, mid)
+    cond = conditioned_covariance(J, mid)
     cov_q, insensitive, null = cond.cov, cond.insensitive, cond.null
     scale = 1.0 if absolute_sigma else (max(1.0, chi2) if honest else chi2)
     cov_q = cov_q * scale
@@ -747,10 +738,6 @@ def greybox_file(data, params, input: str, outputs: Sequence[str], free, *,
     are named as the plant's input and outputs, or mapped ``COLUMN=NAME``; ``free`` takes
     ``PATH`` or ``PATH=LO:HI`` strings (or a mapping); ``out`` writes the fitted rig as
     TOML."""
-    from ..params import load_params, to_toml
-    from .data import read_record
-    from .frf import excited, frf_from_record
-
     rig = load_params(params) if isinstance(params, str) else params
 
     def split(item: str) -> tuple[str, str]:

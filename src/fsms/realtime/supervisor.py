@@ -36,7 +36,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from .. import __version__
+from .._version import __version__
 from ..control.base import ZeroController
 from ..errors import DAQConfigError, InputError
 from ..model.compile import build_model

@@ -1,0 +1,7 @@
+"""``python -m fsms``: the ``fsms`` command."""
+
+import sys
+
+from .cli import main
+
+sys.exit(main())

@@ -1,0 +1,7 @@
+"""``python -m fsms.cli``: the ``fsms`` command."""
+
+import sys
+
+from . import main
+
+sys.exit(main())

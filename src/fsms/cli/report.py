@@ -1,0 +1,60 @@
+"""``fsms demo | paper``: the paper's model at a glance, and the paper reproduced end to end."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import typer
+
+from .options import Json, Out, UserError, emit_json, with_help
+
+__all__ = ["demo_cmd", "paper_cmd"]
+
+
+def demo_cmd(out: with_help(Out, "Where to write the mode-shape plot (PNG; default "
+                                 "fsms-demo.png).") = None,
+             as_json: Json = False) -> None:
+    """Derive the paper's model, print its equations and modes, and plot mode shapes."""
+    from ..report.demo import run_demo  # lazy: keeps fsms --help free of SymPy/SciPy
+
+    data = run_demo(out if out is not None else Path("fsms-demo.png"), quiet=as_json)
+    if as_json:
+        emit_json(data)
+
+
+def paper_cmd(out: with_help(Out, "Directory for report.html, the PNG figures and "
+                                  "summary.json (created if needed; default "
+                                  "fsms-paper).") = None,
+              as_json: Json = False) -> None:
+    """Reproduce the paper end to end: DIR/report.html (self-contained), figures, summary.json.
+
+    With --json, summary.json goes to stdout instead of the progress bar.
+    """
+    from ..report.paper import paper_report  # lazy: keeps fsms --help free of SymPy/SciPy
+
+    out = out if out is not None else Path("fsms-paper")
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise UserError(f"--out: cannot create {out}: {exc}") from None
+    if as_json:
+        emit_json(paper_report(out))
+        return
+    from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
+
+    with Progress(TextColumn("{task.description:<60}"), BarColumn(), TextColumn(
+            "{task.completed}/{task.total}"), TimeElapsedColumn(), transient=False) as bar:
+        task = bar.add_task("fsms paper", total=1)
+
+        def progress(what: str, done: int, total: int) -> None:
+            bar.update(task, description=what[:60], completed=done, total=total)
+
+        summary = paper_report(out, progress=progress)
+    rows = summary["paper_vs_fsms"]
+    n_done = sum(r["status"] == "computed" for r in rows)
+    typer.echo(f"wrote {out / 'report.html'}, {out / 'summary.json'} and "
+               f"{sum(len(s['figures']) for s in summary['sections']['done'].values())} figures "
+               f"in {summary['timing_s']['total']:.1f} s; {n_done}/{len(rows)} paper numbers "
+               "computed")
+    for key, why in summary["sections"]["pending"].items():
+        typer.echo(f"  not yet in the report: {key} ({why.split(' -> ')[0][:70]}...)")

@@ -22,7 +22,7 @@ Everything runs on the virtual rig (preset ``unitau``) on this machine, in one g
 3. SIGKILL.  ``fsms rt run --duration 12`` with the loop process (``fsms-rt-loop``) killed
    by SIGKILL after 10 s of run time; then the same with the logger process killed.
 4. Identification.  A 60 s random-noise run, then ``fsms identify LOG --input Va --output
-   gauge --poles 4 --zeros 3 --fmax 50``; modes against the rig's linear modes.
+   gauge --n-poles 4 --n-zeros 3 --fmax 50``; modes against the rig's linear modes.
 """
 
 from __future__ import annotations
@@ -322,7 +322,7 @@ def noise_identify(tmp: Path, duration: float = 60.0) -> dict:
     res = run(rig=RIG, rate_hz=1000.0, duration=duration, log=log,
               experiment=NoiseExcitation(rms=0.5, f_lo=0.5, f_hi=60.0, seed=1))
     r = subprocess.run([sys.executable, "-m", "fsms.cli", "identify", str(log), "--input",
-                        "Va", "--output", "gauge", "--poles", "4", "--zeros", "3", "--fmax",
+                        "Va", "--output", "gauge", "--n-poles", "4", "--n-zeros", "3", "--fmax",
                         "50", "--json"], capture_output=True, text=True, timeout=600)
     ident = json.loads(r.stdout) if r.returncode == 0 else {"error": r.stderr}
     h = transfer_function(build_model(load_params(RIG)), "Va", "gauge")
@@ -418,7 +418,7 @@ def report(data: dict) -> str:
                  f"{r['seconds_logged']:.3f} | {r['stop_reason']} | {r['exit_code']} |")
     n = data["identify"]
     L += ["", "### 4. Identification from a 60 s random-noise run", "",
-          f"`fsms identify LOG --input Va --output gauge --poles 4 --zeros 3 --fmax 50`: "
+          f"`fsms identify LOG --input Va --output gauge --n-poles 4 --n-zeros 3 --fmax 50`: "
           f"modes {', '.join(f'{f:.4f}' for f in n['identified_hz'])} Hz (zeta "
           f"{', '.join(f'{z:.4f}' for z in n['identified_zeta'])}); the rig's linear modes "
           f"{', '.join(f'{f:.4f}' for f in n['rig_hz'])} Hz; relative errors "

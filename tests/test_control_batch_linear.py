@@ -220,6 +220,6 @@ def test_tune_engines_agree_and_cli_reports_engine(rig, capsys):
     assert lin["best"]["gain"] == nl["best"]["gain"] == 4.0
     for a, b in zip(lin["table"], nl["table"]):
         assert abs(a["zeta_median"] / b["zeta_median"] - 1) < 2e-3
-    rc = main(["tune", "--grid", "gain=0:4:3", "--duration", "1", "--engine", "linear",
-               "--limits", "rate=3"])
+    rc = main(["tune", "-p", "table1", "--grid", "gain=0:4:3", "--duration", "1", "--engine",
+               "linear", "--limits", "rate=3"])
     assert rc == 0 and "linear engine" in capsys.readouterr().out

@@ -25,7 +25,7 @@ def run(capsys, *args):
 def test_identify_daisy_json(capsys, tmp_path):
     png = tmp_path / "fit.png"
     code, out, err = run(capsys, "identify", DAISY, "--input", "u", "--output", "y",
-                         "--poles", "4", "--zeros", "4", "--fs", "1", "--json", "--plot", png)
+                         "--n-poles", "4", "--n-zeros", "4", "--fs", "1", "--json", "--plot", png)
     assert code == 0, err
     d = json.loads(out)
     assert len(d["modes"]) == 2 and d["fit_percent"] >= 90
@@ -96,8 +96,8 @@ def _csv(tmp_path, name, text):
      "column 'acc' not found"),
     (lambda d: _csv(d, "bad.uff", "    -1\n    58\nthis is not a uff file\n"),
      ["frf", "--input", "u", "--output", "y"], "UFF"),
-    (_ok, ["identify", "--input", "u", "--output", "y", "--poles", "2",
-                       "--zeros", "5", "--fs", "1"], "n_zeros must be between"),
+    (_ok, ["identify", "--input", "u", "--output", "y", "--n-poles", "2",
+                       "--n-zeros", "5", "--fs", "1"], "n_zeros must be between"),
     (_ok, ["damping", "--signal", "y", "--fs", "1", "--method", "prony"],
      "method must be one of"),
     (_ok, ["frf", "--input", "u", "--output", "y", "--fs", "1",
@@ -124,7 +124,7 @@ def test_identify_random_excitation_csv(capsys, tmp_path):
     p = tmp_path / "rand.csv"
     np.savetxt(p, np.column_stack([t, u, y]), delimiter=",", header="t,v_a,eps", comments="")
     code, out, err = run(capsys, "identify", p, "--input", "v_a", "--output", "eps",
-                         "--poles", "2", "--zeros", "0", "--fmax", "20", "--json")
+                         "--n-poles", "2", "--n-zeros", "0", "--fmax", "20", "--json")
     assert code == 0, err
     d = json.loads(out)
     (m,) = d["modes"]

@@ -151,8 +151,8 @@ def test_identify_cli_random_record_lpm(capsys, tmp_path):
     t = np.arange(u.size) / FS
     p = tmp_path / "rand.csv"
     np.savetxt(p, np.column_stack([t, u, y]), delimiter=",", header="t,u,y", comments="")
-    code = main(["identify", str(p), "--input", "u", "--output", "y", "--poles", "3",
-                 "--zeros", "2", "--discrete", "--estimator", "lpm", "--fmin", "0.5",
+    code = main(["identify", str(p), "--input", "u", "--output", "y", "--n-poles", "3",
+                 "--n-zeros", "2", "--discrete", "--estimator", "lpm", "--fmin", "0.5",
                  "--fmax", "12", "--json"])
     out = capsys.readouterr().out
     assert code in (0, None)
@@ -274,7 +274,7 @@ def test_identify_cli_prints_the_resolution_warning(capsys, tmp_path):
     p = tmp_path / "short.csv"
     np.savetxt(p, np.column_stack([np.arange(u.size) / FS, u, y]), delimiter=",",
                header="t,u,y", comments="")
-    args = ["identify", str(p), "--input", "u", "--output", "y", "--poles", "3", "--zeros",
+    args = ["identify", str(p), "--input", "u", "--output", "y", "--n-poles", "3", "--n-zeros",
             "2", "--discrete", "--fmin", "0.5", "--fmax", "12"]
     assert main(args) in (0, None)
     out = capsys.readouterr().out

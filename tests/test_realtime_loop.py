@@ -284,7 +284,7 @@ def _main(capsys, *args):
     (["--gain", "1"], "--gain needs --law"),
     (["--experiment", "sweep"], "unknown experiment 'sweep'"),
     (["--fault", "dropout:torque@1"], "needs a channel"),
-    (["--rig", "nosuchrig"], "unknown preset 'nosuchrig'"),
+    (["--params", "nosuchrig"], "unknown preset 'nosuchrig'"),
     (["--backend", "nidaqmx"], "needs --daq-config FILE"),
     (["--realtime", "maybe"], "--realtime must be auto, on or off"),
     (["--monitor", "--monitor-host", "example.org"], "--monitor-host must be an IP"),

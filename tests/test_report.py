@@ -114,7 +114,7 @@ def test_identification_matches_fsms_identify_and_damping(report, capsys):
     lo, hi = ident["band_hz"]
     npol, nzer = ident["orders"]["gauge"]
     d = cli_json(capsys, "identify", str(out / ident["data"]), "--input", "Va", "--output",
-                 "gauge", "--poles", str(npol), "--zeros", str(nzer), "--fmin", str(lo),
+                 "gauge", "--n-poles", str(npol), "--n-zeros", str(nzer), "--fmin", str(lo),
                  "--fmax", str(hi))
     assert d["modes"] == summary["identified_modes"]["gauge"]
     d = cli_json(capsys, "damping", str(out / summary["decay"]["data"]), "--signal", "gauge",

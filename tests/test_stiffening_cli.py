@@ -104,21 +104,22 @@ def test_envelope_warnings():
 
 
 def test_cli_modes_spin(capsys):
-    code, out, err = run(capsys, "modes", "--joint", "locked", "--spin", "10", "--json")
+    code, out, err = run(capsys, "modes", "-p", "table1", "--joint", "locked", "--spin", "10",
+                         "--json")
     assert code == 0 and err == ""
     data = json.loads(out)
     expected = modes(table1(), [0.0], "locked", spin=10.0).frequencies_hz
     assert data["spin"] == 10.0
     assert np.allclose(data["frequencies_hz"], expected, rtol=1e-12)
-    code, out, err = run(capsys, "modes", "--joint", "locked", "--spin", "10", "--q0", "pi/2",
-                         "--json")
+    code, out, err = run(capsys, "modes", "-p", "table1", "--joint", "locked", "--spin", "10",
+                         "--q0", "pi/2", "--json")
     assert code == 0 and err.count("\n") == 1 and err.startswith("warning: ")
     code, _, err = run(capsys, "modes", "--params", "paper", "--spin", "2")
     assert code == 2 and "spin needs formulation 'full'" in err and err.count("\n") == 1
 
 
 def test_cli_tf_spin(capsys):
-    code, out, err = run(capsys, "tf", "-p", "table1", "-i", "torque", "-o", "tip",
+    code, out, err = run(capsys, "tf", "-p", "table1", "-i", "torque", "--output", "tip",
                          "--spin", "5", "--json")
     assert code == 0, err
     data = json.loads(out)
@@ -126,20 +127,23 @@ def test_cli_tf_spin(capsys):
     assert np.allclose([md["f_hz"] for md in data["modes"]], f, rtol=1e-12)
 
 
+SIM = ("simulate", "-p", "table1")  # the rig these cases were written for
+
+
 def test_cli_simulate_profiles(capsys, tmp_path):
     out = tmp_path / "run.csv"
-    code, _, err = run(capsys, "simulate", "-T", "1.5", "--joint", "locked", "--spin-up", "4",
+    code, _, err = run(capsys, *SIM, "-T", "1.5", "--joint", "locked", "--spin-up", "4",
                        "--spin-time", "1", "--radial", "0.1", "--radial-time", "0.5",
                        "-o", str(out))
     assert code == 0, err
     assert "warning" not in err
     # the default slew (90 deg in 1 s) stays inside; in 0.6 s the beam bends too far
-    code, _, err = run(capsys, "simulate", "-T", "1", "--joint", "locked", "--base-slew",
+    code, _, err = run(capsys, *SIM, "-T", "1", "--joint", "locked", "--base-slew",
                        "90", "--slew-time", "0.6", "-o", str(out))
     assert code == 0 and "tip slope reached" in err and err.count("warning") == 1
-    code, _, err = run(capsys, "simulate", "-T", "1", "--base-slew", "90", "--spin-up", "2",
+    code, _, err = run(capsys, *SIM, "-T", "1", "--base-slew", "90", "--spin-up", "2",
                        "-o", str(out))
     assert code == 2 and err.count("\n") == 1
-    code, _, err = run(capsys, "simulate", "-T", "1", "--radial", "0.1", "--radial-time",
+    code, _, err = run(capsys, *SIM, "-T", "1", "--radial", "0.1", "--radial-time",
                        "-1", "-o", str(out))
     assert code == 2 and "duration must be > 0" in err

@@ -87,7 +87,7 @@ def test_tune_local_and_dask_agree(rig):
     (["--params", "paper"], "formulation 'paper' has B_f != 0"),
 ])
 def test_cli_bad_input(args, msg, capsys):
-    rc = main(["tune", "--duration", "0.1"] + args)
+    rc = main(["tune", "-p", "table1", "--duration", "0.1"] + args)
     err = capsys.readouterr().err.strip()
     assert rc == 2
     assert msg in err and len(err.splitlines()) == 1

@@ -31,6 +31,7 @@ from .options import DEFAULT_RIG, UserError
 __all__ = ["UserError", "app", "main"]
 
 app = typer.Typer(add_completion=False, no_args_is_help=True, pretty_exceptions_enable=False,
+                  rich_markup_mode=None,
                   help="fsms: flexible-structure-mounted manipulator systems. SI units, "
                        "radians; frequencies printed in Hz. Every command takes --json; "
                        f"the default rig (--params) is {DEFAULT_RIG} everywhere.")

@@ -31,8 +31,9 @@ __all__ = ["RT_LAWS", "rt_app"]
 # the laws of options.LAWS the loop runs (checked against fsms.realtime.laws.LAWS in tests)
 RT_LAWS = ("off", "strain", "strain-rate", "coupling")
 
-rt_app = typer.Typer(no_args_is_help=True, help="Real-time digital control (the paper's DACS): "
-                     "run the loop on a DAQ back end (virtual rig by default), replay a log.")
+rt_app = typer.Typer(no_args_is_help=True, rich_markup_mode=None,
+                     help="Real-time digital control (the paper's DACS): run the loop on a "
+                          "DAQ back end (virtual rig by default), replay a log.")
 
 
 @rt_app.command("run")

@@ -36,20 +36,18 @@ app = typer.Typer(add_completion=False, no_args_is_help=True, pretty_exceptions_
                        "radians; frequencies printed in Hz. Every command takes --json; "
                        f"the default rig (--params) is {DEFAULT_RIG} everywhere.")
 
-app.command("model")(model.model_cmd)
-app.command("modes")(model.modes_cmd)
-app.command("params")(model.params_cmd)
-app.command("demo")(report.demo_cmd)
-app.command("tf")(model.tf_cmd)
-app.command("frf")(identify.frf_cmd)
-app.command("identify")(identify.identify_cmd)
-app.command("damping")(identify.damping_cmd)
-app.command("greybox")(identify.greybox_cmd)
-app.command("simulate")(simulate.simulate_cmd)
-app.command("paper")(report.paper_cmd)
-app.command("control")(control.control_cmd)
-app.command("tune")(control.tune_cmd)
-app.add_typer(rt.rt_app, name="rt")
+# in the order `fsms --help` lists them
+for _name, _cmd in (("model", model.model_cmd), ("modes", model.modes_cmd),
+                    ("params", model.params_cmd), ("demo", report.demo_cmd),
+                    ("tf", model.tf_cmd), ("frf", identify.frf_cmd),
+                    ("identify", identify.identify_cmd), ("damping", identify.damping_cmd),
+                    ("greybox", identify.greybox_cmd), ("simulate", simulate.simulate_cmd),
+                    ("paper", report.paper_cmd), ("control", control.control_cmd),
+                    ("tune", control.tune_cmd)):
+    # the whole first docstring line (click would cut it at the first "eq.")
+    app.command(_name, short_help=_cmd.__doc__.strip().splitlines()[0])(_cmd)
+app.add_typer(rt.rt_app, name="rt", short_help="Real-time digital control (the paper's DACS): "
+              "run the loop on a DAQ back end, replay a log.")
 
 _state = {"debug": False}
 

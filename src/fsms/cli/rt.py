@@ -36,7 +36,8 @@ rt_app = typer.Typer(no_args_is_help=True, rich_markup_mode=None,
                           "DAQ back end (virtual rig by default), replay a log.")
 
 
-@rt_app.command("run")
+@rt_app.command("run", short_help="Run the fixed-rate loop: read, estimate, control, "
+                                   "write, log.")
 def rt_run_cmd(
     backend: Annotated[str, typer.Option(
         "--backend", help="virtual (simulated rig) | nidaqmx (NI boards; needs "
@@ -143,7 +144,8 @@ def rt_run_cmd(
         raise typer.Exit(code=1)
 
 
-@rt_app.command("replay")
+@rt_app.command("replay", short_help="Plot a run (q_f, q_r, command, loop timing, events) "
+                                      "and print its summary.")
 def rt_replay_cmd(log: Annotated[Path, typer.Argument(
                       help="Run log (HDF5) written by `fsms rt run`.")],
                   out: with_help(Out, "PNG to write (default: LOG with .png).") = None,

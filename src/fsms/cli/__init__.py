@@ -24,6 +24,7 @@ try:  # recent typer vendors its own copy of click
 except ImportError:  # pragma: no cover - older typer uses click itself
     from click import exceptions as _cx
 
+from .. import __version__
 from ..errors import FsmsError
 from . import control, identify, model, report, rt, simulate
 from .options import DEFAULT_RIG, UserError
@@ -65,8 +66,6 @@ def _root(version: Annotated[bool, typer.Option("--version", help="Print the ver
     if debug:
         _state["debug"] = True
     if version:
-        from .. import __version__
-
         typer.echo(f"fsms {__version__}")
         raise typer.Exit()
 

@@ -18,6 +18,18 @@ from pathlib import Path
 from typing import Any
 
 from ..errors import InputError
+from ..io import read_signal_csv
+from ..model.compile import build_model
+from ..params import Params
+from . import scenarios  # module: its tip_impulse etc. share names with the options
+from .engine import simulate
+from .scenarios import (
+    BaseMotion,
+    base_motion_warning,
+    deflection_warning,
+)
+from .servo import simulate_servo
+from .signals import random_signal, rest_to_rest, sweep
 
 __all__ = ["DEFAULTS", "EXCITATIONS", "default_joint", "simulate_run"]
 
@@ -53,16 +65,16 @@ def default_joint(excite=None, torque=None, motion=None) -> str:
     return "torque" if (excite is not None or torque is not None) else "free"
 
 
-def _base_motion(sim, base_slew, slew_time, spin_up, spin_time, radial, radial_time,
+def _base_motion(base_slew, slew_time, spin_up, spin_time, radial, radial_time,
                  duration):
     slew = None
     if base_slew is not None:
-        slew = sim.rest_to_rest(base_slew, slew_time)
+        slew = rest_to_rest(base_slew, slew_time)
     elif spin_up is not None:
         # held to past the end so the rate does not drop on the last step
-        slew = sim.spin_up(spin_up, spin_time, duration + 1.0)
-    r = sim.rest_to_rest(radial, radial_time) if radial is not None else None
-    return sim.BaseMotion(slew=slew, radial=r) if slew is not None or r is not None else None
+        slew = scenarios.spin_up(spin_up, spin_time, duration + 1.0)
+    r = rest_to_rest(radial, radial_time) if radial is not None else None
+    return BaseMotion(slew=slew, radial=r) if slew is not None or r is not None else None
 
 
 def simulate_run(model, duration: float, *, joint: str | None = None,
@@ -102,11 +114,6 @@ def simulate_run(model, duration: float, *, joint: str | None = None,
         relative tolerance (see :func:`fsms.simulate.simulate`)
     warn : receives the envelope warnings (default :func:`warnings.warn`)
     """
-    from .. import simulate as sim
-    from ..model.compile import build_model
-    from ..params import Params
-    from .scenarios import base_motion_warning, deflection_warning
-
     def _warn(message: str | None) -> None:
         if message:
             (warn or (lambda m: warnings.warn(m, stacklevel=3)))(message)
@@ -126,8 +133,6 @@ def simulate_run(model, duration: float, *, joint: str | None = None,
     q = list(q0) if q0 is not None else None
 
     if joint == "servo":
-        from .servo import simulate_servo
-
         if torque is not None or motion is not None or base_slew is not None \
                 or spin_up is not None or radial is not None:
             raise InputError("joint 'servo' is driven by V_a: use excite (not torque, motion, "
@@ -135,19 +140,19 @@ def simulate_run(model, duration: float, *, joint: str | None = None,
         va = None
         if excite is not None:
             amp = amplitude if amplitude is not None else DEFAULTS["amplitude_va"]
-            va = (sim.sweep(amp, lo, hi, duration) if excite == "sweep" else
-                  sim.random_signal(amp, (lo, hi), duration, 1.0 / dt, seed=seed,
+            va = (sweep(amp, lo, hi, duration) if excite == "sweep" else
+                  random_signal(amp, (lo, hi), duration, 1.0 / dt, seed=seed,
                                     interp="zoh"))
-        x0 = sim.tip_deflection(m, tip_deflection, q0=q) if tip_deflection is not None \
+        x0 = scenarios.tip_deflection(m, tip_deflection, q0=q) if tip_deflection is not None \
             else None
         return simulate_servo(m, duration, va, dt=dt, x0=x0, q0=q,
                               tip_impulse=tip_impulse or 0.0, label=label or name)
 
     kw: dict[str, Any] = {"joints": joint}
     if tip_impulse is not None:
-        kw["x0"] = sim.tip_impulse(m, tip_impulse, q0=q, joints=joint)
+        kw["x0"] = scenarios.tip_impulse(m, tip_impulse, q0=q, joints=joint)
     elif tip_deflection is not None:
-        kw["x0"] = sim.tip_deflection(m, tip_deflection, q0=q)
+        kw["x0"] = scenarios.tip_deflection(m, tip_deflection, q0=q)
     else:
         kw["q0"] = q
     prescribed = joint == "prescribed"
@@ -162,30 +167,28 @@ def simulate_run(model, duration: float, *, joint: str | None = None,
             amp = amplitude if amplitude is not None else DEFAULTS["amplitude_torque"]
             ramp, fs = 0.0, 1.0 / dt
         if excite == "sweep":
-            sig = sim.sweep(amp, lo, hi, duration, ramp=ramp)
+            sig = sweep(amp, lo, hi, duration, ramp=ramp)
         else:
-            sig = sim.random_signal(amp, (lo, hi), duration, fs, seed=seed, ramp=ramp,
+            sig = random_signal(amp, (lo, hi), duration, fs, seed=seed, ramp=ramp,
                                     interp="cubic" if prescribed else "zoh")
         sigs = [sig] + [None] * (m.n_links - 1)
         kw["prescribed" if prescribed else "torque"] = sigs if m.n_links > 1 else sig
     if torque is not None:
         kw["torque"] = torque
     if motion is not None:
-        from ..io import read_signal_csv
-
         _, sigs = read_signal_csv(motion, interp="cubic")
         if len(sigs) != m.n_links:
             raise InputError(f"motion: {motion} has {len(sigs)} motion columns, the rig "
                              f"has {m.n_links} joints")
         kw["prescribed"] = sigs if m.n_links > 1 else sigs[0]
-    base = _base_motion(sim, base_slew, slew_time, spin_up, spin_time, radial, radial_time,
+    base = _base_motion(base_slew, slew_time, spin_up, spin_time, radial, radial_time,
                         duration)
     if base is not None:
         kw["base"] = base
         _warn(base_motion_warning(m, base, duration, q))
     if damping is not None:
         kw["damping"] = damping
-    res = sim.simulate(m, duration, method=method, dt=dt, substeps=substeps, rtol=rtol,
+    res = simulate(m, duration, method=method, dt=dt, substeps=substeps, rtol=rtol,
                        progress=progress, label=label or f"simulating {name}", **kw)
     if base is not None and "tip_slope" in res.outputs:
         _warn(deflection_warning(m, res.outputs["tip_slope"], res.q[:, :m.n_links]))

@@ -24,7 +24,7 @@ try:  # recent typer vendors its own copy of click
 except ImportError:  # pragma: no cover - older typer uses click itself
     from click import exceptions as _cx
 
-from .. import __version__
+from .._version import __version__
 from ..errors import FsmsError
 from . import control, identify, model, report, rt, simulate
 from .options import DEFAULT_RIG, UserError

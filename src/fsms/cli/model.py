@@ -96,8 +96,8 @@ def modes_cmd(params: Params = DEFAULT_RIG, modes: Modes = None, basis: Basis = 
     With --spin (rad/s): frequencies seen in the frame turning with the slew; a negative
     damping ratio means the steady state is unstable.
     """
-    from .. import build_model  # lazy: keeps fsms --help free of SymPy/SciPy
-    from .. import modes as modal  # lazy: keeps fsms --help free of SymPy/SciPy
+    from ..model.compile import build_model  # lazy: keeps fsms --help free of SymPy/SciPy
+    from ..lti.linearization import modes as modal  # lazy: keeps fsms --help free of SymPy/SciPy
     from ..simulate.scenarios import spin_warning  # lazy: keeps fsms --help free of SymPy/SciPy
 
     rig = load_rig(params, modes, basis, formulation)
@@ -163,7 +163,7 @@ def tf_cmd(params: Params = DEFAULT_RIG,
                         f"{', '.join(_TF_INPUTS)}")
     rig = load_rig(params, modes)
     if symbolic:
-        from ..model.transfer import servo_transfer  # lazy: keeps fsms --help free of SymPy/SciPy
+        from ..lti.symbolic import servo_transfer  # lazy: keeps fsms --help free of SymPy/SciPy
 
         text = servo_transfer().latex()
         if as_json:
@@ -171,8 +171,8 @@ def tf_cmd(params: Params = DEFAULT_RIG,
         else:
             typer.echo(text)
         return
-    from .. import build_model  # lazy: keeps fsms --help free of SymPy/SciPy
-    from ..linear import transfer_function  # lazy: keeps fsms --help free of SymPy/SciPy
+    from ..model.compile import build_model  # lazy: keeps fsms --help free of SymPy/SciPy
+    from ..lti.transfer import transfer_function  # lazy: keeps fsms --help free of SymPy/SciPy
 
     m = build_model(rig)
     q = parse_q0(q0)

@@ -17,7 +17,7 @@ from collections.abc import Mapping
 
 import numpy as np
 
-from ..linear import modes
+from ..lti.linearization import modes
 from ..rig.sensors import gauge_strain, pot_angle
 
 __all__ = ["Estimator", "tip_per_strain"]

@@ -212,8 +212,8 @@ def test_deprecated_spellings_still_work(capsys, monkeypatch):
         seen.update(tf=(inp, out))
         raise InputError("captured")
 
-    monkeypatch.setattr("fsms.linear.transfer_function", capture_tf)
-    monkeypatch.setattr("fsms.build_model", lambda rig: rig)
+    monkeypatch.setattr("fsms.lti.transfer.transfer_function", capture_tf)
+    monkeypatch.setattr("fsms.model.compile.build_model", lambda rig: rig)
     assert main(["tf", "-i", "torque", "-o", "tip"]) == 2
     assert seen["tf"] == ("torque", "tip")
     assert "-o SIGNAL` is deprecated, use --output" in capsys.readouterr().err
@@ -260,14 +260,8 @@ HEAVY = ("sympy", "scipy", "numba", "matplotlib", "h5py", "control")
 # Imports fsms.cli without running fsms/__init__.py (which imports the model layer), so the
 # check sees what the CLI itself pulls in; `import fsms` is made light separately.
 _PROBE = r"""
-import importlib.util, re, sys
-from pathlib import Path
-src = Path(sys.argv[1]) / "fsms"
-spec = importlib.util.spec_from_file_location("fsms", src / "__init__.py",
-                                              submodule_search_locations=[str(src)])
-pkg = importlib.util.module_from_spec(spec)  # not executed
-pkg.__version__ = re.search(r'__version__ = "([^"]+)"', (src / "__init__.py").read_text())[1]
-sys.modules["fsms"] = pkg
+import sys
+sys.path.insert(0, sys.argv[1])  # the fsms package under test, imported as a user would
 from fsms.cli import main
 codes = [main(args) for args in (["--help"], ["--version"], ["params"], ["params", "--json"],
                                  ["simulate", "--help"], ["rt", "run", "--help"])]

@@ -96,8 +96,8 @@ def modes_cmd(params: Params = DEFAULT_RIG, modes: Modes = None, basis: Basis = 
     With --spin (rad/s): frequencies seen in the frame turning with the slew; a negative
     damping ratio means the steady state is unstable.
     """
-    from ..model.compile import build_model  # lazy: keeps fsms --help free of SymPy/SciPy
     from ..lti.linearization import modes as modal  # lazy: keeps fsms --help free of SymPy/SciPy
+    from ..model.compile import build_model  # lazy: keeps fsms --help free of SymPy/SciPy
     from ..simulate.scenarios import spin_warning  # lazy: keeps fsms --help free of SymPy/SciPy
 
     rig = load_rig(params, modes, basis, formulation)
@@ -171,8 +171,8 @@ def tf_cmd(params: Params = DEFAULT_RIG,
         else:
             typer.echo(text)
         return
-    from ..model.compile import build_model  # lazy: keeps fsms --help free of SymPy/SciPy
     from ..lti.transfer import transfer_function  # lazy: keeps fsms --help free of SymPy/SciPy
+    from ..model.compile import build_model  # lazy: keeps fsms --help free of SymPy/SciPy
 
     m = build_model(rig)
     q = parse_q0(q0)

@@ -72,7 +72,7 @@ def test_decay_run_log_format_timing_and_damping(tmp_path):
     assert np.allclose(log.t, np.arange(res.samples) / RATE)  # nominal sample times
     assert log.fs == RATE and log.units["Va"] == "V" and log.units["t"] == "s"
     for name in ("t", "t_read", "period", "lateness", "compute", "overrun", "pot", "acc",
-                 "gauge", "q_r1", "qd_r1", "strain", "q_f", "Va", "u_ctrl", "tap"):
+                 "gauge", "q_r1", "qd_r1", "strain", "tip_displacement", "Va", "u_ctrl", "tap"):
         assert name in log.samples and log[name].ndim == 1
     assert np.all(np.isfinite(log["period"]))
     assert log.config["controller"]["law"] == "strain"
@@ -93,8 +93,8 @@ def test_decay_run_log_format_timing_and_damping(tmp_path):
     assert np.allclose(log["Va"][ramping], log["Va"][i0] * (1 - (tr - tr[0]) / 0.2),
                        atol=1e-3)
     assert tr[-1] - tr[0] == pytest.approx(0.2, abs=2e-3)
-    # closed-loop damping of the 2 Hz mode vs linear theory (quick log-decrement of q_f)
-    f, zeta, peaks = decay_damping(log.t, log["q_f"], 0.3, RATE)
+    # closed-loop damping of the 2 Hz mode vs linear theory (quick log-decrement of the tip displacement)
+    f, zeta, peaks = decay_damping(log.t, log["tip_displacement"], 0.3, RATE)
     assert f == pytest.approx(2.08, rel=0.02)
     assert zeta == pytest.approx(linear_zeta(0.3), rel=0.15), (zeta, linear_zeta(0.3))
     # identify's reader takes the log as it is

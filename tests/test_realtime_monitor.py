@@ -65,7 +65,7 @@ def test_monitor_api_serves_live_data_and_stops_the_run(tmp_path):
     d2 = _get(url + f"api/data?since={d1['count']}")
     assert d1["status"]["running"] and d1["status"]["samples"] > 0
     assert d2["status"]["samples"] > d1["status"]["samples"]  # live
-    assert len(d1["t"]) == len(d1["q_f"]) == len(d1["Va"]) == len(d1["jitter_us"]) > 10
+    assert len(d1["t"]) == len(d1["tip_displacement"]) == len(d1["Va"]) == len(d1["jitter_us"]) > 10
     with urllib.request.urlopen(urllib.request.Request(url + "api/stop", data=b"",
                                                        method="POST"), timeout=5) as r:
         assert json.loads(r.read())["stop_requested"]
@@ -222,7 +222,7 @@ def test_monitor_page_in_a_headless_browser(browser, tmp_path):
         assert len(seen) >= 2, seen
         assert seen[-1][0] > seen[0][0] + 300, seen  # the counter moves: data is live
         assert seen[-1][2] > 50 and seen[-1][3] == "running", seen
-        # something was drawn on the q_f canvas
+        # something was drawn on the tip-displacement canvas
         inked = ws.evaluate("(() => { const c = document.getElementById('plot_qf');"
                             " const d = c.getContext('2d').getImageData(0, 0, c.width,"
                             " c.height).data; let n = 0; for (let i = 3; i < d.length;"

@@ -294,7 +294,7 @@ def test_estimator(rig):
                         "gauge": rig.sensors.gauge_gain * 1e-4})
     assert e["q_r1"] == pytest.approx(0.5 * 0.399)
     assert e["qd_r1"] == pytest.approx(0.5, rel=1e-6)
-    assert e["strain"] == pytest.approx(1e-4) and e["q_f"] == pytest.approx(2e-3)
+    assert e["strain"] == pytest.approx(1e-4) and e["tip_displacement"] == pytest.approx(2e-3)
     # a 50 ms stall: the next sample comes late, the rate estimate stays 0.5 rad/s
     q += 0.5 * 0.05
     e = est.update({"pot": rig.sensors.pot_gain * q + rig.sensors.pot_offset,

@@ -66,11 +66,11 @@ def test_linearize_at_zero_spin_is_the_rest_model():
 def test_transfer_function_about_a_spin_has_the_spinning_modes():
     m = table1()
     f_modes = modes(m, [0.0], "free", spin=8.0).frequencies_hz
-    h = transfer_function(m, "torque", "tip", [0.0], spin=8.0)
+    h = transfer_function(m, "torque", "tip_displacement", [0.0], spin=8.0)
     f_poles = np.array([md["f_hz"] for md in h.modes()])
     for f in f_modes[:3]:
         assert np.min(np.abs(f_poles - f)) < 1e-6 * f
-    hb = transfer_function(m, "base_slew", "tip", [0.0], spin=8.0)
+    hb = transfer_function(m, "base_slew", "tip_displacement", [0.0], spin=8.0)
     assert hb.gain != 0
 
 
@@ -118,11 +118,11 @@ def test_cli_modes_spin(capsys):
 
 
 def test_cli_tf_spin(capsys):
-    code, out, err = run(capsys, "tf", "-p", "table1", "-i", "torque", "-o", "tip",
+    code, out, err = run(capsys, "tf", "-p", "table1", "-i", "torque", "-o", "tip_displacement",
                          "--spin", "5", "--json")
     assert code == 0, err
     data = json.loads(out)
-    f = [md["f_hz"] for md in transfer_function(table1(), "torque", "tip", spin=5.0).modes()]
+    f = [md["f_hz"] for md in transfer_function(table1(), "torque", "tip_displacement", spin=5.0).modes()]
     assert np.allclose([md["f_hz"] for md in data["modes"]], f, rtol=1e-12)
 
 

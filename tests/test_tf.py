@@ -111,7 +111,7 @@ def test_servo_nonlinear_matches_linear_below_saturation():
 def test_accelerometer_chain():
     p = load_params("unitau")
     m = build_model(p)
-    tip = transfer_function(m, "Va", "tip")
+    tip = transfer_function(m, "Va", "tip_displacement")
     acc = transfer_function(m, "Va", "acc")
     f = np.array([20.0, 50.0])  # far above the 0.5 Hz high-pass: displacement-proportional
     x = 2j * np.pi * f

@@ -23,6 +23,8 @@ from scipy.linalg import eig
 from .errors import InputError
 from .model.compile import NumericModel
 from .model.damping import undamped_modes
+from .names import canonical, rate_name
+from .names import unit as signal_unit
 
 __all__ = ["JOINT_CONDITIONS", "LinearModel", "Modes", "linearize", "modes", "steady_state"]
 
@@ -223,10 +225,10 @@ def modes(model: NumericModel, q0=None, joints: str = "free", *, spin: float = 0
 # ---------------------------------------------- plant: servo + mechanism + sensors
 
 PLANT_INPUTS = ("Va", "torque", "base_radial", "base_slew")
-PLANT_OUTPUTS = ("pot", "acc", "gauge", "strain", "tip", "tip_acceleration", "q_r1", "torque")
-_INPUT_UNITS = {"Va": "V", "torque": "N m", "base_radial": "m/s^2", "base_slew": "rad/s^2"}
-_OUTPUT_UNITS = {"pot": "V", "acc": "V", "gauge": "V", "strain": "-", "tip": "m",
-                 "tip_acceleration": "m/s^2", "q_r1": "rad", "torque": "N m"}
+PLANT_OUTPUTS = ("pot", "acc", "gauge", "strain", "tip_displacement", "tip_acceleration", "q_r1",
+                 "torque")  # names and units: fsms.names
+_INPUT_UNITS = {name: signal_unit(name) for name in PLANT_INPUTS}
+_OUTPUT_UNITS = {name: signal_unit(name) for name in PLANT_OUTPUTS}
 
 
 def _output_rows(model: NumericModel, q0: np.ndarray, names: tuple[str, ...], base=None):
@@ -331,7 +333,7 @@ def plant(model: NumericModel, q0=None, *, spin: float = 0.0):
                    c_tip, c_acc, c_q1, tau_x])
     Dm = np.vstack([np.zeros(4), d_accv, sensors.gauge_gain * d_strain, d_strain, d_tip,
                     d_acc, np.zeros(4), d_tau])
-    states = ([f"{d}" for d in model.dofs] + [f"d{d}" for d in model.dofs]
+    states = (list(model.dofs) + [rate_name(d) for d in model.dofs]
               + list(sl.names if sl else ()) + [f"acc_filter{k + 1}" for k in range(na)])
     del nl
     return control.ss(A, Bm, C, Dm, inputs=list(PLANT_INPUTS), outputs=list(PLANT_OUTPUTS),
@@ -401,6 +403,7 @@ def transfer_function(model: NumericModel, input: str, output: str, q0=None, *,
 
     if input not in PLANT_INPUTS:
         raise InputError(f"unknown input {input!r}; expected one of {', '.join(PLANT_INPUTS)}")
+    output = canonical(output)  # "tip" was renamed "tip_displacement"
     if output not in PLANT_OUTPUTS:
         raise InputError(f"unknown output {output!r}; expected one of "
                          f"{', '.join(PLANT_OUTPUTS)}")

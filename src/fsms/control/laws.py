@@ -28,6 +28,7 @@ import numpy as np
 from ..errors import InputError
 from ..model.compile import NumericModel
 from ..model.damping import locked_modes  # re-exported: fsms.control.laws.locked_modes
+from ..names import rate_name
 from ..rig.sensors import pot_angle
 from .base import Controller
 from .dls import dls_inverse, home_projector
@@ -65,7 +66,7 @@ class _StateSource:
         if self.obs is None:
             try:
                 q = np.array([y[d] for d in m.dofs], float)
-                qd = np.array([y["d" + d] for d in m.dofs], float)
+                qd = np.array([y[rate_name(d)] for d in m.dofs], float)
             except KeyError as exc:
                 raise InputError(f"estimator 'ideal' needs the true state in the measurements "
                                  f"(missing {exc.args[0]!r})") from None
@@ -125,7 +126,7 @@ class CouplingDamping(Controller):
         self.has_servo = servo is not None and form == "velocity"
         self.outputs = (("Va",) if self.has_servo else
                         tuple(f"qd_r{j + 1}" for j in range(nl))) if form == "velocity" else \
-            tuple((f"qdd_r{j + 1}" if form == "acceleration" else f"torque{j + 1}")
+            tuple((f"qdd_r{j + 1}" if form == "acceleration" else f"torque_{j + 1}")
                   for j in range(nl))
         if form == "torque" and nl == 1:
             self.outputs = ("torque",)

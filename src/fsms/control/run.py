@@ -15,6 +15,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..errors import InputError
+from ..names import Signals, rate_name
 from ..model.compile import NumericModel
 from ..rig.sensors import gauge_voltage, pot_voltage
 from ..simulate.result import SimulationResult
@@ -33,10 +34,11 @@ def measurements(model: NumericModel, x: np.ndarray) -> dict[str, float]:
     s = model.params.sensors
     out = {"pot": pot_voltage(q[0], s.pot_gain, s.pot_offset),
            "gauge": gauge_voltage(y["strain"], s.gauge_gain),
-           "acc": 0.0, "strain": y["strain"], "tip": y["tip_displacement"]}
+           "acc": 0.0, "strain": y["strain"], "tip_displacement": y["tip_displacement"]}
     for i, d in enumerate(model.dofs):
         out[d] = float(q[i])
-        out["d" + d] = float(qd[i])
+        out[rate_name(d)] = float(qd[i])
+    out = Signals(out)
     return out
 
 
@@ -55,7 +57,7 @@ def closed_loop(plant: NumericModel, controller: Controller, duration: float, *,
                 ) -> ClosedLoopResult:
     """Simulate ``plant`` with ``controller`` in the loop (sampled at ``controller.dt``).
 
-    Torque commands (``torque``, ``torque1``..) drive the joints in torque mode;
+    Torque commands (``torque``, ``torque_1``..) drive the joints in torque mode;
     joint-acceleration commands (``qdd_r1``..) prescribe the joints (the paper's eq. 19
     scheme of Fig. 2).  Velocity-servo commands (``Va``) run the virtual rig's servo plant
     (:func:`fsms.simulate.sampled.run_sampled`; a state-feedback law runs compiled in its
@@ -93,7 +95,7 @@ def closed_loop(plant: NumericModel, controller: Controller, duration: float, *,
         cmds.append(vals)
         return np.asarray(vals[:nl] + [0.0] * (nl - len(vals)))
 
-    if outs[0] in ("torque", "torque1"):
+    if outs[0] in ("torque", "torque_1", "torque1"):
         sim = simulate(plant, duration, x0=x0, q0=None if x0 is not None else q0,
                        joints="torque", torque=command, method="rk4", dt=controller.dt,
                        progress=progress)

@@ -36,6 +36,7 @@ import numpy as np
 
 from ..errors import InputError
 from ..lti import zoh
+from ..names import canonical
 from .frf import FRF
 from .greybox import _conditioned_covariance, _Search, _strong_correlations
 
@@ -233,7 +234,7 @@ def _check_names(input: str, outputs: Sequence[str], hint: str = "") -> None:
         raise InputError(f"unknown input {input!r}; the model's inputs are "
                          f"{', '.join(PLANT_INPUTS)}{hint}")
     for o in outputs:
-        if o not in PLANT_OUTPUTS:
+        if canonical(o) not in PLANT_OUTPUTS:
             raise InputError(f"sensor {o!r} is not an output of the model; outputs: "
                              f"{', '.join(PLANT_OUTPUTS)}{hint}")
 
@@ -253,6 +254,7 @@ class _PlantResponse:
         if input.startswith("base") and not self.base.has_base_motion:
             raise InputError(f"input {input!r} needs formulation 'full'")
         self.i_in = PLANT_INPUTS.index(input)
+        outputs = [canonical(o) for o in outputs]  # "tip" -> "tip_displacement"
         self.rows = [PLANT_OUTPUTS.index(o) for o in outputs]
         self.delayed = np.array([o in ("pot", "acc", "gauge") for o in outputs])
         self.q0, self.sampling, self.dt = q0, sampling, dt

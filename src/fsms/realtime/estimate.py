@@ -4,10 +4,11 @@
 * ``qd_r1`` (rad/s): the joint angle differentiated through a first-order low-pass at
   ``rate_cutoff_hz`` (the paper: "the potentiometer signal was digitally derived");
 * ``strain`` (-) = gauge / gauge_gain;
-* ``q_f`` (m): the flexible coordinate estimated from the strain gauge as in the paper's
-  eq. 12, expressed as the tip displacement of the first beam mode (arm locked) that
-  produces this strain: ``q_f = strain * tip_1 / strain_1`` with (tip_1, strain_1) the
-  first locked mode's tip displacement and strain.
+* ``tip_displacement`` (m): the beam's flexible motion estimated from the strain gauge as
+  in the paper's eq. 12, expressed as the tip displacement of the first beam mode (arm
+  locked) that produces this strain: ``tip_displacement = strain * tip_1 / strain_1``
+  with (tip_1, strain_1) the first locked mode's tip displacement and strain.  (Called
+  ``q_f`` before 0.8; that is the name of a modal coordinate, see :mod:`fsms.names`.)
 """
 
 from __future__ import annotations
@@ -15,7 +16,9 @@ from __future__ import annotations
 import math
 from collections.abc import Mapping
 
+from ..names import unit as signal_unit
 from ..rig.sensors import gauge_strain, pot_angle
+from .log import ESTIMATES
 
 __all__ = ["Estimator", "tip_per_strain"]
 
@@ -38,8 +41,8 @@ def tip_per_strain(model) -> float:
 class Estimator:
     """Per-cycle estimates (see module docstring); ``update`` returns a new dict."""
 
-    names = ("q_r1", "qd_r1", "strain", "q_f")
-    units = {"q_r1": "rad", "qd_r1": "rad/s", "strain": "-", "q_f": "m"}
+    names = ESTIMATES
+    units = {name: signal_unit(name) for name in ESTIMATES}
 
     def __init__(self, sensors, rate_hz: float, tip_ratio: float = math.nan, *,
                  rate_cutoff_hz: float = 50.0, counts_per_rev: int = 0):
@@ -74,4 +77,4 @@ class Estimator:
             self._q, self._qd = q, qd
         strain = gauge_strain(y["gauge"], self.gauge_gain)
         return {"q_r1": q, "qd_r1": qd, "strain": strain,
-                "q_f": strain * self.tip_ratio if math.isfinite(self.tip_ratio) else math.nan}
+                "tip_displacement": strain * self.tip_ratio if math.isfinite(self.tip_ratio) else math.nan}

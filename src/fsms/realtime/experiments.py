@@ -15,7 +15,7 @@ command, whether the controller's command is applied, and when to tap the beam:
 ``decay`` (:class:`DecayTest`)
     impulse-decay test (Figs. 8-9): the rig at rest, one tap of ``impulse`` N s on the
     beam tip at ``t_tap`` s, then the free (``--law off``) or controlled decay.  The log
-    feeds ``fsms damping LOG --signal q_f`` directly.  :func:`fig89` runs it twice,
+    feeds ``fsms damping LOG --signal tip_displacement`` directly.  :func:`fig89` runs it twice,
     controller off and on.
 """
 
@@ -140,7 +140,7 @@ class DecayTest(Experiment):
 
     def analyse(self, log):
         try:
-            f, z, n = decay_damping(log.t, log["q_f"], self.t_tap, log.fs)
+            f, z, n = decay_damping(log.t, log["tip_displacement"], self.t_tap, log.fs)
         except ValueError as exc:  # e.g. a run too short to see the decay
             return {"not_analysed": str(exc)}
         return {"f_hz": f, "zeta": z, "peaks": n}
@@ -249,7 +249,8 @@ def fig89(log_off, log_on, *, gain: float = 0.3, law: str = "strain", duration: 
     """The paper's Figs. 8-9 on a rig: two impulse-decay runs, controller off then on.
 
     Returns both run results and the damping ratios ``zeta_off``/``zeta_on`` (quick
-    log-decrement estimate of ``q_f``; ``fsms damping LOG --signal q_f`` for the full one).
+    log-decrement estimate of ``tip_displacement``; ``fsms damping LOG --signal
+    tip_displacement`` for the full one).
     """
     from .laws import builtin_controller
     from .loop import run

@@ -9,17 +9,24 @@ alive and finishes the file properly.
 
 File layout (``format = "fsms-rt-run"``)::
 
-    /samples/<signal>   1-D float64, one value per loop cycle, attrs unit, description
+    /samples/<signal>   1-D float64, one value per loop cycle, attrs unit, description;
+                        the names and units are :mod:`fsms.names`' (the same as in a
+                        simulation result): :func:`signal_schema` lists them
                         (t in s is the nominal sample time k/fs; t_read the measured one)
     /config             JSON text: the run's full configuration (rig, DAQ, controller,
                         safety, experiment, loop, real-time settings)
-    root attributes     format, version, fs, rate_hz, started, status (running | done),
+    root attributes     format, version, fs (Hz; ``rate_hz`` kept as a copy for readers of
+                        version 1), started, status (running | done),
                         n_samples (valid samples at the last flush), stop_reason,
                         summary (JSON: timing statistics), events (JSON list)
 
 Every 1-D dataset under ``/samples`` has ``n_samples`` valid entries; a file whose writer
 was killed between a resize and the next flush may hold a few more in some datasets —
 :func:`read_log` (and :func:`repair_log`) cut them to the common length.
+
+Version 1 logs named the strain-gauge estimate of the tip displacement ``q_f`` (the name
+of a modal coordinate); version 2 calls it ``tip_displacement``.  :func:`read_log` reads
+both under the new name, and ``log['q_f']`` still works with a DeprecationWarning.
 """
 
 from __future__ import annotations
@@ -36,13 +43,55 @@ from typing import Any
 
 import numpy as np
 
+from .. import names as sn
 from ..errors import InputError
 
-__all__ = ["FORMAT", "LogData", "SampleRing", "check_log_path", "read_log", "repair_log",
-           "timing_summary"]
+__all__ = ["ESTIMATES", "FORMAT", "LogData", "SampleRing", "check_log_path", "read_log",
+           "repair_log", "signal_schema", "timing_summary"]
 
 FORMAT = "fsms-rt-run"
-VERSION = 1
+VERSION = 2
+
+# ---------------------------------------------------------------- schema
+
+#: bookkeeping written before the inputs, and the loop's estimates and commands after them
+TIMING = ("t", "t_read", "period", "lateness", "compute", "overrun", "missed", "state")
+ESTIMATES = ("q_r1", "qd_r1", "strain", "tip_displacement")
+COMMANDS = ("u_ctrl", "excitation", "Va", "controller_on", "tap")
+
+# what a run log's signal is when it differs from the registry's general description
+_LOG_DESCRIPTIONS = {
+    "t": "nominal sample time k/fs",
+    "pot": "potentiometer (ADC)", "acc": "accelerometer chain (ADC)",
+    "gauge": "strain-gauge bridge (ADC)",
+    "q_r1": "joint angle estimate", "qd_r1": "joint rate estimate",
+    "strain": "strain at the gauge",
+    "tip_displacement": "tip displacement estimated from the gauge (the first locked "
+                        "mode's tip displacement per strain)",
+    "Va": "command written to the DAC (servo reference)",
+}
+
+
+def signal_schema(inputs: Sequence[str], units: Mapping[str, str] | None = None
+                  ) -> tuple[tuple[str, ...], dict[str, dict[str, str]]]:
+    """The columns of a run log and each one's unit and description.
+
+    ``inputs`` are the DAQ's input channels (``units`` their units when the DAQ says);
+    every other column is a registered signal.  Returns ``(names, {name: {unit,
+    description}})`` in column order.
+    """
+    units = dict(units or {})
+    names = TIMING + tuple(inputs) + ESTIMATES + COMMANDS
+    out = {}
+    for n in names:
+        if sn.is_known(n):
+            unit, desc = sn.unit(n), _LOG_DESCRIPTIONS.get(n, sn.describe(n))
+        else:  # a DAQ channel the registry does not know (its own name and unit)
+            unit, desc = "", "input"
+        if n in inputs and units.get(n):
+            unit = units[n]
+        out[n] = {"unit": unit, "description": desc}
+    return names, out
 
 
 # ---------------------------------------------------------------- shared-memory ring
@@ -232,7 +281,7 @@ class _Writer:
         fh.attrs["format"] = FORMAT
         fh.attrs["version"] = VERSION
         fh.attrs["fs"] = float(rate_hz)
-        fh.attrs["rate_hz"] = float(rate_hz)
+        fh.attrs["rate_hz"] = float(rate_hz)  # version-1 name of fs, for old readers
         fh.attrs["started"] = time.strftime("%Y-%m-%dT%H:%M:%S%z")
         fh.attrs["status"] = "running"
         fh.attrs["n_samples"] = 0
@@ -411,10 +460,19 @@ class LogData:
         return float(t[-1] - t[0] + 1.0 / self.fs) if t.size else 0.0
 
     def __getitem__(self, name: str) -> np.ndarray:
+        name = sn.canonical(name)  # q_f (version 1) -> tip_displacement
         if name not in self.samples:
             raise KeyError(f"signal '{name}' not in {self.path.name}; available: "
                            f"{', '.join(self.samples)}")
         return self.samples[name]
+
+    def to_dict(self) -> dict[str, Any]:
+        """Plain data (JSON-ready): the samples as lists, units, attributes, config."""
+        return {"path": str(self.path), "fs": self.fs,
+                "samples": {k: v.tolist() for k, v in self.samples.items()},
+                "units": dict(self.units), "attrs": json.loads(_json(dict(self.attrs))),
+                "config": json.loads(_json(dict(self.config))),
+                "events": [dict(e) for e in self.events], "summary": dict(self.summary)}
 
 
 def _attr(v: Any) -> Any:
@@ -443,11 +501,13 @@ def read_log(path: str | os.PathLike) -> LogData:
             if attrs.get("status") == "done":
                 n = min(n, n_ok)
             samples, units = {}, {}
+            old = int(attrs.get("version", 1)) < 2
             for k in g:
                 a = np.array(g[k][:n], dtype=float)
                 a.setflags(write=False)
-                samples[k] = a
-                units[k] = _attr(g[k].attrs.get("unit", ""))
+                name = sn.canonical(k, warn=False) if old else k  # version-1 names
+                samples[name] = a
+                units[name] = _attr(g[k].attrs.get("unit", ""))
             config = json.loads(_attr(fh["config"][()])) if "config" in fh else {}
     except OSError as exc:
         raise InputError(f"{p.name}: cannot read the run log ({' '.join(str(exc).split())})") \

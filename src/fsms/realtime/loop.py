@@ -49,6 +49,8 @@ from typing import Any
 import numpy as np
 
 from ..errors import InputError
+from ..names import Signals
+from .log import signal_schema
 
 __all__ = ["MAX_RATE_HZ", "RealtimeSettings", "RunResult", "mp_context", "realtime_setup",
            "run", "wait_until"]
@@ -457,7 +459,7 @@ def _loop_body(spec: _LoopSpec, daq, ring, ctl, conn, report) -> None:
                 conn.send(("event", {"t": tn, "t_read": tr, "kind": "tap", "impulse": tap,
                                      "supported": ok}))
             try:
-                cmd = ctrl.update(tn, {**y, **e})
+                cmd = ctrl.update(tn, Signals({**y, **e}))  # old names answer too
                 u_ctrl = float(cmd.get("Va", 0.0))
             except Exception as exc:  # noqa: BLE001 - any crash of the controller code
                 begin_stop(f"controller error: {type(exc).__name__}: {exc}", tn)
@@ -563,37 +565,8 @@ class RunResult:
 
 
 def _signal_meta(inputs, units) -> tuple[tuple[str, ...], dict[str, dict]]:
-    meta = {
-        "t": ("s", "nominal sample time k/fs"),
-        "t_read": ("s", "measured start of the cycle (inputs read), since the run start"),
-        "period": ("s", "start-to-start time of this cycle and the previous one"),
-        "lateness": ("s", "start of the cycle minus its deadline"),
-        "compute": ("s", "read + estimate + control + write time of the cycle"),
-        "overrun": ("-", "1 when the cycle ended after the next deadline"),
-        "missed": ("-", "deadlines skipped just before this cycle (after a stall longer "
-                        "than max_catchup periods)"),
-        "state": ("-", "0 running, 1 ramping the outputs to zero, 2 stopped (outputs 0)"),
-        "stale": ("-", "1 when the virtual rig served an extrapolated sample (its plant "
-                       "process was late)"),
-        "pot": ("V", "potentiometer (ADC)"), "acc": ("V", "accelerometer chain (ADC)"),
-        "gauge": ("V", "strain-gauge bridge (ADC)"), "enc": ("counts", "joint encoder"),
-        "q_r1": ("rad", "joint angle estimate"), "qd_r1": ("rad/s", "joint rate estimate"),
-        "strain": ("-", "strain at the gauge"),
-        "q_f": ("m", "flexible coordinate from the gauge, as first-mode tip displacement"),
-        "u_ctrl": ("V", "the controller's command (before gating, clamping, ramp)"),
-        "excitation": ("V", "experiment excitation added to the command"),
-        "Va": ("V", "command written to the DAC (servo reference)"),
-        "controller_on": ("-", "1 when the controller's command was applied"),
-        "tap": ("N s", "impulse requested on the beam this cycle"),
-    }
-    names = ("t", "t_read", "period", "lateness", "compute", "overrun", "missed", "state") \
-        + tuple(inputs) + ("q_r1", "qd_r1", "strain", "q_f") \
-        + ("u_ctrl", "excitation", "Va", "controller_on", "tap")
-    out = {}
-    for n in names:
-        unit, desc = meta.get(n, (units.get(n, ""), "input"))
-        out[n] = {"unit": units.get(n, unit) if n in inputs else unit, "description": desc}
-    return names, out
+    """The log's columns and their units: the schema lives in :mod:`fsms.realtime.log`."""
+    return signal_schema(inputs, units)
 
 
 class _Interrupt:

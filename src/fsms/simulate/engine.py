@@ -41,6 +41,7 @@ from ..jit import backend as jit
 from ..jit.integrate import dense_root
 from ..model.compile import NumericModel
 from . import _backend as be
+from .files import read_signal_csv
 from .result import SimulationResult
 from .scenarios import BaseMotion, _q0, modal_damping
 from .signals import Signal, constant
@@ -169,8 +170,6 @@ def _inputs(model: NumericModel, joints, torque, prescribed, base) -> _Inputs:
 
     if torque is not None:
         if isinstance(torque, (str, Path)):
-            from ..io import read_signal_csv
-
             names, sigs = read_signal_csv(torque, interp="zoh")
             described["torque_csv"] = str(torque)
             if joints is None or isinstance(joints, str):

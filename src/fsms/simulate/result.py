@@ -11,10 +11,11 @@ from typing import Any
 import numpy as np
 
 from ..errors import InputError
+from ..names import canonical
+from . import files
+from .files import BASE_NAMES
 
 __all__ = ["BASE_NAMES", "SimulationResult"]
-
-BASE_NAMES = ("base_r", "base_rdot", "base_rddot", "base_thetadot", "base_thetaddot")
 
 
 def _ro(a) -> np.ndarray:
@@ -105,27 +106,15 @@ class SimulationResult:
         return dev / abs(e0) if e0 != 0 else dev
 
     def columns(self) -> dict[str, np.ndarray]:
-        """Every signal as a named column (the CSV layout)."""
-        cols: dict[str, np.ndarray] = {"t": self.t}
-        for i, d in enumerate(self.dofs):
-            cols[d] = self.q[:, i]
-        for i, d in enumerate(self.dofs):
-            cols["qd_" + d[2:]] = self.qd[:, i]
-        for i, d in enumerate(self.dofs):
-            cols["qdd_" + d[2:]] = self.qdd[:, i]
-        cols.update(self.outputs)
-        for j in range(self.n_links):
-            cols[f"torque_{j + 1}"] = self.u[:, j]
-        for i, name in enumerate(BASE_NAMES):
-            cols[name] = self.base[:, i]
-        cols["energy"] = self.energy
-        for i in range(self.n_modes):
-            cols[f"coupling_momentum_{i + 1}"] = self.coupling_momentum[:, i]
-        return cols
+        """Every signal as a column named from :mod:`fsms.names` (the CSV and HDF5
+        layout)."""
+        return files.result_columns(self)
 
     def __getitem__(self, name: str) -> np.ndarray:
-        """A column by name: ``res['tip_displacement']``, ``res['q_f1']``, ``res['t']``."""
+        """A column by name: ``res['tip_displacement']``, ``res['q_f1']``, ``res['t']``
+        (a deprecated name such as ``dq_r1`` works, with a DeprecationWarning)."""
         cols = self.columns()
+        name = canonical(name)
         if name not in cols:
             raise KeyError(f"no signal {name!r}; available: {', '.join(cols)}")
         return cols[name]
@@ -142,29 +131,30 @@ class SimulationResult:
                if k in md},
         }
 
+    def to_dict(self) -> dict[str, Any]:
+        """Plain data: every column as a list, with the result's description (JSON-ready)."""
+        return {"columns": {k: v.tolist() for k, v in self.columns().items()},
+                "dofs": list(self.dofs), "outputs": list(self.outputs),
+                "n_links": self.n_links, "n_modes": self.n_modes, "status": self.status,
+                "message": self.message, "events": files._jsonable([dict(e) for e in self.events]),
+                "metadata": files._jsonable(dict(self.metadata))}
+
     # ----------------------------------------------------------------- files
     def to_csv(self, path: str | Path) -> Path:
-        from ..io import write_result_csv
-
-        return write_result_csv(self, path)
+        return files.write_result_csv(self, path)
 
     def to_hdf5(self, path: str | Path) -> Path:
-        from ..io import write_result_hdf5
-
-        return write_result_hdf5(self, path)
+        return files.write_result_hdf5(self, path)
 
     def save(self, path: str | Path) -> Path:
         """Write CSV or HDF5, chosen by the extension (.csv, .h5, .hdf5)."""
-        from ..io import write_result
-
-        return write_result(self, path)
+        return files.write_result(self, path)
 
     @classmethod
     def read(cls, path: str | Path) -> SimulationResult:
-        """Read a result written by :meth:`to_csv` or :meth:`to_hdf5`."""
-        from ..io import read_result
-
-        return read_result(path)
+        """Read a result written by :meth:`to_csv` or :meth:`to_hdf5` (also the format-1
+        HDF5 layout and CSVs with deprecated column names)."""
+        return cls(**files.read_result_fields(path))
 
     def plot(self, path: str | Path | None = None, *, title: str | None = None):
         """Figure in the style of the paper's Figs. 3-4: modal coordinates q_f(t) above,

@@ -30,6 +30,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from ..errors import InputError
+from ..names import Signals, rate_name
 from ..rig.adc import lsb
 from ..rig.sensors import SENSOR_NAMES
 from .result import SimulationResult
@@ -165,7 +166,7 @@ def run_sampled(plant, dt: float, duration: float, controller=None,
     controller : None (open loop), :class:`LinearLaw` (compiled into the loop), or an object
         with ``update(t, measurements) -> {'Va': V}`` called once per sample with the
         sensor voltages ``pot``, ``acc``, ``gauge`` and the true coordinates and rates
-        (``q_r1``, ``dq_r1``, ...) at the time ``k dt`` since the start of the run; a
+        (``q_r1``, ``qd_r1``, ...; names from :mod:`fsms.names`) at the time ``k dt`` since the start of the run; a
         command that is not finite is replaced by zero (counted in the metadata)
     experiment : :class:`Excitation`, optional
     adc : read the sensors through the rig's ADC (``[sensors] adc_range, adc_bits``)
@@ -254,14 +255,15 @@ def _python_loop(plant, controller, t, dt, tb, fv, imp, va_in, fb, conv, Q, QD, 
     k.init_work(cf, wk)
     kk, xs, dx, z = np.zeros(4 * nx), np.zeros(nx), np.zeros(nx), np.zeros(k.NZ)
     names = list(model.dofs)
+    rates = [rate_name(d) for d in names]
     n, m, h = plant.n, t.size, plant.h_max
     steps = bad = 0
     va = float(plant.va)
     for j in range(m):
         k.begin_sample(cf, ci, x, j, t[j], va, tb, fv, imp, conv, Q, QD, R, z, wk, dx)
-        meas = dict(zip(SENSOR_NAMES, z[:3].tolist()))
+        meas = Signals(zip(SENSOR_NAMES, z[:3].tolist()))
         for i, d in enumerate(names):
-            meas[d], meas["d" + d] = float(x[i]), float(x[n + i])
+            meas[d], meas[rates[i]] = float(x[i]), float(x[n + i])
         u = float(controller.update(j * dt, meas).get("Va", 0.0))
         if not math.isfinite(u):
             u, bad = 0.0, bad + 1

@@ -2,7 +2,7 @@
 
 Standard library only (``http.server`` in a thread of the supervisor process).  The page
 (``static/index.html``) subscribes to ``/api/stream`` (Server-Sent Events, ~10 updates/s;
-it falls back to polling ``/api/data``) and plots q_f, q_r, the command Va and the loop
+it falls back to polling ``/api/data``) and plots the tip displacement, q_r, the command Va and the loop
 timing over the last ``window_s`` seconds; its stop button POSTs ``/api/stop``, which asks
 the loop for an orderly stop (reason ``stop button (monitor)``).
 
@@ -30,7 +30,7 @@ from ...errors import InputError
 
 __all__ = ["MonitorOptions", "MonitorServer", "check_monitor"]
 
-PLOTTED = ("q_f", "q_r1", "Va", "period", "compute", "lateness", "state")
+PLOTTED = ("tip_displacement", "q_r1", "Va", "period", "compute", "lateness", "state")
 
 
 @dataclass(frozen=True)
@@ -146,7 +146,7 @@ class MonitorServer:
         if n:
             blk = rows[:n].reshape(-1, step, rows.shape[1])
             first = blk[:, 0, :]
-            for name in ("q_f", "q_r1", "Va"):
+            for name in ("tip_displacement", "q_r1", "Va"):
                 if name in self._cols:
                     out[name] = _clean(first[:, self._cols[name]])
             out["t"] = _clean((start + np.arange(0, n, step)) * T)

@@ -51,7 +51,7 @@ ONE_THREAD = {"OPENBLAS_NUM_THREADS": "1", "OMP_NUM_THREADS": "1", "MKL_NUM_THRE
 def _params(preset: str, modes: int):
     from fsms import load_params
 
-    return load_params(preset).with_model(modes=modes, formulation="full")
+    return load_params(preset).with_model(n_modes=modes, formulation="full")
 
 
 def _time_eval(fn, *args, n=2000) -> float:

@@ -80,7 +80,7 @@ t0 = time.perf_counter()
 from fsms import build_model, load_params
 from fsms.simulate import simulate, tip_deflection
 from fsms.simulate import _backend as be
-p = load_params(sys.argv[1]).with_model(modes=int(sys.argv[2]))
+p = load_params(sys.argv[1]).with_model(n_modes=int(sys.argv[2]))
 m = build_model(p)
 t1 = time.perf_counter()
 be.kernels(m)
@@ -266,7 +266,7 @@ def run(repeat: int, peer_repeat: int) -> dict:
     # 6. stiff ------------------------------------------------------------------------
     st: dict = {}
     for k in (6, 12):
-        mk = build_model(params.with_model(modes=k))
+        mk = build_model(params.with_model(n_modes=k))
         from fsms import modes as lin_modes
 
         fmax = float(lin_modes(mk, None, "free").frequencies_hz[-1])

@@ -92,7 +92,7 @@ def main() -> None:
     from fsms.simulate import tip_impulse
 
     load0 = os.getloadavg()
-    p = load_params("table1").with_model(modes=2)
+    p = load_params("table1").with_model(n_modes=2)
     m = build_model(p)
     S = batch_systems(m, tip_impulse=0.005)
     loads = {}

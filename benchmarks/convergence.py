@@ -57,7 +57,7 @@ def main() -> None:
         for n in NS:
             row = [str(n)]
             for basis in BASES:
-                f = modes(build_model(rig.with_model(modes=n, basis=basis)), [q0],
+                f = modes(build_model(rig.with_model(n_modes=n, basis=basis)), [q0],
                           joints).frequencies_hz
                 for k in range(2):
                     row.append(f"{(f[k] - exact[k]) / exact[k]:+.2e}" if len(f) > k else "—")

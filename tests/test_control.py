@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from fsms import build_model, load_params
-from fsms.control.design import check_poles, lqr, place
+from fsms.control.design import check_poles, lqr_feedback, place_feedback
 from fsms.control.laws import CouplingDamping, ReactionNullSpace
 from fsms.control.run import closed_loop, decay_metrics
 from fsms.linear import plant
@@ -44,7 +44,7 @@ def test_law_through_vanishing_coupling_stays_bounded():
 
 
 def test_dls_inverse_is_exact_away_from_singularity():
-    m = build_model(load_params("table1").with_model(modes=1))
+    m = build_model(load_params("table1").with_model(n_modes=1))
     c = CouplingDamping(m, 1e-3, gain=1.0, estimator="ideal")
     q = np.array([0.2, 0.0])
     M, C = c._coupling(q)
@@ -60,7 +60,7 @@ def test_place_assigns_requested_poles():
     m = build_model(load_params("unitau"))
     w = 2 * np.pi * 2.08
     p = complex(-0.15 * w, w * math.sqrt(1 - 0.15**2))
-    ctrl = place(m, 1e-3, [p, p.conjugate()])
+    ctrl = place_feedback(m, 1e-3, [p, p.conjugate()])
     # independent check: close the loop on the continuous plant discretized here
     from scipy.linalg import expm
 
@@ -77,7 +77,7 @@ def test_place_assigns_requested_poles():
 
 def test_lqr_damps_modes():
     m = build_model(load_params("unitau"))
-    ctrl = lqr(m, 1e-3, q=1e3, r=1.0)
+    ctrl = lqr_feedback(m, 1e-3, q=1e3, r=1.0)
     poles = np.array([complex(*x) for x in ctrl.design["closed_loop_poles"]])
     osc = poles[poles.imag > 1.0]
     first = osc[np.argmin(np.abs(osc))]

@@ -33,7 +33,7 @@ SRC = Path(__file__).resolve().parent.parent / "src"
 
 @pytest.fixture(scope="module")
 def rig():
-    p = load_params("table1").with_model(modes=2)
+    p = load_params("table1").with_model(n_modes=2)
     return p, build_model(p)
 
 

@@ -28,7 +28,7 @@ LINEAR = ("linear", "linear-sampled")
 
 @pytest.fixture(scope="module")
 def rig():
-    p = load_params("table1").with_model(modes=2)
+    p = load_params("table1").with_model(n_modes=2)
     m = build_model(p)
     pp = perturbed(perturbed(p, "beam.E", 1.1), "links.0.mass", 0.95)
     return p, m, pp, NumericModel(pp, m._ns)

@@ -12,7 +12,7 @@ from fsms.params import replace_beam
 
 
 def bare_beam(zeta=0.0, modes_=6):
-    p = load_params("table1").with_model(modes=modes_)
+    p = load_params("table1").with_model(n_modes=modes_)
     p = dataclasses.replace(p, links=(dataclasses.replace(p.links[0], mass=1e-12, inertia=0.0,
                                                           com=0.0),))
     return replace_beam(p, damping_ratio=zeta)
@@ -55,7 +55,7 @@ def test_free_joint_has_rigid_mode_dropped():
 
 
 def test_linearize_shapes_and_state_space():
-    m = build_model(load_params("two-link").with_model(modes=2))
+    m = build_model(load_params("two-link").with_model(n_modes=2))
     lin = linearize(m, [0.3, -0.2], "free")
     A, B = lin.state_space()
     assert A.shape == (8, 8) and B.shape == (8, 2)

@@ -47,7 +47,7 @@ def _model(params):
 
 
 def fsms_hz(params, q0, joints, n_modes=8, basis="polynomial"):
-    m = _model(params.with_model(modes=n_modes, basis=basis))
+    m = _model(params.with_model(n_modes=n_modes, basis=basis))
     return np.asarray(modes(m, q0=np.atleast_1d(q0), joints=joints).frequencies_hz)
 
 
@@ -216,7 +216,7 @@ def test_full_two_links_matches_fe(q0, joints):
 @pytest.mark.parametrize("joints", ["locked", "free"])
 @pytest.mark.parametrize("q0", [0.0, PI / 2])
 def test_acceptance_table1_six_modes(q0, joints):
-    m = build_model(load_params("table1").with_model(modes=6))
+    m = build_model(load_params("table1").with_model(n_modes=6))
     f = modes(m, q0, joints).frequencies_hz[:2]
     # project acceptance criterion: 0.2 % on the first two frequencies with 6 modes
     assert f == pytest.approx(exact_hz(TABLE1, q0, joints, k=2), rel=2e-3)
@@ -287,7 +287,7 @@ def _random_state(rng, n_links, n_modes):
 @pytest.mark.parametrize("n_links", [1, 2, 3])
 def test_mass_matrix_spd(n_links):
     n_modes = 4
-    m = _model(_links_params(n_links).with_model(modes=n_modes))
+    m = _model(_links_params(n_links).with_model(n_modes=n_modes))
     rng = np.random.default_rng(100 + n_links)
     for _ in range(50):
         M = m.mass_matrix(_random_state(rng, n_links, n_modes))
@@ -316,7 +316,7 @@ def test_mass_matrix_against_own_kinematics(n_links):
     # transversely by w(L); beam mass rho L I (orthonormal modes).
     n_modes = 4
     p = _links_params(n_links)
-    m = _model(p.with_model(modes=n_modes, basis="clamped-free"))
+    m = _model(p.with_model(n_modes=n_modes, basis="clamped-free"))
     psiL, dpsiL = _cantilever_tip(n_modes, BEAM.length)
     links = [RigidLink(lk.mass, lk.length, lk.com, lk.inertia) for lk in p.links]
     n = n_links + n_modes

@@ -112,6 +112,6 @@ def test_unknown_preset_and_missing_file(tmp_path):
 
 def test_with_model_validates():
     p = load_params("table1")
-    assert p.with_model(modes=3, basis="junkins").model.modes == 3
+    assert p.with_model(n_modes=3, basis="junkins").model.modes == 3
     with pytest.raises(ParamsError, match="between 1 and 12"):
-        p.with_model(modes=13)
+        p.with_model(n_modes=13)

@@ -21,7 +21,7 @@ from fsms.simulate import _backend as be
 @cache
 def model(name, modes=None):
     p = load_params(name)
-    return build_model(p.with_model(modes=modes) if modes else p)
+    return build_model(p.with_model(n_modes=modes) if modes else p)
 
 
 @pytest.mark.parametrize("name, modes", [("table1", None), ("two-link", 2), ("paper", None),
@@ -93,7 +93,7 @@ import numpy as np
 from fsms import build_model, load_params
 from fsms.jit import backend as jit
 from fsms.simulate import simulate, sweep, tip_deflection
-m = build_model(load_params("table1").with_model(modes=2))
+m = build_model(load_params("table1").with_model(n_modes=2))
 res = simulate(m, 0.05, x0=tip_deflection(m, 0.01), torque=sweep(0.01, 1, 5, 0.05),
                rtol=1e-8, dt=1e-2)
 print(json.dumps({{"backend": jit.backend(), "x": res.x.tolist(), "status": res.status}}))

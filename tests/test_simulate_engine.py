@@ -42,13 +42,13 @@ from fsms.simulate import (  # noqa: E402
 
 @cache
 def model(name: str, modes: int | None = None, stiffening: bool = True):
-    p = load_params(name).with_model(modes=modes, stiffening=stiffening)
+    p = load_params(name).with_model(n_modes=modes, stiffening=stiffening)
     return build_model(p)
 
 
 @cache
 def reference(name: str, modes: int):
-    return mm.numeric_model(load_params(name).with_model(modes=modes))
+    return mm.numeric_model(load_params(name).with_model(n_modes=modes))
 
 
 # ------------------------------------------------------------------ acceptance 1: energy
@@ -372,9 +372,9 @@ def test_auto_substeps_keep_rk4_stable():
     (dict(duration=float("nan")), "duration must be finite"),
     (dict(x0=[float("nan")] + [0.0] * 9), "initial state must be finite"),
     (dict(x0=[0.0] * 9), "x0 has the wrong size"),
-    (dict(joints="welded"), "unknown joint mode 'welded'"),
+    (dict(joints="welded"), "unknown joint condition 'welded'"),
     (dict(joints="prescribed"), "no motion is given"),
-    (dict(joints="free", torque=0.1), "needs the joint mode 'torque'"),
+    (dict(joints="free", torque=0.1), "needs the joint condition 'torque'"),
     (dict(method="euler"), "unknown method 'euler'"),
     (dict(rtol=0.0), "rtol must be > 0"),
     (dict(dt=0.0), "dt must be > 0"),

@@ -16,7 +16,7 @@ from fsms.simulate import SimulationResult, simulate, sweep, tip_deflection
 
 @cache
 def result():
-    m = build_model(load_params("table1").with_model(modes=2))
+    m = build_model(load_params("table1").with_model(n_modes=2))
     return simulate(m, 0.3, x0=tip_deflection(m, 0.01), torque=sweep(0.01, 1, 5, 0.3),
                     dt=1e-2, label="io test")
 
@@ -125,7 +125,7 @@ def _bad_csv(tmp_path, kind):
 @pytest.mark.parametrize("args, message", [
     (["--q0", "nan"], "--q0"),
     (["--tip-deflection", "nan"], "deflection must be finite"),
-    (["--joint", "welded"], "unknown joint mode 'welded'"),
+    (["--joint", "welded"], "unknown joint condition 'welded'"),
     (["--duration", "-1"], "duration must be > 0"),
     (["--torque", "missing"], "line 3: missing value in column 'u_1'"),
     (["--torque", "unsorted"], "line 4: time 0.1 s is not after"),

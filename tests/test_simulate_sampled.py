@@ -18,7 +18,7 @@ from scipy.signal import cont2discrete
 
 import fsms
 from fsms.control.base import Controller
-from fsms.control.design import lqr
+from fsms.control.design import lqr_feedback
 from fsms.control.run import closed_loop, linear_law
 from fsms.rig.adc import adc, lsb, quantize
 from fsms.simulate.plant import VirtualPlant
@@ -206,7 +206,7 @@ class _Python(Controller):
 def test_compiled_state_feedback_equals_the_python_law(model, estimator):
     """An LQR law on V_a compiled into the loop (closed_loop) and the same controller
     object called from Python every sample."""
-    ctl = lqr(model, DT, 1e3, 1.0, command="Va", estimator=estimator)
+    ctl = lqr_feedback(model, DT, 1e3, 1.0, command="Va", estimator=estimator)
     assert isinstance(linear_law(ctl, model), LinearLaw)
     fast = closed_loop(model, ctl, 1.5, tip_impulse=0.005)
     slow = closed_loop(model, _Python(ctl), 1.5, tip_impulse=0.005)

@@ -22,7 +22,7 @@ def symbolic():
 
 
 def rig(**servo):
-    p = load_params("unitau").with_model(modes=1)
+    p = load_params("unitau").with_model(n_modes=1)
     return dc.replace(p, servo=dc.replace(p.servo, **servo))
 
 
@@ -78,7 +78,7 @@ def test_stiff_servo_locks_and_zero_gain_frees_the_joint():
 def test_rigid_beam_gives_dc_motor_velocity_loop():
     # Independent: with a (nearly) rigid beam the joint is an inertia J driven by the servo:
     # w / V_a = G_v / (J s + c + G_w), with J = m c^2 + J_link + eta^2 J_m (exact closed form).
-    p = replace_beam(load_params("unitau").with_model(modes=2), E=7.1e16, damping_ratio=0.0)
+    p = replace_beam(load_params("unitau").with_model(n_modes=2), E=7.1e16, damping_ratio=0.0)
     p = dc.replace(p, servo=dc.replace(p.servo, inductance=0.0))
     sv, link = p.servo, p.links[0]
     m = build_model(p)

@@ -17,7 +17,7 @@ from fsms.simulate import tip_impulse
 
 @pytest.fixture(scope="module")
 def rig():
-    p = load_params("table1").with_model(modes=2)
+    p = load_params("table1").with_model(n_modes=2)
     return p, build_model(p)
 
 

@@ -129,7 +129,7 @@ _FAMILY_RE = tuple((re.compile(p + r"\Z"), u, k, d) for p, u, k, d in _FAMILIES)
 
 #: old spellings -> the registered name (exact names; see also the ``dq_`` pattern)
 DEPRECATED = {
-    "q_f": "tip_displacement",  # real-time logs before 0.8: a tip displacement, not q_f1
+    "q_f": "tip_displacement",  # real-time logs before 0.2.0: a tip displacement, not q_f1
     "tip": "tip_displacement",  # linear plant output
 }
 _DEPRECATED_RE = ((re.compile(r"dq_([rf]\d+)\Z"), r"qd_\1"),     # joint/modal rate

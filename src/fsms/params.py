@@ -15,6 +15,7 @@ from importlib import resources
 from pathlib import Path
 from typing import Any
 
+from ._deprecation import renamed_kwarg
 from .errors import ParamsError
 
 if sys.version_info >= (3, 11):
@@ -244,7 +245,13 @@ class Params:
         return 1 if self.model.formulation == "lumped" else len(self.links)
 
     def with_model(self, **changes: Any) -> Params:
-        """Copy with some [model] options replaced (``None`` values are ignored)."""
+        """Copy with some [model] options replaced (``None`` values are ignored):
+        ``n_modes`` (the [model] table's ``modes``; ``modes=`` is its deprecated Python
+        name), ``basis``, ``formulation``, ``stiffening``."""
+        n_modes = renamed_kwarg(changes, "modes", "n_modes", changes.pop("n_modes", None),
+                                "Params.with_model")
+        if n_modes is not None:
+            changes["modes"] = n_modes
         changes = {k: v for k, v in changes.items() if v is not None}
         if not changes:
             return self

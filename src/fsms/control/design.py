@@ -5,6 +5,11 @@ command), so the closed-loop eigenvalues asked for are the ones the sampled loop
 design state is the mechanism and servo state [q, qd, servo states]; the accelerometer
 chain's states only observe and get zero gain.  The controller applies the gain to a Kalman
 estimate of that state (:class:`fsms.control.estimate.KalmanObserver`).
+
+The designs return a ready :class:`~fsms.control.laws.StateFeedback` controller, not
+python-control's ``(K, S, E)``, so they are called :func:`place_feedback` and
+:func:`lqr_feedback`; ``place`` and ``lqr`` are their deprecated names (they shared
+python-control's names with other signatures and results).
 """
 
 from __future__ import annotations
@@ -15,12 +20,13 @@ import numpy as np
 from scipy.linalg import solve_discrete_are
 from scipy.signal import place_poles
 
+from .._deprecation import deprecated_alias
 from ..errors import InputError
 from ..model.compile import NumericModel
 from .estimate import discretize
 from .laws import StateFeedback
 
-__all__ = ["check_poles", "design_model", "lqr", "place"]
+__all__ = ["check_poles", "design_model", "lqr", "lqr_feedback", "place", "place_feedback"]
 
 
 def design_model(model: NumericModel, dt: float, q0=None, command: str = "Va"):
@@ -52,7 +58,7 @@ def check_poles(poles: Sequence[complex]) -> np.ndarray:
     return p
 
 
-def place(model: NumericModel, dt: float, poles: Sequence[complex], *, q0=None,
+def place_feedback(model: NumericModel, dt: float, poles: Sequence[complex], *, q0=None,
           command: str = "Va", joint_pole: float = -2.0, estimator: str = "kalman"
           ) -> StateFeedback:
     """State feedback placing the requested poles (rad/s) of the sampled closed loop.
@@ -91,7 +97,7 @@ def place(model: NumericModel, dt: float, poles: Sequence[complex], *, q0=None,
                                  "closed_loop_poles": [[z.real, z.imag] for z in cl]})
 
 
-def lqr(model: NumericModel, dt: float, q: float = 1.0, r: float = 1.0, *, q0=None,
+def lqr_feedback(model: NumericModel, dt: float, q: float = 1.0, r: float = 1.0, *, q0=None,
         command: str = "Va", joint_weight: float = 1e-3, estimator: str = "kalman"
         ) -> StateFeedback:
     """Discrete LQR minimising sum q E_beam + joint_weight q_r^2 + r u^2 per sample, where
@@ -117,3 +123,7 @@ def lqr(model: NumericModel, dt: float, q: float = 1.0, r: float = 1.0, *, q0=No
     return StateFeedback(model, dt, K, command=command, q_home=q0, estimator=estimator,
                          design={"design": "lqr", "q": q, "r": r,
                                  "closed_loop_poles": [[z.real, z.imag] for z in cl]})
+
+
+place = deprecated_alias(place_feedback, "place")
+lqr = deprecated_alias(lqr_feedback, "lqr")

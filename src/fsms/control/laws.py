@@ -25,6 +25,7 @@ from collections.abc import Mapping
 
 import numpy as np
 
+from .._deprecation import renamed_kwarg
 from ..errors import InputError
 from ..model.compile import NumericModel
 from ..model.damping import locked_modes  # re-exported: fsms.control.laws.locked_modes
@@ -92,7 +93,8 @@ class CouplingDamping(Controller):
     zeta : target damping ratio(s) of the damped mode(s): g = 2 zeta omega
     form : 'velocity' (returns Va for a velocity servo, or qd_r1.. if the rig has no servo),
         'acceleration' (returns qdd_r1..: eq. 19, for a prescribed joint), 'torque' (eq. 15)
-    modes : how many locked modes to damp (default: as many as there are links)
+    n_modes : how many locked modes to damp (default: as many as there are links;
+        ``modes=`` is its deprecated name)
     q_home : home joint angle(s); a slow term k_home (1/s) brings the joint(s) back to it
     rate_limit : joint-rate command limit, rad/s; command saturation by the servo limit
     singular_fraction : DLS damping lambda as a fraction of |C| at home
@@ -100,16 +102,20 @@ class CouplingDamping(Controller):
     """
 
     def __init__(self, model: NumericModel, dt: float, gain=None, *, zeta=None,
-                 form: str = "velocity", modes: int | None = None, q_home=None,
+                 form: str = "velocity", n_modes: int | None = None, q_home=None,
                  k_home: float = 0.3, rate_limit: float = 3.0, singular_fraction: float = 0.1,
-                 estimator: str = "kalman", delay: float = 0.0):
+                 estimator: str = "kalman", delay: float = 0.0, **deprecated):
+        n_modes = renamed_kwarg(deprecated, "modes", "n_modes", n_modes, type(self).__name__)
+        if deprecated:
+            raise TypeError(f"{type(self).__name__}() got an unexpected keyword argument "
+                            f"{next(iter(deprecated))!r}")
         super().__init__(dt, delay)
         if form not in ("velocity", "acceleration", "torque"):
             raise InputError(f"form must be velocity, acceleration or torque (got {form!r})")
         nl = model.n_links
         self.model, self.form = model, form
         self.q_home = np.zeros(nl) if q_home is None else np.atleast_1d(np.asarray(q_home, float))
-        d = nl if modes is None else int(modes)
+        d = nl if n_modes is None else int(n_modes)
         if not 1 <= d <= model.n_modes:
             raise InputError(f"modes to damp must be 1..{model.n_modes} (got {d})")
         self.omega, phi, _ = locked_modes(model, self.q_home)
@@ -229,7 +235,8 @@ class ReactionNullSpace(CouplingDamping):
                  task: tuple[str, ...] = ("end_effector_x",), trajectory=None,
                  k_task: float = 5.0, project: bool = True, **kw):
         kw.setdefault("form", "velocity")
-        kw.setdefault("modes", 1)
+        if "modes" not in kw:  # the deprecated name still passes through
+            kw.setdefault("n_modes", 1)
         super().__init__(model, dt, gain, zeta=zeta, **kw)
         if model.n_links < 2:
             raise InputError("reaction null-space control needs a redundant arm (2-3 links)")
@@ -295,7 +302,8 @@ class ReactionNullSpace(CouplingDamping):
 class StateFeedback(Controller):
     """u = -K (x_hat - x_home) on the linear plant's state, with a Kalman observer.
 
-    Built by :func:`fsms.control.design.place` or :func:`fsms.control.design.lqr`.  The
+    Built by :func:`fsms.control.design.place_feedback` or
+    :func:`fsms.control.design.lqr_feedback`.  The
     command is the servo reference ``Va`` (or ``torque`` for a rig without servo), saturated
     at the servo's voltage limit.
     """

@@ -13,7 +13,7 @@ from ..errors import InputError
 from ..model.compile import build_model
 from ..params import Params
 from .base import ZeroController
-from .design import check_poles, lqr, place
+from .design import check_poles, lqr_feedback, place_feedback
 from .laws import CouplingDamping, ReactionNullSpace
 from .run import closed_loop, decay_metrics
 
@@ -42,10 +42,10 @@ def _controller(law: str, design, dt: float, *, gain, zeta, poles, q, r, q0):
     if law == "place":
         if not poles:
             raise InputError("law 'place' needs --poles (rad/s, conjugate pairs)")
-        return place(design, dt, check_poles(poles), q0=q0, command=command,
+        return place_feedback(design, dt, check_poles(poles), q0=q0, command=command,
                      estimator="kalman" if servo else "ideal")
     if law == "lqr":
-        return lqr(design, dt, q if q is not None else 1e3, r if r is not None else 1.0,
+        return lqr_feedback(design, dt, q if q is not None else 1e3, r if r is not None else 1.0,
                    q0=q0, command=command, estimator="kalman" if servo else "ideal")
     raise InputError(f"unknown law {law!r}; expected one of {', '.join(LAWS)}")
 

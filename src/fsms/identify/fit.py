@@ -28,11 +28,12 @@ from dataclasses import dataclass, field
 import numpy as np
 from scipy.optimize import least_squares
 
+from .._deprecation import deprecated_alias
 from ..errors import InputError
 from .modal import Mode
 
-__all__ = ["PAPER_STRUCTURES", "TFFit", "fit_tf", "paper_structure", "simulation_fit",
-           "simulate"]
+__all__ = ["PAPER_STRUCTURES", "TFFit", "fit_tf", "paper_structure", "simulate_tf",
+           "simulation_fit"]
 
 _METHODS = ("ml", "sk", "levy")
 
@@ -850,8 +851,8 @@ def resolution_warnings(modes, frf, kernel: bool = True) -> tuple[str, ...]:
 # ---------------------------------------------------------------- time-domain check
 
 
-def simulate(fit: TFFit, u, fs: float, *, periodic: bool = False) -> np.ndarray:
-    """Output of the fitted model for input ``u`` sampled at ``fs`` Hz.
+def simulate_tf(fit: TFFit, u, fs: float, *, periodic: bool = False) -> np.ndarray:
+    """Output of the fitted transfer-function model for input ``u`` sampled at ``fs`` Hz.
 
     ``periodic=True`` gives the periodic steady state (each DFT line of ``u`` times the
     model's response at that line); otherwise the response from rest: ``lsim`` with
@@ -888,5 +889,9 @@ def simulation_fit(fit: TFFit, u, y, fs: float, *, periodic: bool = False) -> tu
                                                                                      np.ndarray]:
     """``(fit_percent, y_model)``: ``100 (1 - ||y - y_model|| / ||y - mean(y)||)``."""
     y = np.asarray(y, dtype=float)
-    ym = simulate(fit, u, fs, periodic=periodic)
+    ym = simulate_tf(fit, u, fs, periodic=periodic)
     return float(100 * (1 - np.linalg.norm(y - ym) / np.linalg.norm(y - y.mean()))), ym
+
+
+#: deprecated name of :func:`simulate_tf` (it clashed with :func:`fsms.simulate`)
+simulate = deprecated_alias(simulate_tf, "simulate")

@@ -8,7 +8,7 @@
   in the paper's eq. 12, expressed as the tip displacement of the first beam mode (arm
   locked) that produces this strain: ``tip_displacement = strain * tip_1 / strain_1``
   with (tip_1, strain_1) the first locked mode's tip displacement and strain.  (Called
-  ``q_f`` before 0.8; that is the name of a modal coordinate, see :mod:`fsms.names`.)
+  ``q_f`` before 0.2.0; that is the name of a modal coordinate, see :mod:`fsms.names`.)
 """
 
 from __future__ import annotations

@@ -58,7 +58,7 @@ __all__ = ["LAWS", "StrainFeedback", "StrainRateFeedback", "builtin_controller",
            "check_controller", "controller_from_config", "load_controller_file"]
 
 LAWS = ("off", "strain", "strain-rate", "coupling")
-_COUPLING_OPTIONS = ("zeta", "form", "modes", "q_home", "k_home", "rate_limit",
+_COUPLING_OPTIONS = ("zeta", "form", "n_modes", "modes", "q_home", "k_home", "rate_limit",
                      "singular_fraction", "estimator")
 
 

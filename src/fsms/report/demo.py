@@ -135,7 +135,7 @@ def run_demo(out: Path, quiet: bool = False) -> dict[str, Any]:
     c_paper, c_eq17 = coefficients(paper), coefficients(eq17)
     con.rule("Linear modes")
     rows = []
-    table1 = build_model(load_params("table1").with_model(modes=6))
+    table1 = build_model(load_params("table1").with_model(n_modes=6))
     for label, m in [("paper (Table 1, eq. 3, N=1)", paper), ("paper-eq17", eq17),
                      ("table1 (full kinematics, N=6)", table1)]:
         for joints in ("locked", "free"):

@@ -200,7 +200,7 @@ def section_convergence(out: Path, ns: tuple[int, ...] = CONVERGENCE_NS) -> Sect
         for basis in BASES:
             errs = []
             for n in ns:
-                f = modes(build_model(rig.with_model(modes=n, basis=basis)), [q0],
+                f = modes(build_model(rig.with_model(n_modes=n, basis=basis)), [q0],
                           joints).frequencies_hz
                 errs.append([float((f[k] - ex[k]) / ex[k]) if len(f) > k else None
                              for k in range(2)])
@@ -246,7 +246,7 @@ def section_transfer(out: Path) -> Section:
     freqs: dict[str, dict[str, list[float]]] = {}
     damp: dict[str, dict[str, list[float]]] = {}
     for preset, n in (("paper-eq17", None), ("paper", None), ("table1", 8), ("unitau", None)):
-        m = build_model(load_params(preset).with_model(modes=n))
+        m = build_model(load_params(preset).with_model(n_modes=n))
         freqs[preset], damp[preset] = {}, {}
         for joints in ("locked", "free"):
             md = modes(m, None, joints)

@@ -19,8 +19,9 @@ The package itself is callable: ``fsms.simulate(model, 10.0, ...)`` is
 import sys as _sys
 import types as _types
 
+from . import engine as _engine
 from .engine import (
-    JOINT_MODES,
+    JOINT_CONDITIONS,
     METHODS,
     AccelerationLaw,
     MotionFunction,
@@ -34,7 +35,7 @@ from .scenarios import BaseMotion, modal_damping, spin_up, tip_deflection, tip_i
 from .signals import Signal, constant, random_signal, rest_to_rest, sweep, table
 
 __all__ = [
-    "JOINT_MODES",
+    "JOINT_CONDITIONS",
     "METHODS",
     "AccelerationLaw",
     "BaseMotion",
@@ -65,6 +66,12 @@ class _CallablePackage(_types.ModuleType):
 
     def __call__(self, *args, **kwargs):
         return simulate(*args, **kwargs)
+
+
+def __getattr__(name: str):
+    if name == "JOINT_MODES":  # deprecated name of JOINT_CONDITIONS
+        return _engine.JOINT_MODES  # the warning is the engine's
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
 
 
 _sys.modules[__name__].__class__ = _CallablePackage

@@ -36,6 +36,7 @@ from typing import Any
 import numpy as np
 
 from .. import __version__
+from .._deprecation import warn_renamed
 from ..errors import InputError
 from ..jit import backend as jit
 from ..jit.integrate import dense_root
@@ -46,10 +47,18 @@ from .result import SimulationResult
 from .scenarios import BaseMotion, _q0, modal_damping
 from .signals import Signal, constant
 
-__all__ = ["JOINT_MODES", "METHODS", "AccelerationLaw", "MotionFunction", "rhs_function",
+__all__ = ["JOINT_CONDITIONS", "METHODS", "AccelerationLaw", "MotionFunction", "rhs_function",
            "simulate"]
 
-JOINT_MODES = ("free", "locked", "torque", "prescribed")
+#: what a micro joint does during a simulation (its *condition*; "mode" is a beam mode)
+JOINT_CONDITIONS = ("free", "locked", "torque", "prescribed")
+
+
+def __getattr__(name: str):
+    if name == "JOINT_MODES":  # deprecated name of JOINT_CONDITIONS
+        warn_renamed("fsms.simulate.JOINT_MODES", "fsms.simulate.JOINT_CONDITIONS")
+        return JOINT_CONDITIONS
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
 METHODS = ("adaptive", "dop853", "rk45", "rk4", "stiff", "radau", "bdf", "lsoda")
 _IMPLICIT = {"radau": "Radau", "bdf": "BDF", "lsoda": "LSODA"}
 _MODE_CODE = {"free": be.J_TORQUE, "torque": be.J_TORQUE, "locked": be.J_LOCKED,
@@ -82,18 +91,19 @@ class MotionFunction:
 
 
 def normalize_joints(model: NumericModel, joints) -> list[str]:
-    """One mode name per micro joint, validated."""
+    """One joint condition per micro joint, validated."""
     nl = model.n_links
     if joints is None:
         joints = "free"
     items = [joints] * nl if isinstance(joints, str) else list(joints)
     if len(items) != nl:
-        raise InputError(f"joints has the wrong length; expected {nl} modes (one per joint), "
+        raise InputError(f"joints has the wrong length; expected {nl} conditions (one per "
+                         f"joint), "
                          f"got {len(items)}")
     for j, mode in enumerate(items):
-        if mode not in JOINT_MODES:
-            raise InputError(f"unknown joint mode {mode!r} for joint {j + 1}; expected "
-                             f"{', '.join(JOINT_MODES)}")
+        if mode not in JOINT_CONDITIONS:
+            raise InputError(f"unknown joint condition {mode!r} for joint {j + 1}; expected "
+                             f"{', '.join(JOINT_CONDITIONS)}")
     return list(items)
 
 
@@ -210,8 +220,8 @@ def _inputs(model: NumericModel, joints, torque, prescribed, base) -> _Inputs:
         modes = normalize_joints(model, joints)
     for j, m in enumerate(modes):
         if given_t[j] and torque_fn is None and m != "torque":
-            raise InputError(f"joint {j + 1} is {m!r}; a torque input needs the joint mode "
-                             "'torque'")
+            raise InputError(f"joint {j + 1} is {m!r}; a torque input needs the joint "
+                             "condition 'torque'")
         if m == "prescribed" and not given_p[j]:
             raise InputError(f"joint {j + 1} is 'prescribed' but no motion is given "
                              "(prescribed=...)")

@@ -29,7 +29,7 @@ def simulate_servo(model: NumericModel, duration: float, va: Signal | float | No
     from .plant import VirtualPlant
 
     if model.params.servo is None:
-        raise InputError("joint mode 'servo' needs a [servo] section in the rig file")
+        raise InputError("joint condition 'servo' needs a [servo] section in the rig file")
     if not (duration > 0 and np.isfinite(duration)):
         raise InputError(f"duration must be > 0 s (got {duration})")
     if not (dt > 0 and np.isfinite(dt)):

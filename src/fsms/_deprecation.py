@@ -1,0 +1,54 @@
+"""Deprecated names that keep working for one deprecation period (see CHANGELOG.md).
+
+Every renamed public name warns with a :class:`DeprecationWarning` that says what to use
+instead; the CHANGELOG's deprecation table lists each with the version it was renamed in
+and the one it goes away in.
+"""
+
+from __future__ import annotations
+
+import functools
+import warnings
+from collections.abc import Callable
+from typing import Any
+
+from .errors import InputError
+
+__all__ = ["REMOVAL", "SINCE", "deprecated_alias", "renamed_kwarg", "warn_renamed"]
+
+#: the release the current renames landed in, and the one that removes the old names
+SINCE = "0.2.0"
+REMOVAL = "0.4.0"
+
+
+def warn_renamed(old: str, new: str, stacklevel: int = 3) -> None:
+    warnings.warn(f"{old} is deprecated since fsms {SINCE} (removed in {REMOVAL}); use "
+                  f"{new}", DeprecationWarning, stacklevel=stacklevel)
+
+
+def renamed_kwarg(kwargs: dict[str, Any], old: str, new: str, value: Any, owner: str,
+                  default: Any = None) -> Any:
+    """``value`` of keyword ``new``, or the deprecated keyword ``old`` popped from
+    ``kwargs`` (warns; both given is an error)."""
+    if old not in kwargs:
+        return value
+    old_value = kwargs.pop(old)
+    if old_value is None:  # "not given" (callers that forward optional arguments)
+        return value
+    if value is not default:
+        raise InputError(f"{owner}: give {new}= only ({old}= is its deprecated name)")
+    warn_renamed(f"{owner}({old}=...)", f"{new}=", stacklevel=4)
+    return old_value
+
+
+def deprecated_alias(func: Callable, old: str) -> Callable:
+    """A function called ``old`` that warns and calls ``func``."""
+
+    @functools.wraps(func)
+    def alias(*args, **kwargs):
+        warn_renamed(f"{func.__module__}.{old}", f"{func.__module__}.{func.__name__}")
+        return func(*args, **kwargs)
+
+    alias.__name__ = alias.__qualname__ = old
+    alias.__doc__ = f"Deprecated name of :func:`{func.__name__}` (since {SINCE})."
+    return alias

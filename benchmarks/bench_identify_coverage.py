@@ -62,13 +62,13 @@ def one(seed: int, setup: str, fs: float, T: float, cov: str = "auto"):
     y = sg.lsim((num, den), u, t, interp=(setup == "foh"))[1]
     y = y + rng.standard_normal(t.size) * np.std(y) / 10
     if setup == "lpm":
-        frf = estimate_frf(u, y, fs, estimator="LPM", fmin=0.2, fmax=41)
+        frf = estimate_frf(u, y, fs, estimator="LPM", fmin_hz=0.2, fmax_hz=41)
     else:
         frf = estimate_frf(u, y, fs, nperseg=int(50 * fs))
     if setup in ("zoh", "lpm"):
-        fit = fit_tf(frf, 4, 4, fmin=0.3, fmax=40, discrete=True, covariance=cov, **FIT_KW)
+        fit = fit_tf(frf, 4, 4, fmin_hz=0.3, fmax_hz=40, discrete=True, covariance=cov, **FIT_KW)
     else:
-        fit = fit_tf(frf, 4, 2, fmin=0.3, fmax=40, covariance=cov)
+        fit = fit_tf(frf, 4, 2, fmin_hz=0.3, fmax_hz=40, covariance=cov)
     m1, m2 = fit.modes[:2]
     est = [m1.f_hz, m1.zeta, m2.f_hz, m2.zeta]
     sd = [m1.omega_std / 2 / np.pi, m1.zeta_std, m2.omega_std / 2 / np.pi, m2.zeta_std]

@@ -9,7 +9,7 @@ simulator's unitau rig through VirtualPlant, random V_a, 20 dB SNR on the gauge,
 (20 averages, the FRF LSCF is made for) and the LPM of the whole record (raw, unaveraged
 lines at 1/300 Hz) — and both FRFs going to
 
-* fsms: ``fit_tf(frf, 4, 8, discrete=True, fmin=0.3, fmax=40)`` (the acceptance-1 fit);
+* fsms: ``fit_tf(frf, 4, 8, discrete=True, fmin_hz=0.3, fmax_hz=40)`` (the acceptance-1 fit);
 * sdypy-EMA: LSCF as below on the same FRF lines, pole orders up to 20.
 
 ``--set analytic``: the two-mode system of
@@ -18,7 +18,7 @@ between samples, ``scipy.signal.lsim``, 20 dB output noise, fs = 500 Hz, 600 s p
 Welch H1 with 50 s Hann segments.  The same FRF (lines up to 60 Hz, fit band 0.3-40 Hz) goes
 to
 
-* fsms: ``fit_tf(frf, 4, 4, discrete=True, fmin=0.3, fmax=40)`` (Levy, SK, ML with the
+* fsms: ``fit_tf(frf, 4, 4, discrete=True, fmin_hz=0.3, fmax_hz=40)`` (Levy, SK, ML with the
   leakage kernel and variance weights);
 * sdypy-EMA: ``Model(frf=H, freq=f, lower=0.3, upper=40, pol_order_high=20,
   frf_form='receptance').get_poles('lscf')``, then at the highest order the pole nearest
@@ -75,7 +75,7 @@ def analytic_set(seeds: int):
         y = sg.lsim((num, den), u, t, interp=False)[1]
         y = y + rng.standard_normal(t.size) * np.std(y) / 10
         yield {"": estimate_frf(u, y, fs, nperseg=int(50 * fs))}, dict(
-            n_poles=4, n_zeros=4, fmin=0.3, fmax=40, discrete=True)
+            n_poles=4, n_zeros=4, fmin_hz=0.3, fmax_hz=40, discrete=True)
 
 
 def unitau_set(seeds: int, cache: Path | None):

@@ -112,7 +112,7 @@ def test_coverage_small_seed_study():
         u = rng.standard_normal(t.size)
         y = sg.lsim((num, den), u, t, interp=False)[1]  # input held: exact discrete model
         y = y + rng.standard_normal(t.size) * np.std(y) / 10  # 20 dB SNR
-        fit = fit_tf(estimate_frf(u, y, fs, nperseg=int(50 * fs)), 4, 4, fmin=0.3, fmax=40,
+        fit = fit_tf(estimate_frf(u, y, fs, nperseg=int(50 * fs)), 4, 4, fmin_hz=0.3, fmax_hz=40,
                      discrete=True)
         m1, m2 = fit.modes
         est = [m1.f_hz, m1.zeta, m2.f_hz, m2.zeta]
@@ -152,7 +152,7 @@ def test_stabilization_finds_the_modes():
     ((0, 0), {}, "n_poles must be >= 1"),
     ((2, 3), {}, "n_zeros must be between 0 and n_poles"),
     ((2, 1), {"method": "x"}, "method must be one of"),
-    ((2, 1), {"fmin": 100.0}, "too few"),
+    ((2, 1), {"fmin_hz": 100.0}, "too few"),
     ((2, 1), {"delay": -1.0}, "delay must be"),
 ])
 def test_bad_arguments(args, kw, fragment):

@@ -97,8 +97,8 @@ def test_output_subset_keeps_segment_groups_consistent():
     frf = estimate_frf(u, Y, 100.0, nperseg=1024)
     from fsms.identify import fit_tf
 
-    a = fit_tf(frf, 2, 0, output=1, fmax=30)
-    b = fit_tf(frf.select(outputs=[1]), 2, 0, fmax=30)
+    a = fit_tf(frf, 2, 0, output=1, fmax_hz=30)
+    b = fit_tf(frf.select(outputs=[1]), 2, 0, fmax_hz=30)
     assert b.modes[0].zeta_std == pytest.approx(a.modes[0].zeta_std, rel=1e-9)
     np.testing.assert_allclose(b.params, a.params, rtol=1e-9)
 
@@ -106,7 +106,7 @@ def test_output_subset_keeps_segment_groups_consistent():
 def test_select_and_to_frd():
     rng = np.random.default_rng(5)
     frf = estimate_frf(rng.standard_normal(4096), rng.standard_normal(4096), 100.0,
-                       nperseg=256, fmin=5, fmax=20)
+                       nperseg=256, fmin_hz=5, fmax_hz=20)
     assert frf.f.min() >= 5 and frf.f.max() <= 20
     np.testing.assert_allclose(frf.w, 2 * np.pi * frf.f)
     frd = frf.to_frd()

@@ -33,8 +33,8 @@ def _exact(f):
 
 def test_lpm_removes_leakage_and_transient_welch_does_not():
     u, y = _record(0)
-    lpm = estimate_frf(u, y, FS, estimator="LPM", fmin=0.5, fmax=40)
-    welch = estimate_frf(u, y, FS, nperseg=1024, fmin=0.5, fmax=40)
+    lpm = estimate_frf(u, y, FS, estimator="LPM", fmin_hz=0.5, fmax_hz=40)
+    welch = estimate_frf(u, y, FS, nperseg=1024, fmin_hz=0.5, fmax_hz=40)
     e_lpm = np.abs(lpm.H[0] - _exact(lpm.f)) / np.abs(_exact(lpm.f))
     e_welch = np.abs(welch.H[0] - _exact(welch.f)) / np.abs(_exact(welch.f))
     assert lpm.method == "lpm" and lpm.estimator == "LPM"
@@ -49,7 +49,7 @@ def test_lpm_noise_variance_and_frf_variance_are_calibrated():
     ratios, s2 = [], []
     for seed in range(4):
         u, y = _record(seed, noise=sn)
-        frf = estimate_frf(u, y, FS, estimator="lpm", fmin=0.5, fmax=45)
+        frf = estimate_frf(u, y, FS, estimator="lpm", fmin_hz=0.5, fmax_hz=45)
         lp = frf.info["lpm"]
         s2.append(np.median(lp["noise_var"][0]) / (u.size * sn**2))  # DFT noise variance
         ratios.append(np.mean(np.abs(frf.H[0] - _exact(frf.f)) ** 2)
@@ -64,7 +64,7 @@ def test_lpm_error_covariance_propagates_to_linear_functionals():
     u, y0 = _record(1, n=8192)
     sn, draws = 0.05, 200
     V = sn * np.random.default_rng(5).standard_normal((draws, u.size))
-    frf = estimate_frf(u, np.vstack([y0, y0 + V]), FS, estimator="lpm", fmin=0.5, fmax=45)
+    frf = estimate_frf(u, np.vstack([y0, y0 + V]), FS, estimator="lpm", fmin_hz=0.5, fmax_hz=45)
     lp = dict(frf.info["lpm"])
     lp["noise_var"] = np.full((1, frf.f.size), u.size * sn**2)
     sig = np.sqrt(lp["noise_var"][0] * np.sum(np.abs(lp["weights"]) ** 2, axis=1))
@@ -80,7 +80,7 @@ def test_lpm_error_covariance_propagates_to_linear_functionals():
 def test_lpm_multi_output_select_and_frd():
     u, y = _record(2, noise=0.01)
     Y = np.vstack([y, 2 * y])
-    frf = estimate_frf(u, Y, FS, estimator="lpm", output_names=["a", "b"], fmin=1, fmax=20)
+    frf = estimate_frf(u, Y, FS, estimator="lpm", output_names=["a", "b"], fmin_hz=1, fmax_hz=20)
     np.testing.assert_allclose(frf.H[1], 2 * frf.H[0], rtol=1e-12)
     sub = frf.select(2.0, 10.0, outputs=["b"])
     assert sub.n_outputs == 1 and sub.info["lpm"]["noise_var"].shape[0] == 1
@@ -170,10 +170,10 @@ def test_identify_picks_lpm_for_random_and_periods_for_periodic(tmp_path):
     t = np.arange(u.size) / FS
     p = tmp_path / "rand.csv"
     np.savetxt(p, np.column_stack([t, u, y]), delimiter=",", header="t,u,y", comments="")
-    d = identify_file(p, "u", "y", 3, 2, discrete=True, fmin=0.5, fmax=12)
+    d = identify_file(p, "u", "y", 3, 2, discrete=True, fmin_hz=0.5, fmax_hz=12)
     assert d["estimator"] == "LPM" and not d["periodic"]
     assert d["modes"][0]["f_hz"] == pytest.approx(3.0, rel=1e-3)
-    welch = identify_file(p, "u", "y", 3, 2, discrete=True, fmin=0.5, fmax=12, nperseg=2048)
+    welch = identify_file(p, "u", "y", 3, 2, discrete=True, fmin_hz=0.5, fmax_hz=12, nperseg=2048)
     assert welch["estimator"] == "H1" and welch["frf_method"] == "welch"
     # 8 whole periods of a random-phase multisine: whole-period DFTs, not the LPM
     P = 1000
@@ -185,7 +185,7 @@ def test_identify_picks_lpm_for_random_and_periods_for_periodic(tmp_path):
     q = tmp_path / "per.csv"
     np.savetxt(q, np.column_stack([np.arange(up.size) / FS, up, yp]), delimiter=",",
                header="t,u,y", comments="")
-    per = identify_file(q, "u", "y", 3, 2, discrete=True, fmin=0.5, fmax=12)
+    per = identify_file(q, "u", "y", 3, 2, discrete=True, fmin_hz=0.5, fmax_hz=12)
     assert per["periodic"] and per["frf_method"] != "lpm"
     with pytest.raises(ValueError, match="estimator must be"):
         identify_file(p, "u", "y", 3, 2, estimator="H3")
@@ -212,7 +212,7 @@ def test_noise_free_record_gets_the_noise_floor():
     floor = LPM_NOISE_FLOOR * np.mean(np.abs(Y[frf.info["lpm"]["valid"]]) ** 2)
     assert np.min(frf.info["lpm"]["noise_var"]) >= floor * (1 - 1e-9)
     truth = transfer_function(m, "Va", "gauge").modes()[0]
-    md = fit_tf(frf, 6, 4, fmax=40).modes[0]
+    md = fit_tf(frf, 6, 4, fmax_hz=40).modes[0]
     assert md.f_hz == pytest.approx(truth["f_hz"], rel=1e-4)
     assert md.zeta == pytest.approx(truth["zeta"], rel=0.01)
 
@@ -227,7 +227,7 @@ def test_lpm_warns_when_a_mode_spans_too_few_lines():
     for n in (2_000, 20_000):
         u, y = _record(5, n=n, noise=0.002)
         fits[n] = fit_tf(estimate_frf(u, y, FS, estimator="LPM"), 3, 2, discrete=True,
-                         fmin=0.5, fmax=12)
+                         fmin_hz=0.5, fmax_hz=12)
     (short,) = fits[2_000].info["warnings"]
     assert re.search(r"the 2\.99\d* Hz mode .* spans 3\.\d lines of the 20 s record", short)
     assert "transient" in short and "record >= 24" in short  # 4 lines: 4 / 0.165 Hz
@@ -237,8 +237,8 @@ def test_lpm_warns_when_a_mode_spans_too_few_lines():
     assert fits[20_000].modes[0].zeta == pytest.approx(zeta, rel=0.03)
     # Welch FRFs are fitted through their leakage kernel: no warning
     u, y = _record(5, n=2_000, noise=0.002)
-    assert fit_tf(estimate_frf(u, y, FS, nperseg=1000), 3, 2, discrete=True, fmin=0.5,
-                  fmax=12).info["warnings"] == ()
+    assert fit_tf(estimate_frf(u, y, FS, nperseg=1000), 3, 2, discrete=True, fmin_hz=0.5,
+                  fmax_hz=12).info["warnings"] == ()
 
 
 def test_lpm_kernel_removes_the_flattening_of_a_sharp_mode():
@@ -256,14 +256,14 @@ def test_lpm_kernel_removes_the_flattening_of_a_sharp_mode():
         y = y + 0.1 * np.std(y) * np.random.default_rng([seed, 1]).standard_normal(y.size)
         frf = estimate_frf(u, y, FS, estimator="LPM")
         for leak in ratio:
-            fit = fit_tf(frf, 3, 2, discrete=True, fmin=0.5, fmax=12, leakage=leak)
+            fit = fit_tf(frf, 3, 2, discrete=True, fmin_hz=0.5, fmax_hz=12, leakage=leak)
             ratio[leak].append(fit.modes[0].zeta / zeta)
             warned[leak] += len(fit.info["warnings"])
     assert np.mean(ratio[False]) > 1.025
     assert np.mean(ratio["auto"]) == pytest.approx(1.0, abs=0.015)
     assert warned == {False: 6, "auto": 6}  # 3.2 lines: under both limits
     # leakage=True asks for the kernel: the LPM's, not an error for want of a window
-    assert fit_tf(frf, 3, 2, discrete=True, fmin=0.5, fmax=12, leakage=True).modes[0].zeta \
+    assert fit_tf(frf, 3, 2, discrete=True, fmin_hz=0.5, fmax_hz=12, leakage=True).modes[0].zeta \
         == pytest.approx(ratio["auto"][-1] * zeta, rel=1e-9)
 
 

@@ -60,8 +60,8 @@ def test_simulated_records_recovered_within_interval():
     rig, tv = bench.truth()
     va, y = bench.simulate_zoh(rig, 0, 500.0, 150.0)
     frf = estimate_frf(va, y, 500.0, nperseg=7500, output_names=SENSORS)
-    res = fit_physical(bench.nominal(), frf, list(bench.FREE), sampling="zoh", fmin=0.3,
-                       fmax=40.0)
+    res = fit_physical(bench.nominal(), frf, list(bench.FREE), sampling="zoh", fmin_hz=0.3,
+                       fmax_hz=40.0)
     assert res.covariance == "jackknife" and res.dof == 7
     rel = res.values / tv - 1
     assert np.all(np.abs(rel) < 0.01), rel
@@ -71,7 +71,7 @@ def test_simulated_records_recovered_within_interval():
     # continuous-time comparison of sampled data is a model error the fit cannot absorb
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", RuntimeWarning)
-        cont = fit_physical(bench.nominal(), frf, list(bench.FREE), fmin=0.3, fmax=40.0)
+        cont = fit_physical(bench.nominal(), frf, list(bench.FREE), fmin_hz=0.3, fmax_hz=40.0)
     assert cont.chi2_reduced > 2 * res.chi2_reduced
 
 

@@ -14,7 +14,8 @@ from typing import Any
 
 from .errors import InputError
 
-__all__ = ["REMOVAL", "SINCE", "deprecated_alias", "renamed_kwarg", "warn_renamed"]
+__all__ = ["REMOVAL", "SINCE", "deprecated_alias", "no_other_kwargs", "renamed_band",
+           "renamed_kwarg", "warn_renamed"]
 
 #: the release the current renames landed in, and the one that removes the old names
 SINCE = "0.2.0"
@@ -52,3 +53,19 @@ def deprecated_alias(func: Callable, old: str) -> Callable:
     alias.__name__ = alias.__qualname__ = old
     alias.__doc__ = f"Deprecated name of :func:`{func.__name__}` (since {SINCE})."
     return alias
+
+
+def no_other_kwargs(kwargs: dict[str, Any], owner: str) -> None:
+    """A deprecated-keyword catch-all must be empty once the old names are taken."""
+    if kwargs:
+        raise TypeError(f"{owner}() got an unexpected keyword argument "
+                        f"{next(iter(kwargs))!r}")
+
+
+def renamed_band(kwargs: dict[str, Any], fmin_hz: Any, fmax_hz: Any, owner: str
+                 ) -> tuple[Any, Any]:
+    """``(fmin_hz, fmax_hz)``, taking the deprecated ``fmin=`` / ``fmax=`` (also Hz)."""
+    fmin_hz = renamed_kwarg(kwargs, "fmin", "fmin_hz", fmin_hz, owner)
+    fmax_hz = renamed_kwarg(kwargs, "fmax", "fmax_hz", fmax_hz, owner)
+    no_other_kwargs(kwargs, owner)
+    return fmin_hz, fmax_hz

@@ -10,8 +10,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from .simulate.files import (read_signal_csv, write_result, write_result_csv,
-                             write_result_hdf5)
+from .simulate.files import read_signal_csv, write_result, write_result_csv, write_result_hdf5
 from .simulate.result import SimulationResult
 
 __all__ = ["read_result", "read_signal_csv", "write_result", "write_result_csv",

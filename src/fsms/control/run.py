@@ -15,8 +15,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..errors import InputError
-from ..names import Signals, rate_name
 from ..model.compile import NumericModel
+from ..names import Signals, rate_name
 from ..rig.sensors import gauge_voltage, pot_voltage
 from ..simulate.result import SimulationResult
 from .base import Controller, ZeroController

@@ -27,8 +27,15 @@ Frequencies are rad/s in the API; ``fs`` and anything named ``*_hz`` are in Hz.
 
 from .data import DataError, Record, read_frf, read_record, write_frf, write_record
 from .decay import DECAY_METHODS, DecayFit, damping_from_decay, detect_decay_start
-from .fit import (PAPER_STRUCTURES, TFFit, fit_tf, paper_structure, simulate, simulate_tf,
-                  simulation_fit)  # simulate: deprecated name of simulate_tf
+from .fit import (
+                  PAPER_STRUCTURES,
+                  TFFit,
+                  fit_tf,
+                  paper_structure,
+                  simulate,  # noqa: F401 - deprecated name of simulate_tf, not in __all__
+                  simulate_tf,
+                  simulation_fit,
+)
 from .frf import ESTIMATORS, FRF, detect_period, estimate_frf, frf_from_record
 from .greybox import GreyBoxFit, fit_greybox
 from .modal import Mode, StabilizationChart, modes_from_poles, stabilization

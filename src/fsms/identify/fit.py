@@ -28,7 +28,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from scipy.optimize import least_squares
 
-from .._deprecation import deprecated_alias
+from .._deprecation import deprecated_alias, renamed_band
 from ..errors import InputError
 from .modal import Mode
 
@@ -534,12 +534,13 @@ def _ml_start(roots, b, x, Hc, sig, nb, m0, discrete, stable, delay, tau_int, fr
 
 
 def fit_tf(frf, n_poles: int, n_zeros: int, *, output: int | str = 0,
-           fmin: float | None = None, fmax: float | None = None, discrete: bool = False,
+           fmin_hz: float | None = None, fmax_hz: float | None = None, discrete: bool = False,
            dt: float | None = None, delay: bool | float = False, zeros_at_origin: int = 0,
            weighting="auto", stable: bool = True, method: str = "ml",
            sk_iterations: int = 30, sk_tol: float = 1e-9, max_nfev: int | None = None,
            absolute_sigma: bool = False, level: float = 0.90, leakage: bool | str = "auto",
-           sigma_smooth: int = 31, covariance: str = "auto", init: str = "auto") -> TFFit:
+           sigma_smooth: int = 31, covariance: str = "auto", init: str = "auto",
+           **deprecated) -> TFFit:
     """Fit a rational transfer function of given orders to one output of an FRF.
 
     Parameters
@@ -551,7 +552,7 @@ def fit_tf(frf, n_poles: int, n_zeros: int, *, output: int | str = 0,
         degrees of ``A(z)`` and ``B(z)``.
     output : int or str
         Which output of ``frf``.
-    fmin, fmax : float, optional
+    fmin_hz, fmax_hz : float, optional
         Frequency range to fit, Hz.
     discrete : bool
         Fit ``B(z)/A(z)`` with ``z = exp(i w dt)``; ``dt`` defaults to ``1 / frf.fs``.
@@ -602,6 +603,7 @@ def fit_tf(frf, n_poles: int, n_zeros: int, *, output: int | str = 0,
         If the nonlinear least squares stop before converging (``max_nfev``), or SK does
         not settle with ``method='sk'``.
     """
+    fmin_hz, fmax_hz = renamed_band(deprecated, fmin_hz, fmax_hz, "fit_tf")
     n_poles, n_zeros, zeros_at_origin = int(n_poles), int(n_zeros), int(zeros_at_origin)
     if n_poles < 1:
         raise InputError(f"n_poles must be >= 1 (got {n_poles})")
@@ -618,10 +620,10 @@ def fit_tf(frf, n_poles: int, n_zeros: int, *, output: int | str = 0,
         raise InputError(f"init must be 'auto' or 'sk' (got {init!r})")
     i = frf.output_index(output)
     keep = np.ones(frf.f.size, bool)
-    if fmin is not None:
-        keep &= frf.f >= fmin
-    if fmax is not None:
-        keep &= frf.f <= fmax
+    if fmin_hz is not None:
+        keep &= frf.f >= fmin_hz
+    if fmax_hz is not None:
+        keep &= frf.f <= fmax_hz
     keep &= frf.f > 0 if not discrete else frf.f >= 0
     keep &= np.isfinite(frf.H[i])
     nb = n_zeros - zeros_at_origin + 1

@@ -25,6 +25,7 @@ from dataclasses import dataclass, field, replace
 import numpy as np
 from scipy import signal as _sig
 
+from .._deprecation import renamed_band
 from ..errors import InputError
 from .data import DataError, Record, check_fs
 
@@ -148,18 +149,19 @@ class FRF:
             raise InputError(f"output index {output} out of range for {self.n_outputs} outputs")
         return int(output) % self.n_outputs
 
-    def select(self, fmin: float | None = None, fmax: float | None = None, *,
-               outputs: Sequence[int | str] | None = None) -> FRF:
-        """The lines with ``fmin <= f <= fmax`` (Hz) and/or a subset of the outputs."""
+    def select(self, fmin_hz: float | None = None, fmax_hz: float | None = None, *,
+               outputs: Sequence[int | str] | None = None, **deprecated) -> FRF:
+        """The lines with ``fmin_hz <= f <= fmax_hz`` (Hz) and/or a subset of the outputs."""
+        fmin_hz, fmax_hz = renamed_band(deprecated, fmin_hz, fmax_hz, "FRF.select")
         keep = np.ones(self.f.size, bool)
-        if fmin is not None:
-            keep &= self.f >= fmin
-        if fmax is not None:
-            keep &= self.f <= fmax
-        if fmin is not None and fmax is not None and fmin >= fmax:
-            raise InputError(f"fmin must be below fmax (got {fmin} >= {fmax} Hz)")
+        if fmin_hz is not None:
+            keep &= self.f >= fmin_hz
+        if fmax_hz is not None:
+            keep &= self.f <= fmax_hz
+        if fmin_hz is not None and fmax_hz is not None and fmin_hz >= fmax_hz:
+            raise InputError(f"fmin_hz must be below fmax_hz (got {fmin_hz} >= {fmax_hz} Hz)")
         if not keep.any():
-            raise InputError(f"no frequency lines between {fmin} and {fmax} Hz (data cover "
+            raise InputError(f"no frequency lines between {fmin_hz} and {fmax_hz} Hz (data cover "
                              f"{self.f[0]:.6g} to {self.f[-1]:.6g} Hz)")
         rows = (list(range(self.n_outputs)) if outputs is None
                 else [self.output_index(o) for o in outputs])
@@ -520,7 +522,7 @@ LPM_NOISE_FLOOR = 1e-8  # least noise power per line, relative to the output's (
 
 
 def _lpm(u: np.ndarray, Y: np.ndarray, fs: float, order: int, half_width: int | None,
-         fmin: float | None, fmax: float | None, noise_smooth: int,
+         fmin_hz: float | None, fmax_hz: float | None, noise_smooth: int,
          line_threshold: float = 1e-4):
     """Local polynomial method (Pintelon & Schoukens, System Identification, 2nd ed., 7.2).
 
@@ -552,13 +554,13 @@ def _lpm(u: np.ndarray, Y: np.ndarray, fs: float, order: int, half_width: int | 
     df = fs / N
     k_all = np.arange(1, n_line + 1)
     sel = np.ones(k_all.size, bool)
-    if fmin is not None:
-        sel &= k_all * df >= fmin
-    if fmax is not None:
-        sel &= k_all * df <= fmax
+    if fmin_hz is not None:
+        sel &= k_all * df >= fmin_hz
+    if fmax_hz is not None:
+        sel &= k_all * df <= fmax_hz
     k_lines = k_all[sel]
     if k_lines.size == 0:
-        raise InputError(f"no frequency lines between {fmin} and {fmax} Hz")
+        raise InputError(f"no frequency lines between {fmin_hz} and {fmax_hz} Hz")
     start = np.clip(k_lines - n, 1, n_line - m + 1)  # windows stay inside 1 .. n_line
     n_out = Y.shape[0]
     L = k_lines.size
@@ -653,12 +655,13 @@ def _lpm(u: np.ndarray, Y: np.ndarray, fs: float, order: int, half_width: int | 
 def estimate_frf(u, y, fs: float, *, estimator: str = "H1", window="hann",
                  nperseg: int | None = None, noverlap: int | None = None,
                  detrend: str | bool = "constant", periodic: bool = False,
-                 period: int | None = None, fmin: float | None = None,
-                 fmax: float | None = None, line_threshold: float = 1e-4,
+                 period: int | None = None, fmin_hz: float | None = None,
+                 fmax_hz: float | None = None, line_threshold: float = 1e-4,
                  lpm_order: int = 4, lpm_half_width: int | None = None,
                  lpm_smooth: int = 201,
                  input_name: str = "u", output_names: Sequence[str] | None = None,
-                 input_unit: str = "", output_units: Sequence[str] | None = None) -> FRF:
+                 input_unit: str = "", output_units: Sequence[str] | None = None,
+                 **deprecated) -> FRF:
     """Estimate the FRF from input ``u`` to one or more outputs ``y``.
 
     Parameters
@@ -685,7 +688,7 @@ def estimate_frf(u, y, fs: float, *, estimator: str = "H1", window="hann",
         Excited-line test: periodic, relative to the strongest line; 'LPM', the local
         input power relative to the excited band's level (its 90th percentile) — lines below
         it are left out (NaN).
-    fmin, fmax : float, optional
+    fmin_hz, fmax_hz : float, optional
         Keep lines in this range (Hz).
     lpm_order, lpm_half_width, lpm_smooth
         LPM only: degree ``R`` of the local polynomials of G and of the transient, half
@@ -708,6 +711,7 @@ def estimate_frf(u, y, fs: float, *, estimator: str = "H1", window="hann",
     >>> bool(np.allclose(abs(frf.H[0, 0]), 1.0, rtol=1e-2))
     True
     """
+    fmin_hz, fmax_hz = renamed_band(deprecated, fmin_hz, fmax_hz, "estimate_frf")
     fs = check_fs(fs)
     estimator = canonical_estimator(estimator)
     welch = estimator != "LPM" and not periodic and period is None
@@ -724,8 +728,8 @@ def estimate_frf(u, y, fs: float, *, estimator: str = "H1", window="hann",
         if periodic or period is not None:
             raise InputError("estimator 'LPM' is for non-periodic records; periodic data "
                              "use whole-period DFTs (periodic=True with H1/H2/Hv)")
-        f, H, coh, var, navg, Gxx, info = _lpm(u, Y, fs, lpm_order, lpm_half_width, fmin,
-                                               fmax, lpm_smooth, line_threshold)
+        f, H, coh, var, navg, Gxx, info = _lpm(u, Y, fs, lpm_order, lpm_half_width, fmin_hz,
+                                               fmax_hz, lpm_smooth, line_threshold)
         return FRF(f, H, coh, var, fs, navg, "LPM", input_name, names, input_unit, units,
                    (), Gxx, "lpm", info)
     if periodic or period is not None:
@@ -770,8 +774,8 @@ def estimate_frf(u, y, fs: float, *, estimator: str = "H1", window="hann",
                   {"nperseg": nperseg, "noverlap": noverlap, "n_segments": n_seg,
                    "Gyy": Gyy, "Gxy": Gxy, "window": _ro(w),
                    "groups": groups, "groups_f": f})
-    if fmin is not None or fmax is not None:
-        frf = frf.select(fmin, fmax)
+    if fmin_hz is not None or fmax_hz is not None:
+        frf = frf.select(fmin_hz, fmax_hz)
     return frf
 
 

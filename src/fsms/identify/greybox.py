@@ -22,6 +22,7 @@ import numpy as np
 from scipy.optimize import least_squares
 from scipy.stats import norm
 
+from .._deprecation import renamed_band
 from ..errors import InputError
 from .frf import FRF
 
@@ -76,9 +77,9 @@ def _responses(obj, s: np.ndarray, n_expected: int) -> list[np.ndarray]:
 
 def fit_greybox(model: Callable[[np.ndarray], object], frfs: FRF | Sequence[FRF], x0,
                 *, bounds=None, names: Sequence[str] | None = None,
-                fmin: float | None = None, fmax: float | None = None,
+                fmin_hz: float | None = None, fmax_hz: float | None = None,
                 weighting: str = "variance", level: float = 0.90,
-                max_nfev: int | None = None) -> GreyBoxFit:
+                max_nfev: int | None = None, **deprecated) -> GreyBoxFit:
     """Fit physical parameters of ``model`` jointly to the outputs of one or more FRFs.
 
     Parameters
@@ -100,6 +101,7 @@ def fit_greybox(model: Callable[[np.ndarray], object], frfs: FRF | Sequence[FRF]
     -------
     GreyBoxFit
     """
+    fmin_hz, fmax_hz = renamed_band(deprecated, fmin_hz, fmax_hz, "fit_greybox")
     frfs = [frfs] if isinstance(frfs, FRF) else list(frfs)
     if not frfs:
         raise InputError("give at least one FRF")
@@ -113,7 +115,8 @@ def fit_greybox(model: Callable[[np.ndarray], object], frfs: FRF | Sequence[FRF]
         np.broadcast_to(np.asarray(bounds[1], float), (n_p,)).copy())
     if np.any(lo >= hi) or np.any(x0 < lo) or np.any(x0 > hi):
         raise InputError("x0 must lie inside bounds, with lower < upper")
-    sel = [f.select(fmin, fmax) if (fmin is not None or fmax is not None) else f for f in frfs]
+    band = fmin_hz is not None or fmax_hz is not None
+    sel = [f.select(fmin_hz, fmax_hz) if band else f for f in frfs]
     s_list = [1j * f.w for f in sel]
     H_rows, sig_rows, s_rows = [], [], []
     for f, s in zip(sel, s_list):

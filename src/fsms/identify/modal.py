@@ -14,6 +14,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.stats import norm, t
 
+from .._deprecation import renamed_band
 from ..errors import InputError
 
 __all__ = ["Mode", "StabilizationChart", "modes_from_poles", "stabilization"]
@@ -109,16 +110,17 @@ class StabilizationChart:
 
 
 def stabilization(frf, orders=range(2, 21, 2), *, output: int | str = 0,
-                  fmin: float | None = None, fmax: float | None = None,
-                  f_tol: float = 0.01, zeta_tol: float = 0.05) -> StabilizationChart:
+                  fmin_hz: float | None = None, fmax_hz: float | None = None,
+                  f_tol: float = 0.01, zeta_tol: float = 0.05, **deprecated) -> StabilizationChart:
     """Fit rational models of each order (Levy + Sanathanan-Koerner) and flag stable poles.
 
     Use it to choose a model order: physical modes stay put as the order grows, noise poles
     wander.  ``orders`` are denominator orders; the numerator has order ``n - 1``.
     """
+    fmin_hz, fmax_hz = renamed_band(deprecated, fmin_hz, fmax_hz, "stabilization")
     from .fit import fit_tf
 
-    sel = frf.select(fmin, fmax) if (fmin is not None or fmax is not None) else frf
+    sel = frf.select(fmin_hz, fmax_hz) if (fmin_hz is not None or fmax_hz is not None) else frf
     fs_l, zs_l, st_l, used = [], [], [], []
     prev_f = prev_z = None
     for n in orders:

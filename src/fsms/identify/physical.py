@@ -34,6 +34,7 @@ from dataclasses import dataclass, field, fields, replace
 
 import numpy as np
 
+from .._deprecation import renamed_band
 from ..errors import InputError
 from ..lti import zoh
 from ..names import canonical
@@ -442,20 +443,20 @@ class _SensorData:
     honest: bool
 
 
-def _sensor_data(sensor, frf, row, fmin, fmax, sampling, weighting, smooth, leakage,
+def _sensor_data(sensor, frf, row, fmin_hz, fmax_hz, sampling, weighting, smooth, leakage,
                  shared) -> _SensorData:
     """The lines of one sensor to fit, their weights and the model's evaluation grid."""
     from .fit import _window_kernel
 
     keep = np.isfinite(frf.H[row]) & (frf.f > 0)
-    if fmin is not None:
-        keep &= frf.f >= fmin
-    if fmax is not None:
-        keep &= frf.f <= fmax
+    if fmin_hz is not None:
+        keep &= frf.f >= fmin_hz
+    if fmax_hz is not None:
+        keep &= frf.f <= fmax_hz
     if sampling == "zoh":
         keep &= frf.f < frf.fs / 2
     if not keep.any():
-        raise InputError(f"{sensor}: no frequency lines to fit between {fmin} and {fmax} Hz")
+        raise InputError(f"{sensor}: no frequency lines to fit between {fmin_hz} and {fmax_hz} Hz")
     sig, raw, honest = _sigma(frf, row, keep, weighting, smooth)
     win = frf.info.get("window") if isinstance(frf.info, dict) else None
     if leakage is True and win is None:
@@ -524,12 +525,13 @@ def _jackknife_steps(J, rows, data, G):
 
 
 def fit_physical(params, frfs, free, *, input: str = "Va", q0=None,
-                 fmin: float | None = None, fmax: float | None = None,
+                 fmin_hz: float | None = None, fmax_hz: float | None = None,
                  weighting: str = "auto", sampling: str = "continuous",
                  leakage: bool | str = "auto", level: float = 0.90,
                  covariance: str = "auto", absolute_sigma: bool = False,
                  sigma_smooth: int = 31,
-                 corr_warn: float = 0.999, max_nfev: int | None = None) -> PhysicalFit:
+                 corr_warn: float = 0.999, max_nfev: int | None = None,
+                 **deprecated) -> PhysicalFit:
     """Fit physical parameters of ``params`` jointly to measured FRFs of several sensors.
 
     Parameters
@@ -548,7 +550,7 @@ def fit_physical(params, frfs, free, *, input: str = "Va", q0=None,
         Plant input the FRFs were measured from: ``Va`` (V), ``torque``, ``base_radial``,
         ``base_slew``.
     q0 : joint angles (rad) to linearize about (default 0).
-    fmin, fmax : float, optional
+    fmin_hz, fmax_hz : float, optional
         Lines to fit (Hz).
     weighting : {'auto', 'variance', 'coherence', 'none'}
         Line standard deviations: the FRFs' variances (running median over lines for Welch
@@ -589,6 +591,7 @@ def fit_physical(params, frfs, free, *, input: str = "Va", q0=None,
         Strongly correlated (not separately identifiable) parameters, parameters without
         influence on the fitted responses, estimates at a bound, no convergence.
     """
+    fmin_hz, fmax_hz = renamed_band(deprecated, fmin_hz, fmax_hz, "fit_physical")
     from scipy.optimize import least_squares
     from scipy.stats import norm
     from scipy.stats import t as student_t
@@ -602,8 +605,8 @@ def fit_physical(params, frfs, free, *, input: str = "Va", q0=None,
         raise InputError(f"sampling must be one of {', '.join(SAMPLING)} (got {sampling!r})")
     if not 0 < level < 1:
         raise InputError(f"level must be between 0 and 1 (got {level})")
-    if fmin is not None and fmax is not None and fmin >= fmax:
-        raise InputError(f"fmin must be below fmax (got {fmin} >= {fmax} Hz)")
+    if fmin_hz is not None and fmax_hz is not None and fmin_hz >= fmax_hz:
+        raise InputError(f"fmin_hz must be below fmax_hz (got {fmin_hz} >= {fmax_hz} Hz)")
     rows = _frf_rows(frfs)
     names, x0, lo, hi = _bounds(params, free)
     sensors = tuple(r[0] for r in rows)
@@ -618,7 +621,7 @@ def fit_physical(params, frfs, free, *, input: str = "Va", q0=None,
     resp = _PlantResponse(params, input, sensors, q0, sampling, dt)
 
     shared: dict = {}  # sensors of one FRF share their evaluation grid
-    data = [_sensor_data(sensor, frf, row, fmin, fmax, sampling, weighting, sigma_smooth,
+    data = [_sensor_data(sensor, frf, row, fmin_hz, fmax_hz, sampling, weighting, sigma_smooth,
                          leakage, shared) for sensor, frf, row in rows]
     grids, Hs, sigs = [d.grid for d in data], [d.H for d in data], [d.sig for d in data]
     honest = all(d.honest for d in data)
@@ -741,14 +744,16 @@ def fit_physical(params, frfs, free, *, input: str = "Va", q0=None,
 
 def greybox_file(data, params, input: str, outputs: Sequence[str], free, *,
                  fs: float | None = None, nperseg: int | None = None,
-                 periodic: bool = False, fmin: float | None = None,
-                 fmax: float | None = None, sampling: str = "zoh", out=None) -> dict:
+                 periodic: bool = False, fmin_hz: float | None = None,
+                 fmax_hz: float | None = None, sampling: str = "zoh", out=None,
+                 **deprecated) -> dict:
     """Welch (or whole-period) FRFs of ``outputs`` against ``input`` from a data file ->
-    :func:`fit_physical`; JSON-ready dict.  Without ``fmin`` / ``fmax`` the band is the
+    :func:`fit_physical`; JSON-ready dict.  Without ``fmin_hz`` / ``fmax_hz`` the band is the
     input's excited lines (input spectrum within 20 dB of its 90th percentile).  Channels
     are named as the plant's input and outputs, or mapped ``COLUMN=NAME``; ``free`` takes
     ``PATH`` or ``PATH=LO:HI`` strings (or a mapping); ``out`` writes the fitted rig as
     TOML."""
+    fmin_hz, fmax_hz = renamed_band(deprecated, fmin_hz, fmax_hz, "greybox_file")
     from ..params import load_params, to_toml
     from .data import read_record
     from .frf import excited, frf_from_record
@@ -767,18 +772,18 @@ def greybox_file(data, params, input: str, outputs: Sequence[str], free, *,
     rec = read_record(data, fs)
     frf = frf_from_record(rec, in_col, list(cols), nperseg=nperseg, periodic=periodic)
     frf = replace(frf, output_names=tuple(sensors))
-    if fmin is None or fmax is None:
+    if fmin_hz is None or fmax_hz is None:
         # default band: the lines the input excites (within 20 dB of its level, the 90th
         # percentile); outside it a measured FRF is output noise over almost no input,
         # which a physical model, right or wrong, cannot fit
         g = frf.Gxx if frf.Gxx is not None else np.ones(frf.f.size)
         band = frf.f[excited(g, 1e-2) & (frf.f > 0)]
         if band.size:
-            fmin = float(band[0]) if fmin is None else fmin
-            fmax = float(band[-1]) if fmax is None else fmax
+            fmin_hz = float(band[0]) if fmin_hz is None else fmin_hz
+            fmax_hz = float(band[-1]) if fmax_hz is None else fmax_hz
     with warnings.catch_warnings():  # they are in the result's warnings
         warnings.simplefilter("ignore", RuntimeWarning)
-        res = fit_physical(rig, frf, free, input=in_name, fmin=fmin, fmax=fmax,
+        res = fit_physical(rig, frf, free, input=in_name, fmin_hz=fmin_hz, fmax_hz=fmax_hz,
                            sampling=sampling)
     if out is not None:
         try:
@@ -787,7 +792,7 @@ def greybox_file(data, params, input: str, outputs: Sequence[str], free, *,
         except OSError as exc:
             raise InputError(f"cannot write {out}: {exc}") from None
     d = res.to_dict()
-    d.update({"rig": rig.name, "input": in_name, "fs": rec.fs, "band_hz": [fmin, fmax],
+    d.update({"rig": rig.name, "input": in_name, "fs": rec.fs, "band_hz": [fmin_hz, fmax_hz],
               "out": None if out is None else str(out),
               "n_lines": sum(int(res.f[s].size) for s in res.sensors)})
     return d

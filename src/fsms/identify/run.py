@@ -10,6 +10,7 @@ from pathlib import Path
 
 import numpy as np
 
+from .._deprecation import renamed_band
 from .data import read_record, write_frf
 from .decay import damping_from_decay
 from .fit import fit_tf, simulation_fit
@@ -28,12 +29,13 @@ def _save(fig, plot):
 
 def frf_file(data, input: str, outputs: list[str], *, fs: float | None = None,
              estimator: str = "H1", nperseg: int | None = None, periodic: bool = False,
-             period: int | None = None, fmin: float | None = None, fmax: float | None = None,
-             out=None, plot=None) -> dict:
+             period: int | None = None, fmin_hz: float | None = None, fmax_hz: float | None = None,
+             out=None, plot=None, **deprecated) -> dict:
     """FRFs of ``outputs`` against ``input`` from a data file; summary dict."""
+    fmin_hz, fmax_hz = renamed_band(deprecated, fmin_hz, fmax_hz, "frf_file")
     rec = read_record(data, fs)
     frf = frf_from_record(rec, input, outputs, estimator=estimator, nperseg=nperseg,
-                          periodic=periodic, period=period, fmin=fmin, fmax=fmax)
+                          periodic=periodic, period=period, fmin_hz=fmin_hz, fmax_hz=fmax_hz)
     if out is not None:
         write_frf(frf, out)
     if plot is not None:
@@ -48,10 +50,10 @@ def frf_file(data, input: str, outputs: list[str], *, fs: float | None = None,
 
 
 def identify_file(data, input: str, output: str, poles: int, zeros: int, *,
-                  fs: float | None = None, fmin: float | None = None,
-                  fmax: float | None = None, discrete: bool = False,
+                  fs: float | None = None, fmin_hz: float | None = None,
+                  fmax_hz: float | None = None, discrete: bool = False,
                   periodic: bool | None = None, nperseg: int | None = None,
-                  delay: bool = False, estimator: str = "auto", plot=None) -> dict:
+                  delay: bool = False, estimator: str = "auto", plot=None, **deprecated) -> dict:
     """FRF (whole periods if the input is periodic, else LPM or Welch) -> rational fit -> modes.
 
     ``estimator`` 'auto' (default): whole periods when the input is periodic, else the
@@ -62,6 +64,7 @@ def identify_file(data, input: str, output: str, poles: int, zeros: int, *,
     the model's simulated output to the measured one (periodic steady state for periodic
     data, from rest otherwise).
     """
+    fmin_hz, fmax_hz = renamed_band(deprecated, fmin_hz, fmax_hz, "identify_file")
     rec = read_record(data, fs)
     u, y = rec.signal(input), rec.signal(output)
     from .frf import ESTIMATORS, canonical_estimator
@@ -74,7 +77,8 @@ def identify_file(data, input: str, output: str, poles: int, zeros: int, *,
         estimator = "H1" if periodic or nperseg is not None or u.size // 2 < 64 else "LPM"
     frf = frf_from_record(rec, input, [output], periodic=periodic, nperseg=nperseg,
                           estimator=estimator)
-    fit = fit_tf(frf, poles, zeros, fmin=fmin, fmax=fmax, discrete=discrete, delay=delay)
+    fit = fit_tf(frf, poles, zeros, fmin_hz=fmin_hz, fmax_hz=fmax_hz, discrete=discrete,
+                 delay=delay)
     if periodic:
         P = frf.info["period_samples"]
         n = frf.info["n_periods"] * P

@@ -77,4 +77,5 @@ class Estimator:
             self._q, self._qd = q, qd
         strain = gauge_strain(y["gauge"], self.gauge_gain)
         return {"q_r1": q, "qd_r1": qd, "strain": strain,
-                "tip_displacement": strain * self.tip_ratio if math.isfinite(self.tip_ratio) else math.nan}
+                "tip_displacement": strain * self.tip_ratio if math.isfinite(self.tip_ratio)
+                else math.nan}

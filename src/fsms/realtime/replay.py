@@ -1,4 +1,4 @@
-"""Plot a run log: the tip displacement, q_r, the command and the loop timing, with the run's events."""
+"""Plot a run log: tip displacement, q_r, the command and the loop timing, with the events."""
 
 from __future__ import annotations
 
@@ -39,7 +39,8 @@ def plot_log(log: LogData | str | Path, out: str | Path, *, title: str | None = 
     t = log.t
     fig, ax = subplots(4, 1, sharex=True, figsize=(9, 8), constrained_layout=True)
     T = 1.0 / log.fs if log.fs else 0.0
-    rows = [("tip_displacement", 1e3, "tip displacement [mm]"), ("q_r1", 1.0, "q_r1 [rad]"), ("Va", 1.0, "Va [V]")]
+    rows = [("tip_displacement", 1e3, "tip disp. [mm]"), ("q_r1", 1.0, "q_r1 [rad]"),
+            ("Va", 1.0, "Va [V]")]
     for a, (name, scale, label) in zip(ax, rows):
         if name in log.samples:
             a.plot(t, log[name] * scale, lw=0.8)

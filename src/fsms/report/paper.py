@@ -425,8 +425,8 @@ def section_identification(out: Path, duration: float = IDENT_DURATION,
             npol, nzer = IDENT_ORDERS[s]
             with warnings.catch_warnings():
                 warnings.simplefilter("ignore", RuntimeWarning)
-                d = identify_file(data, "Va", s, npol, nzer, fmin=IDENT_BAND_HZ[0],
-                                  fmax=IDENT_BAND_HZ[1], plot=png)
+                d = identify_file(data, "Va", s, npol, nzer, fmin_hz=IDENT_BAND_HZ[0],
+                                  fmax_hz=IDENT_BAND_HZ[1], plot=png)
             identified[s] = d["modes"]
             fit_percent[s] = d["fit_percent"]
             fit_warnings[s] = d["warnings"]

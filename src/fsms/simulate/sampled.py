@@ -166,7 +166,8 @@ def run_sampled(plant, dt: float, duration: float, controller=None,
     controller : None (open loop), :class:`LinearLaw` (compiled into the loop), or an object
         with ``update(t, measurements) -> {'Va': V}`` called once per sample with the
         sensor voltages ``pot``, ``acc``, ``gauge`` and the true coordinates and rates
-        (``q_r1``, ``qd_r1``, ...; names from :mod:`fsms.names`) at the time ``k dt`` since the start of the run; a
+        (``q_r1``, ``qd_r1``, ...; names from :mod:`fsms.names`) at the time ``k dt``
+        since the start of the run; a
         command that is not finite is replaced by zero (counted in the metadata)
     experiment : :class:`Excitation`, optional
     adc : read the sensors through the rig's ADC (``[sensors] adc_range, adc_bits``)

@@ -2,9 +2,9 @@
 
 Standard library only (``http.server`` in a thread of the supervisor process).  The page
 (``static/index.html``) subscribes to ``/api/stream`` (Server-Sent Events, ~10 updates/s;
-it falls back to polling ``/api/data``) and plots the tip displacement, q_r, the command Va and the loop
-timing over the last ``window_s`` seconds; its stop button POSTs ``/api/stop``, which asks
-the loop for an orderly stop (reason ``stop button (monitor)``).
+it falls back to polling ``/api/data``) and plots the tip displacement, q_r, the command Va
+and the loop timing over the last ``window_s`` seconds; its stop button POSTs ``/api/stop``,
+which asks the loop for an orderly stop (reason ``stop button (monitor)``).
 
 Endpoints: ``GET /`` (the page), ``GET /api/info``, ``GET /api/data?since=N``,
 ``GET /api/stream`` (SSE), ``POST /api/stop``.  The server listens on 127.0.0.1 unless

@@ -205,3 +205,88 @@ def test_version1_log_reads_q_f_as_tip_displacement(tmp_path):
     with pytest.warns(DeprecationWarning):
         np.testing.assert_array_equal(log["q_f"], [1e-3, 2e-3, 3e-3])
     assert log.to_dict()["samples"]["tip_displacement"] == [1e-3, 2e-3, 3e-3]
+
+
+# ---------------------------------------------------------------- API vocabulary
+
+
+@pytest.fixture(scope="module")
+def table1():
+    return build_model(load_params("table1").with_model(n_modes=2))
+
+
+def test_renamed_api_names_warn_and_delegate(table1):
+    from fsms.control import design
+    from fsms.control.laws import CouplingDamping
+    from fsms.identify import estimate_frf, simulate_tf
+    from fsms.identify import fit as idfit
+    import fsms.identify
+    import fsms.simulate
+
+    # python-control's names are not reused for designs that return a controller
+    for old, new in (("lqr", "lqr_feedback"), ("place", "place_feedback")):
+        assert getattr(design, old) is not getattr(design, new)
+    with pytest.warns(DeprecationWarning, match="lqr is deprecated.*lqr_feedback"):
+        with pytest.raises(InputError, match="LQR weights"):
+            design.lqr(table1, 1e-3, q=-1.0)
+    with pytest.warns(DeprecationWarning, match="place_feedback"):
+        with pytest.raises(InputError, match="at least one pole"):
+            design.place(table1, 1e-3, [])
+    # identify.simulate clashed with fsms.simulate
+    assert "simulate" not in fsms.identify.__all__ and "simulate_tf" in fsms.identify.__all__
+    with pytest.warns(DeprecationWarning, match="simulate_tf"):
+        with pytest.raises(InputError):
+            fsms.identify.simulate(None, [0.0, 1.0], -1.0)
+    assert idfit.simulate_tf is simulate_tf
+    # joint conditions, not joint "modes"
+    with pytest.warns(DeprecationWarning, match="JOINT_CONDITIONS"):
+        assert fsms.simulate.JOINT_MODES == fsms.simulate.JOINT_CONDITIONS
+    # n_modes for counts
+    with pytest.warns(DeprecationWarning, match="n_modes"):
+        old = CouplingDamping(table1, 1e-3, zeta=0.1, n_modes=None, modes=2,
+                              estimator="ideal")
+    new = CouplingDamping(table1, 1e-3, zeta=0.1, n_modes=2, estimator="ideal")
+    np.testing.assert_array_equal(old.g, new.g)
+    assert new.phi_d.shape[1] == 2
+    with pytest.raises(TypeError, match="unexpected keyword argument 'mode'"):
+        CouplingDamping(table1, 1e-3, zeta=0.1, mode=2)
+    p = load_params("table1")
+    with pytest.warns(DeprecationWarning, match="with_model"):
+        assert p.with_model(modes=3).model.modes == 3
+    with pytest.raises(InputError, match="give n_modes= only"):
+        p.with_model(modes=3, n_modes=2)
+    # Hz arguments say so
+    rng = np.random.default_rng(1)
+    u = rng.normal(size=4096)
+    y = np.convolve(u, [0.5, 0.3, 0.1])[:u.size]
+    new = estimate_frf(u, y, 100.0, nperseg=256, fmin_hz=2.0, fmax_hz=20.0)
+    with pytest.warns(DeprecationWarning, match="fm(in|ax)_hz"):
+        old = estimate_frf(u, y, 100.0, nperseg=256, fmin=2.0, fmax=20.0)
+    np.testing.assert_array_equal(old.f, new.f)
+    np.testing.assert_array_equal(old.H, new.H)
+    assert new.f.min() >= 2.0 and new.f.max() <= 20.0
+    with pytest.warns(DeprecationWarning):
+        np.testing.assert_array_equal(new.select(fmax=10.0).f, new.select(fmax_hz=10.0).f)
+
+
+def test_to_dict_and_to_control(table1):
+    import control
+
+    from fsms.linear import linearize, modes, transfer_function
+
+    lin = linearize(table1, None, "locked")
+    sys = lin.to_control()
+    assert isinstance(sys, control.StateSpace)
+    assert lin.dofs == ("q_f1", "q_f2")  # the locked joint is not a coordinate
+    assert sys.state_labels == ["q_f1", "q_f2", "qd_f1", "qd_f2"]
+    A, _ = lin.state_space()
+    np.testing.assert_allclose(np.sort_complex(sys.poles()),
+                               np.sort_complex(np.linalg.eigvals(A)))
+    md = modes(table1, joints="locked")
+    d = md.to_dict()
+    np.testing.assert_allclose(d["f_hz"], md.frequencies_hz)
+    h = transfer_function(table1, "torque", "tip_displacement")
+    z = h.to_dict()
+    assert len(z["poles"]) == len(h.poles) and z["modes"] == h.modes()
+    for obj in (lin, md, h):
+        json.dumps(obj.to_dict())  # plain data

@@ -28,7 +28,7 @@ def warn_renamed(old: str, new: str, stacklevel: int = 3) -> None:
 
 
 def renamed_kwarg(kwargs: dict[str, Any], old: str, new: str, value: Any, owner: str,
-                  default: Any = None) -> Any:
+                  default: Any = None, stacklevel: int = 4) -> Any:
     """``value`` of keyword ``new``, or the deprecated keyword ``old`` popped from
     ``kwargs`` (warns; both given is an error)."""
     if old not in kwargs:
@@ -38,7 +38,7 @@ def renamed_kwarg(kwargs: dict[str, Any], old: str, new: str, value: Any, owner:
         return value
     if value is not default:
         raise InputError(f"{owner}: give {new}= only ({old}= is its deprecated name)")
-    warn_renamed(f"{owner}({old}=...)", f"{new}=", stacklevel=4)
+    warn_renamed(f"{owner}({old}=...)", f"{new}=", stacklevel=stacklevel)  # at the caller
     return old_value
 
 
@@ -65,7 +65,7 @@ def no_other_kwargs(kwargs: dict[str, Any], owner: str) -> None:
 def renamed_band(kwargs: dict[str, Any], fmin_hz: Any, fmax_hz: Any, owner: str
                  ) -> tuple[Any, Any]:
     """``(fmin_hz, fmax_hz)``, taking the deprecated ``fmin=`` / ``fmax=`` (also Hz)."""
-    fmin_hz = renamed_kwarg(kwargs, "fmin", "fmin_hz", fmin_hz, owner)
-    fmax_hz = renamed_kwarg(kwargs, "fmax", "fmax_hz", fmax_hz, owner)
+    fmin_hz = renamed_kwarg(kwargs, "fmin", "fmin_hz", fmin_hz, owner, stacklevel=5)
+    fmax_hz = renamed_kwarg(kwargs, "fmax", "fmax_hz", fmax_hz, owner, stacklevel=5)
     no_other_kwargs(kwargs, owner)
     return fmin_hz, fmax_hz

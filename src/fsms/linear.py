@@ -64,6 +64,22 @@ class LinearModel:
         Bs = np.vstack([np.zeros_like(self.B), Minv @ self.B])
         return A, Bs
 
+    def to_control(self):
+        """python-control ``StateSpace`` of x = [q, qd] (inputs: the joint torques)."""
+        import control
+
+        A, Bs = self.state_space()
+        n = len(self.dofs)
+        return control.ss(A, Bs, np.eye(2 * n), np.zeros((2 * n, Bs.shape[1])),
+                          states=list(self.dofs) + [rate_name(d) for d in self.dofs],
+                          outputs=list(self.dofs) + [rate_name(d) for d in self.dofs],
+                          inputs=[f"torque_{j + 1}" for j in range(Bs.shape[1])])
+
+    def to_dict(self) -> dict:
+        return {"dofs": list(self.dofs), "q0": self.q0.tolist(), "M": self.M.tolist(),
+                "D": self.D.tolist(), "K": self.K.tolist(), "B": self.B.tolist(),
+                "joints": self.joints, "spin": self.spin}
+
 
 @dataclass(frozen=True)
 class Modes:
@@ -80,6 +96,11 @@ class Modes:
     @property
     def frequencies_hz(self) -> np.ndarray:
         return self.omega / (2 * np.pi)
+
+    def to_dict(self) -> dict:
+        return {"dofs": list(self.dofs), "omega": self.omega.tolist(),
+                "f_hz": self.frequencies_hz.tolist(),
+                "damping_ratios": self.damping_ratios.tolist(), "shapes": self.shapes.tolist()}
 
 
 def _check_q0(model: NumericModel, q0) -> np.ndarray:
@@ -363,6 +384,13 @@ class ZPK:
         for p in sorted((p for p in self.poles if p.imag > 0), key=abs):
             out.append({"f_hz": float(abs(p) / (2 * np.pi)), "zeta": float(-p.real / abs(p))})
         return out
+
+    def to_dict(self) -> dict:
+        """Plain data; complex zeros and poles as [re, im] pairs (rad/s)."""
+        return {"input": self.input, "output": self.output, "gain": float(self.gain),
+                "zeros": [[z.real, z.imag] for z in np.asarray(self.zeros, complex)],
+                "poles": [[p.real, p.imag] for p in np.asarray(self.poles, complex)],
+                "delay": self.delay, "modes": self.modes()}
 
     def to_control(self, pade_order: int = 3):
         """python-control ``TransferFunction`` (the delay as a Pade approximation)."""

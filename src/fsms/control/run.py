@@ -51,6 +51,11 @@ class ClosedLoopResult:
     commands: dict[str, np.ndarray]
     statuses: tuple[str, ...]
 
+    def to_dict(self) -> dict:
+        return {"sim": self.sim.to_dict(), "t_cmd": np.asarray(self.t_cmd).tolist(),
+                "commands": {k: np.asarray(v).tolist() for k, v in self.commands.items()},
+                "statuses": list(self.statuses)}
+
 
 def closed_loop(plant: NumericModel, controller: Controller, duration: float, *,
                 x0=None, q0=None, tip_impulse: float = 0.0, progress=None

@@ -119,6 +119,11 @@ class TFFit:
         return control.tf(self.num, self.den) if self.dt is None else \
             control.tf(self.num, self.den, self.dt)
 
+    def to_control(self):
+        """python-control ``TransferFunction`` of the fit (the rational part, as
+        :meth:`tf`; ``delay`` is separate)."""
+        return self.tf()
+
     def to_dict(self) -> dict:
         return {"modes": [m.to_dict() for m in self.modes],
                 "real_poles": [float(p) for p in self.real_poles],

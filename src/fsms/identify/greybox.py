@@ -49,8 +49,14 @@ class GreyBoxFit:
         return np.column_stack([self.params - z * self.std, self.params + z * self.std])
 
     def as_dict(self) -> dict:
+        """Per parameter: value, std and interval (the ``params`` part of :meth:`to_dict`)."""
         return {n: {"value": float(v), "std": float(s), "ci": [float(a), float(b)]}
                 for n, v, s, (a, b) in zip(self.names, self.params, self.std, self.ci)}
+
+    def to_dict(self) -> dict:
+        return {"params": self.as_dict(), "cov": self.cov.tolist(), "level": self.level,
+                "fit_percent": list(self.fit_percent), "chi2_reduced": self.chi2_reduced,
+                "converged": self.converged, "nfev": self.nfev}
 
 
 def _responses(obj, s: np.ndarray, n_expected: int) -> list[np.ndarray]:

@@ -108,6 +108,13 @@ class StabilizationChart:
     frf: object = None
     output: int = 0
 
+    def to_dict(self) -> dict:
+        """Plain data: per order the poles' frequencies (Hz), damping and stability flags."""
+        return {"orders": list(self.orders), "output": self.output,
+                "f_hz": [np.asarray(f).tolist() for f in self.f_hz],
+                "zeta": [np.asarray(z).tolist() for z in self.zeta],
+                "stable": [np.asarray(s).astype(bool).tolist() for s in self.stable]}
+
 
 def stabilization(frf, orders=range(2, 21, 2), *, output: int | str = 0,
                   fmin_hz: float | None = None, fmax_hz: float | None = None,

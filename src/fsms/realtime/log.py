@@ -180,16 +180,16 @@ def _attach_ring(names, capacity, shm_name):
 
 
 def timing_summary(period: np.ndarray, compute: np.ndarray, lateness: np.ndarray,
-                   overrun: np.ndarray, rate_hz: float, missed=None) -> dict[str, Any]:
+                   overrun: np.ndarray, fs: float, missed=None) -> dict[str, Any]:
     """Per-run timing statistics (µs) from the per-cycle records.
 
-    Period jitter is ``|period - 1/rate|`` over every cycle after the first; lateness is
-    how long after its deadline a cycle started; an overrun is a cycle that finished after
-    the next deadline; ``missed`` counts the deadlines skipped after long stalls.
-    ``deadlines_missed`` = overruns + missed is what ``fsms rt run --json`` reports as
-    ``overruns``.
+    Period jitter is ``|period - 1/fs|`` (``fs`` the loop rate, Hz) over every cycle after
+    the first; lateness is how long after its deadline a cycle started; an overrun is a
+    cycle that finished after the next deadline; ``missed`` counts the deadlines skipped
+    after long stalls.  ``deadlines_missed`` = overruns + missed is what ``fsms rt run
+    --json`` reports as ``overruns``.
     """
-    T = 1.0 / rate_hz
+    T = 1.0 / fs
     per = np.asarray(period, float)[1:]
     per = per[np.isfinite(per)]
     jit = np.abs(per - T) * 1e6
@@ -203,7 +203,7 @@ def timing_summary(period: np.ndarray, compute: np.ndarray, lateness: np.ndarray
     ov = int(np.nansum(np.asarray(overrun, float)))
     ms = int(np.nansum(np.asarray(missed, float))) if missed is not None else 0
     return {
-        "cycles": n, "rate_hz": float(rate_hz), "period_us": T * 1e6,
+        "cycles": n, "rate_hz": float(fs), "period_us": T * 1e6,
         "overruns": ov, "missed_periods": ms, "deadlines_missed": ov + ms,
         "overrun_fraction": (ov + ms) / (n + ms) if n else 0.0,
         "jitter_p50_us": pct(jit, 50), "jitter_p99_us": pct(jit, 99),
@@ -272,7 +272,7 @@ class _Writer:
     """Streaming HDF5 writer used inside the logger process."""
 
     def __init__(self, path: Path, names: Sequence[str], meta: Mapping[str, Mapping],
-                 rate_hz: float, config: Mapping[str, Any], chunk: int):
+                 fs: float, config: Mapping[str, Any], chunk: int):
         import h5py
 
         self.path = path
@@ -280,8 +280,8 @@ class _Writer:
         fh = self.fh
         fh.attrs["format"] = FORMAT
         fh.attrs["version"] = VERSION
-        fh.attrs["fs"] = float(rate_hz)
-        fh.attrs["rate_hz"] = float(rate_hz)  # version-1 name of fs, for old readers
+        fh.attrs["fs"] = float(fs)
+        fh.attrs["rate_hz"] = float(fs)  # version-1 name of fs, for old readers
         fh.attrs["started"] = time.strftime("%Y-%m-%dT%H:%M:%S%z")
         fh.attrs["status"] = "running"
         fh.attrs["n_samples"] = 0
@@ -331,7 +331,7 @@ class _Writer:
         fh.close()
 
 
-def logger_main(path: str, ring: SampleRing, meta: Mapping[str, Mapping], rate_hz: float,
+def logger_main(path: str, ring: SampleRing, meta: Mapping[str, Mapping], fs: float,
                 config: Mapping[str, Any], conn, flush_interval: float = 0.05,
                 parent_pid: int | None = None, cpus=None) -> None:
     """Main of the logger process: drain ``ring`` into ``path`` until told to finish.
@@ -352,8 +352,8 @@ def logger_main(path: str, ring: SampleRing, meta: Mapping[str, Mapping], rate_h
         except OSError:
             pass
     names = ring.names
-    w = _Writer(Path(path), names, meta, rate_hz, config,
-                chunk=max(256, min(65536, int(rate_hz))))
+    w = _Writer(Path(path), names, meta, fs, config,
+                chunk=max(256, min(65536, int(fs))))
     cols = {n: i for i, n in enumerate(names)}
     keep = {k: [] for k in ("period", "compute", "lateness", "overrun", "missed", "stale")
             if k in cols}
@@ -393,7 +393,7 @@ def logger_main(path: str, ring: SampleRing, meta: Mapping[str, Mapping], rate_h
         summary = timing_summary(arrays.get("period", np.zeros(0)),
                                  arrays.get("compute", np.zeros(0)),
                                  arrays.get("lateness", np.zeros(0)),
-                                 arrays.get("overrun", np.zeros(0)), rate_hz,
+                                 arrays.get("overrun", np.zeros(0)), fs,
                                  arrays.get("missed"))
         summary["samples"] = w.n
         summary["lost_samples"] = lost

@@ -54,6 +54,11 @@ class BatchResult:
     t: np.ndarray
     states: np.ndarray  # (record, nsteps + 1, 2N)
 
+    def to_dict(self) -> dict:
+        return {"metrics": {k: np.asarray(v).tolist() for k, v in self.metrics.items()},
+                "draw": np.asarray(self.draw).tolist(), "gain": np.asarray(self.gain).tolist(),
+                "t": np.asarray(self.t).tolist(), "states": np.asarray(self.states).tolist()}
+
 
 def default_threads() -> int:
     """Threads for the batch: numba's thread count (``NUMBA_NUM_THREADS``,

@@ -29,6 +29,7 @@ nav:
       - Design decisions: decisions.md
       - "Architecture: one line per module": architecture.md
   - Benchmarks: benchmarks.md
+  - Signal names: signals.md
   - API reference: api.md
 
 # per-benchmark pages are assembled into benchmarks.md by benchmarks/collect.py

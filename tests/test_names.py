@@ -216,12 +216,12 @@ def table1():
 
 
 def test_renamed_api_names_warn_and_delegate(table1):
+    import fsms.identify
+    import fsms.simulate
     from fsms.control import design
     from fsms.control.laws import CouplingDamping
     from fsms.identify import estimate_frf, simulate_tf
     from fsms.identify import fit as idfit
-    import fsms.identify
-    import fsms.simulate
 
     # python-control's names are not reused for designs that return a controller
     for old, new in (("lqr", "lqr_feedback"), ("place", "place_feedback")):
@@ -290,3 +290,17 @@ def test_to_dict_and_to_control(table1):
     assert len(z["poles"]) == len(h.poles) and z["modes"] == h.modes()
     for obj in (lin, md, h):
         json.dumps(obj.to_dict())  # plain data
+
+
+def test_signals_page_lists_the_registry():
+    from pathlib import Path
+
+    page = (Path(__file__).parents[1] / "docs" / "signals.md").read_text(encoding="utf-8")
+    rows = {line.split("|")[1].strip(): line.split("|")[2].strip()
+            for line in page.splitlines() if line.startswith("| `")}
+    for s in sn._FIXED:
+        assert rows.get(f"`{s.name}`") == s.unit, s.name
+    for pattern, unit, _, _ in sn._FAMILIES:
+        name = "`" + pattern.replace(r"(\d+)", "<i>") + "`"
+        assert rows.get(name) == unit, name
+        assert sn.unit(pattern.replace(r"(\d+)", "3")) == unit

@@ -48,7 +48,7 @@ class Signal:
 
 
 #: the kinds of quantity (what a signal measures), for grouping and checks
-KINDS = ("time", "joint angle", "joint rate", "joint acceleration", "modal coordinate",
+KINDS = ("time", "joint angle", "angle", "joint rate", "joint acceleration", "modal coordinate",
          "modal rate", "modal acceleration", "displacement", "strain", "acceleration",
          "voltage", "counts", "torque", "base motion", "energy", "momentum", "impulse",
          "duration", "flag", "state")
@@ -58,7 +58,7 @@ _FIXED = (
     # physical outputs of the model
     Signal("tip_displacement", "m", "displacement",
            "transverse elastic displacement of the beam tip w(L_f)"),
-    Signal("tip_slope", "rad", "joint angle", "slope of the beam at the tip w'(L_f)"),
+    Signal("tip_slope", "rad", "angle", "slope of the beam at the tip w'(L_f)"),
     Signal("strain", "-", "strain", "bending strain at the gauge position"),
     Signal("tip_acceleration", "m/s^2", "acceleration",
            "transverse acceleration of the beam tip"),
@@ -120,7 +120,7 @@ _FAMILIES = (
     (r"qdd_f(\d+)", "m/s^2", "modal acceleration", "acceleration of modal coordinate {i}"),
     (r"torque_(\d+)", "N m", "torque", "torque of joint {i}"),
     (r"joint_angle_(\d+)", "rad", "joint angle", "angle of joint {i} (model output)"),
-    (r"link_angle_(\d+)", "rad", "joint angle", "absolute angle of link {i} (model output)"),
+    (r"link_angle_(\d+)", "rad", "angle", "absolute angle of link {i} (model output)"),
     (r"coupling_momentum_(\d+)", "kg m/s", "momentum",
      "eq. 10's coupling momentum M_fr qd_r on mode {i}"),
     (r"acc_filter(\d+)", "-", "state", "accelerometer-chain filter state {i}"),

@@ -24,6 +24,7 @@ from typing import Any
 import numpy as np
 
 from ..errors import DataError, InputError
+from ..names import canonical
 
 __all__ = [
     "DataError",
@@ -139,6 +140,8 @@ class Record:
         return self.channels[name] if g == 1.0 else self.channels[name] * g
 
     def _check_name(self, name: str) -> str:
+        if name not in self.channels and canonical(name, warn=False) in self.channels:
+            return canonical(name)  # a renamed signal (q_f of old run logs): warns
         if name not in self.channels:
             raise DataError(f"{self._where()}column '{name}' not found; available: "
                             f"{', '.join(self.channels)}")

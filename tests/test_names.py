@@ -304,3 +304,18 @@ def test_signals_page_lists_the_registry():
         name = "`" + pattern.replace(r"(\d+)", "<i>") + "`"
         assert rows.get(name) == unit, name
         assert sn.unit(pattern.replace(r"(\d+)", "3")) == unit
+
+
+def test_sensor_and_plant_names_are_registered():
+    from fsms.linear import _OUTPUT_UNITS, PLANT_INPUTS, PLANT_OUTPUTS
+    from fsms.realtime.estimate import Estimator
+    from fsms.realtime.log import signal_schema
+    from fsms.rig.sensors import SENSOR_NAMES
+
+    assert all(sn.lookup(n).kind == "voltage" for n in SENSOR_NAMES)
+    assert all(sn.is_known(n) for n in PLANT_INPUTS + PLANT_OUTPUTS)
+    assert _OUTPUT_UNITS["tip_displacement"] == "m" and "tip" not in PLANT_OUTPUTS
+    assert Estimator.units == {n: sn.unit(n) for n in Estimator.names}
+    names, meta = signal_schema(("pot", "acc", "gauge"), {"pot": "V"})
+    assert len(set(names)) == len(names)
+    assert all(meta[n]["unit"] == sn.unit(n) for n in names)

@@ -2,9 +2,13 @@
 
 A controller is a discrete-time object with a sample period ``dt`` (s) and a computation
 delay ``delay`` (s, applied by whoever runs it).  Every sample it receives the measured
-signals (sensor voltages ``pot``, ``acc``, ``gauge`` in V, and optionally physical signals
-such as ``q_r1``, ``qd_r1``, ``strain`` when a simulation provides them) and returns the
-commands (``Va`` in V for a velocity-servoed joint, or ``torque`` in N m).  It keeps its
+signals (sensor voltages ``pot``, ``acc``, ``gauge`` in V, and physical signals: in a
+simulation the true ``q_r1``, ``q_f1``, ``qd_r1``, ...; in the real-time loop the estimates
+``q_r1``, ``qd_r1``, ``strain``, ``tip_displacement``) and returns the commands (``Va`` in V
+for a velocity-servoed joint, ``torque`` / ``torque_1``.. in N m, or ``qd_r1``.. /
+``qdd_r1``.. for an ideal joint loop).  Every name is registered in :mod:`fsms.names` with
+its unit; the measurements arrive as a :class:`fsms.names.Signals`, which still answers a
+deprecated key (``dq_r1``, ``q_f``) with a DeprecationWarning.  It keeps its
 own state; ``reset()`` returns it to the initial state.  It must never return NaN: a
 controller that cannot compute a command returns zeros and says why in ``status``.
 """

@@ -25,6 +25,7 @@ from ..params import Sensors
 __all__ = ["SENSOR_NAMES", "SEN_SIZE", "acc_chain_derivative", "acc_filter", "acc_voltage",
            "gauge_strain", "gauge_voltage", "pot_angle", "pot_voltage", "sensor_vector"]
 
+#: the sensor voltages' signal names (registered in :mod:`fsms.names`, unit V)
 SENSOR_NAMES = ("pot", "acc", "gauge")
 
 # layout of the sensor vector (offsets from its start); the accelerometer chain has one or

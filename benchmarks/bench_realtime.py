@@ -15,7 +15,7 @@ Everything runs on the virtual rig (preset ``unitau``) on this machine, in one g
 2. Closed-loop decay (paper Figs. 8-9).  Impulse-decay runs with the controller off, with
    the placeholder ``strain`` law (G = 0.3) and with ``fsms.control``'s coupling-momentum
    law (g = 1.0 1/s).  zeta of the 2 Hz mode from the real-time log (quick log-decrement
-   of q_f, and ``fsms.identify.damping_from_decay`` NLS) against (a) the linear prediction
+   of tip_displacement, and ``fsms.identify.damping_from_decay`` NLS) against (a) the linear prediction
    (python-control: the ZOH-sampled loop around ``fsms.linear.plant``; strain law only)
    and (b) the same controller object run offline against the same ``VirtualPlant`` with
    ideal timing (no real time, no processes).
@@ -206,7 +206,7 @@ def offline_zeta(ctrl, rate: float, duration: float, t_tap: float, impulse: floa
         plant.advance(delay, u)
         plant.advance(T - delay, cmd)
         u = cmd
-        qf[k] = e["q_f"]
+        qf[k] = e["tip_displacement"]
     t = np.arange(n) * T
     f, z, _ = decay_damping(t, qf, t_tap, rate)
     return f, z, qf[t > t_tap]
@@ -228,10 +228,10 @@ def decay_runs(rate: float, tmp: Path, duration: float = 16.0) -> list[dict]:
         res = run(rig=RIG, controller=ctrl, rate_hz=rate, duration=duration, log=path,
                   experiment=DecayTest(impulse=0.15, t_tap=1.0))
         log = read_log(path)
-        f_rt, z_rt, _ = decay_damping(log.t, log["q_f"], 1.0, rate)
+        f_rt, z_rt, _ = decay_damping(log.t, log["tip_displacement"], 1.0, rate)
         sel = log.t > 1.0
         try:
-            fit = damping_from_decay(np.asarray(log["q_f"])[sel], rate, method="nls")
+            fit = damping_from_decay(np.asarray(log["tip_displacement"])[sel], rate, method="nls")
             z_nls = float(fit.modes[0].zeta)
         except Exception as exc:  # noqa: BLE001 - report, do not stop the benchmark
             z_nls = f"failed: {exc}"
@@ -384,8 +384,8 @@ def report(data: dict) -> str:
           "L ms costs about L/T overruns); *stale* counts virtual-rig samples served "
           "extrapolated because the plant process was late.", "",
           "### 2. Closed-loop decay of the 2 Hz mode (Figs. 8-9), 1 kHz", "",
-          "zeta of q_f after the tap, by `fsms.identify.damping_from_decay` (NLS, what "
-          "`fsms damping LOG --signal q_f` computes) and by a quick log-decrement, for the "
+          "zeta of tip_displacement after the tap, by `fsms.identify.damping_from_decay` (NLS, what "
+          "`fsms damping LOG --signal tip_displacement` computes) and by a quick log-decrement, for the "
           "real-time run and for the same controller offline (the loop's timing, in "
           "process); *fsms control* is `fsms control --law coupling --gain 1` (its open-loop "
           "run for *off*; an ideal 5 mN s tap: linear regime, as the loop's 0.15 N s "

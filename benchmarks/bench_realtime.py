@@ -15,7 +15,8 @@ Everything runs on the virtual rig (preset ``unitau``) on this machine, in one g
 2. Closed-loop decay (paper Figs. 8-9).  Impulse-decay runs with the controller off, with
    the placeholder ``strain`` law (G = 0.3) and with ``fsms.control``'s coupling-momentum
    law (g = 1.0 1/s).  zeta of the 2 Hz mode from the real-time log (quick log-decrement
-   of tip_displacement, and ``fsms.identify.damping_from_decay`` NLS) against (a) the linear prediction
+   of tip_displacement, and ``fsms.identify.damping_from_decay`` NLS) against (a) the linear
+   prediction
    (python-control: the ZOH-sampled loop around ``fsms.linear.plant``; strain law only)
    and (b) the same controller object run offline against the same ``VirtualPlant`` with
    ideal timing (no real time, no processes).
@@ -384,8 +385,9 @@ def report(data: dict) -> str:
           "L ms costs about L/T overruns); *stale* counts virtual-rig samples served "
           "extrapolated because the plant process was late.", "",
           "### 2. Closed-loop decay of the 2 Hz mode (Figs. 8-9), 1 kHz", "",
-          "zeta of tip_displacement after the tap, by `fsms.identify.damping_from_decay` (NLS, what "
-          "`fsms damping LOG --signal tip_displacement` computes) and by a quick log-decrement, for the "
+          "zeta of tip_displacement after the tap, by `fsms.identify.damping_from_decay` "
+          "(NLS, what `fsms damping LOG --signal tip_displacement` computes) and by a quick "
+          "log-decrement, for the "
           "real-time run and for the same controller offline (the loop's timing, in "
           "process); *fsms control* is `fsms control --law coupling --gain 1` (its open-loop "
           "run for *off*; an ideal 5 mN s tap: linear regime, as the loop's 0.15 N s "

@@ -49,8 +49,8 @@ FACTORS = {"beam.EI": 1.1, "beam.damping_ratio": 1.3, "servo.tach_gain": 0.85,
            "sensors.gauge_gain": 0.95, "micro.links[0].mass": 1.1,
            "servo.velocity_gain": 0.85}
 SNR_DB = 20.0
-FIT = {"fmin": 0.3, "fmax": 40.0, "sampling": "zoh"}
-TF_FIT = {"n_poles": 4, "n_zeros": 4, "fmin": 0.3, "fmax": 40.0, "discrete": True}
+FIT = {"fmin_hz": 0.3, "fmax_hz": 40.0, "sampling": "zoh"}
+TF_FIT = {"n_poles": 4, "n_zeros": 4, "fmin_hz": 0.3, "fmax_hz": 40.0, "discrete": True}
 
 
 def nominal():

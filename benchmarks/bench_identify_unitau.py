@@ -51,7 +51,7 @@ from fsms.identify import estimate_frf, fit_tf  # noqa: E402
 BLOCK = 50  # seeds per block in the coverage breakdown
 NAMES = ["f1 [Hz]", "zeta1", "f2 [Hz]", "zeta2"]
 F_LO, F_HI, VA_RMS = 0.3, 60.0, 0.1
-FIT = {"n_poles": 4, "n_zeros": 8, "fmin": 0.3, "fmax": 40.0, "discrete": True}
+FIT = {"n_poles": 4, "n_zeros": 8, "fmin_hz": 0.3, "fmax_hz": 40.0, "discrete": True}
 LPM = {"lpm_order": 4, "lpm_half_width": 6}
 
 _PLANT = {}
@@ -138,8 +138,8 @@ def noisy_frf(seed: int, va, y, fs: float, seg: float | None = None, *,
     y = y + rng.standard_normal(y.size) * np.std(y) / 10  # 20 dB SNR
     if estimator == "lpm":
         # the LPM windows reach 6 lines past the fitted band: estimate a little wider
-        return estimate_frf(va, y, fs, estimator="LPM", fmin=0.8 * fit_kw["fmin"],
-                            fmax=fit_kw["fmax"] + 1.0, **LPM)
+        return estimate_frf(va, y, fs, estimator="LPM", fmin_hz=0.8 * fit_kw["fmin_hz"],
+                            fmax_hz=fit_kw["fmax_hz"] + 1.0, **LPM)
     return estimate_frf(va, y, fs, nperseg=int((seg or 15.0) * fs))
 
 
@@ -195,7 +195,7 @@ def main(argv=None) -> int:
     ap.add_argument("--seg", type=float, default=15.0, help="Welch segment length, s")
     ap.add_argument("--poles", type=int, default=FIT["n_poles"])
     ap.add_argument("--zeros", type=int, default=FIT["n_zeros"])
-    ap.add_argument("--fmax", type=float, default=FIT["fmax"])
+    ap.add_argument("--fmax", type=float, default=FIT["fmax_hz"])
     ap.add_argument("--plant", choices=("virtual", "linear"), default="virtual")
     ap.add_argument("--jobs", type=int, default=2)
     ap.add_argument("--cache", default="", help="directory for simulated records (npz)")
@@ -205,7 +205,7 @@ def main(argv=None) -> int:
                     help="marker name of the section written in --out")
     a = ap.parse_args(argv)
     cache = Path(a.cache) if a.cache else None
-    fit = dict(FIT, n_poles=a.poles, n_zeros=a.zeros, fmax=a.fmax)
+    fit = dict(FIT, n_poles=a.poles, n_zeros=a.zeros, fmax_hz=a.fmax)
     seeds = range(a.first_seed, a.first_seed + a.seeds)
     t0 = time.perf_counter()
     tv, E, S, C, walls, cached = study(seeds, a.fs, a.T, a.seg, a.jobs, cache, a.plant,
@@ -217,7 +217,7 @@ def main(argv=None) -> int:
     opts = (f" --estimator {a.estimator}" + (f" --seg {a.seg:g}" if a.estimator == "welch"
                                               else "")
             + (f" --poles {a.poles} --zeros {a.zeros}" if (a.poles, a.zeros) != (4, 8) else "")
-            + (f" --fmax {a.fmax:g}" if a.fmax != FIT["fmax"] else "")
+            + (f" --fmax {a.fmax:g}" if a.fmax != FIT["fmax_hz"] else "")
             + (f" --plant {a.plant}" if a.plant != "virtual" else "")
             + (f" --first-seed {a.first_seed}" if a.first_seed else "")
             + (f" --section {a.section}" if a.section != "bench_identify_unitau" else ""))
@@ -237,7 +237,7 @@ def main(argv=None) -> int:
              + (f" ({seeds.start}-{seeds.stop - 1})" if a.first_seed else ""), "",
              f"`{cmd}` — {plant}, random V_a {F_LO:g}-{F_HI:g} Hz at {VA_RMS:g} V rms, "
              f"fs = {a.fs:g} Hz, T = {a.T:g} s per seed (seeds {seeds.start}-"
-             f"{seeds.stop - 1}), {frf}; {model} on {fit['fmin']:g}-{fit['fmax']:g} Hz; "
+             f"{seeds.stop - 1}), {frf}; {model} on {fit['fmin_hz']:g}-{fit['fmax_hz']:g} Hz; "
              f"90 % intervals. Truth (poles of the Va->gauge TF): f = {tv[0]:.4f} / "
              f"{tv[2]:.4f} Hz, zeta = {tv[1]:.4f} / {tv[3]:.4f}. Relative numbers are "
              "(estimate - truth) / truth; z = (estimate - truth) / predicted sd.", "",

@@ -123,7 +123,7 @@ def test_same_names_in_csv_hdf5_log_and_controller(tmp_path, sim_run):
     with h5py.File(res.to_hdf5(tmp_path / "sim.h5"), "r") as f:
         h5_cols = list(f["samples"])
         h5_units = {k: f["samples"][k].attrs["unit"] for k in h5_cols}
-    assert sorted(csv_cols) == sorted(h5_cols) == sorted(res.columns())
+    assert csv_cols == h5_cols == list(res.columns())  # same names, same order
 
     rt = run(rig="unitau", controller=_Demand(1e-3), rate_hz=1000.0,
              log=tmp_path / "rt.h5", duration=0.2)

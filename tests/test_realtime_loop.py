@@ -93,7 +93,8 @@ def test_decay_run_log_format_timing_and_damping(tmp_path):
     assert np.allclose(log["Va"][ramping], log["Va"][i0] * (1 - (tr - tr[0]) / 0.2),
                        atol=1e-3)
     assert tr[-1] - tr[0] == pytest.approx(0.2, abs=2e-3)
-    # closed-loop damping of the 2 Hz mode vs linear theory (quick log-decrement of the tip displacement)
+    # closed-loop damping of the 2 Hz mode vs linear theory (quick log-decrement of the tip
+    # displacement)
     f, zeta, peaks = decay_damping(log.t, log["tip_displacement"], 0.3, RATE)
     assert f == pytest.approx(2.08, rel=0.02)
     assert zeta == pytest.approx(linear_zeta(0.3), rel=0.15), (zeta, linear_zeta(0.3))

@@ -122,7 +122,8 @@ def test_cli_tf_spin(capsys):
                          "--spin", "5", "--json")
     assert code == 0, err
     data = json.loads(out)
-    f = [md["f_hz"] for md in transfer_function(table1(), "torque", "tip_displacement", spin=5.0).modes()]
+    h = transfer_function(table1(), "torque", "tip_displacement", spin=5.0)
+    f = [md["f_hz"] for md in h.modes()]
     assert np.allclose([md["f_hz"] for md in data["modes"]], f, rtol=1e-12)
 
 

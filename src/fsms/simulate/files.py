@@ -119,7 +119,7 @@ def write_result_hdf5(res, path: str | Path) -> Path:
 
     path = Path(path)
     with h5py.File(path, "w") as f:
-        g = f.create_group("samples")
+        g = f.create_group("samples", track_order=True)  # listed in the CSV's order
         for name, v in result_columns(res).items():
             ds = g.create_dataset(name, data=np.asarray(v, float))
             if sn.is_known(name):

@@ -123,7 +123,7 @@ def identify_cmd(data: Data,
         raise UserError("--n-poles and --n-zeros are required (the model orders)")
     from ..identify import identify_file  # lazy: keeps fsms --help free of SymPy/SciPy
 
-    d = identify_file(data, input, output, n_poles, n_zeros, fs=fs, fmin=fmin, fmax=fmax,
+    d = identify_file(data, input, output, n_poles, n_zeros, fs=fs, fmin_hz=fmin, fmax_hz=fmax,
                       discrete=discrete, nperseg=nperseg, plot=plot,
                       **given(estimator=estimator))
     if as_json:
@@ -181,7 +181,7 @@ def greybox_cmd(data: Data,
     from ..identify.physical import greybox_file  # lazy: keeps fsms --help free of SymPy/SciPy
 
     d = greybox_file(data, params, input, parse_list(output), parse_list(free), fs=fs,
-                     nperseg=nperseg, periodic=periodic, fmin=fmin, fmax=fmax,
+                     nperseg=nperseg, periodic=periodic, fmin_hz=fmin, fmax_hz=fmax,
                      sampling=sampling, out=out)
     if as_json:
         emit_json(d)

@@ -181,7 +181,7 @@ def load_rig(params: str, modes: int | None = None, basis: str | None = None,
     from ..params import load_params  # lazy: keeps fsms --help free of SymPy/SciPy
 
     p = load_params(params)
-    return p.with_model(modes=modes, basis=basis, formulation=formulation)
+    return p.with_model(n_modes=modes, basis=basis, formulation=formulation)
 
 
 def emit_json(data: Any) -> None:

@@ -28,13 +28,14 @@ from dataclasses import dataclass, field
 import numpy as np
 from scipy.optimize import least_squares
 
+from .._deprecation import deprecated_alias, renamed_band
 from ..errors import InputError
 from .data import check_fs
 from .frf import spectra_estimate
 from .modal import Mode
 
-__all__ = ["PAPER_STRUCTURES", "TFFit", "fit_tf", "paper_structure", "simulation_fit",
-           "simulate"]
+__all__ = ["PAPER_STRUCTURES", "TFFit", "fit_tf", "paper_structure", "simulate_tf",
+           "simulation_fit"]
 
 _METHODS = ("ml", "sk", "levy")
 
@@ -119,6 +120,11 @@ class TFFit:
 
         return control.tf(self.num, self.den) if self.dt is None else \
             control.tf(self.num, self.den, self.dt)
+
+    def to_control(self):
+        """python-control ``TransferFunction`` of the fit (the rational part, as
+        :meth:`tf`; ``delay`` is separate)."""
+        return self.tf()
 
     def to_dict(self) -> dict:
         return {"modes": [m.to_dict() for m in self.modes],
@@ -536,12 +542,13 @@ def _ml_start(roots, b, x, Hc, sig, nb, m0, discrete, stable, delay, tau_int, fr
 
 
 def fit_tf(frf, n_poles: int, n_zeros: int, *, output: int | str = 0,
-           fmin: float | None = None, fmax: float | None = None, discrete: bool = False,
+           fmin_hz: float | None = None, fmax_hz: float | None = None, discrete: bool = False,
            dt: float | None = None, delay: bool | float = False, zeros_at_origin: int = 0,
            weighting="auto", stable: bool = True, method: str = "ml",
            sk_iterations: int = 30, sk_tol: float = 1e-9, max_nfev: int | None = None,
            absolute_sigma: bool = False, level: float = 0.90, leakage: bool | str = "auto",
-           sigma_smooth: int = 31, covariance: str = "auto", init: str = "auto") -> TFFit:
+           sigma_smooth: int = 31, covariance: str = "auto", init: str = "auto",
+           **deprecated) -> TFFit:
     """Fit a rational transfer function of given orders to one output of an FRF.
 
     Parameters
@@ -553,7 +560,7 @@ def fit_tf(frf, n_poles: int, n_zeros: int, *, output: int | str = 0,
         degrees of ``A(z)`` and ``B(z)``.
     output : int or str
         Which output of ``frf``.
-    fmin, fmax : float, optional
+    fmin_hz, fmax_hz : float, optional
         Frequency range to fit, Hz.
     discrete : bool
         Fit ``B(z)/A(z)`` with ``z = exp(i w dt)``; ``dt`` defaults to ``1 / frf.fs``.
@@ -604,6 +611,7 @@ def fit_tf(frf, n_poles: int, n_zeros: int, *, output: int | str = 0,
         If the nonlinear least squares stop before converging (``max_nfev``), or SK does
         not settle with ``method='sk'``.
     """
+    fmin_hz, fmax_hz = renamed_band(deprecated, fmin_hz, fmax_hz, "fit_tf")
     n_poles, n_zeros, zeros_at_origin = int(n_poles), int(n_zeros), int(zeros_at_origin)
     if n_poles < 1:
         raise InputError(f"n_poles must be >= 1 (got {n_poles})")
@@ -620,10 +628,10 @@ def fit_tf(frf, n_poles: int, n_zeros: int, *, output: int | str = 0,
         raise InputError(f"init must be 'auto' or 'sk' (got {init!r})")
     i = frf.output_index(output)
     keep = np.ones(frf.f.size, bool)
-    if fmin is not None:
-        keep &= frf.f >= fmin
-    if fmax is not None:
-        keep &= frf.f <= fmax
+    if fmin_hz is not None:
+        keep &= frf.f >= fmin_hz
+    if fmax_hz is not None:
+        keep &= frf.f <= fmax_hz
     keep &= frf.f > 0 if not discrete else frf.f >= 0
     keep &= np.isfinite(frf.H[i])
     nb = n_zeros - zeros_at_origin + 1
@@ -853,8 +861,8 @@ def resolution_warnings(modes, frf, kernel: bool = True) -> tuple[str, ...]:
 # ---------------------------------------------------------------- time-domain check
 
 
-def simulate(fit: TFFit, u, fs: float, *, periodic: bool = False) -> np.ndarray:
-    """Output of the fitted model for input ``u`` sampled at ``fs`` Hz.
+def simulate_tf(fit: TFFit, u, fs: float, *, periodic: bool = False) -> np.ndarray:
+    """Output of the fitted transfer-function model for input ``u`` sampled at ``fs`` Hz.
 
     ``periodic=True`` gives the periodic steady state (each DFT line of ``u`` times the
     model's response at that line); otherwise the response from rest: ``lsim`` with
@@ -889,5 +897,9 @@ def simulation_fit(fit: TFFit, u, y, fs: float, *, periodic: bool = False) -> tu
                                                                                      np.ndarray]:
     """``(fit_percent, y_model)``: ``100 (1 - ||y - y_model|| / ||y - mean(y)||)``."""
     y = np.asarray(y, dtype=float)
-    ym = simulate(fit, u, fs, periodic=periodic)
+    ym = simulate_tf(fit, u, fs, periodic=periodic)
     return float(100 * (1 - np.linalg.norm(y - ym) / np.linalg.norm(y - y.mean()))), ym
+
+
+#: deprecated name of :func:`simulate_tf` (it clashed with :func:`fsms.simulate`)
+simulate = deprecated_alias(simulate_tf, "simulate")

@@ -6,6 +6,8 @@ from __future__ import annotations
 import numpy as np
 
 from ..model.compile import NumericModel
+from ..names import rate_name
+from ..names import unit as signal_unit
 from ..rig.sensors import acc_filter
 from ..rig.servo import joint_additions, servo_linear
 from .linearization import linearize, spin_base
@@ -13,10 +15,10 @@ from .linearization import linearize, spin_base
 __all__ = ["PLANT_INPUTS", "PLANT_OUTPUTS", "output_rows", "plant"]
 
 PLANT_INPUTS = ("Va", "torque", "base_radial", "base_slew")
-PLANT_OUTPUTS = ("pot", "acc", "gauge", "strain", "tip", "tip_acceleration", "q_r1", "torque")
-_INPUT_UNITS = {"Va": "V", "torque": "N m", "base_radial": "m/s^2", "base_slew": "rad/s^2"}
-_OUTPUT_UNITS = {"pot": "V", "acc": "V", "gauge": "V", "strain": "-", "tip": "m",
-                 "tip_acceleration": "m/s^2", "q_r1": "rad", "torque": "N m"}
+PLANT_OUTPUTS = ("pot", "acc", "gauge", "strain", "tip_displacement", "tip_acceleration", "q_r1",
+                 "torque")  # names and units: fsms.names
+_INPUT_UNITS = {name: signal_unit(name) for name in PLANT_INPUTS}
+_OUTPUT_UNITS = {name: signal_unit(name) for name in PLANT_OUTPUTS}
 
 
 def output_rows(model: NumericModel, q0: np.ndarray, names: tuple[str, ...], base=None):
@@ -35,7 +37,7 @@ def plant(model: NumericModel, q0=None, *, spin: float = 0.0):
     Returns a python-control ``StateSpace`` with inputs ``Va`` (servo reference, V; only if
     the rig has a ``[servo]``), ``torque`` (external torque on joint 1, N m), ``base_radial``
     (macro radial acceleration, m/s^2) and ``base_slew`` (slew acceleration, rad/s^2), and
-    outputs ``pot``, ``acc``, ``gauge`` (sensor voltages, V), ``strain``, ``tip`` (m),
+    outputs ``pot``, ``acc``, ``gauge`` (sensor voltages, V), ``strain``, ``tip_displacement`` (m),
     ``tip_acceleration`` (m/s^2), ``q_r1`` (rad) and ``torque`` (servo torque on joint 1).
     Sensor transport delay is not included (see :func:`fsms.lti.transfer.transfer_function`).
     """
@@ -118,7 +120,7 @@ def plant(model: NumericModel, q0=None, *, spin: float = 0.0):
                    c_tip, c_acc, c_q1, tau_x])
     Dm = np.vstack([np.zeros(4), d_accv, sensors.gauge_gain * d_strain, d_strain, d_tip,
                     d_acc, np.zeros(4), d_tau])
-    states = ([f"{d}" for d in model.dofs] + [f"d{d}" for d in model.dofs]
+    states = (list(model.dofs) + [rate_name(d) for d in model.dofs]
               + list(sl.names if sl else ()) + [f"acc_filter{k + 1}" for k in range(na)])
     del nl
     return control.ss(A, Bm, C, Dm, inputs=list(PLANT_INPUTS), outputs=list(PLANT_OUTPUTS),

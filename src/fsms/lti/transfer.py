@@ -10,6 +10,7 @@ from scipy.linalg import eig, eigvals, matrix_balance
 
 from ..errors import InputError
 from ..model.compile import NumericModel
+from ..names import canonical
 from .statespace import PLANT_INPUTS, PLANT_OUTPUTS, plant
 
 __all__ = ["ZPK", "transfer_function"]
@@ -38,6 +39,13 @@ class ZPK:
         for p in sorted((p for p in self.poles if p.imag > 0), key=abs):
             out.append({"f_hz": float(abs(p) / (2 * np.pi)), "zeta": float(-p.real / abs(p))})
         return out
+
+    def to_dict(self) -> dict:
+        """Plain data; complex zeros and poles as [re, im] pairs (rad/s)."""
+        return {"input": self.input, "output": self.output, "gain": float(self.gain),
+                "zeros": [[z.real, z.imag] for z in np.asarray(self.zeros, complex)],
+                "poles": [[p.real, p.imag] for p in np.asarray(self.poles, complex)],
+                "delay": self.delay, "modes": self.modes()}
 
     def to_control(self, pade_order: int = 3):
         """python-control ``TransferFunction`` (the delay as a Pade approximation)."""
@@ -76,6 +84,7 @@ def transfer_function(model: NumericModel, input: str, output: str, q0=None, *,
     """
     if input not in PLANT_INPUTS:
         raise InputError(f"unknown input {input!r}; expected one of {', '.join(PLANT_INPUTS)}")
+    output = canonical(output)  # "tip" was renamed "tip_displacement"
     if output not in PLANT_OUTPUTS:
         raise InputError(f"unknown output {output!r}; expected one of "
                          f"{', '.join(PLANT_OUTPUTS)}")

@@ -15,8 +15,8 @@ command, whether the controller's command is applied, and when to tap the beam:
 ``decay`` (:class:`DecayTest`)
     impulse-decay test (Figs. 8-9): the rig at rest, one tap of ``impulse`` N s on the
     beam tip at ``t_tap`` s, then the free (``--law off``) or controlled decay.  The log
-    feeds ``fsms damping LOG --signal q_f`` directly.  :func:`fsms.realtime.procedures.fig89`
-    runs it twice, controller off and on.
+    feeds ``fsms damping LOG --signal tip_displacement`` directly.
+    :func:`fsms.realtime.procedures.fig89` runs it twice, controller off and on.
 """
 
 from __future__ import annotations
@@ -140,7 +140,7 @@ class DecayTest(Experiment):
 
     def analyse(self, log):
         try:
-            f, z, n = decay_damping(log.t, log["q_f"], self.t_tap, log.fs)
+            f, z, n = decay_damping(log.t, log["tip_displacement"], self.t_tap, log.fs)
         except ValueError as exc:  # e.g. a run too short to see the decay
             return {"not_analysed": str(exc)}
         return {"f_hz": f, "zeta": z, "peaks": n}

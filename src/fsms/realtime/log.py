@@ -9,17 +9,24 @@ alive and finishes the file properly.
 
 File layout (``format = "fsms-rt-run"``)::
 
-    /samples/<signal>   1-D float64, one value per loop cycle, attrs unit, description
+    /samples/<signal>   1-D float64, one value per loop cycle, attrs unit, description;
+                        the names and units are :mod:`fsms.names`' (the same as in a
+                        simulation result): :func:`signal_schema` lists them
                         (t in s is the nominal sample time k/fs; t_read the measured one)
     /config             JSON text: the run's full configuration (rig, DAQ, controller,
                         safety, experiment, loop, real-time settings)
-    root attributes     format, version, fs, rate_hz, started, status (running | done),
+    root attributes     format, version, fs (Hz; ``rate_hz`` kept as a copy for readers of
+                        version 1), started, status (running | done),
                         n_samples (valid samples at the last flush), stop_reason,
                         summary (JSON: timing statistics), events (JSON list)
 
 Every 1-D dataset under ``/samples`` has ``n_samples`` valid entries; a file whose writer
 was killed between a resize and the next flush may hold a few more in some datasets —
 :func:`read_log` (and :func:`repair_log`) cut them to the common length.
+
+Version 1 logs named the strain-gauge estimate of the tip displacement ``q_f`` (the name
+of a modal coordinate); version 2 calls it ``tip_displacement``.  :func:`read_log` reads
+both under the new name, and ``log['q_f']`` still works with a DeprecationWarning.
 """
 
 from __future__ import annotations
@@ -36,13 +43,55 @@ from typing import Any
 
 import numpy as np
 
+from .. import names as sn
 from ..errors import InputError
 
-__all__ = ["FORMAT", "LogData", "SampleRing", "check_log_path", "read_log", "repair_log",
-           "timing_summary"]
+__all__ = ["ESTIMATES", "FORMAT", "LogData", "SampleRing", "check_log_path", "read_log",
+           "repair_log", "signal_schema", "timing_summary"]
 
 FORMAT = "fsms-rt-run"
-VERSION = 1
+VERSION = 2
+
+# ---------------------------------------------------------------- schema
+
+#: bookkeeping written before the inputs, and the loop's estimates and commands after them
+TIMING = ("t", "t_read", "period", "lateness", "compute", "overrun", "missed", "state")
+ESTIMATES = ("q_r1", "qd_r1", "strain", "tip_displacement")
+COMMANDS = ("u_ctrl", "excitation", "Va", "controller_on", "tap")
+
+# what a run log's signal is when it differs from the registry's general description
+_LOG_DESCRIPTIONS = {
+    "t": "nominal sample time k/fs",
+    "pot": "potentiometer (ADC)", "acc": "accelerometer chain (ADC)",
+    "gauge": "strain-gauge bridge (ADC)",
+    "q_r1": "joint angle estimate", "qd_r1": "joint rate estimate",
+    "strain": "strain at the gauge",
+    "tip_displacement": "tip displacement estimated from the gauge (the first locked "
+                        "mode's tip displacement per strain)",
+    "Va": "command written to the DAC (servo reference)",
+}
+
+
+def signal_schema(inputs: Sequence[str], units: Mapping[str, str] | None = None
+                  ) -> tuple[tuple[str, ...], dict[str, dict[str, str]]]:
+    """The columns of a run log and each one's unit and description.
+
+    ``inputs`` are the DAQ's input channels (``units`` their units when the DAQ says);
+    every other column is a registered signal.  Returns ``(names, {name: {unit,
+    description}})`` in column order.
+    """
+    units = dict(units or {})
+    names = TIMING + tuple(inputs) + ESTIMATES + COMMANDS
+    out = {}
+    for n in names:
+        if sn.is_known(n):
+            unit, desc = sn.unit(n), _LOG_DESCRIPTIONS.get(n, sn.describe(n))
+        else:  # a DAQ channel the registry does not know (its own name and unit)
+            unit, desc = "", "input"
+        if n in inputs and units.get(n):
+            unit = units[n]
+        out[n] = {"unit": unit, "description": desc}
+    return names, out
 
 
 # ---------------------------------------------------------------- shared-memory ring
@@ -131,16 +180,16 @@ def _attach_ring(names, capacity, shm_name):
 
 
 def timing_summary(period: np.ndarray, compute: np.ndarray, lateness: np.ndarray,
-                   overrun: np.ndarray, rate_hz: float, missed=None) -> dict[str, Any]:
+                   overrun: np.ndarray, fs: float, missed=None) -> dict[str, Any]:
     """Per-run timing statistics (µs) from the per-cycle records.
 
-    Period jitter is ``|period - 1/rate|`` over every cycle after the first; lateness is
-    how long after its deadline a cycle started; an overrun is a cycle that finished after
-    the next deadline; ``missed`` counts the deadlines skipped after long stalls.
-    ``deadlines_missed`` = overruns + missed is what ``fsms rt run --json`` reports as
-    ``overruns``.
+    Period jitter is ``|period - 1/fs|`` (``fs`` the loop rate, Hz) over every cycle after
+    the first; lateness is how long after its deadline a cycle started; an overrun is a
+    cycle that finished after the next deadline; ``missed`` counts the deadlines skipped
+    after long stalls.  ``deadlines_missed`` = overruns + missed is what ``fsms rt run
+    --json`` reports as ``overruns``.
     """
-    T = 1.0 / rate_hz
+    T = 1.0 / fs
     per = np.asarray(period, float)[1:]
     per = per[np.isfinite(per)]
     jit = np.abs(per - T) * 1e6
@@ -154,7 +203,7 @@ def timing_summary(period: np.ndarray, compute: np.ndarray, lateness: np.ndarray
     ov = int(np.nansum(np.asarray(overrun, float)))
     ms = int(np.nansum(np.asarray(missed, float))) if missed is not None else 0
     return {
-        "cycles": n, "rate_hz": float(rate_hz), "period_us": T * 1e6,
+        "cycles": n, "rate_hz": float(fs), "period_us": T * 1e6,
         "overruns": ov, "missed_periods": ms, "deadlines_missed": ov + ms,
         "overrun_fraction": (ov + ms) / (n + ms) if n else 0.0,
         "jitter_p50_us": pct(jit, 50), "jitter_p99_us": pct(jit, 99),
@@ -223,7 +272,7 @@ class _Writer:
     """Streaming HDF5 writer used inside the logger process."""
 
     def __init__(self, path: Path, names: Sequence[str], meta: Mapping[str, Mapping],
-                 rate_hz: float, config: Mapping[str, Any], chunk: int):
+                 fs: float, config: Mapping[str, Any], chunk: int):
         import h5py
 
         self.path = path
@@ -231,8 +280,8 @@ class _Writer:
         fh = self.fh
         fh.attrs["format"] = FORMAT
         fh.attrs["version"] = VERSION
-        fh.attrs["fs"] = float(rate_hz)
-        fh.attrs["rate_hz"] = float(rate_hz)
+        fh.attrs["fs"] = float(fs)
+        fh.attrs["rate_hz"] = float(fs)  # version-1 name of fs, for old readers
         fh.attrs["started"] = time.strftime("%Y-%m-%dT%H:%M:%S%z")
         fh.attrs["status"] = "running"
         fh.attrs["n_samples"] = 0
@@ -282,7 +331,7 @@ class _Writer:
         fh.close()
 
 
-def logger_main(path: str, ring: SampleRing, meta: Mapping[str, Mapping], rate_hz: float,
+def logger_main(path: str, ring: SampleRing, meta: Mapping[str, Mapping], fs: float,
                 config: Mapping[str, Any], conn, flush_interval: float = 0.05,
                 parent_pid: int | None = None, cpus=None) -> None:
     """Main of the logger process: drain ``ring`` into ``path`` until told to finish.
@@ -303,8 +352,8 @@ def logger_main(path: str, ring: SampleRing, meta: Mapping[str, Mapping], rate_h
         except OSError:
             pass
     names = ring.names
-    w = _Writer(Path(path), names, meta, rate_hz, config,
-                chunk=max(256, min(65536, int(rate_hz))))
+    w = _Writer(Path(path), names, meta, fs, config,
+                chunk=max(256, min(65536, int(fs))))
     cols = {n: i for i, n in enumerate(names)}
     keep = {k: [] for k in ("period", "compute", "lateness", "overrun", "missed", "stale")
             if k in cols}
@@ -344,7 +393,7 @@ def logger_main(path: str, ring: SampleRing, meta: Mapping[str, Mapping], rate_h
         summary = timing_summary(arrays.get("period", np.zeros(0)),
                                  arrays.get("compute", np.zeros(0)),
                                  arrays.get("lateness", np.zeros(0)),
-                                 arrays.get("overrun", np.zeros(0)), rate_hz,
+                                 arrays.get("overrun", np.zeros(0)), fs,
                                  arrays.get("missed"))
         summary["samples"] = w.n
         summary["lost_samples"] = lost
@@ -411,10 +460,19 @@ class LogData:
         return float(t[-1] - t[0] + 1.0 / self.fs) if t.size else 0.0
 
     def __getitem__(self, name: str) -> np.ndarray:
+        name = sn.canonical(name)  # q_f (version 1) -> tip_displacement
         if name not in self.samples:
             raise KeyError(f"signal '{name}' not in {self.path.name}; available: "
                            f"{', '.join(self.samples)}")
         return self.samples[name]
+
+    def to_dict(self) -> dict[str, Any]:
+        """Plain data (JSON-ready): the samples as lists, units, attributes, config."""
+        return {"path": str(self.path), "fs": self.fs,
+                "samples": {k: v.tolist() for k, v in self.samples.items()},
+                "units": dict(self.units), "attrs": json.loads(_json(dict(self.attrs))),
+                "config": json.loads(_json(dict(self.config))),
+                "events": [dict(e) for e in self.events], "summary": dict(self.summary)}
 
 
 def _attr(v: Any) -> Any:
@@ -443,11 +501,13 @@ def read_log(path: str | os.PathLike) -> LogData:
             if attrs.get("status") == "done":
                 n = min(n, n_ok)
             samples, units = {}, {}
+            old = int(attrs.get("version", 1)) < 2
             for k in g:
                 a = np.array(g[k][:n], dtype=float)
                 a.setflags(write=False)
-                samples[k] = a
-                units[k] = _attr(g[k].attrs.get("unit", ""))
+                name = sn.canonical(k, warn=False) if old else k  # version-1 names
+                samples[name] = a
+                units[name] = _attr(g[k].attrs.get("unit", ""))
             config = json.loads(_attr(fh["config"][()])) if "config" in fh else {}
     except OSError as exc:
         raise InputError(f"{p.name}: cannot read the run log ({' '.join(str(exc).split())})") \

@@ -17,7 +17,8 @@ def fig89(log_off, log_on, *, gain: float = 0.3, law: str = "strain", duration: 
     """The paper's Figs. 8-9 on a rig: two impulse-decay runs, controller off then on.
 
     Returns both run results and the damping ratios ``zeta_off``/``zeta_on`` (quick
-    log-decrement estimate of ``q_f``; ``fsms damping LOG --signal q_f`` for the full one).
+    log-decrement estimate of ``tip_displacement``; ``fsms damping LOG --signal
+    tip_displacement`` for the full one).
     """
     out = {}
     for key, path, ctl_law in (("off", log_off, "off"), ("on", log_on, law)):

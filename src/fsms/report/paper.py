@@ -207,7 +207,7 @@ def section_convergence(out: Path, ns: tuple[int, ...] = CONVERGENCE_NS) -> Sect
         for basis in BASES:
             errs = []
             for n in ns:
-                f = modes(build_model(rig.with_model(modes=n, basis=basis)), [q0],
+                f = modes(build_model(rig.with_model(n_modes=n, basis=basis)), [q0],
                           joints).frequencies_hz
                 errs.append([float((f[k] - ex[k]) / ex[k]) if len(f) > k else None
                              for k in range(2)])
@@ -250,7 +250,7 @@ def section_transfer(out: Path) -> Section:
     freqs: dict[str, dict[str, list[float]]] = {}
     damp: dict[str, dict[str, list[float]]] = {}
     for preset, n in (("paper-eq17", None), ("paper", None), ("table1", 8), ("unitau", None)):
-        m = build_model(load_params(preset).with_model(modes=n))
+        m = build_model(load_params(preset).with_model(n_modes=n))
         freqs[preset], damp[preset] = {}, {}
         for joints in ("locked", "free"):
             md = modes(m, None, joints)
@@ -417,8 +417,8 @@ def section_identification(out: Path, duration: float = IDENT_DURATION,
             npol, nzer = IDENT_ORDERS[s]
             with warnings.catch_warnings():
                 warnings.simplefilter("ignore", RuntimeWarning)
-                d = identify_file(data, "Va", s, npol, nzer, fmin=IDENT_BAND_HZ[0],
-                                  fmax=IDENT_BAND_HZ[1], plot=png)
+                d = identify_file(data, "Va", s, npol, nzer, fmin_hz=IDENT_BAND_HZ[0],
+                                  fmax_hz=IDENT_BAND_HZ[1], plot=png)
             identified[s] = d["modes"]
             fit_percent[s] = d["fit_percent"]
             fit_warnings[s] = d["warnings"]

@@ -35,9 +35,9 @@ from typing import Any
 
 import numpy as np
 
+from .._deprecation import warn_renamed
 from .._version import __version__
 from ..errors import InputError
-from ..io import read_signal_csv
 from ..jit import backend as jit
 from ..jit.integrate import dense_root
 from ..lti.linearization import check_q0 as _q0  # one place validates a configuration
@@ -45,13 +45,23 @@ from ..lti.linearization import modes as linear_modes
 from ..model.compile import NumericModel
 from ..params import to_dict
 from . import _backend as be
-from .joints import JOINT_MODES, normalize_joints
+from .files import read_signal_csv
+from .joints import JOINT_CONDITIONS, normalize_joints
 from .result import SimulationResult
 from .scenarios import BaseMotion, modal_damping
 from .signals import Signal, constant
 
-__all__ = ["JOINT_MODES", "METHODS", "AccelerationLaw", "MotionFunction", "rhs_function",
+__all__ = ["JOINT_CONDITIONS", "METHODS", "AccelerationLaw", "MotionFunction", "rhs_function",
            "simulate"]
+
+
+
+def __getattr__(name: str):
+    if name == "JOINT_MODES":  # deprecated name of JOINT_CONDITIONS
+        warn_renamed("fsms.simulate.JOINT_MODES", "fsms.simulate.JOINT_CONDITIONS")
+        return JOINT_CONDITIONS
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+
 
 METHODS = ("adaptive", "dop853", "rk45", "rk4", "stiff", "radau", "bdf", "lsoda")
 _IMPLICIT = {"radau": "Radau", "bdf": "BDF", "lsoda": "LSODA"}
@@ -197,8 +207,8 @@ def _inputs(model: NumericModel, joints, torque, prescribed, base) -> _Inputs:
         modes = normalize_joints(model, joints)
     for j, m in enumerate(modes):
         if given_t[j] and torque_fn is None and m != "torque":
-            raise InputError(f"joint {j + 1} is {m!r}; a torque input needs the joint mode "
-                             "'torque'")
+            raise InputError(f"joint {j + 1} is {m!r}; a torque input needs the joint "
+                             "condition 'torque'")
         if m == "prescribed" and not given_p[j]:
             raise InputError(f"joint {j + 1} is 'prescribed' but no motion is given "
                              "(prescribed=...)")

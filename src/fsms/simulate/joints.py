@@ -1,6 +1,7 @@
-"""What each micro joint does in a simulation: one mode name per joint, validated.
+"""What each micro joint does in a simulation: one *condition* per joint, validated.
 
-A leaf of :mod:`fsms.simulate`: the engine and the scenarios both read it.
+A leaf of :mod:`fsms.simulate`: the engine and the scenarios both read it. ("Mode" is a beam
+mode; a joint has a condition: free, locked, torque-driven or prescribed.)
 """
 
 from __future__ import annotations
@@ -8,22 +9,23 @@ from __future__ import annotations
 from ..errors import InputError
 from ..model.compile import NumericModel
 
-__all__ = ["JOINT_MODES", "normalize_joints"]
+__all__ = ["JOINT_CONDITIONS", "normalize_joints"]
 
-JOINT_MODES = ("free", "locked", "torque", "prescribed")
+#: what a micro joint does during a simulation
+JOINT_CONDITIONS = ("free", "locked", "torque", "prescribed")
 
 
 def normalize_joints(model: NumericModel, joints) -> list[str]:
-    """One mode name per micro joint, validated."""
+    """One joint condition per micro joint, validated."""
     nl = model.n_links
     if joints is None:
         joints = "free"
     items = [joints] * nl if isinstance(joints, str) else list(joints)
     if len(items) != nl:
-        raise InputError(f"joints has the wrong length; expected {nl} modes (one per joint), "
-                         f"got {len(items)}")
-    for j, mode in enumerate(items):
-        if mode not in JOINT_MODES:
-            raise InputError(f"unknown joint mode {mode!r} for joint {j + 1}; expected "
-                             f"{', '.join(JOINT_MODES)}")
+        raise InputError(f"joints has the wrong length; expected {nl} conditions (one per "
+                         f"joint), got {len(items)}")
+    for j, condition in enumerate(items):
+        if condition not in JOINT_CONDITIONS:
+            raise InputError(f"unknown joint condition {condition!r} for joint {j + 1}; "
+                             f"expected {', '.join(JOINT_CONDITIONS)}")
     return list(items)

@@ -28,7 +28,7 @@ def simulate_servo(model: NumericModel, duration: float, va: Signal | float | No
                    substep_hz: float = 10000.0, label: str = "") -> SimulationResult:
     """Simulate the servo-driven rig for ``duration`` s; ``va`` is the servo reference (V)."""
     if model.params.servo is None:
-        raise InputError("joint mode 'servo' needs a [servo] section in the rig file")
+        raise InputError("joint condition 'servo' needs a [servo] section in the rig file")
     if not (duration > 0 and np.isfinite(duration)):
         raise InputError(f"duration must be > 0 s (got {duration})")
     if not (dt > 0 and np.isfinite(dt)):

@@ -23,8 +23,9 @@ Formulations
     formed by projecting accelerations on partial velocities (Kane), which keeps the
     expressions compact: planar vectors are sums of c * e(angle), and dot products become
     cosines of angle differences that SymPy cancels on construction.  Base motion also
-    stiffens the beam through its axial shortening, to first order (:func:`_shortening_forces`,
-    decision D6); ``model.stiffening = false`` zeroes its constants.
+    stiffens the beam through its axial shortening: the tip's shortening is in the links'
+    kinematics, the beam's own to first order (:func:`_beam_shortening_forces`, decision
+    D6); ``model.stiffening = false`` zeroes its constants.
 ``paper``
     Eqs. 2, 6, 7 and 8-9 as printed: a point mass m_r at distance c from the joint, the joint
     angle entering the kinetic energy as if absolute, and generalized forces u dq_r +
@@ -49,7 +50,7 @@ from ..errors import InputError
 __all__ = ["SymbolicModel", "cache_dir", "derive", "derive_uncached", "model_key"]
 
 # Bump when the derivation changes, so cached models from older code are not reused.
-_SCHEMA = 5
+_SCHEMA = 6
 
 
 @dataclass(frozen=True, eq=False)
@@ -254,7 +255,15 @@ def _derive_full(n_links: int, n_modes: int) -> SymbolicModel:
     def acceleration(vel: _Vec) -> _Vec:
         return _vec_ddt(vel, coords, rates, angle_rate) + vel.perp().scale(thd)
 
-    tip = _Vec({sp.Integer(0): r + Lf, sp.pi / 2: w_L})
+    # The bent beam's tip moves toward the clamp by u(L_f) = -1/2 q_f.G.q_f (axial
+    # shortening).  It enters the links' kinematics exactly: the links' inertia then does
+    # work through it to every order, which is the geometric stiffness of the axial load
+    # they put into the beam and its changes as the beam deflects (decision D6).  G = 0
+    # (model.stiffening = false) restores the linear-deflection kinematics.
+    G = _shortening_symbols(n_modes, names)[0]
+    u_L = -sp.Rational(1, 2) * sp.Add(*[G[i, k] * q_f[i] * q_f[k] for i in range(n_modes)
+                                        for k in range(n_modes)])
+    tip = _Vec({sp.Integer(0): r + Lf + u_L, sp.pi / 2: w_L})
     n = len(q)
     zero_base = {rd: 0, rdd: 0, thd: 0, thdd: 0}
     Mmat = sp.zeros(n, n)
@@ -271,7 +280,6 @@ def _derive_full(n_links: int, n_modes: int) -> SymbolicModel:
                       - thd**2 * sp.Add(*[Mb[i, jj] * q_f[jj] for jj in range(n_modes)]))
     joint = tip
     no_qdd = {x: 0 for x in qdd}
-    link_base_acc = []  # (mass, base-motion part of the centre-of-mass acceleration)
     for j in range(n_links):
         e_j = _Vec({phi[j]: sp.Integer(1)})
         com = joint + e_j.scale(c[j])
@@ -282,7 +290,6 @@ def _derive_full(n_links: int, n_modes: int) -> SymbolicModel:
         a_rest = a0.map_coef(lambda e: e.xreplace(zero_base))
         a_base = _Vec({ang: sp.expand(cf - cf.xreplace(zero_base))
                        for ang, cf in a0.terms.items()})
-        link_base_acc.append((m[j], a_base))
         partial = [v.map_coef(lambda e, s=s: sp.diff(e, s)) for s in qd]
         # angular velocity thd + phi_j', partial derivatives are constants; the angular
         # acceleration at qdd = 0 is thdd (phi_j' has constant coefficients)
@@ -300,8 +307,7 @@ def _derive_full(n_links: int, n_modes: int) -> SymbolicModel:
         for l in range(k):
             Mmat[k, l] = Mmat[l, k]
     ex = _Vec({sp.Integer(0): sp.Integer(1)})
-    Q_base[n_links:, 0] += _shortening_forces(q_f, qd, r, velocity, acceleration, ex,
-                                              link_base_acc, names)
+    Q_base[n_links:, 0] += _beam_shortening_forces(q_f, r, velocity, acceleration, ex, names)
     f_base = -Q_base
     K = sp.zeros(n, n)
     K[n_links:, n_links:] = Kb
@@ -337,26 +343,25 @@ def _shortening_symbols(n: int, names: dict) -> tuple[sp.Matrix, sp.Matrix, sp.M
     return G, P0, P1
 
 
-def _shortening_forces(q_f, qd, r, velocity, acceleration, ex, link_base_acc,
-                       names) -> sp.Matrix:
-    """Generalized inertia forces of the base motion through the beam's axial shortening.
+def _beam_shortening_forces(q_f, r, velocity, acceleration, ex, names) -> sp.Matrix:
+    """Generalized inertia forces of the base motion through the beam's own axial shortening.
 
     A bent beam's point x moves toward the clamp by u(x) = -1/2 int_0^x w'^2 ds, i.e.
-    u(x) = -1/2 q_f.G(x).q_f, and so do the tip and every link.  The axial inertia forces
-    do virtual work through du = (du/dq_f) dq_f.  To first order in the deflection in the
-    equations (du/dq_f is already first order), the axial accelerations are taken with the
-    beam straight, q_f = qd_f = 0, and only their part due to the base motion is kept: the
-    beam point at r + x accelerates axially by a_x(x) (a polynomial in x), link j's centre
-    of mass by its base part a_j.e_x.  This is the geometric stiffness of the axial force
-    that the base motion puts into the beam; with the base at rest every term is zero, so
-    the fixed-base equations are unchanged.  Returns the forces on the modal rows.
+    u(x) = -1/2 q_f.G(x).q_f.  The beam's axial inertia forces do virtual work through
+    du = (du/dq_f) dq_f; to first order in the deflection in the equations (du/dq_f is
+    already first order) its axial acceleration is taken with the beam straight and only its
+    part due to the base motion is kept: the point at r + x accelerates axially by a_x(x),
+    affine in x.  This is the geometric stiffness of the axial force the beam's own mass
+    carries; with the base at rest it is zero.  (The links' share is exact, through u(L_f)
+    in their kinematics; the beam's terms of higher order, its axial inertia, the cubic
+    Coriolis coupling and u^2 in its centrifugal energy, change the turning-frame frequency
+    by less than 0.02 % at 15 rad/s: docs/bench-stiffening.md.)  Returns the forces on the
+    modal rows.
     """
     n = len(q_f)
-    G, P0, P1 = _shortening_symbols(n, names)
+    _, P0, P1 = _shortening_symbols(n, names)
     qv = sp.Matrix(q_f)
-    # gradients of u(L_f) = -1/2 q_f.G.q_f and of rho int x^k u(x) dx = -1/2 q_f.P^k.q_f
-    # (symmetric matrices: d/dq_f (-1/2 q.A.q) = -A q)
-    du_tip = -G * qv
+    # gradients of rho int x^k u(x) dx = -1/2 q_f.P^k.q_f (symmetric P^k: -P^k q_f)
     du_moment = [-P * qv for P in (P0, P1)]
     x = sp.Symbol("x", real=True)
     beam_point = _Vec({sp.Integer(0): r + x})
@@ -364,13 +369,7 @@ def _shortening_forces(q_f, qd, r, velocity, acceleration, ex, link_base_acc,
     if a_beam.degree() > 1:
         raise AssertionError("expected an axial acceleration affine in x (rigid frame)")
     coeff = [a_beam.coeff_monomial(x**k) for k in range(2)]
-    straight = {s: 0 for s in q_f}
-    straight.update({s: 0 for s in qd[len(qd) - n:]})
-    # set the beam straight before projecting (cheaper than simplifying cos(phi_j) after)
-    a_links = sp.Add(*[mj * _Vec({ang.xreplace(straight): cf.xreplace(straight)
-                                  for ang, cf in a.terms.items()}).dot(ex)
-                       for mj, a in link_base_acc])
-    return a_links * du_tip + coeff[0] * du_moment[0] + coeff[1] * du_moment[1]
+    return coeff[0] * du_moment[0] + coeff[1] * du_moment[1]
 
 
 def _lagrange(T, q, qd):

@@ -39,7 +39,7 @@ from reference.ancf_beam import AncfBeam, Base, TipLink, quintic  # noqa: E402
 from reference.exact_beam import exact_frequencies_hz, link_tip_matrix  # noqa: E402
 
 from fsms import build_model, load_params  # noqa: E402
-from fsms.linear import modes, steady_state  # noqa: E402
+from fsms.linear import linearize, modes, steady_state  # noqa: E402
 from fsms.params import params_from_dict, to_dict  # noqa: E402
 from fsms.simulate import BaseMotion, rest_to_rest, simulate  # noqa: E402
 
@@ -163,10 +163,17 @@ def _compare_at(m, off, ref, q, qd, base):
                        atol=1e-12 * np.max(np.abs(F0)))
 
 
+def _equations(m, q, qd, base):
+    """M and the right-hand side M qdd = F (joint torques zero) of an fsms model."""
+    return m.mass_matrix(q), m.base_forcing(q, qd, base) - m.velocity_terms(q, qd) - m.K @ q
+
+
 @pytest.mark.parametrize("n_links", [1, 2])
 def test_stiffening_matches_the_shortened_kinematics(n_links):
-    """d f_base / d(q_f, qd_f) at q_f = 0 equals the base-dependent part of the same
-    derivative of Lagrange's equations with the beam's axial shortening in the kinematics."""
+    """Lagrange's equations with the beam's axial shortening in the kinematics (the tip's
+    exact in the links' positions, the beam's own to second order in its energy): at q_f = 0
+    d f_base / d(q_f, qd_f) is the same, and with the beam bent (tip slope up to ~0.2 rad,
+    where the links' higher-order terms matter) the whole equations M and F are the same."""
     params = _rig(n_links)
     m = build_model(params, cache=False)
     off = build_model(_rig(n_links, False), cache=False)
@@ -180,19 +187,35 @@ def test_stiffening_matches_the_shortened_kinematics(n_links):
         base = np.array([rng.uniform(0.0, 1.5), rng.normal(0, 0.5), rng.normal(0, 2.0),
                          rng.normal(0, 1.0), rng.normal(0, 3.0)])
         _compare_at(m, off, ref, q, qd, base)
+        q[nl:] = rng.uniform(-0.05, 0.05, n - nl)
+        qd[nl:] = rng.normal(0, 0.5, n - nl)
+        M, F = _equations(m, q, qd, base)
+        M_ref, F_ref = ref.mass_matrix(q), ref.forcing(q, qd, np.zeros(nl), base)
+        assert np.max(np.abs(M - M_ref)) < 1e-12 * np.max(np.abs(M_ref))
+        assert np.max(np.abs(F - F_ref)) < 1e-12 * np.max(np.abs(F_ref))
+        M_off, F_off = _equations(off, q, qd, base)
+        assert np.max(np.abs(M_off - M_ref)) > 1e-3 * np.max(np.abs(M_ref))  # it matters
 
 
-def test_fixed_base_equations_unchanged():
-    """With the base at rest the stiffening terms vanish exactly: M, h, K, B are those of
-    the model without it, and f_base is exactly zero."""
+def test_fixed_base_linearisation_unchanged():
+    """With the base at rest the shortening is of higher order in the deflection: about the
+    straight beam at rest M is that of the model without it (to the bit), h vanishes with
+    the joint rates alone, f_base is exactly zero, so the linear model about any joint
+    angles (modes, TFs, the convergence study) is the same."""
     on, off = build_model(_rig(2), cache=False), build_model(_rig(2, False), cache=False)
     rng = np.random.default_rng(3)
+    rest = [0.35, 0, 0, 0, 0]
     for _ in range(5):
-        q = np.concatenate([rng.uniform(-3, 3, 2), rng.uniform(-0.02, 0.02, 2)])
-        qd = rng.normal(0, 1, 4)
+        q = np.concatenate([rng.uniform(-3, 3, 2), np.zeros(2)])
+        qd = np.concatenate([rng.normal(0, 1, 2), np.zeros(2)])
         assert np.array_equal(on.mass_matrix(q), off.mass_matrix(q))
         assert np.array_equal(on.velocity_terms(q, qd), off.velocity_terms(q, qd))
-        assert np.all(on.base_forcing(q, qd, [0.35, 0, 0, 0, 0]) == 0.0)
+        for joints in ("free", "locked"):
+            a, b = linearize(on, q, joints), linearize(off, q, joints)
+            for name in ("M", "D", "K", "B"):
+                assert np.array_equal(getattr(a, name), getattr(b, name)), (joints, name)
+        q[2:] = rng.uniform(-0.02, 0.02, 2)
+        assert np.all(on.base_forcing(q, rng.normal(0, 1, 4), rest) == 0.0)
     assert np.array_equal(on.K, off.K) and np.array_equal(on.B, off.B)
 
 
@@ -224,21 +247,23 @@ def test_spin_frequency_joint_radial(reference_frequencies):
 
 def test_spin_frequency_joint_sideways(reference_frequencies):
     """Acceptance 2, joint at pi/2: the link's centrifugal load bends the beam statically
-    (tip slope 0.026 rad at 5 rad/s, 0.19 rad at 15).  Within 1 % while the static tip slope
-    stays below 0.05 rad (docs/model.md envelope); beyond, the error is the deflection's
-    second order (-1.6 % at 10 rad/s, -4.4 % at 15) and the steady state stays stable."""
+    (tip slope 0.026 rad at 5 rad/s, 0.19 rad at 15), so the linearisation is about a
+    deflected state and the links' terms of higher order in the deflection matter (through
+    the tip's shortening in their kinematics).  Within 1 % (measured <= 0.04 %), rising with
+    Omega, stable as the reference; without the links' higher-order terms it was 4.4 % low
+    at 15 rad/s (docs/bench-stiffening.md)."""
     ref = reference_frequencies[math.pi / 2]
     m = table1_model()
+    got = {}
     for W in ref:
         md = modes(m, [math.pi / 2], "locked", spin=W)
-        q, _ = steady_state(m, [math.pi / 2], W)
-        slope = m.outputs(q, np.zeros(m.n))["tip_slope"]
-        err = md.omega[0] / ref[W] - 1
         assert np.min(md.damping_ratios) > -1e-8  # stable, as the reference
-        if abs(slope) < 0.05:
-            assert abs(err) < 0.01, W
-        else:
-            assert -0.05 < err < 0, W
+        got[W] = md.omega[0]
+        assert got[W] == pytest.approx(ref[W], rel=1e-3), W
+    q, _ = steady_state(m, [math.pi / 2], 15.0)
+    slope = m.outputs(q, np.zeros(m.n))["tip_slope"]
+    assert -0.2 < slope < -0.18  # the deflected state this is about
+    assert all(np.diff([got[W] for W in sorted(got)]) > 0)
 
 
 def test_slew_90_deg_in_1_s_matches_reference():

@@ -165,6 +165,10 @@ class BeamConstants:
         rho int x G(x) dx = rho int (L_f^2 - x^2) / 2 psi_i' psi_j' dx, with
         G(x) = int_0^x psi_i' psi_j': the beam's axial shortening weighted by its mass
         (geometric stiffening under base motion, decision D6).
+    shortening_modal : (N, N, N) array, kg
+        H[k, i, j] = rho int psi_k(x) G_ij(x) dx: rho int psi_k u dx = -q_f.H[k].q_f / 2,
+        the beam's shortening seen by its own transverse inertia (the Coriolis and
+        tangential terms of base motion, third order in the deflection).
     """
 
     mass: np.ndarray
@@ -177,6 +181,15 @@ class BeamConstants:
     shortening_tip: np.ndarray
     shortening_mass: np.ndarray
     shortening_moment: np.ndarray
+    shortening_modal: np.ndarray
+
+
+def _tail_integrals(basis: str, n: int, xi: np.ndarray) -> np.ndarray:
+    """int_xi^1 psi_k dxi' at the nodes xi (Gauss-Legendre on every tail), shape (n, len(xi))."""
+    t, wt = _gauss(40)
+    pts = xi[:, None] + (1.0 - xi)[:, None] * t[None, :]
+    vals = shapes(basis, n, pts.ravel(), 0).reshape(n, *pts.shape)
+    return (vals @ wt) * (1.0 - xi)[None, :]
 
 
 def beam_constants(beam: Beam, basis: str, n: int) -> BeamConstants:
@@ -192,6 +205,11 @@ def beam_constants(beam: Beam, basis: str, n: int) -> BeamConstants:
     short_tip = (p1 * w) @ p1.T / L
     short_mass = rho * ((p1 * (w * (1.0 - xi))) @ p1.T)
     short_moment = rho * L * ((p1 * (w * 0.5 * (1.0 - xi**2))) @ p1.T)
+    # H[k, i, j] = rho int_0^L psi_k(x) int_0^x psi_i' psi_j' ds dx
+    #            = rho int_0^L psi_i'(s) psi_j'(s) int_s^L psi_k dx ds
+    tail = _tail_integrals(basis, n, xi)  # int_xi^1 psi_k dxi'
+    short_modal = rho * np.einsum("kg,ig,jg,g->kij", tail, p1, p1, w)
+    short_modal = 0.5 * (short_modal + short_modal.transpose(0, 2, 1))
     consts = BeamConstants(
         mass=0.5 * (mass + mass.T),
         stiffness=0.5 * (stiff + stiff.T),
@@ -203,6 +221,7 @@ def beam_constants(beam: Beam, basis: str, n: int) -> BeamConstants:
         shortening_tip=sym(short_tip),
         shortening_mass=sym(short_mass),
         shortening_moment=sym(short_moment),
+        shortening_modal=short_modal,
     )
     for a in vars(consts).values():
         a.setflags(write=False)

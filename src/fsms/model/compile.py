@@ -108,6 +108,8 @@ def parameter_vector(params: Params, names: list[str]) -> np.ndarray:
                 values[f"G_{i + 1}_{k + 1}"] = on * bc.shortening_tip[i, k]
                 values[f"P0_{i + 1}_{k + 1}"] = on * bc.shortening_mass[i, k]
                 values[f"P1_{i + 1}_{k + 1}"] = on * bc.shortening_moment[i, k]
+                for j in range(n):
+                    values[f"H{i + 1}_{k + 1}_{j + 1}"] = on * bc.shortening_modal[i, k, j]
     return np.array([values[nm] for nm in names], dtype=float)
 
 

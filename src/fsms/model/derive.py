@@ -228,6 +228,32 @@ def _vec_ddt(v: _Vec, coords, rates, angle_rate):
 # ------------------------------------------------------------------ formulations
 
 
+class _ShorteningOrder:
+    """Keep an expression's terms without the tip's shortening whole, and those through it
+    (the bookkeeping symbol ``lam``, in which the expression is a polynomial of degree <= 2)
+    up to ``order`` in the deflection (q_f, qd_f together): E(0) + [E(1) - E(0)] truncated,
+    with E(1) - E(0) = E'(0) + E''(0) / 2 and the truncation a Taylor expansion in eps after
+    q_f -> eps q_f, qd_f -> eps qd_f (the joint angles stay exact)."""
+
+    def __init__(self, lam, q_f, qd_f):
+        self.lam = lam
+        self.eps = sp.Symbol("eps")
+        self.scale = {s: self.eps * s for s in list(q_f) + list(qd_f)}
+
+    def __call__(self, expr, order: int):
+        lam, eps = self.lam, self.eps
+        if not expr.has(lam):
+            return expr
+        d1 = sp.diff(expr, lam)
+        through = (d1 + sp.diff(d1, lam) / 2).xreplace({lam: 0}).xreplace(self.scale)
+        kept, deriv = sp.Integer(0), through
+        for k in range(order + 1):
+            kept += deriv.xreplace({eps: 0}) / sp.factorial(k)
+            deriv = sp.diff(deriv, eps)
+        return expr.xreplace({lam: 0}) + sp.expand(kept)
+
+
+
 def _derive_full(n_links: int, n_modes: int) -> SymbolicModel:
     q_r, q_f, q, qd, qdd, base, names = _symbols("full", n_links, n_modes)
     r, rd, rdd, thd, thdd = base
@@ -256,14 +282,18 @@ def _derive_full(n_links: int, n_modes: int) -> SymbolicModel:
         return _vec_ddt(vel, coords, rates, angle_rate) + vel.perp().scale(thd)
 
     # The bent beam's tip moves toward the clamp by u(L_f) = -1/2 q_f.G.q_f (axial
-    # shortening).  It enters the links' kinematics exactly: the links' inertia then does
-    # work through it to every order, which is the geometric stiffness of the axial load
-    # they put into the beam and its changes as the beam deflects (decision D6).  G = 0
+    # shortening), scaled here by the bookkeeping symbol lam (1 in the model).  The links'
+    # inertia does work through it: to first order in the deflection in the equations this
+    # is the geometric stiffness of their axial loads, to second order (third in the
+    # Lagrangian) their coupling with the shortening when a link stands across the bent
+    # beam (decision D6); higher orders are left out with the beam's own (they come with
+    # the curvature's and the beam's axial inertia, which are not modelled).  G = 0
     # (model.stiffening = false) restores the linear-deflection kinematics.
     G = _shortening_symbols(n_modes, names)[0]
+    lam = sp.Symbol("lam")
     u_L = -sp.Rational(1, 2) * sp.Add(*[G[i, k] * q_f[i] * q_f[k] for i in range(n_modes)
                                         for k in range(n_modes)])
-    tip = _Vec({sp.Integer(0): r + Lf + u_L, sp.pi / 2: w_L})
+    tip = _Vec({sp.Integer(0): r + Lf + lam * u_L, sp.pi / 2: w_L})
     n = len(q)
     zero_base = {rd: 0, rdd: 0, thd: 0, thdd: 0}
     Mmat = sp.zeros(n, n)
@@ -280,6 +310,7 @@ def _derive_full(n_links: int, n_modes: int) -> SymbolicModel:
                       - thd**2 * sp.Add(*[Mb[i, jj] * q_f[jj] for jj in range(n_modes)]))
     joint = tip
     no_qdd = {x: 0 for x in qdd}
+    shortened = _ShorteningOrder(lam, q_f, qd[n_links:])
     for j in range(n_links):
         e_j = _Vec({phi[j]: sp.Integer(1)})
         com = joint + e_j.scale(c[j])
@@ -297,17 +328,20 @@ def _derive_full(n_links: int, n_modes: int) -> SymbolicModel:
         for k in range(n):
             if not partial[k].terms and w_partial[k] == 0:
                 continue
-            h[k] += m[j] * a_rest.dot(partial[k])
-            Q_base[k] += m[j] * a_base.dot(partial[k]) + J[j] * w_partial[k] * thdd
+            h[k] += shortened(m[j] * a_rest.dot(partial[k]), 2)
+            Q_base[k] += (shortened(m[j] * a_base.dot(partial[k]), 2)
+                          + J[j] * w_partial[k] * thdd)
             for l in range(k, n):
                 val = m[j] * partial[k].dot(partial[l]) + J[j] * w_partial[k] * w_partial[l]
-                Mmat[k, l] += val
+                Mmat[k, l] += shortened(val, 1)
         joint = joint + e_j.scale(ln[j])
+    joint = joint.map_coef(lambda e: e.xreplace({lam: 1}))
     for k in range(n):
         for l in range(k):
             Mmat[k, l] = Mmat[l, k]
     ex = _Vec({sp.Integer(0): sp.Integer(1)})
-    Q_base[n_links:, 0] += _beam_shortening_forces(q_f, r, velocity, acceleration, ex, names)
+    Q_base[n_links:, 0] += _beam_shortening_forces(q_f, qd[n_links:], r, velocity,
+                                                   acceleration, ex, names)
     f_base = -Q_base
     K = sp.zeros(n, n)
     K[n_links:, n_links:] = Kb
@@ -316,6 +350,7 @@ def _derive_full(n_links: int, n_modes: int) -> SymbolicModel:
         B[j, j] = 1
     ee = joint  # end of the last link
     ey = _Vec({sp.pi / 2: sp.Integer(1)})
+    tip = tip.map_coef(lambda e: e.xreplace({lam: 1}))
     tip_acc = acceleration(velocity(tip)).dot(ey)
     outputs = {
         "tip_displacement": w_L,
@@ -329,7 +364,8 @@ def _derive_full(n_links: int, n_modes: int) -> SymbolicModel:
         outputs[f"joint_angle_{j + 1}"] = q_r[j]
         outputs[f"link_angle_{j + 1}"] = phi[j]
     params = _flat_unique(m, ln, c, J, [Lf, eb], Mb, Kb, psiL, dpsiL, ddpsiG, S0, S1,
-                          *_shortening_symbols(n_modes, names))
+                          *_shortening_symbols(n_modes, names),
+                          *_modal_shortening_symbols(n_modes, names))
     return SymbolicModel("full", n_links, n_modes, tuple(q), tuple(qd), tuple(qdd), tuple(base),
                          tuple(params), Mmat, h, K, B, f_base, outputs, names)
 
@@ -343,24 +379,35 @@ def _shortening_symbols(n: int, names: dict) -> tuple[sp.Matrix, sp.Matrix, sp.M
     return G, P0, P1
 
 
-def _beam_shortening_forces(q_f, r, velocity, acceleration, ex, names) -> sp.Matrix:
+def _modal_shortening_symbols(n: int, names: dict) -> list[sp.Matrix]:
+    """H[k]_ij = rho int psi_k G_ij(x) dx (fsms.model.basis.BeamConstants.shortening_modal)."""
+    return [_symmetric_symbols(f"H{k + 1}", f"H^{{{{{k + 1}}}}}_{{{{{{idx}}}}}}", n, names)
+            for k in range(n)]
+
+
+def _beam_shortening_forces(q_f, qd_f, r, velocity, acceleration, ex, names) -> sp.Matrix:
     """Generalized inertia forces of the base motion through the beam's own axial shortening.
 
     A bent beam's point x moves toward the clamp by u(x) = -1/2 int_0^x w'^2 ds, i.e.
-    u(x) = -1/2 q_f.G(x).q_f.  The beam's axial inertia forces do virtual work through
-    du = (du/dq_f) dq_f; to first order in the deflection in the equations (du/dq_f is
-    already first order) its axial acceleration is taken with the beam straight and only its
-    part due to the base motion is kept: the point at r + x accelerates axially by a_x(x),
-    affine in x.  This is the geometric stiffness of the axial force the beam's own mass
-    carries; with the base at rest it is zero.  (The links' share is exact, through u(L_f)
-    in their kinematics; the beam's terms of higher order, its axial inertia, the cubic
-    Coriolis coupling and u^2 in its centrifugal energy, change the turning-frame frequency
-    by less than 0.02 % at 15 rad/s: docs/bench-stiffening.md.)  Returns the forces on the
-    modal rows.
+    u(x) = -1/2 q_f.G(x).q_f, so it is at (r + x + u, w) in the turning frame, with partial
+    velocities (du/dqd_i, psi_i) = (-G_i(x).q_f, psi_i).  Its inertia force on mode i is
+    rho int [a_x (-G_i(x).q_f) + a_y psi_i] dx; beyond the terms without u (the caller's)
+    this keeps the part due to the base motion up to third order in the deflection:
+
+    - second order (the geometric stiffness of the beam's own axial inertia load): a_x of the
+      straight beam, r'' - thd^2 (r + x), affine in x, through rho int x^k u = -q.P^k.q / 2;
+    - third order (the turning frame's tangential and Coriolis terms on the shortening):
+      a_y gains thdd u + 2 thd u' and a_x gains -thdd w - 2 thd w', through
+      rho int psi_k u = -q.H^k.q / 2 and rho int G_i(x).q w = sum_jl q_j q_l H^l_ij.
+
+    Left out: the beam's own axial inertia (u'' in a_x, present at rest) and u in its
+    centrifugal term (-thd^2 u in a_x), fourth order in its energy (decision D6).  With the
+    base at rest every term here is zero.  Returns the forces on the modal rows.
     """
     n = len(q_f)
     _, P0, P1 = _shortening_symbols(n, names)
-    qv = sp.Matrix(q_f)
+    H = _modal_shortening_symbols(n, names)
+    qv, qdv = sp.Matrix(q_f), sp.Matrix(qd_f)
     # gradients of rho int x^k u(x) dx = -1/2 q_f.P^k.q_f (symmetric P^k: -P^k q_f)
     du_moment = [-P * qv for P in (P0, P1)]
     x = sp.Symbol("x", real=True)
@@ -369,7 +416,16 @@ def _beam_shortening_forces(q_f, r, velocity, acceleration, ex, names) -> sp.Mat
     if a_beam.degree() > 1:
         raise AssertionError("expected an axial acceleration affine in x (rigid frame)")
     coeff = [a_beam.coeff_monomial(x**k) for k in range(2)]
-    return coeff[0] * du_moment[0] + coeff[1] * du_moment[1]
+    out = coeff[0] * du_moment[0] + coeff[1] * du_moment[1]
+    thd, thdd = sp.Symbol("thd"), sp.Symbol("thdd")
+    for i in range(n):
+        # rho int psi_i u = -1/2 q.H^i.q and its rate; rho int G_i.q w and G_i.q w'
+        psi_u = -(qv.T * H[i] * qv)[0] / 2
+        psi_ud = -(qv.T * H[i] * qdv)[0]
+        g_w = sp.Add(*[H[l][i, j] * q_f[j] * q_f[l] for j in range(n) for l in range(n)])
+        g_wd = sp.Add(*[H[l][i, j] * q_f[j] * qd_f[l] for j in range(n) for l in range(n)])
+        out[i] += thdd * (psi_u + g_w) + 2 * thd * (psi_ud + g_wd)
+    return out
 
 
 def _lagrange(T, q, qd):

@@ -37,6 +37,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 from reference import mechanics_shortening as ms  # noqa: E402
 from reference.ancf_beam import AncfBeam, Base, TipLink, quintic  # noqa: E402
 from reference.exact_beam import exact_frequencies_hz, link_tip_matrix  # noqa: E402
+from reference.inextensible_beam import from_params as reduced_beam  # noqa: E402
 
 from fsms import build_model, load_params  # noqa: E402
 from fsms.linear import linearize, modes, steady_state  # noqa: E402
@@ -171,9 +172,10 @@ def _equations(m, q, qd, base):
 @pytest.mark.parametrize("n_links", [1, 2])
 def test_stiffening_matches_the_shortened_kinematics(n_links):
     """Lagrange's equations with the beam's axial shortening in the kinematics (the tip's
-    exact in the links' positions, the beam's own to second order in its energy): at q_f = 0
-    d f_base / d(q_f, qd_f) is the same, and with the beam bent (tip slope up to ~0.2 rad,
-    where the links' higher-order terms matter) the whole equations M and F are the same."""
+    exact in the links' positions, the beam's own to third order in its energy): at q_f = 0
+    d f_base / d(q_f, qd_f) is the same, and with the beam bent the equations agree to
+    their second order in the deflection (M to first): halving the deflection divides the
+    difference by 8 (M: by 4), where the model without stiffening differs at first order."""
     params = _rig(n_links)
     m = build_model(params, cache=False)
     off = build_model(_rig(n_links, False), cache=False)
@@ -187,14 +189,23 @@ def test_stiffening_matches_the_shortened_kinematics(n_links):
         base = np.array([rng.uniform(0.0, 1.5), rng.normal(0, 0.5), rng.normal(0, 2.0),
                          rng.normal(0, 1.0), rng.normal(0, 3.0)])
         _compare_at(m, off, ref, q, qd, base)
-        q[nl:] = rng.uniform(-0.05, 0.05, n - nl)
-        qd[nl:] = rng.normal(0, 0.5, n - nl)
-        M, F = _equations(m, q, qd, base)
-        M_ref, F_ref = ref.mass_matrix(q), ref.forcing(q, qd, np.zeros(nl), base)
-        assert np.max(np.abs(M - M_ref)) < 1e-12 * np.max(np.abs(M_ref))
-        assert np.max(np.abs(F - F_ref)) < 1e-12 * np.max(np.abs(F_ref))
-        M_off, F_off = _equations(off, q, qd, base)
-        assert np.max(np.abs(M_off - M_ref)) > 1e-3 * np.max(np.abs(M_ref))  # it matters
+        # bent beam: fsms and the reference differ only at third order in the deflection
+        decay = 1.0 / (1 + np.arange(n - nl)) ** 2  # tip slope ~0.05 rad
+        dq, dv = rng.uniform(-0.01, 0.01, n - nl) * decay, rng.normal(0, 0.1, n - nl) * decay
+        diff, diff_off = [], []
+        for eps in (1.0, 0.5):
+            q[nl:], qd[nl:] = eps * dq, eps * dv
+            M, F = _equations(m, q, qd, base)
+            M_ref, F_ref = ref.mass_matrix(q), ref.forcing(q, qd, np.zeros(nl), base)
+            M_off, F_off = _equations(off, q, qd, base)
+            diff.append((np.max(np.abs(M - M_ref)), np.max(np.abs(F - F_ref))))
+            diff_off.append((np.max(np.abs(M_off - M_ref)), np.max(np.abs(F_off - F_ref))))
+        (dM1, dF1), (dM2, dF2) = diff
+        assert dM2 / dM1 < 0.26 and dF2 / dF1 < 0.13  # M: second order; F: third
+        assert dF1 < 0.5 * diff_off[0][1]
+    # (without: M differs at first order, F at second)
+    (oM1, oF1), (oM2, oF2) = diff_off
+    assert oM2 / oM1 > 0.45 and oF2 / oF1 > 0.2
 
 
 def test_fixed_base_linearisation_unchanged():
@@ -249,9 +260,9 @@ def test_spin_frequency_joint_sideways(reference_frequencies):
     """Acceptance 2, joint at pi/2: the link's centrifugal load bends the beam statically
     (tip slope 0.026 rad at 5 rad/s, 0.19 rad at 15), so the linearisation is about a
     deflected state and the links' terms of higher order in the deflection matter (through
-    the tip's shortening in their kinematics).  Within 1 % (measured <= 0.04 %), rising with
-    Omega, stable as the reference; without the links' higher-order terms it was 4.4 % low
-    at 15 rad/s (docs/bench-stiffening.md)."""
+    the tip's shortening, to second order in the equations).  Within 1 % (measured +0.17 %
+    at 10 rad/s, +0.69 % at 15), rising with Omega, stable as the reference; with the
+    shortening to first order only it was 1.6 % (4.4 %) low (docs/bench-stiffening.md)."""
     ref = reference_frequencies[math.pi / 2]
     m = table1_model()
     got = {}
@@ -259,11 +270,22 @@ def test_spin_frequency_joint_sideways(reference_frequencies):
         md = modes(m, [math.pi / 2], "locked", spin=W)
         assert np.min(md.damping_ratios) > -1e-8  # stable, as the reference
         got[W] = md.omega[0]
-        assert got[W] == pytest.approx(ref[W], rel=1e-3), W
+        assert got[W] == pytest.approx(ref[W], rel=1e-2), W
     q, _ = steady_state(m, [math.pi / 2], 15.0)
     slope = m.outputs(q, np.zeros(m.n))["tip_slope"]
     assert -0.2 < slope < -0.18  # the deflected state this is about
     assert all(np.diff([got[W] for W in sorted(got)]) > 0)
+
+
+def test_reduced_model_with_exact_kinematics_is_the_reference(reference_frequencies):
+    """Joint at pi/2: an independent numeric reduced model (fsms's admissible functions,
+    energies by quadrature, linearised numerically) with the inextensible beam's exact
+    kinematics gives the ANCF reference's frequencies (<= 0.005 %): the remaining error of
+    fsms (<= 0.7 % at 15 rad/s) is its truncation in the deflection, not its basis."""
+    exact = reduced_beam(load_params("table1"), joint=math.pi / 2, order="exact")
+    for W in (5.0, 15.0):
+        assert exact.first_frequency(W) == pytest.approx(reference_frequencies[math.pi / 2][W],
+                                                         rel=1e-4), W
 
 
 def test_slew_90_deg_in_1_s_matches_reference():

@@ -20,10 +20,14 @@ the slope products, then integrated again), not by fsms's single integrals with 
 weights (L - x) and (L^2 - x^2) / 2; the assumed-mode shapes come from
 :func:`fsms.model.basis.shapes` (inputs, not what is under test).
 
-fsms keeps only what is first order in the deflection and due to the base motion; this
-reference keeps everything the shortened kinematics give.  The two agree in the part of
-d F / d q_f at q_f = 0 that depends on the base motion, which is what
-``tests/test_stiffening.py`` compares.
+and, to third order, thdot int rho (u wdot - w udot) (the turning frame's Coriolis and
+tangential terms on the shortening, with H[k] = rho int psi_k G(x) dx).
+
+fsms keeps the terms through the shortening up to second order in the deflection in the
+equations (third in the Lagrangian); this reference keeps everything the shortened
+kinematics of the links give.  ``tests/test_stiffening.py`` compares the part of
+d F / d q_f at q_f = 0 that depends on the base motion, and the equations at a bent beam
+to their second order in the deflection.
 """
 
 from __future__ import annotations
@@ -51,9 +55,10 @@ from .mechanics_model import (
 __all__ = ["numeric_model", "shortening_integrals"]
 
 
-def shortening_integrals(params) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """G(L), rho int G dx, rho int x G dx by repeated trapezoidal quadrature on a fine grid
-    (Richardson-extrapolated: error far below the comparison's tolerance)."""
+def shortening_integrals(params) -> tuple[np.ndarray, ...]:
+    """G(L), rho int G dx, rho int x G dx and H[k] = rho int psi_k G dx by repeated
+    trapezoidal quadrature on a fine grid (Richardson-extrapolated: error far below the
+    comparison's tolerance)."""
     from scipy.integrate import cumulative_trapezoid, trapezoid
 
     from fsms.model.basis import shapes
@@ -64,15 +69,18 @@ def shortening_integrals(params) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     def once(k: int):
         x = np.linspace(0.0, L, k)
         d = shapes(params.model.basis, n, x / L, 1) / L
+        psi = shapes(params.model.basis, n, x / L, 0)
         prod = d[:, None, :] * d[None, :, :]
         Gx = cumulative_trapezoid(prod, x, axis=-1, initial=0.0)
-        return Gx[..., -1], rho * trapezoid(Gx, x, axis=-1), rho * trapezoid(Gx * x, x, axis=-1)
+        H = rho * trapezoid(psi[:, None, None, :] * Gx[None], x, axis=-1)
+        return (Gx[..., -1], rho * trapezoid(Gx, x, axis=-1), rho * trapezoid(Gx * x, x, axis=-1),
+                H)
 
     coarse, fine = once(4001), once(8001)
     return tuple((4 * f - c) / 3 for f, c in zip(fine, coarse))
 
 
-def _build(consts, G, P0, P1):
+def _build(consts, G, P0, P1, H):
     nl, nm = consts.n_links, consts.n_modes
     q_r = list(dynamicsymbols(f"q_r1:{nl + 1}"))
     q_f = list(dynamicsymbols(f"q_f1:{nm + 1}"))
@@ -99,6 +107,10 @@ def _build(consts, G, P0, P1):
     # the shortening's second-order kinetic energy (module docstring)
     T_short = (-rd * (qf.T * P0 * qfd)[0]
                - thd**2 * (r * (qf.T * P0 * qf)[0] + (qf.T * P1 * qf)[0]) / 2)
+    # third order: thdot rho int (u wdot - w udot), with rho int psi_k u = -q_f.H[k].q_f / 2
+    psi_u = [-(qf.T * Hk * qf)[0] / 2 for Hk in H]
+    T_short += thd * sum((qfd[k] * psi_u[k] - qf[k] * psi_u[k].diff(t) for k in range(nm)),
+                         sp.S.Zero)
     V_beam = sp.Rational(1, 2) * (qf.T * consts.Kb * qf)[0]
 
     w_tip = sum((p * x for p, x in zip(consts.psiL, q_f, strict=True)), sp.S.Zero)
@@ -126,8 +138,9 @@ def numeric_model(params) -> NumericReference:
     consts = constants_from_params(params)
     mat = lambda a: sp.Matrix(a.shape[0], a.shape[1],  # noqa: E731
                               lambda i, j: sp.Float(float(a[i, j]), 17))
-    G, P0, P1 = (mat(a) for a in shortening_integrals(params))
-    lm, q, u, r, theta = _build(consts, G, P0, P1)
+    G, P0, P1, H = shortening_integrals(params)
+    G, P0, P1 = mat(G), mat(P0), mat(P1)
+    lm, q, u, r, theta = _build(consts, G, P0, P1, [mat(Hk) for Hk in H])
     lm.form_lagranges_equations()
     (M, F), qs, qds, _, base = to_plain([lm.mass_matrix, lm.forcing], q, r, theta)
     if M.has(sp.Symbol("theta")) or F.has(sp.Symbol("theta")):

@@ -250,7 +250,7 @@ class _ShorteningOrder:
         for k in range(order + 1):
             kept += deriv.xreplace({eps: 0}) / sp.factorial(k)
             deriv = sp.diff(deriv, eps)
-        return expr.xreplace({lam: 0}) + sp.expand(kept)
+        return expr.xreplace({lam: 0}) + kept
 
 
 

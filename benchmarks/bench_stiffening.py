@@ -23,17 +23,16 @@ import time
 from pathlib import Path
 
 import numpy as np
-from scipy.linalg import eig
 
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT / "tests"))
 sys.path.insert(0, str(ROOT / "src"))
 
 from reference.ancf_beam import AncfBeam, Base, TipLink, quintic  # noqa: E402
+from reference.inextensible_beam import from_params as reduced_beam  # noqa: E402
 
 from fsms import build_model, load_params  # noqa: E402
-from fsms.linear import linearize, modes, steady_state  # noqa: E402
-from fsms.model.basis import beam_constants  # noqa: E402
+from fsms.linear import modes, steady_state  # noqa: E402
 from fsms.params import params_from_dict, to_dict  # noqa: E402
 from fsms.simulate import BaseMotion, rest_to_rest, simulate  # noqa: E402
 
@@ -161,19 +160,23 @@ def spin_section() -> list[str]:
     lines = ["## Acceptance 2: constant spin", "",
              f"Turning-frame first frequency about the steady state (reference: "
              f"{CONVERGED[0]} elements). *slope*: steady tip slope w'(L) of fsms (the link's "
-             "centrifugal load bends the beam when the joint is at π/2). *+ cubic term*: "
-             "an experiment, not fsms: fsms's linear model with the mass matrix of the "
-             "shortened link kinematics at the steady state added (the coupling "
-             "m c sin(φ) φ̇ u̇(L), cubic in the deflection), to show what the sideways case "
-             "misses.", "",
+             "centrifugal load bends the beam when the joint is at π/2). *reduced*: "
+             "`tests/reference/inextensible_beam.py`, an independent numeric model in fsms's "
+             "admissible functions (energies by quadrature, linearised numerically), against "
+             "the reference: *exact* with the inextensible beam's exact kinematics; "
+             "*all orders in the link* with the shortening −½∫w′² kept to every order in the "
+             "link's kinematics and to first order in the beam's own energy, tip angle w′(L) "
+             "and curvature w″ (fsms keeps the link's terms to second order in the equations "
+             "and adds the beam's third-order Coriolis/tangential terms).", "",
              "| joint | Ω [rad/s] | reference [Hz] | fsms [Hz] | error | without "
-             "stiffening | slope [rad] | + cubic term |", "|---|---|---|---|---|---|---|---|"]
+             "stiffening | slope [rad] | reduced: exact | all orders in the link |",
+             "|---|---|---|---|---|---|---|---|---|"]
     p = rig()
     m, moff = build_model(p), build_model(rig(stiffening=False))
-    bc = beam_constants(p.beam, p.model.basis, p.model.modes)
-    lk = p.links[0]
     for angle, name in ((0.0, "0"), (math.pi / 2, "π/2")):
         ref = reference(p, CONVERGED[0], angle)
+        reduced = [reduced_beam(p, joint=angle, **kw)
+                   for kw in (dict(order="exact"), dict(order="second", beam_first_order=True))]
         for W in (0.0, 2.0, 5.0, 10.0, 15.0):
             fr = ref.first_frequency(Base(thd=W)) / (2 * math.pi)
             md = modes(m, [angle], "locked", spin=W)
@@ -186,20 +189,10 @@ def spin_section() -> list[str]:
                 off = "unstable" if unstable else pct(moff_md.frequencies_hz[0] / fr - 1)
             except ValueError:
                 off = "no steady state"
-            lin = linearize(m, [angle], "locked", spin=W)
-            qs = np.asarray(lin.q0)[1:]
-            phi = angle + bc.slope_tip @ qs
-            g = bc.shortening_tip @ qs
-            dM = lk.mass * lk.com * math.sin(phi) * (np.outer(bc.slope_tip, g)
-                                                     + np.outer(g, bc.slope_tip))
-            n = dM.shape[0]
-            Mx = np.asarray(lin.M) + dM
-            A = np.block([[np.zeros((n, n)), np.eye(n)],
-                          [-np.linalg.solve(Mx, lin.K), -np.linalg.solve(Mx, lin.D)]])
-            ev = eig(A, right=False)
-            fx = np.min(np.abs(ev.imag[ev.imag > 1e-9])) / (2 * math.pi)
-            lines.append(f"| {name} | {W:g} | {fr:.6f} | {f:.6f} | {pct(f / fr - 1)} | {off} "
-                         f"| {slope:+.4f} | {pct(fx / fr - 1)} |")
+            red = " | ".join(f"{100 * (x.first_frequency(W) / (2 * math.pi) / fr - 1):+.3f} %"
+                             for x in reduced)
+            lines.append(f"| {name} | {W:g} | {fr:.6f} | {f:.6f} | {100 * (f / fr - 1):+.3f} % "
+                         f"| {off} | {slope:+.4f} | {red} |")
     # the divergence of the model without stiffening, and stability with it, joint at 0
     lo, hi = 10.0, 20.0
     for _ in range(30):

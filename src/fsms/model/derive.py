@@ -283,11 +283,13 @@ def _derive_full(n_links: int, n_modes: int) -> SymbolicModel:
 
     # The bent beam's tip moves toward the clamp by u(L_f) = -1/2 q_f.G.q_f (axial
     # shortening), scaled here by the bookkeeping symbol lam (1 in the model).  The links'
-    # inertia does work through it: to first order in the deflection in the equations this
-    # is the geometric stiffness of their axial loads, to second order (third in the
-    # Lagrangian) their coupling with the shortening when a link stands across the bent
-    # beam (decision D6); higher orders are left out with the beam's own (they come with
-    # the curvature's and the beam's axial inertia, which are not modelled).  G = 0
+    # inertia loads due to the base motion do work through it: kept to second order in the
+    # deflection in the equations (third in the Lagrangian), this is the geometric stiffness
+    # of their axial loads and, when a link stands across the bent beam, its centrifugal and
+    # Coriolis coupling with the shortening (decision D6).  The base-free terms through it
+    # (the links' axial inertia, fourth order in the Lagrangian, comes with the curvature's
+    # nonlinearity and the beam's own axial inertia, not modelled) are left out, so the
+    # fixed-base equations are those of the linear-deflection model.  G = 0
     # (model.stiffening = false) restores the linear-deflection kinematics.
     G = _shortening_symbols(n_modes, names)[0]
     lam = sp.Symbol("lam")
@@ -328,12 +330,12 @@ def _derive_full(n_links: int, n_modes: int) -> SymbolicModel:
         for k in range(n):
             if not partial[k].terms and w_partial[k] == 0:
                 continue
-            h[k] += shortened(m[j] * a_rest.dot(partial[k]), 2)
+            h[k] += m[j] * a_rest.dot(partial[k]).xreplace({lam: 0})  # base-free
             Q_base[k] += (shortened(m[j] * a_base.dot(partial[k]), 2)
                           + J[j] * w_partial[k] * thdd)
             for l in range(k, n):
                 val = m[j] * partial[k].dot(partial[l]) + J[j] * w_partial[k] * w_partial[l]
-                Mmat[k, l] += shortened(val, 1)
+                Mmat[k, l] += val.xreplace({lam: 0})
         joint = joint + e_j.scale(ln[j])
     joint = joint.map_coef(lambda e: e.xreplace({lam: 1}))
     for k in range(n):

@@ -313,12 +313,10 @@ def _cantilever_tip(n, L):
 def test_mass_matrix_against_own_kinematics(n_links):
     # Exact (nonlinear) M(q) of the full formulation for the clamped-free basis, built from
     # the chain's own kinematics: absolute link angles w'(L) + q_r1 + .. + q_rk, tip moving
-    # transversely by w(L); beam mass rho L I (orthonormal modes).  These are the
-    # linear-deflection kinematics: without the beam's axial shortening (stiffening), whose
-    # kinematics are checked in tests/test_stiffening.py.
+    # transversely by w(L); beam mass rho L I (orthonormal modes).
     n_modes = 4
     p = _links_params(n_links)
-    m = _model(p.with_model(modes=n_modes, basis="clamped-free", stiffening=False))
+    m = _model(p.with_model(modes=n_modes, basis="clamped-free"))
     psiL, dpsiL = _cantilever_tip(n_modes, BEAM.length)
     links = [RigidLink(lk.mass, lk.length, lk.com, lk.inertia) for lk in p.links]
     n = n_links + n_modes

@@ -229,7 +229,7 @@ def test_trajectory_matches_mechanics_reference(case, method):
 def test_stiff_methods_match_reference(method):
     """The compiled ROS34PW2 ('stiff') and scipy's Radau and LSODA on the compiled rhs and
     Jacobian follow the reference trajectory."""
-    m = model("table1", 2, stiffening=False)  # the reference is the linear-deflection model
+    m = model("table1", 2)
     ref = reference("table1", 2)
     x0 = tip_impulse(m, 1e-3, joints="free")
     res = simulate(m, 0.5, x0=x0, method=method, rtol=1e-9, dt=5e-3)
@@ -295,7 +295,7 @@ def test_locked_joint_keeps_its_angle_and_reports_the_torque():
 
 
 def test_joint_limit_stop_time_matches_reference_event():
-    m = model("table1", 2, stiffening=False)  # the reference is the linear-deflection model
+    m = model("table1", 2)
     ref = reference("table1", 2)
     x0 = np.r_[0.0, 0.0, 0.0, 1.0, 0.0, 0.0]  # joint spinning at 1 rad/s
     res = simulate(m, 2.0, x0=x0, limits=(-0.5, 0.5), on_limit="stop", rtol=1e-10, dt=1e-2)

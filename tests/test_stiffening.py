@@ -40,7 +40,7 @@ from reference.exact_beam import exact_frequencies_hz, link_tip_matrix  # noqa: 
 from reference.inextensible_beam import from_params as reduced_beam  # noqa: E402
 
 from fsms import build_model, load_params  # noqa: E402
-from fsms.linear import linearize, modes, steady_state  # noqa: E402
+from fsms.linear import modes, steady_state  # noqa: E402
 from fsms.params import params_from_dict, to_dict  # noqa: E402
 from fsms.simulate import BaseMotion, rest_to_rest, simulate  # noqa: E402
 
@@ -164,18 +164,13 @@ def _compare_at(m, off, ref, q, qd, base):
                        atol=1e-12 * np.max(np.abs(F0)))
 
 
-def _equations(m, q, qd, base):
-    """M and the right-hand side M qdd = F (joint torques zero) of an fsms model."""
-    return m.mass_matrix(q), m.base_forcing(q, qd, base) - m.velocity_terms(q, qd) - m.K @ q
-
-
 @pytest.mark.parametrize("n_links", [1, 2])
 def test_stiffening_matches_the_shortened_kinematics(n_links):
     """Lagrange's equations with the beam's axial shortening in the kinematics (the tip's
-    exact in the links' positions, the beam's own to third order in its energy): at q_f = 0
-    d f_base / d(q_f, qd_f) is the same, and with the beam bent the equations agree to
-    their second order in the deflection (M to first): halving the deflection divides the
-    difference by 8 (M: by 4), where the model without stiffening differs at first order."""
+    exact in the links' positions, the beam's own to third order in its energy), their part
+    that depends on the base motion: at q_f = 0 d f_base / d(q_f, qd_f) is the same, and
+    with the beam bent f_base agrees to second order in the deflection (halving the
+    deflection divides the difference by 8; without stiffening it is ten times larger)."""
     params = _rig(n_links)
     m = build_model(params, cache=False)
     off = build_model(_rig(n_links, False), cache=False)
@@ -189,44 +184,32 @@ def test_stiffening_matches_the_shortened_kinematics(n_links):
         base = np.array([rng.uniform(0.0, 1.5), rng.normal(0, 0.5), rng.normal(0, 2.0),
                          rng.normal(0, 1.0), rng.normal(0, 3.0)])
         _compare_at(m, off, ref, q, qd, base)
-        # bent beam: fsms and the reference differ only at third order in the deflection
+        # bent beam: the base-driven forces differ only at third order in the deflection
         decay = 1.0 / (1 + np.arange(n - nl)) ** 2  # tip slope ~0.05 rad
         dq, dv = rng.uniform(-0.01, 0.01, n - nl) * decay, rng.normal(0, 0.1, n - nl) * decay
+        rest = np.array([base[0], 0, 0, 0, 0])
+        u = np.zeros(nl)
         diff, diff_off = [], []
         for eps in (1.0, 0.5):
             q[nl:], qd[nl:] = eps * dq, eps * dv
-            M, F = _equations(m, q, qd, base)
-            M_ref, F_ref = ref.mass_matrix(q), ref.forcing(q, qd, np.zeros(nl), base)
-            M_off, F_off = _equations(off, q, qd, base)
-            diff.append((np.max(np.abs(M - M_ref)), np.max(np.abs(F - F_ref))))
-            diff_off.append((np.max(np.abs(M_off - M_ref)), np.max(np.abs(F_off - F_ref))))
-        (dM1, dF1), (dM2, dF2) = diff
-        assert dM2 / dM1 < 0.26 and dF2 / dF1 < 0.13  # M: second order; F: third
-        assert dF1 < 0.5 * diff_off[0][1]
-    # (without: M differs at first order, F at second)
-    (oM1, oF1), (oM2, oF2) = diff_off
-    assert oM2 / oM1 > 0.45 and oF2 / oF1 > 0.2
+            F_ref = ref.forcing(q, qd, u, base) - ref.forcing(q, qd, u, rest)
+            diff.append(np.max(np.abs(m.base_forcing(q, qd, base) - F_ref)))
+            diff_off.append(np.max(np.abs(off.base_forcing(q, qd, base) - F_ref)))
+        assert diff[1] / diff[0] < 0.13  # third order
+        assert diff[0] < 0.1 * diff_off[0]
 
 
-def test_fixed_base_linearisation_unchanged():
-    """With the base at rest the shortening is of higher order in the deflection: about the
-    straight beam at rest M is that of the model without it (to the bit), h vanishes with
-    the joint rates alone, f_base is exactly zero, so the linear model about any joint
-    angles (modes, TFs, the convergence study) is the same."""
+def test_fixed_base_equations_unchanged():
+    """With the base at rest the stiffening terms vanish exactly: M, h, K, B are those of
+    the model without it, and f_base is exactly zero."""
     on, off = build_model(_rig(2), cache=False), build_model(_rig(2, False), cache=False)
     rng = np.random.default_rng(3)
-    rest = [0.35, 0, 0, 0, 0]
     for _ in range(5):
-        q = np.concatenate([rng.uniform(-3, 3, 2), np.zeros(2)])
-        qd = np.concatenate([rng.normal(0, 1, 2), np.zeros(2)])
+        q = np.concatenate([rng.uniform(-3, 3, 2), rng.uniform(-0.02, 0.02, 2)])
+        qd = rng.normal(0, 1, 4)
         assert np.array_equal(on.mass_matrix(q), off.mass_matrix(q))
         assert np.array_equal(on.velocity_terms(q, qd), off.velocity_terms(q, qd))
-        for joints in ("free", "locked"):
-            a, b = linearize(on, q, joints), linearize(off, q, joints)
-            for name in ("M", "D", "K", "B"):
-                assert np.array_equal(getattr(a, name), getattr(b, name)), (joints, name)
-        q[2:] = rng.uniform(-0.02, 0.02, 2)
-        assert np.all(on.base_forcing(q, rng.normal(0, 1, 4), rest) == 0.0)
+        assert np.all(on.base_forcing(q, qd, [0.35, 0, 0, 0, 0]) == 0.0)
     assert np.array_equal(on.K, off.K) and np.array_equal(on.B, off.B)
 
 
@@ -260,8 +243,8 @@ def test_spin_frequency_joint_sideways(reference_frequencies):
     """Acceptance 2, joint at pi/2: the link's centrifugal load bends the beam statically
     (tip slope 0.026 rad at 5 rad/s, 0.19 rad at 15), so the linearisation is about a
     deflected state and the links' terms of higher order in the deflection matter (through
-    the tip's shortening, to second order in the equations).  Within 1 % (measured +0.17 %
-    at 10 rad/s, +0.69 % at 15), rising with Omega, stable as the reference; with the
+    the tip's shortening, to second order in the equations).  Within 1 % (measured -0.70 %
+    at 10 rad/s, -0.82 % at 15), rising with Omega, stable as the reference; with the
     shortening to first order only it was 1.6 % (4.4 %) low (docs/bench-stiffening.md)."""
     ref = reference_frequencies[math.pi / 2]
     m = table1_model()
@@ -281,7 +264,7 @@ def test_reduced_model_with_exact_kinematics_is_the_reference(reference_frequenc
     """Joint at pi/2: an independent numeric reduced model (fsms's admissible functions,
     energies by quadrature, linearised numerically) with the inextensible beam's exact
     kinematics gives the ANCF reference's frequencies (<= 0.005 %): the remaining error of
-    fsms (<= 0.7 % at 15 rad/s) is its truncation in the deflection, not its basis."""
+    fsms (<= 0.82 % at 15 rad/s) is its truncation in the deflection, not its basis."""
     exact = reduced_beam(load_params("table1"), joint=math.pi / 2, order="exact")
     for W in (5.0, 15.0):
         assert exact.first_frequency(W) == pytest.approx(reference_frequencies[math.pi / 2][W],

@@ -37,6 +37,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 from reference import mechanics_shortening as ms  # noqa: E402
 from reference.ancf_beam import AncfBeam, Base, TipLink, quintic  # noqa: E402
 from reference.exact_beam import exact_frequencies_hz, link_tip_matrix  # noqa: E402
+from reference.inextensible_beam import from_params as reduced_beam  # noqa: E402
 
 from fsms import build_model, load_params  # noqa: E402
 from fsms.linear import modes, steady_state  # noqa: E402
@@ -165,8 +166,11 @@ def _compare_at(m, off, ref, q, qd, base):
 
 @pytest.mark.parametrize("n_links", [1, 2])
 def test_stiffening_matches_the_shortened_kinematics(n_links):
-    """d f_base / d(q_f, qd_f) at q_f = 0 equals the base-dependent part of the same
-    derivative of Lagrange's equations with the beam's axial shortening in the kinematics."""
+    """Lagrange's equations with the beam's axial shortening in the kinematics (the tip's
+    exact in the links' positions, the beam's own to third order in its energy), their part
+    that depends on the base motion: at q_f = 0 d f_base / d(q_f, qd_f) is the same, and
+    with the beam bent f_base agrees to second order in the deflection (halving the
+    deflection divides the difference by 8; without stiffening it is ten times larger)."""
     params = _rig(n_links)
     m = build_model(params, cache=False)
     off = build_model(_rig(n_links, False), cache=False)
@@ -180,6 +184,19 @@ def test_stiffening_matches_the_shortened_kinematics(n_links):
         base = np.array([rng.uniform(0.0, 1.5), rng.normal(0, 0.5), rng.normal(0, 2.0),
                          rng.normal(0, 1.0), rng.normal(0, 3.0)])
         _compare_at(m, off, ref, q, qd, base)
+        # bent beam: the base-driven forces differ only at third order in the deflection
+        decay = 1.0 / (1 + np.arange(n - nl)) ** 2  # tip slope ~0.05 rad
+        dq, dv = rng.uniform(-0.01, 0.01, n - nl) * decay, rng.normal(0, 0.1, n - nl) * decay
+        rest = np.array([base[0], 0, 0, 0, 0])
+        u = np.zeros(nl)
+        diff, diff_off = [], []
+        for eps in (1.0, 0.5):
+            q[nl:], qd[nl:] = eps * dq, eps * dv
+            F_ref = ref.forcing(q, qd, u, base) - ref.forcing(q, qd, u, rest)
+            diff.append(np.max(np.abs(m.base_forcing(q, qd, base) - F_ref)))
+            diff_off.append(np.max(np.abs(off.base_forcing(q, qd, base) - F_ref)))
+        assert diff[1] / diff[0] < 0.13  # third order
+        assert diff[0] < 0.1 * diff_off[0]
 
 
 def test_fixed_base_equations_unchanged():
@@ -224,21 +241,34 @@ def test_spin_frequency_joint_radial(reference_frequencies):
 
 def test_spin_frequency_joint_sideways(reference_frequencies):
     """Acceptance 2, joint at pi/2: the link's centrifugal load bends the beam statically
-    (tip slope 0.026 rad at 5 rad/s, 0.19 rad at 15).  Within 1 % while the static tip slope
-    stays below 0.05 rad (docs/model.md envelope); beyond, the error is the deflection's
-    second order (-1.6 % at 10 rad/s, -4.4 % at 15) and the steady state stays stable."""
+    (tip slope 0.026 rad at 5 rad/s, 0.19 rad at 15), so the linearisation is about a
+    deflected state and the links' terms of higher order in the deflection matter (through
+    the tip's shortening, to second order in the equations).  Within 1 % (measured -0.70 %
+    at 10 rad/s, -0.82 % at 15), rising with Omega, stable as the reference; with the
+    shortening to first order only it was 1.6 % (4.4 %) low (docs/bench-stiffening.md)."""
     ref = reference_frequencies[math.pi / 2]
     m = table1_model()
+    got = {}
     for W in ref:
         md = modes(m, [math.pi / 2], "locked", spin=W)
-        q, _ = steady_state(m, [math.pi / 2], W)
-        slope = m.outputs(q, np.zeros(m.n))["tip_slope"]
-        err = md.omega[0] / ref[W] - 1
         assert np.min(md.damping_ratios) > -1e-8  # stable, as the reference
-        if abs(slope) < 0.05:
-            assert abs(err) < 0.01, W
-        else:
-            assert -0.05 < err < 0, W
+        got[W] = md.omega[0]
+        assert got[W] == pytest.approx(ref[W], rel=1e-2), W
+    q, _ = steady_state(m, [math.pi / 2], 15.0)
+    slope = m.outputs(q, np.zeros(m.n))["tip_slope"]
+    assert -0.2 < slope < -0.18  # the deflected state this is about
+    assert all(np.diff([got[W] for W in sorted(got)]) > 0)
+
+
+def test_reduced_model_with_exact_kinematics_is_the_reference(reference_frequencies):
+    """Joint at pi/2: an independent numeric reduced model (fsms's admissible functions,
+    energies by quadrature, linearised numerically) with the inextensible beam's exact
+    kinematics gives the ANCF reference's frequencies (<= 0.005 %): the remaining error of
+    fsms (<= 0.82 % at 15 rad/s) is its truncation in the deflection, not its basis."""
+    exact = reduced_beam(load_params("table1"), joint=math.pi / 2, order="exact")
+    for W in (5.0, 15.0):
+        assert exact.first_frequency(W) == pytest.approx(reference_frequencies[math.pi / 2][W],
+                                                         rel=1e-4), W
 
 
 def test_slew_90_deg_in_1_s_matches_reference():

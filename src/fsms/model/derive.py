@@ -23,8 +23,9 @@ Formulations
     formed by projecting accelerations on partial velocities (Kane), which keeps the
     expressions compact: planar vectors are sums of c * e(angle), and dot products become
     cosines of angle differences that SymPy cancels on construction.  Base motion also
-    stiffens the beam through its axial shortening, to first order (:func:`_shortening_forces`,
-    decision D6); ``model.stiffening = false`` zeroes its constants.
+    stiffens the beam through its axial shortening: the tip's shortening is in the links'
+    kinematics, the beam's own to first order (:func:`_beam_shortening_forces`, decision
+    D6); ``model.stiffening = false`` zeroes its constants.
 ``paper``
     Eqs. 2, 6, 7 and 8-9 as printed: a point mass m_r at distance c from the joint, the joint
     angle entering the kinetic energy as if absolute, and generalized forces u dq_r +
@@ -50,7 +51,7 @@ from ..errors import InputError
 __all__ = ["SymbolicModel", "cache_dir", "derive", "derive_uncached", "model_key"]
 
 # Bump when the derivation changes, so cached models from older code are not reused.
-_SCHEMA = 5
+_SCHEMA = 6
 
 
 @dataclass(frozen=True, eq=False)
@@ -228,6 +229,32 @@ def _vec_ddt(v: _Vec, coords, rates, angle_rate):
 # ------------------------------------------------------------------ formulations
 
 
+class _ShorteningOrder:
+    """Keep an expression's terms without the tip's shortening whole, and those through it
+    (the bookkeeping symbol ``lam``, in which the expression is a polynomial of degree <= 2)
+    up to ``order`` in the deflection (q_f, qd_f together): E(0) + [E(1) - E(0)] truncated,
+    with E(1) - E(0) = E'(0) + E''(0) / 2 and the truncation a Taylor expansion in eps after
+    q_f -> eps q_f, qd_f -> eps qd_f (the joint angles stay exact)."""
+
+    def __init__(self, lam, q_f, qd_f):
+        self.lam = lam
+        self.eps = sp.Symbol("eps")
+        self.scale = {s: self.eps * s for s in list(q_f) + list(qd_f)}
+
+    def __call__(self, expr, order: int):
+        lam, eps = self.lam, self.eps
+        if not expr.has(lam):
+            return expr
+        d1 = sp.diff(expr, lam)
+        through = (d1 + sp.diff(d1, lam) / 2).xreplace({lam: 0}).xreplace(self.scale)
+        kept, deriv = sp.Integer(0), through
+        for k in range(order + 1):
+            kept += deriv.xreplace({eps: 0}) / sp.factorial(k)
+            deriv = sp.diff(deriv, eps)
+        return expr.xreplace({lam: 0}) + kept
+
+
+
 def _derive_full(n_links: int, n_modes: int) -> SymbolicModel:
     q_r, q_f, q, qd, qdd, base, names = _symbols("full", n_links, n_modes)
     r, rd, rdd, thd, thdd = base
@@ -255,7 +282,21 @@ def _derive_full(n_links: int, n_modes: int) -> SymbolicModel:
     def acceleration(vel: _Vec) -> _Vec:
         return _vec_ddt(vel, coords, rates, angle_rate) + vel.perp().scale(thd)
 
-    tip = _Vec({sp.Integer(0): r + Lf, sp.pi / 2: w_L})
+    # The bent beam's tip moves toward the clamp by u(L_f) = -1/2 q_f.G.q_f (axial
+    # shortening), scaled here by the bookkeeping symbol lam (1 in the model).  The links'
+    # inertia loads due to the base motion do work through it: kept to second order in the
+    # deflection in the equations (third in the Lagrangian), this is the geometric stiffness
+    # of their axial loads and, when a link stands across the bent beam, its centrifugal and
+    # Coriolis coupling with the shortening (decision D6).  The base-free terms through it
+    # (the links' axial inertia, fourth order in the Lagrangian, comes with the curvature's
+    # nonlinearity and the beam's own axial inertia, not modelled) are left out, so the
+    # fixed-base equations are those of the linear-deflection model.  G = 0
+    # (model.stiffening = false) restores the linear-deflection kinematics.
+    G = _shortening_symbols(n_modes, names)[0]
+    lam = sp.Symbol("lam")
+    u_L = -sp.Rational(1, 2) * sp.Add(*[G[i, k] * q_f[i] * q_f[k] for i in range(n_modes)
+                                        for k in range(n_modes)])
+    tip = _Vec({sp.Integer(0): r + Lf + lam * u_L, sp.pi / 2: w_L})
     n = len(q)
     zero_base = {rd: 0, rdd: 0, thd: 0, thdd: 0}
     Mmat = sp.zeros(n, n)
@@ -272,7 +313,7 @@ def _derive_full(n_links: int, n_modes: int) -> SymbolicModel:
                       - thd**2 * sp.Add(*[Mb[i, jj] * q_f[jj] for jj in range(n_modes)]))
     joint = tip
     no_qdd = {x: 0 for x in qdd}
-    link_base_acc = []  # (mass, base-motion part of the centre-of-mass acceleration)
+    shortened = _ShorteningOrder(lam, q_f, qd[n_links:])
     for j in range(n_links):
         e_j = _Vec({phi[j]: sp.Integer(1)})
         com = joint + e_j.scale(c[j])
@@ -283,7 +324,6 @@ def _derive_full(n_links: int, n_modes: int) -> SymbolicModel:
         a_rest = a0.map_coef(lambda e: e.xreplace(zero_base))
         a_base = _Vec({ang: sp.expand(cf - cf.xreplace(zero_base))
                        for ang, cf in a0.terms.items()})
-        link_base_acc.append((m[j], a_base))
         partial = [v.map_coef(lambda e, s=s: sp.diff(e, s)) for s in qd]
         # angular velocity thd + phi_j', partial derivatives are constants; the angular
         # acceleration at qdd = 0 is thdd (phi_j' has constant coefficients)
@@ -291,18 +331,20 @@ def _derive_full(n_links: int, n_modes: int) -> SymbolicModel:
         for k in range(n):
             if not partial[k].terms and w_partial[k] == 0:
                 continue
-            h[k] += m[j] * a_rest.dot(partial[k])
-            Q_base[k] += m[j] * a_base.dot(partial[k]) + J[j] * w_partial[k] * thdd
+            h[k] += m[j] * a_rest.dot(partial[k]).xreplace({lam: 0})  # base-free
+            Q_base[k] += (shortened(m[j] * a_base.dot(partial[k]), 2)
+                          + J[j] * w_partial[k] * thdd)
             for l in range(k, n):
                 val = m[j] * partial[k].dot(partial[l]) + J[j] * w_partial[k] * w_partial[l]
-                Mmat[k, l] += val
+                Mmat[k, l] += val.xreplace({lam: 0})
         joint = joint + e_j.scale(ln[j])
+    joint = joint.map_coef(lambda e: e.xreplace({lam: 1}))
     for k in range(n):
         for l in range(k):
             Mmat[k, l] = Mmat[l, k]
     ex = _Vec({sp.Integer(0): sp.Integer(1)})
-    Q_base[n_links:, 0] += _shortening_forces(q_f, qd, r, velocity, acceleration, ex,
-                                              link_base_acc, names)
+    Q_base[n_links:, 0] += _beam_shortening_forces(q_f, qd[n_links:], r, velocity,
+                                                   acceleration, ex, names)
     f_base = -Q_base
     K = sp.zeros(n, n)
     K[n_links:, n_links:] = Kb
@@ -311,6 +353,7 @@ def _derive_full(n_links: int, n_modes: int) -> SymbolicModel:
         B[j, j] = 1
     ee = joint  # end of the last link
     ey = _Vec({sp.pi / 2: sp.Integer(1)})
+    tip = tip.map_coef(lambda e: e.xreplace({lam: 1}))
     tip_acc = acceleration(velocity(tip)).dot(ey)
     outputs = {
         "tip_displacement": w_L,
@@ -324,7 +367,8 @@ def _derive_full(n_links: int, n_modes: int) -> SymbolicModel:
         outputs[f"joint_angle_{j + 1}"] = q_r[j]
         outputs[f"link_angle_{j + 1}"] = phi[j]
     params = _flat_unique(m, ln, c, J, [Lf, eb], Mb, Kb, psiL, dpsiL, ddpsiG, S0, S1,
-                          *_shortening_symbols(n_modes, names))
+                          *_shortening_symbols(n_modes, names),
+                          *_modal_shortening_symbols(n_modes, names))
     return SymbolicModel("full", n_links, n_modes, tuple(q), tuple(qd), tuple(qdd), tuple(base),
                          tuple(params), Mmat, h, K, B, f_base, outputs, names)
 
@@ -338,26 +382,36 @@ def _shortening_symbols(n: int, names: dict) -> tuple[sp.Matrix, sp.Matrix, sp.M
     return G, P0, P1
 
 
-def _shortening_forces(q_f, qd, r, velocity, acceleration, ex, link_base_acc,
-                       names) -> sp.Matrix:
-    """Generalized inertia forces of the base motion through the beam's axial shortening.
+def _modal_shortening_symbols(n: int, names: dict) -> list[sp.Matrix]:
+    """H[k]_ij = rho int psi_k G_ij(x) dx (fsms.model.basis.BeamConstants.shortening_modal)."""
+    return [_symmetric_symbols(f"H{k + 1}", f"H^{{{{{k + 1}}}}}_{{{{{{idx}}}}}}", n, names)
+            for k in range(n)]
+
+
+def _beam_shortening_forces(q_f, qd_f, r, velocity, acceleration, ex, names) -> sp.Matrix:
+    """Generalized inertia forces of the base motion through the beam's own axial shortening.
 
     A bent beam's point x moves toward the clamp by u(x) = -1/2 int_0^x w'^2 ds, i.e.
-    u(x) = -1/2 q_f.G(x).q_f, and so do the tip and every link.  The axial inertia forces
-    do virtual work through du = (du/dq_f) dq_f.  To first order in the deflection in the
-    equations (du/dq_f is already first order), the axial accelerations are taken with the
-    beam straight, q_f = qd_f = 0, and only their part due to the base motion is kept: the
-    beam point at r + x accelerates axially by a_x(x) (a polynomial in x), link j's centre
-    of mass by its base part a_j.e_x.  This is the geometric stiffness of the axial force
-    that the base motion puts into the beam; with the base at rest every term is zero, so
-    the fixed-base equations are unchanged.  Returns the forces on the modal rows.
+    u(x) = -1/2 q_f.G(x).q_f, so it is at (r + x + u, w) in the turning frame, with partial
+    velocities (du/dqd_i, psi_i) = (-G_i(x).q_f, psi_i).  Its inertia force on mode i is
+    rho int [a_x (-G_i(x).q_f) + a_y psi_i] dx; beyond the terms without u (the caller's)
+    this keeps the part due to the base motion up to third order in the deflection:
+
+    - second order (the geometric stiffness of the beam's own axial inertia load): a_x of the
+      straight beam, r'' - thd^2 (r + x), affine in x, through rho int x^k u = -q.P^k.q / 2;
+    - third order (the turning frame's tangential and Coriolis terms on the shortening):
+      a_y gains thdd u + 2 thd u' and a_x gains -thdd w - 2 thd w', through
+      rho int psi_k u = -q.H^k.q / 2 and rho int G_i(x).q w = sum_jl q_j q_l H^l_ij.
+
+    Left out: the beam's own axial inertia (u'' in a_x, present at rest) and u in its
+    centrifugal term (-thd^2 u in a_x), fourth order in its energy (decision D6).  With the
+    base at rest every term here is zero.  Returns the forces on the modal rows.
     """
     n = len(q_f)
-    G, P0, P1 = _shortening_symbols(n, names)
-    qv = sp.Matrix(q_f)
-    # gradients of u(L_f) = -1/2 q_f.G.q_f and of rho int x^k u(x) dx = -1/2 q_f.P^k.q_f
-    # (symmetric matrices: d/dq_f (-1/2 q.A.q) = -A q)
-    du_tip = -G * qv
+    _, P0, P1 = _shortening_symbols(n, names)
+    H = _modal_shortening_symbols(n, names)
+    qv, qdv = sp.Matrix(q_f), sp.Matrix(qd_f)
+    # gradients of rho int x^k u(x) dx = -1/2 q_f.P^k.q_f (symmetric P^k: -P^k q_f)
     du_moment = [-P * qv for P in (P0, P1)]
     x = sp.Symbol("x", real=True)
     beam_point = _Vec({sp.Integer(0): r + x})
@@ -365,13 +419,16 @@ def _shortening_forces(q_f, qd, r, velocity, acceleration, ex, link_base_acc,
     if a_beam.degree() > 1:
         raise AssertionError("expected an axial acceleration affine in x (rigid frame)")
     coeff = [a_beam.coeff_monomial(x**k) for k in range(2)]
-    straight = {s: 0 for s in q_f}
-    straight.update({s: 0 for s in qd[len(qd) - n:]})
-    # set the beam straight before projecting (cheaper than simplifying cos(phi_j) after)
-    a_links = sp.Add(*[mj * _Vec({ang.xreplace(straight): cf.xreplace(straight)
-                                  for ang, cf in a.terms.items()}).dot(ex)
-                       for mj, a in link_base_acc])
-    return a_links * du_tip + coeff[0] * du_moment[0] + coeff[1] * du_moment[1]
+    out = coeff[0] * du_moment[0] + coeff[1] * du_moment[1]
+    thd, thdd = sp.Symbol("thd"), sp.Symbol("thdd")
+    for i in range(n):
+        # rho int psi_i u = -1/2 q.H^i.q and its rate; rho int G_i.q w and G_i.q w'
+        psi_u = -(qv.T * H[i] * qv)[0] / 2
+        psi_ud = -(qv.T * H[i] * qdv)[0]
+        g_w = sp.Add(*[H[l][i, j] * q_f[j] * q_f[l] for j in range(n) for l in range(n)])
+        g_wd = sp.Add(*[H[l][i, j] * q_f[j] * qd_f[l] for j in range(n) for l in range(n)])
+        out[i] += thdd * (psi_u + g_w) + 2 * thd * (psi_ud + g_wd)
+    return out
 
 
 def _lagrange(T, q, qd):

@@ -32,7 +32,6 @@ both under the new name, and ``log['q_f']`` still works with a DeprecationWarnin
 from __future__ import annotations
 
 import json
-import math
 import os
 import time
 from collections.abc import Mapping, Sequence
@@ -44,7 +43,9 @@ from typing import Any
 import numpy as np
 
 from .. import names as sn
+from .._jsonable import dumps as json_dumps
 from ..errors import InputError
+from .rtos import set_process_name
 
 __all__ = ["ESTIMATES", "FORMAT", "LogData", "SampleRing", "check_log_path", "read_log",
            "repair_log", "signal_schema", "timing_summary"]
@@ -244,30 +245,6 @@ def check_log_path(path: str | os.PathLike) -> Path:
     return p
 
 
-def _json(obj: Any) -> str:
-    def default(o):
-        if isinstance(o, (np.integer,)):
-            return int(o)
-        if isinstance(o, (np.floating,)):
-            return float(o)
-        if isinstance(o, np.ndarray):
-            return o.tolist()
-        if isinstance(o, Path):
-            return str(o)
-        return str(o)
-
-    def clean(o):
-        if isinstance(o, float) and not math.isfinite(o):
-            return None
-        if isinstance(o, dict):
-            return {str(k): clean(v) for k, v in o.items()}
-        if isinstance(o, (list, tuple)):
-            return [clean(v) for v in o]
-        return o
-
-    return json.dumps(clean(obj), default=default, allow_nan=False)
-
-
 class _Writer:
     """Streaming HDF5 writer used inside the logger process."""
 
@@ -288,7 +265,7 @@ class _Writer:
         fh.attrs["stop_reason"] = ""
         fh.attrs["events"] = "[]"
         fh.attrs["summary"] = "{}"
-        fh.create_dataset("config", data=_json(config))
+        fh.create_dataset("config", data=json_dumps(config))
         g = fh.create_group("samples")
         self.names = tuple(names)
         self.ds = []
@@ -318,15 +295,15 @@ class _Writer:
 
     def event(self, ev: Mapping[str, Any]) -> None:
         self.events.append(dict(ev))
-        self.fh.attrs["events"] = _json(self.events)
+        self.fh.attrs["events"] = json_dumps(self.events)
 
     def finish(self, stop_reason: str, summary: Mapping[str, Any]) -> None:
         fh = self.fh
         fh.attrs["stop_reason"] = stop_reason
-        fh.attrs["summary"] = _json(summary)
+        fh.attrs["summary"] = json_dumps(summary)
         fh.attrs["status"] = "done"
         fh.attrs["n_samples"] = self.n
-        fh.attrs["events"] = _json(self.events)
+        fh.attrs["events"] = json_dumps(self.events)
         fh.flush()
         fh.close()
 
@@ -345,7 +322,7 @@ def logger_main(path: str, ring: SampleRing, meta: Mapping[str, Mapping], fs: fl
 
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     signal.signal(signal.SIGTERM, signal.SIG_DFL)  # not the supervisor's handler
-    _set_name("fsms-rt-log")
+    set_process_name("fsms-rt-log")
     if cpus:  # off the loop's CPU: file I/O there would delay the loop's wake-ups
         try:
             os.sched_setaffinity(0, cpus)
@@ -372,7 +349,7 @@ def logger_main(path: str, ring: SampleRing, meta: Mapping[str, Mapping], fs: fl
                     w.event(msg[1])
                 elif msg[0] == "config":
                     del w.fh["config"]
-                    w.fh.create_dataset("config", data=_json(msg[1]))
+                    w.fh.create_dataset("config", data=json_dumps(msg[1]))
                 elif msg[0] == "finish":
                     finish = msg
             elif parent_pid is not None and os.getppid() != parent_pid:
@@ -419,17 +396,6 @@ def logger_main(path: str, ring: SampleRing, meta: Mapping[str, Mapping], fs: fl
         raise
 
 
-def _set_name(name: str) -> None:
-    """Name the process (``/proc/<pid>/comm``) so that it can be found and killed."""
-    try:
-        import ctypes
-
-        libc = ctypes.CDLL(None, use_errno=True)
-        libc.prctl(15, name.encode()[:15], 0, 0, 0)  # PR_SET_NAME
-    except Exception:  # noqa: BLE001 - cosmetic
-        pass
-
-
 # ---------------------------------------------------------------- reader
 
 
@@ -470,8 +436,8 @@ class LogData:
         """Plain data (JSON-ready): the samples as lists, units, attributes, config."""
         return {"path": str(self.path), "fs": self.fs,
                 "samples": {k: v.tolist() for k, v in self.samples.items()},
-                "units": dict(self.units), "attrs": json.loads(_json(dict(self.attrs))),
-                "config": json.loads(_json(dict(self.config))),
+                "units": dict(self.units), "attrs": json.loads(json_dumps(dict(self.attrs))),
+                "config": json.loads(json_dumps(dict(self.config))),
                 "events": [dict(e) for e in self.events], "summary": dict(self.summary)}
 
 

@@ -36,6 +36,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from .._jsonable import dumps as json_dumps
 from .._version import __version__
 from ..control.base import ZeroController
 from ..errors import DAQConfigError, InputError
@@ -59,7 +60,6 @@ from .experiments import Experiment
 from .laws import check_controller
 from .log import (
     SampleRing,
-    _json,
     check_log_path,
     logger_main,
     read_log,
@@ -94,7 +94,7 @@ class RunResult:
 
     def to_json(self) -> dict[str, Any]:
         """The run's JSON summary (non-finite numbers become null)."""
-        return json.loads(_json(self._json_dict()))
+        return json.loads(json_dumps(self._json_dict()))
 
     def _json_dict(self) -> dict[str, Any]:
         d = {"samples": self.samples, "rate_hz": self.rate_hz, "overruns": self.overruns,
@@ -505,7 +505,7 @@ def _analyse(log_path: Path, experiment) -> dict:
             import h5py  # lazy: heavy, and only when the experiment has an analysis
 
             with h5py.File(log_path, "r+") as fh:
-                fh.attrs["analysis"] = _json(analysis)
+                fh.attrs["analysis"] = json_dumps(analysis)
     except Exception as exc:  # noqa: BLE001 - the run itself is over and logged
         analysis = {"error": f"{type(exc).__name__}: {exc}"}
     return analysis

@@ -51,6 +51,7 @@ from typing import Any
 import numpy as np
 
 from .._figures import subplots
+from .._jsonable import jsonable
 from .._version import __version__
 from ..control.laws import CouplingDamping
 from ..control.run import closed_loop, decay_metrics, open_loop_controller
@@ -667,23 +668,6 @@ def _html(sections: list[Section], rows: list[dict[str, Any]], summary: dict[str
     return "\n".join(parts)
 
 
-def _jsonable(x: Any) -> Any:
-    if isinstance(x, dict):
-        return {str(k): _jsonable(v) for k, v in x.items()}
-    if isinstance(x, (list, tuple)):
-        return [_jsonable(v) for v in x]
-    if isinstance(x, np.ndarray):
-        return _jsonable(x.tolist())
-    if isinstance(x, (np.floating, float)):
-        v = float(x)
-        return v if math.isfinite(v) else None
-    if isinstance(x, np.integer):
-        return int(x)
-    if isinstance(x, Path):
-        return str(x)
-    return x
-
-
 def paper_report(out_dir: str | Path, progress: Callable[[str, int, int], None] | None = None,
                  sections: tuple[str, ...] | None = None) -> dict[str, Any]:
     """Run every section, write ``report.html``, the PNG figures and ``summary.json``.
@@ -733,12 +717,12 @@ def paper_report(out_dir: str | Path, progress: Callable[[str, int, int], None] 
         "pending": dict(PENDING),
     }
     summary["timing_s"] = {"total": time.perf_counter() - t_start}
-    summary = _jsonable(summary)
+    summary = jsonable(summary)
     rows = compare(summary)
     summary["paper_vs_fsms"] = rows
     (out / "report.html").write_text(_html(done, rows, summary), encoding="utf-8")
     summary["timing_s"]["total"] = time.perf_counter() - t_start
-    (out / "summary.json").write_text(json.dumps(_jsonable(summary), indent=2,
+    (out / "summary.json").write_text(json.dumps(jsonable(summary), indent=2,
                                                  allow_nan=False) + "\n")
     if progress is not None:
         progress("done", total, total)

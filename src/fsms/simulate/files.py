@@ -41,6 +41,7 @@ from typing import Any
 import numpy as np
 
 from .. import names as sn
+from .._jsonable import jsonable
 from ..errors import InputError
 from .signals import table
 
@@ -52,23 +53,8 @@ BASE_NAMES = ("base_r", "base_rdot", "base_rddot", "base_thetadot", "base_thetad
 _ARRAYS = ("t", "q", "qd", "qdd", "u", "base", "energy", "coupling_momentum")
 
 
-def _jsonable(obj: Any) -> Any:
-    if isinstance(obj, dict):
-        return {str(k): _jsonable(v) for k, v in obj.items()}
-    if isinstance(obj, (list, tuple)):
-        return [_jsonable(v) for v in obj]
-    if isinstance(obj, np.ndarray):
-        return _jsonable(obj.tolist())
-    if isinstance(obj, (np.floating, float)):
-        v = float(obj)
-        return v if math.isfinite(v) else str(v)
-    if isinstance(obj, (np.integer,)):
-        return int(obj)
-    if isinstance(obj, (str, int, bool)) or obj is None:
-        return obj
-    if hasattr(obj, "items"):
-        return _jsonable(dict(obj.items()))
-    return str(obj)
+def _text_jsonable(obj: Any) -> Any:
+    return jsonable(obj, nonfinite="text")  # metadata reads back with its NaNs
 
 
 def result_columns(res) -> dict[str, np.ndarray]:
@@ -95,7 +81,7 @@ def _result_info(res) -> dict[str, Any]:
     return {"format": FORMAT, "dofs": list(res.dofs), "outputs": list(res.outputs),
             "n_links": res.u.shape[1], "n_modes": res.coupling_momentum.shape[1],
             "status": res.status, "message": res.message,
-            "events": _jsonable([dict(e) for e in res.events])}
+            "events": _text_jsonable([dict(e) for e in res.events])}
 
 
 def write_result_csv(res, path: str | Path) -> Path:
@@ -106,7 +92,7 @@ def write_result_csv(res, path: str | Path) -> Path:
     data = np.column_stack([cols[k] for k in names]) if res.t.size else np.zeros((0, len(names)))
     with open(path, "w", encoding="utf-8", newline="") as fh:
         fh.write("# fsms simulation result\n")
-        fh.write("# fsms-metadata: " + json.dumps(_jsonable(dict(res.metadata))) + "\n")
+        fh.write("# fsms-metadata: " + json.dumps(_text_jsonable(dict(res.metadata))) + "\n")
         fh.write("# fsms-result: " + json.dumps(_result_info(res)) + "\n")
         fh.write(",".join(names) + "\n")
         np.savetxt(fh, data, delimiter=",", fmt="%.17g")
@@ -126,7 +112,7 @@ def write_result_hdf5(res, path: str | Path) -> Path:
                 ds.attrs["unit"] = sn.unit(name)
                 ds.attrs["description"] = sn.describe(name)
         f.attrs["fsms_format"] = FORMAT
-        f.attrs["metadata"] = json.dumps(_jsonable(dict(res.metadata)))
+        f.attrs["metadata"] = json.dumps(_text_jsonable(dict(res.metadata)))
         f.attrs["result"] = json.dumps(_result_info(res))
     return path
 

@@ -10,6 +10,7 @@ from typing import Any
 
 import numpy as np
 
+from .._jsonable import jsonable
 from ..errors import InputError
 from ..names import canonical
 from . import files
@@ -136,8 +137,9 @@ class SimulationResult:
         return {"columns": {k: v.tolist() for k, v in self.columns().items()},
                 "dofs": list(self.dofs), "outputs": list(self.outputs),
                 "n_links": self.n_links, "n_modes": self.n_modes, "status": self.status,
-                "message": self.message, "events": files._jsonable([dict(e) for e in self.events]),
-                "metadata": files._jsonable(dict(self.metadata))}
+                "message": self.message,
+                "events": jsonable([dict(e) for e in self.events], nonfinite="text"),
+                "metadata": jsonable(dict(self.metadata), nonfinite="text")}
 
     # ----------------------------------------------------------------- files
     def to_csv(self, path: str | Path) -> Path:

@@ -11,8 +11,9 @@ def _listed(doc: str, path: Path) -> bool:
     parent = path.parent.relative_to(SRC).as_posix()
     if f"`{rel}`" in doc:
         return True
-    if parent != "." and f"`{parent}/`" in doc:  # a package described as a whole
-        return True
+    for anc in path.relative_to(SRC).parents:  # a package described as a whole
+        if anc.as_posix() != "." and f"`{anc.as_posix()}/`" in doc:
+            return True
     # rows that group several modules of one package: `report/paper.py`, `demo.py`, ...
     return parent != "." and f"`{path.name}`" in doc and f"`{parent}/" in doc
 

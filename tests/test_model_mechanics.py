@@ -202,7 +202,7 @@ def test_with_params_is_the_model_built_for_those_params():
     from fsms.errors import InputError
     from fsms.params import replace_beam
 
-    p = load_params("table1").with_model(modes=2)
+    p = load_params("table1").with_model(n_modes=2)
     m = build_model(p)
     p2 = replace_beam(p, E=1.3 * p.beam.E, mass_per_length=0.9 * p.beam.mass_per_length)
     ref = build_model(p2, cache=False)
@@ -214,4 +214,4 @@ def test_with_params_is_the_model_built_for_those_params():
     assert got.params is p2 and got.source == m.source and got.param_names == m.param_names
     assert len(got.param_names) == got.p.size and "def mass_matrix" in got.source
     with pytest.raises(InputError, match="same structure"):
-        m.with_params(p.with_model(modes=3))
+        m.with_params(p.with_model(n_modes=3))

@@ -57,6 +57,11 @@ def control_cmd(params: Params = DEFAULT_RIG,
                     "--design-params", help="Rig the controller is designed on (mismatch; "
                                             "default: --params).")] = None,
                 q0: Q0 = None,
+                estimator: Annotated[str | None, typer.Option(
+                    "--estimator", help="State the law acts on: ideal (the simulation's "
+                                        "true state; default without a servo) or kalman "
+                                        "(a Kalman filter on the rig's sensors; default "
+                                        "with a servo).")] = None,
                 duration: with_help(Duration, "Simulated decay, s (default 8).") = None,
                 tip_impulse: with_help(TipImpulse, "Tip impulse that starts the decay, N s "
                                                    "(default 0.005).") = None,
@@ -72,16 +77,22 @@ def control_cmd(params: Params = DEFAULT_RIG,
     rig = load_rig(params)
     design = load_rig(design_params) if design_params else None
     res = control_run(rig, law, design_params=design, gain=gain, zeta=zeta, poles=pole_list,
-                      q=q, r=r, q0=parse_q0(q0), rate=rate, out=out, plot=plot,
+                      q=q, r=r, q0=parse_q0(q0), estimator=estimator, rate=rate, out=out,
+                      plot=plot,
                       **given(duration=duration, tip_impulse=tip_impulse))
-    if as_json:
-        emit_json(res)
-        return
-    typer.echo(f"{res['law']} on {res['params']} (designed on {res['design_params']}): "
-               f"zeta {res['zeta_open']:.4f} -> {res['zeta_closed']:.4f}, "
-               f"f {res['f_closed_hz']:.3f} Hz, peak joint {res['peak_joint_rad']:.3g} rad")
-    for note in dict.fromkeys(res["statuses"]):  # each once, in order
-        typer.echo(f"note: {note}")
+    if as_json:  # JSON has no NaN: an unmeasurable number (no free decay) is null
+        emit_json({k: None if isinstance(v, float) and v != v else v for k, v in res.items()})
+    elif not res["failed"]:
+        typer.echo(f"{res['law']} on {res['params']} (designed on {res['design_params']}): "
+                   f"mode {res['target_mode']} ({res['f_mode_hz']:.3f} Hz locked) zeta "
+                   f"{res['zeta_open']:.4f} -> {res['zeta_closed']:.4f}, decay f "
+                   f"{res['f_closed_hz']:.3f} Hz, peak joint {res['peak_joint_rad']:.3g} rad")
+    if not as_json:
+        for note in dict.fromkeys(res["statuses"]):  # each once, in order
+            typer.echo(f"note: {note}")
+    if res["failed"]:  # a run failure, not bad input: exit 1, as `fsms simulate` does
+        typer.echo(f"error: {res['message']}", err=True)
+        raise typer.Exit(code=1)
 
 
 def tune_cmd(params: Params = DEFAULT_RIG, modes: Modes = None,

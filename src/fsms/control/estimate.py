@@ -20,7 +20,37 @@ from ..lti.linearization import linearize
 from ..lti.statespace import PLANT_INPUTS, PLANT_OUTPUTS, plant
 from ..model.compile import NumericModel
 
-__all__ = ["KalmanObserver", "discretize"]
+__all__ = ["ESTIMATORS", "KalmanObserver", "discretize"]
+
+#: the state sources a law can use: the true state of a simulation, or the Kalman filter
+ESTIMATORS = ("ideal", "kalman")
+
+
+def _check_detectable(Ad: np.ndarray, C: np.ndarray, model: NumericModel,
+                      measurements: Sequence[str]) -> None:
+    """Say which non-decaying mode of the plant a sensor set cannot see (if one).
+
+    The steady-state Riccati equation has a stabilizing solution only if every mode with
+    |z| >= 1 is observable (PBH test: rank [z I - Ad; C] = n).  A joint the sensors do not
+    measure (joint 2 of a 2-link arm: the potentiometer reads joint 1 only) is a free
+    double integrator at z = 1 that no filter can estimate; scipy then fails with "Failed
+    to find a finite solution", which names neither the cause nor the cure."""
+    n = Ad.shape[0]
+    scale = max(1.0, float(np.linalg.norm(C, 2)))
+    blind = []
+    for zi in np.linalg.eigvals(Ad):
+        if abs(zi) < 1.0 - 1e-9 or any(abs(zi - b[0]) < 1e-6 for b in blind):
+            continue
+        _, sv, Vh = np.linalg.svd(np.vstack([zi * np.eye(n) - Ad, C.astype(complex)]))
+        if sv[-1] <= 1e-9 * scale:  # a direction neither the dynamics nor the sensors fix
+            blind.append((zi, Vh[-1].conj()))
+    if not blind:
+        return
+    v = np.abs(blind[0][1][: model.n])
+    dof = model.dofs[int(np.argmax(v))] if v.max() > 0 else "a rate"
+    raise InputError(f"estimator 'kalman' cannot observe rig '{model.params.name}' from "
+                     f"{', '.join(measurements)}: a non-decaying mode (mainly {dof}) is "
+                     "invisible to these sensors; use the ideal estimator")
 
 
 class KalmanObserver:
@@ -76,7 +106,13 @@ class KalmanObserver:
                    "gauge": sensors.noise_gauge}
         sd = [max((meas_noise or {}).get(m, default[m]), 1e-3) for m in measurements]
         R = np.diag(np.square(sd))
-        P = solve_discrete_are(self.Ad.T, self.C.T, Q, R)
+        try:
+            P = solve_discrete_are(self.Ad.T, self.C.T, Q, R)
+        except (np.linalg.LinAlgError, ValueError) as exc:
+            _check_detectable(self.Ad, self.C, model, measurements)  # names the cause
+            raise InputError(f"estimator 'kalman': no steady-state filter for rig "
+                             f"'{model.params.name}' from {', '.join(measurements)} ({exc}); "
+                             "use the ideal estimator") from None
         self.L = P @ self.C.T @ np.linalg.inv(self.C @ P @ self.C.T + R)  # filter gain
         self.x = np.zeros(A.shape[0])
         self.x_filtered = self.x.copy()

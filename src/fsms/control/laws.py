@@ -35,9 +35,24 @@ from .base import Controller
 from .dls import dls_inverse, home_projector
 from .estimate import KalmanObserver
 
-__all__ = ["CouplingDamping", "ReactionNullSpace", "StateFeedback", "locked_modes"]
+__all__ = ["CouplingDamping", "ReactionNullSpace", "StateFeedback", "coupling_scale",
+           "locked_modes"]
 
 _dls = dls_inverse  # its former name here (tests/test_control.py)
+
+
+def coupling_scale(model: NumericModel, phi_d: np.ndarray, q_home) -> float:
+    """|C| = |phi_d^T M_fr| the damped least-squares lambda is a fraction of: the coupling
+    at home, or at zero joint angles where that is larger.  At a home where the coupling
+    vanishes (one link at q = pi/2) a lambda taken there alone would be zero and C^+ = 1/C
+    unbounded: the first command overflowed the run."""
+    nl = model.n_links
+    qh = np.atleast_1d(np.asarray(q_home, float))
+    scale = 0.0
+    for q_r in (qh, np.zeros(nl)):
+        q = np.concatenate([q_r, np.zeros(model.n_modes)])
+        scale = max(scale, float(np.linalg.norm(phi_d.T @ model.mass_matrix(q)[nl:, :nl], 2)))
+    return scale
 
 
 
@@ -97,7 +112,7 @@ class CouplingDamping(Controller):
         ``modes=`` is its deprecated name)
     q_home : home joint angle(s); a slow term k_home (1/s) brings the joint(s) back to it
     rate_limit : joint-rate command limit, rad/s; command saturation by the servo limit
-    singular_fraction : DLS damping lambda as a fraction of |C| at home
+    singular_fraction : DLS damping lambda as a fraction of |C| (:func:`coupling_scale`)
     estimator : 'kalman' (from pot, gauge) or 'ideal' (true state from a simulation)
     """
 
@@ -137,9 +152,7 @@ class CouplingDamping(Controller):
         if form == "torque" and nl == 1:
             self.outputs = ("torque",)
         self.va_limit = servo.voltage_limit if servo is not None else np.inf
-        q = np.concatenate([self.q_home, np.zeros(model.n_modes)])
-        C0 = self.phi_d.T @ model.mass_matrix(q)[nl:, :nl]
-        self.lam = singular_fraction * float(np.linalg.norm(C0, 2))
+        self.lam = singular_fraction * coupling_scale(model, self.phi_d, self.q_home)
         command = "Va" if self.has_servo else "torque"
         self.source = _StateSource(model, dt, estimator, self.q_home, command)
         self._u = 0.0
@@ -229,11 +242,14 @@ class ReactionNullSpace(CouplingDamping):
     do not push the damped modes), J the Jacobian of the task coordinates (end-effector
     x, y, or both).  ``project=False`` gives the same move without the projection (plain
     minimum-norm J^+ tracking), the reference the null-space move is compared with.
+    Both inverses are damped least squares below ``singular_fraction`` of |C| and
+    ``task_fraction`` of the arm's reach (the task Jacobian, m/rad).
     """
 
     def __init__(self, model: NumericModel, dt: float, gain=None, *, zeta=None,
                  task: tuple[str, ...] = ("end_effector_x",), trajectory=None,
-                 k_task: float = 5.0, project: bool = True, **kw):
+                 k_task: float = 5.0, project: bool = True, task_fraction: float = 0.1,
+                 **kw):
         kw.setdefault("form", "velocity")
         if "modes" not in kw:  # the deprecated name still passes through
             kw.setdefault("n_modes", 1)
@@ -244,6 +260,8 @@ class ReactionNullSpace(CouplingDamping):
         if bad:
             raise InputError(f"unknown task coordinate(s) {bad}; use end_effector_x/_y")
         self.task, self.k_task, self.project = tuple(task), float(k_task), bool(project)
+        # a tenth of the arm's reach (m/rad: |J| of a position task is at most the reach)
+        self.task_eps = task_fraction * sum(link.length for link in model.params.links)
         self.trajectory = trajectory  # callable t -> (x_des, xd_des) arrays, or None: hold
         self._t = 0.0
         self._x_hold = None  # task position held when there is no trajectory
@@ -286,12 +304,15 @@ class ReactionNullSpace(CouplingDamping):
             raise InputError(f"trajectory must return (x_des, xd_des) with {len(self.task)} "
                              f"value(s) each, one per task coordinate {self.task}")
         v = xd_des + self.k_task * (x_des - x)
-        if self.project:
-            N = np.eye(nl) - Cinv @ C
-            JN = J @ N
-            rate = damp + N @ np.linalg.pinv(JN, rcond=1e-6) @ (v - J @ damp)
-        else:
-            rate = damp + np.linalg.pinv(J, rcond=1e-6) @ (v - J @ damp)
+        # the task inverse is singularity-robust as C^+ is: exact while the task Jacobian's
+        # smallest singular value is above task_eps, damped below.  A plain pseudo-inverse
+        # is 1/|J N| near a task singularity (the straight arm, where end_effector_x does
+        # not move to first order): the rates saturated and the loop went unstable.
+        N = np.eye(nl) - Cinv @ C if self.project else np.eye(nl)
+        Jinv, task_singular = dls_inverse(J @ N, self.task_eps)
+        if task_singular and not self.status:
+            self.status = "singular task: damped least squares"
+        rate = damp + N @ Jinv @ (v - J @ damp)
         return np.clip(rate, -self.rate_limit, self.rate_limit)
 
     def update(self, t, y):

@@ -25,9 +25,10 @@ from ..simulate.plant import VirtualPlant
 from ..simulate.result import SimulationResult
 from ..simulate.sampled import Excitation, LinearLaw, run_sampled
 from .base import Controller, ZeroController
-from .laws import StateFeedback
+from .laws import StateFeedback, locked_modes
 
-__all__ = ["ClosedLoopResult", "closed_loop", "decay_metrics", "linear_law", "measurements"]
+__all__ = ["ClosedLoopResult", "closed_loop", "decay_metrics", "linear_law", "measurements",
+           "mode_zeta"]
 
 
 def measurements(model: NumericModel, x: np.ndarray) -> dict[str, float]:
@@ -218,21 +219,73 @@ def _servo_loop(plant: NumericModel, controller: Controller, duration: float, x0
     return sim
 
 
-def decay_metrics(res: ClosedLoopResult, *, signal: str = "q_f1", method: str = "nls"
+#: the mode energy enters the zeta fit every ENERGY_EVERY samples (what the batch engines
+#: of ``fsms tune`` do at their default ``energy_every``)
+ENERGY_EVERY = 10
+
+
+def mode_zeta(model: NumericModel, t, q, qd, *, q_home=None, mode: int = 0,
+              every: int = ENERGY_EVERY) -> float:
+    """Damping ratio of locked mode ``mode`` (0 = the first) in a run, measured as
+    ``fsms tune`` measures it: the energy ``(eta'^2 + w^2 eta^2) / 2`` of the mode
+    (``eta = phi^T M_ff(q) q_f``, phi the mass-normalised locked mode at ``q_home``) sampled
+    every ``every`` samples, a log-linear fit of its decay down to FIT_FLOOR of the initial
+    energy, ``zeta = -slope / (2 w)`` -- the batch kernels' own fit (:func:`fit_add`,
+    :func:`fit_zeta`), so the two commands report one number.  NaN if the run blew up."""
+    from .batch.kernels.common import fit_add, fit_zeta  # lazy: loads the numba batch engines
+
+    nl = model.n_links
+    qh = np.zeros(nl) if q_home is None else np.atleast_1d(np.asarray(q_home, float))
+    omega, phi, _ = locked_modes(model, qh)
+    if not 0 <= mode < omega.size:
+        raise InputError(f"mode must be 0..{omega.size - 1} (got {mode})")
+    w, ph = float(omega[mode]), phi[:, mode]
+    t, q, qd = np.asarray(t, float), np.asarray(q, float), np.asarray(qd, float)
+    if not (np.all(np.isfinite(q)) and np.all(np.isfinite(qd))):
+        return math.nan
+    st = sy = stt = sty = ns = 0.0
+    on, e0 = 1.0, 0.0
+    last = t.size - 1
+    for k in range(t.size):
+        if k % every and k != last:
+            continue
+        Mff = model.mass_matrix(q[k])[nl:, nl:]
+        eta, etad = ph @ Mff @ q[k, nl:], ph @ Mff @ qd[k, nl:]
+        e = 0.5 * (etad * etad + w * w * eta * eta)
+        if k == 0:
+            e0 = e
+        st, sy, stt, sty, ns, on = fit_add(st, sy, stt, sty, ns, on, float(t[k] - t[0]),
+                                           float(e), float(e0))
+    return float(fit_zeta(st, sy, stt, sty, ns, w))
+
+
+def decay_metrics(res: ClosedLoopResult, *, signal: str = "q_f1", method: str = "nls",
+                  model: NumericModel | None = None, q_home=None, mode: int = 0
                   ) -> dict[str, float]:
     """Damping and frequency of the decay of ``signal`` (by the identification code), peaks
-    of the joint motion and commands."""
+    of the joint motion and commands; with ``model`` also ``zeta_mode``, the damping of
+    locked mode ``mode`` measured as ``fsms tune`` does (:func:`mode_zeta`), and
+    ``f_mode_hz`` its locked frequency.  A record without a measurable decay gives NaN
+    (``decay_note`` says why)."""
     sim = res.sim
     t = np.asarray(sim.t)
-    fs = 1.0 / float(t[1] - t[0])
+    fs = 1.0 / float(t[1] - t[0]) if t.size > 1 else 1.0
     x = np.asarray(sim[signal], float)
-    fit = damping_from_decay(x, fs, method=method)
-    mode = fit.modes[0]
+    out: dict = {"zeta": math.nan, "f_hz": math.nan, "decay_note": ""}
+    try:
+        mode_fit = damping_from_decay(x, fs, method=method).modes[0]
+        out.update(zeta=float(mode_fit.zeta), f_hz=float(mode_fit.omega / (2 * np.pi)))
+    except InputError as exc:  # DataError too: no free decay, too short, non-finite
+        out["decay_note"] = str(exc)
     q_r = np.asarray(sim["q_r1"], float)
-    qd_r = np.gradient(q_r, t)
-    out = {"zeta": float(mode.zeta), "f_hz": float(mode.omega / (2 * np.pi)),
-           "peak_joint_rad": float(np.max(np.abs(q_r - q_r[0]))),
-           "peak_joint_rate": float(np.max(np.abs(qd_r)))}
+    qd_r = np.gradient(q_r, t) if t.size > 1 else np.zeros_like(q_r)
+    out.update({"peak_joint_rad": float(np.max(np.abs(q_r - q_r[0]))),
+                "peak_joint_rate": float(np.max(np.abs(qd_r)))})
+    if model is not None:
+        omega, _, _ = locked_modes(model, np.zeros(model.n_links) if q_home is None
+                                   else np.atleast_1d(np.asarray(q_home, float)))
+        out["zeta_mode"] = mode_zeta(model, t, sim.q, sim.qd, q_home=q_home, mode=mode)
+        out["f_mode_hz"] = float(omega[mode] / (2 * np.pi))
     for k, v in res.commands.items():
         out[f"peak_{k}"] = float(np.max(np.abs(v))) if v.size else 0.0
     return out

@@ -15,7 +15,8 @@ from ..model.compile import build_model
 from ..params import Params
 from .base import ZeroController
 from .design import check_poles, lqr_feedback, place_feedback
-from .laws import CouplingDamping, ReactionNullSpace
+from .estimate import ESTIMATORS
+from .laws import CouplingDamping, ReactionNullSpace, locked_modes
 from .run import closed_loop, decay_metrics
 
 __all__ = ["LAWS", "control_run"]
@@ -23,8 +24,14 @@ __all__ = ["LAWS", "control_run"]
 LAWS = ("coupling", "velocity", "rns", "place", "lqr")
 
 
-def _controller(law: str, design, dt: float, *, gain, zeta, poles, q, r, q0):
+def _controller(law: str, design, dt: float, *, gain, zeta, poles, q, r, q0, estimator):
     servo = design.params.servo is not None
+    # the rig's sensors (Kalman filter) with a servo, the simulation's true state without:
+    # a rig without a servo is a simulation study (two-link has no sensor on joint 2, so no
+    # filter could estimate it; see KalmanObserver)
+    est = estimator or ("kalman" if servo else "ideal")
+    if est not in ESTIMATORS:
+        raise InputError(f"unknown estimator {est!r}; expected one of {', '.join(ESTIMATORS)}")
     if law in ("coupling", "velocity", "rns"):
         if gain is None and zeta is None:
             zeta = 0.05
@@ -35,28 +42,35 @@ def _controller(law: str, design, dt: float, *, gain, zeta, poles, q, r, q0):
         if law == "velocity" and not servo:
             raise InputError("law 'velocity' needs a rig with a [servo] (use --law coupling)")
         if law == "rns":
-            return ReactionNullSpace(design, dt, gain, zeta=zeta, q_home=q0)
+            return ReactionNullSpace(design, dt, gain, zeta=zeta, q_home=q0, estimator=est)
         form = "velocity" if servo else "acceleration"
         return CouplingDamping(design, dt, gain, zeta=zeta, form=form, q_home=q0,
-                               estimator="kalman" if servo else "ideal")
+                               estimator=est)
     command = "Va" if servo else "torque"
     if law == "place":
         if not poles:
             raise InputError("law 'place' needs --poles (rad/s, conjugate pairs)")
         return place_feedback(design, dt, check_poles(poles), q0=q0, command=command,
-                     estimator="kalman" if servo else "ideal")
+                              estimator=est)
     if law == "lqr":
         return lqr_feedback(design, dt, q if q is not None else 1e3, r if r is not None else 1.0,
-                   q0=q0, command=command, estimator="kalman" if servo else "ideal")
+                            q0=q0, command=command, estimator=est)
     raise InputError(f"unknown law {law!r}; expected one of {', '.join(LAWS)}")
 
 
 def control_run(plant_params: Params, law: str, *, design_params: Params | None = None,
                 gain: float | None = None, zeta: float | None = None, poles=None,
                 q: float | None = None, r: float | None = None, q0=None,
-                duration: float = 8.0, tip_impulse: float = 0.005, rate: float = 1000.0,
+                estimator: str | None = None, duration: float = 8.0, tip_impulse: float = 0.005, rate: float = 1000.0,
                 out: Path | None = None, plot: Path | None = None) -> dict[str, Any]:
-    """Run the closed loop and the same impulse open loop; the numbers of Figs. 8-9."""
+    """Run the closed loop and the same impulse open loop; the numbers of Figs. 8-9.
+
+    ``zeta_open``/``zeta_closed`` are the damping of the targeted mode (the first locked
+    beam mode, the one every law here damps first), measured as ``fsms tune`` measures it
+    (:func:`fsms.control.run.mode_zeta`); ``zeta_fit_*``/``f_*_hz`` are the free-decay fit
+    of q_f1, which follows whichever mode dominates it (a note says when that is another
+    mode).  A run that blows up returns ``failed`` True and ``message`` (the CSV, if asked
+    for, holds the samples up to the failure)."""
     if law not in LAWS:
         raise InputError(f"unknown law {law!r}; expected one of {', '.join(LAWS)}")
     if not (rate > 0 and math.isfinite(rate)):
@@ -66,11 +80,18 @@ def control_run(plant_params: Params, law: str, *, design_params: Params | None 
     plant = build_model(plant_params)
     design = build_model(design_params) if design_params is not None else plant
     dt = 1.0 / rate
-    ctrl = _controller(law, design, dt, gain=gain, zeta=zeta, poles=poles, q=q, r=r, q0=q0)
+    ctrl = _controller(law, design, dt, gain=gain, zeta=zeta, poles=poles, q=q, r=r, q0=q0,
+                       estimator=estimator)
     closed = closed_loop(plant, ctrl, duration, q0=q0, tip_impulse=tip_impulse)
+    q_home = _home(plant, q0)
+    if _blew_up(closed):
+        if out is not None:
+            _write_csv(out, plant, closed)
+        return _failure(law, plant_params, design_params, closed, rate, ctrl, out)
     opened = closed_loop(plant, ZeroController(dt, ctrl.outputs), duration, q0=q0,
                          tip_impulse=tip_impulse)
-    mc, mo = decay_metrics(closed), decay_metrics(opened)
+    mc = decay_metrics(closed, model=plant, q_home=q_home, mode=TARGET_MODE)
+    mo = decay_metrics(opened, model=plant, q_home=q_home, mode=TARGET_MODE)
     cmd = next(iter(closed.commands.values()))
     limit = plant_params.servo.voltage_limit if (plant_params.servo is not None
                                                  and ctrl.outputs[0] == "Va") else math.inf
@@ -79,8 +100,10 @@ def control_run(plant_params: Params, law: str, *, design_params: Params | None 
     torque = np.asarray(closed.sim.u[:, 0] if servo_run else cmd)
     summary = {
         "law": law, "params": plant_params.name,
-        "design_params": (design_params or plant_params).name,
-        "zeta_open": mo["zeta"], "zeta_closed": mc["zeta"], "f_open_hz": mo["f_hz"],
+        "design_params": (design_params or plant_params).name, "failed": False,
+        "message": "", "target_mode": TARGET_MODE + 1, "f_mode_hz": mc["f_mode_hz"],
+        "zeta_open": mo["zeta_mode"], "zeta_closed": mc["zeta_mode"],
+        "zeta_fit_open": mo["zeta"], "zeta_fit_closed": mc["zeta"], "f_open_hz": mo["f_hz"],
         "f_closed_hz": mc["f_hz"], "peak_joint_rad": mc["peak_joint_rad"],
         "peak_joint_rate": mc["peak_joint_rate"],
         "peak_torque": float(np.max(np.abs(torque))) if torque.size else 0.0,
@@ -91,6 +114,9 @@ def control_run(plant_params: Params, law: str, *, design_params: Params | None 
         "rate_hz": rate, "statuses": list(closed.statuses),
         "controller": ctrl.config(),
     }
+    summary["statuses"] += _dominant_note(plant, q_home, mc, "closed loop")
+    if any(s.startswith(SINGULAR) for s in closed.statuses):
+        summary["statuses"].append(SINGULAR_NOTE)
     if summary["servo_saturated_fraction"] > SERVO_SATURATION_NOTE:
         # an ideal tap always saturates the amplifier for a few ms while the servo brakes
         # the kicked joint; beyond that the joint drifts far and the decay is no longer the
@@ -107,6 +133,62 @@ def control_run(plant_params: Params, law: str, *, design_params: Params | None 
 
 
 SERVO_SATURATION_NOTE = 0.005  # fraction of samples above which a run says so
+
+#: the mode whose damping ``fsms control`` reports (0 = the first locked beam mode: every
+#: law here damps it, and it is the mode ``fsms tune`` scores)
+TARGET_MODE = 0
+
+#: the singular-coupling status of the laws (fsms.control.laws), the cause of most blow-ups
+SINGULAR = "singular coupling"
+SINGULAR_NOTE = ("the coupling the law acts through vanishes at this joint angle (one link: "
+                 "cos q = 0), so the law can hardly damp the beam here: choose another --q0")
+
+
+def _home(plant, q0) -> np.ndarray:
+    nl = plant.n_links
+    if q0 is None:
+        return np.zeros(nl)
+    q = np.atleast_1d(np.asarray(q0, float))
+    return np.resize(q, nl) if q.size != nl else q
+
+
+def _blew_up(res) -> bool:
+    """A failed integration or a non-finite state anywhere in the run."""
+    sim = res.sim
+    return sim.status == "failed" or sim.t.size < 2 or not (
+        np.all(np.isfinite(sim.q)) and np.all(np.isfinite(sim.qd)))
+
+
+def _failure(law, plant_params, design_params, closed, rate, ctrl, out) -> dict[str, Any]:
+    """The summary of a run that blew up: what happened and where, no damping numbers."""
+    sim = closed.sim
+    ok = np.all(np.isfinite(sim.q), axis=1) & np.all(np.isfinite(sim.qd), axis=1)
+    t_ok = float(sim.t[ok][-1]) if ok.any() else 0.0
+    why = sim.message or f"the state became non-finite after t = {t_ok:.6g} s"
+    msg = f"the closed loop blew up: {why}"
+    if any(s.startswith(SINGULAR) for s in closed.statuses):
+        msg += f"; {SINGULAR_NOTE}"
+    if out is not None:
+        msg += f"; partial result saved to {out}"
+    return {"law": law, "params": plant_params.name,
+            "design_params": (design_params or plant_params).name, "failed": True,
+            "message": msg, "t_failed_s": t_ok, "rate_hz": rate,
+            "statuses": list(closed.statuses), "controller": ctrl.config()}
+
+
+def _dominant_note(plant, q_home, m: dict, label: str) -> list[str]:
+    """A note when the free decay of q_f1 is dominated by a mode other than the target."""
+    if not math.isfinite(m["f_hz"]):
+        return [f"{label}: no free decay of q_f1 to fit ({m['decay_note']})"] \
+            if m["decay_note"] else []
+    omega, _, _ = locked_modes(plant, q_home)
+    f = omega / (2 * np.pi)
+    k = int(np.argmin(np.abs(np.log(m["f_hz"] / f))))
+    if k == TARGET_MODE:
+        return []
+    return [f"{label}: the dominant decay of q_f1 is mode {k + 1} ({m['f_hz']:.3f} Hz, zeta "
+            f"{m['zeta']:.4f}), not the targeted mode {TARGET_MODE + 1} "
+            f"({f[TARGET_MODE]:.3f} Hz, zeta {m['zeta_mode']:.4f} reported)"]
 
 
 def _servo_saturation(params: Params, res) -> float:

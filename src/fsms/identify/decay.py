@@ -26,7 +26,7 @@ import numpy as np
 from scipy import signal as sg
 from scipy.optimize import least_squares
 
-from ..errors import InputError
+from ..errors import DataError, InputError
 from .data import check_fs
 from .modal import Mode
 
@@ -128,6 +128,35 @@ def detect_decay_start(x, fs: float, *, threshold: float = 5.0) -> tuple[int, in
         raise InputError("the decay is too short above the noise (fewer than 16 samples); "
                          "check the record or lower the threshold")
     return start, stop, noise
+
+
+#: a free decay's envelope over the second half of the analysed part stays below this
+#: fraction of its starting amplitude (see :func:`_check_free_decay`)
+FREE_DECAY_RATIO = 0.8
+
+
+def _check_free_decay(seg: np.ndarray, fs: float) -> None:
+    """Refuse a record that is not a free decay (a forced or noise response).
+
+    Every estimator here fits a decaying sinusoid and returns a damping ratio -- with a tight
+    interval -- whatever the record is: a random response (a structure driven by noise) gives
+    a confident zeta near zero, of either sign.  A free decay starts at its largest amplitude
+    and decays: the envelope over the second half of the part analysed stays well below the
+    starting amplitude.  A record whose amplitude there comes back to (or above)
+    FREE_DECAY_RATIO of the start is not one."""
+    n = seg.size
+    f0 = _dominant_freq(seg, fs)
+    period = max(1, int(round(fs / f0)))
+    env = np.abs(sg.hilbert(seg))
+    k = min(period, max(1, n // 8))  # smooth over ~ one period (the envelope's ripple)
+    sm = np.convolve(env, np.ones(k) / k, mode="same")
+    a0 = float(np.max(sm[: max(k, n // 16)]))
+    a2 = float(np.max(sm[n // 2: max(n // 2 + 1, n - k // 2)]))
+    if a0 <= 0 or a2 >= FREE_DECAY_RATIO * a0:
+        raise DataError(f"the record is not a free decay: its amplitude over the second half "
+                        f"is {a2 / a0 if a0 > 0 else math.inf:.2f} x the starting one (a "
+                        "forced or noise response?); damping needs a decay after an impulse "
+                        "or a release")
 
 
 def _line_fit(tt: np.ndarray, yy: np.ndarray, level: float):
@@ -329,6 +358,7 @@ def damping_from_decay(x, fs: float, *, method: str = "nls", n_modes: int = 1,
                          f"(got {start}..{stop} of {x.size})")
     xc = x - np.median(x[-max(8, x.size // 10):]) if stop < x.size else x - 0.0
     seg = xc[start:stop]
+    _check_free_decay(seg, fs)
     model = None
     if method == "logdec":
         modes, amps, _ = _logdec(seg, fs, level, noise)

@@ -12,7 +12,7 @@ from ...lti.linearization import linearize
 from ...model.compile import NumericModel
 from ...params import Params
 from ...simulate.scenarios import tip_impulse as impulse_state
-from ..laws import locked_modes
+from ..laws import coupling_scale, locked_modes
 
 __all__ = ["LIMITS", "BatchSystems", "batch_limits", "batch_systems", "perturbed"]
 
@@ -59,8 +59,7 @@ def batch_systems(design: NumericModel, plants: list[Params] | None = None, *,
     qh = np.array([float(q_home)])
     _, phi_c, _ = locked_modes(design, qh)
     M_c = np.asarray(linearize(design, qh).M)
-    C0 = phi_c[:, :1].T @ M_c[1:, :1]
-    lam = singular_fraction * float(np.linalg.norm(C0, 2))
+    lam = singular_fraction * coupling_scale(design, phi_c[:, :1], qh)
     plants = [design.params] if plants is None else list(plants)
     rows = []
     for pr in plants:

@@ -117,6 +117,8 @@ def tune_cmd(params: Params = DEFAULT_RIG, modes: Modes = None,
              rate: with_help(Rate, "Controller rate (the engines' fixed step), Hz.") = 1000.0,
              tip_impulse: with_help(TipImpulse, "Tip impulse that starts the decay, N s "
                                                 "(default 0.005).") = None,
+             q0: with_help(Q0, "Home joint angle the law holds and the decay starts "
+                               "from, rad (default 0).") = None,
              engine: Annotated[str, typer.Option(
                  "--engine", help="Batch engine: linear (closed loop linearised about home, "
                                   "exact discretisation; fast), nonlinear (the model's "
@@ -163,6 +165,7 @@ def tune_cmd(params: Params = DEFAULT_RIG, modes: Modes = None,
         task = bar.add_task("tune", total=1)
         res = tune(rig, gains=gains, n_draws=draws, uncertainty=uncertainty,
                    constraints=constraints, rate=rate, engine=engine, limits=limits,
+                   q_home=_one_angle(parse_q0(q0)),
                    workers=workers, scheduler=scheduler, seed=seed, out=out, plot=plot,
                    progress=lambda k, n: bar.update(task, completed=k, total=n),
                    **given(duration=duration, tip_impulse=tip_impulse))
@@ -179,3 +182,12 @@ def tune_cmd(params: Params = DEFAULT_RIG, modes: Modes = None,
                f"worst {b['zeta_worst']:.4f}, peak joint {b['peak_joint_rad']:.3g} rad, "
                f"peak torque {b['peak_torque']:.3g} N m")
 
+
+
+def _one_angle(q0: list[float] | None) -> float:
+    """The tuner's home angle (its rigs have one link)."""
+    if not q0:
+        return 0.0
+    if len(q0) != 1:
+        raise UserError(f"--q0: fsms tune runs 1-link rigs, give one angle (got {len(q0)})")
+    return q0[0]

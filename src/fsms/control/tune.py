@@ -190,7 +190,8 @@ def tune(params: Params, *, gains, n_draws: int = 1, uncertainty: str | None = N
          constraints: str | None = None, duration: float = 10.0, rate: float = 1000.0,
          tip_impulse: float = 0.005, robust_percentile: float = 10.0, seed: int = 0,
          engine: str = "linear", limits: str | dict | None = None,
-         workers: int | None = None, scheduler: str | None = None, client=None,
+         q_home: float = 0.0, workers: int | None = None, scheduler: str | None = None,
+         client=None,
          chunk: int = 2048, out: Path | None = None, plot: Path | None = None,
          progress: Callable[[int, int], None] | None = None) -> dict[str, Any]:
     """Evaluate every gain on every draw; the table per gain and the best gain."""
@@ -218,7 +219,9 @@ def tune(params: Params, *, gains, n_draws: int = 1, uncertainty: str | None = N
     if scheduler is not None and client is None:
         own_client = client = _connect(scheduler)
     design = build_model(params)
-    sys_ = batch_systems(design, plants, tip_impulse=tip_impulse)
+    if not math.isfinite(q_home):
+        raise InputError(f"--q0 must be finite (got {q_home})")
+    sys_ = batch_systems(design, plants, tip_impulse=tip_impulse, q_home=q_home)
     ng, nd = gains.size, len(plants)
     g_all = np.repeat(gains, nd)
     d_all = np.tile(np.arange(nd, dtype=np.int64), ng)
@@ -263,7 +266,7 @@ def tune(params: Params, *, gains, n_draws: int = 1, uncertainty: str | None = N
     best = table[i_best] if i_best is not None else None
     return {"params": params.name, "n_gains": ng, "n_draws": nd,
             "systems": int(g_all.size), "simulated_s": float(g_all.size * duration),
-            "engine": engine,
+            "engine": engine, "q_home": float(q_home),
             "limits": {k: (float(v) if math.isfinite(v) else None) for k, v in lims.items()},
             "uncertainty": uncertainty or "", "constraints": constraints or "",
             "best": best, "table": table, "out": str(out) if out else None,

@@ -82,12 +82,14 @@ def control_run(plant_params: Params, law: str, *, design_params: Params | None 
     dt = 1.0 / rate
     ctrl = _controller(law, design, dt, gain=gain, zeta=zeta, poles=poles, q=q, r=r, q0=q0,
                        estimator=estimator)
-    closed = closed_loop(plant, ctrl, duration, q0=q0, tip_impulse=tip_impulse)
+    # a run that blows up overflows on its way (the blow-up itself is reported below)
+    with np.errstate(all="ignore"):
+        closed = closed_loop(plant, ctrl, duration, q0=q0, tip_impulse=tip_impulse)
     q_home = _home(plant, q0)
     if _blew_up(closed):
         if out is not None:
             _write_csv(out, plant, closed)
-        return _failure(law, plant_params, design_params, closed, rate, ctrl, out)
+        return _failure(law, plant_params, design_params, closed, rate, ctrl, out, q_home)
     opened = closed_loop(plant, ZeroController(dt, ctrl.outputs), duration, q0=q0,
                          tip_impulse=tip_impulse)
     mc = decay_metrics(closed, model=plant, q_home=q_home, mode=TARGET_MODE)
@@ -115,7 +117,7 @@ def control_run(plant_params: Params, law: str, *, design_params: Params | None 
         "controller": ctrl.config(),
     }
     summary["statuses"] += _dominant_note(plant, q_home, mc, "closed loop")
-    if any(s.startswith(SINGULAR) for s in closed.statuses):
+    if _singular_at_home(ctrl, q_home):
         summary["statuses"].append(SINGULAR_NOTE)
     if summary["servo_saturated_fraction"] > SERVO_SATURATION_NOTE:
         # an ideal tap always saturates the amplifier for a few ms while the servo brakes
@@ -138,8 +140,6 @@ SERVO_SATURATION_NOTE = 0.005  # fraction of samples above which a run says so
 #: law here damps it, and it is the mode ``fsms tune`` scores)
 TARGET_MODE = 0
 
-#: the singular-coupling status of the laws (fsms.control.laws), the cause of most blow-ups
-SINGULAR = "singular coupling"
 SINGULAR_NOTE = ("the coupling the law acts through vanishes at this joint angle (one link: "
                  "cos q = 0), so the law can hardly damp the beam here: choose another --q0")
 
@@ -159,14 +159,24 @@ def _blew_up(res) -> bool:
         np.all(np.isfinite(sim.q)) and np.all(np.isfinite(sim.qd)))
 
 
-def _failure(law, plant_params, design_params, closed, rate, ctrl, out) -> dict[str, Any]:
+def _singular_at_home(ctrl, q_home) -> bool:
+    """Whether the law's coupling is singular (its DLS damping active) at the home angle."""
+    if not hasattr(ctrl, "_coupling"):
+        return False
+    q = np.concatenate([q_home, np.zeros(ctrl.model.n_modes)])
+    _, C = ctrl._coupling(q)
+    return float(np.min(np.linalg.svd(C, compute_uv=False))) < ctrl.lam
+
+
+def _failure(law, plant_params, design_params, closed, rate, ctrl, out,
+             q_home) -> dict[str, Any]:
     """The summary of a run that blew up: what happened and where, no damping numbers."""
     sim = closed.sim
     ok = np.all(np.isfinite(sim.q), axis=1) & np.all(np.isfinite(sim.qd), axis=1)
     t_ok = float(sim.t[ok][-1]) if ok.any() else 0.0
     why = sim.message or f"the state became non-finite after t = {t_ok:.6g} s"
     msg = f"the closed loop blew up: {why}"
-    if any(s.startswith(SINGULAR) for s in closed.statuses):
+    if _singular_at_home(ctrl, q_home):
         msg += f"; {SINGULAR_NOTE}"
     if out is not None:
         msg += f"; partial result saved to {out}"

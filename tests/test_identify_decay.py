@@ -6,6 +6,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from fsms.errors import DataError
 from fsms.identify import damping_from_decay, detect_decay_start
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "benchmarks"))
@@ -61,3 +62,30 @@ def test_single_mode_methods_refuse_two_modes_and_warn_on_nonconvergence():
 def test_bad_decay_input(x, fragment):
     with pytest.raises(ValueError, match=fragment):
         damping_from_decay(x, FS)
+
+
+def _forced_noise(seed, f=2.0, zeta=0.018, T=20.0):
+    """The stationary response of the same 2 Hz mode driven by white noise (no impulse,
+    no release): the oscillator's exact discretisation (impulse invariance) of a white
+    force, after a settling time of many decay times."""
+    rng = np.random.default_rng(seed)
+    wn, dt = 2 * np.pi * f, 1 / FS
+    r, wd = np.exp(-zeta * wn * dt), wn * np.sqrt(1 - zeta**2)
+    a1, a2 = 2 * r * np.cos(wd * dt), -r * r
+    n_settle = int(10 / (zeta * wn) * FS)
+    e = rng.standard_normal(n_settle + int(T * FS))
+    x = np.zeros_like(e)
+    for k in range(2, x.size):
+        x[k] = a1 * x[k - 1] + a2 * x[k - 2] + e[k]
+    return x[n_settle:]
+
+
+@pytest.mark.parametrize("method", ["logdec", "hilbert", "nls", "pencil"])
+def test_forced_noise_is_not_a_free_decay(method):
+    """A random (forced) response has the mode's frequency but no decay: every method used
+    to return a confident zeta for it (Hilbert -0.0034 with an all-negative interval)."""
+    for seed in range(5):
+        with pytest.raises(DataError, match="not a free decay"):
+            damping_from_decay(_forced_noise(seed), FS, method=method)
+    # the free decay of the same mode still passes (the test above, and here)
+    assert damping_from_decay(decay([(1.0, 2.0, 0.018)]), FS, method=method).modes

@@ -61,7 +61,8 @@ def _controller(law: str, design, dt: float, *, gain, zeta, poles, q, r, q0, est
 def control_run(plant_params: Params, law: str, *, design_params: Params | None = None,
                 gain: float | None = None, zeta: float | None = None, poles=None,
                 q: float | None = None, r: float | None = None, q0=None,
-                estimator: str | None = None, duration: float = 8.0, tip_impulse: float = 0.005, rate: float = 1000.0,
+                estimator: str | None = None, duration: float = 8.0,
+                tip_impulse: float = 0.005, rate: float = 1000.0,
                 out: Path | None = None, plot: Path | None = None) -> dict[str, Any]:
     """Run the closed loop and the same impulse open loop; the numbers of Figs. 8-9.
 

@@ -133,6 +133,10 @@ def detect_decay_start(x, fs: float, *, threshold: float = 5.0) -> tuple[int, in
 #: a free decay's envelope over the second half of the analysed part stays below this
 #: fraction of its starting amplitude (see :func:`_check_free_decay`)
 FREE_DECAY_RATIO = 0.8
+#: ... or its log-envelope stays within this (std) of a straight line (a free vibration)
+ENVELOPE_SPREAD = 0.2
+#: ... judged on records of at least this many cycles (a shorter one passes unjudged)
+MIN_PERIODS = 8
 
 
 def _check_free_decay(seg: np.ndarray, fs: float) -> None:
@@ -142,21 +146,34 @@ def _check_free_decay(seg: np.ndarray, fs: float) -> None:
     interval -- whatever the record is: a random response (a structure driven by noise) gives
     a confident zeta near zero, of either sign.  A free decay starts at its largest amplitude
     and decays: the envelope over the second half of the part analysed stays well below the
-    starting amplitude.  A record whose amplitude there comes back to (or above)
-    FREE_DECAY_RATIO of the start is not one."""
+    starting amplitude; an undamped or growing free vibration at least has a smooth
+    exponential envelope.  A record whose amplitude comes back to (or above)
+    FREE_DECAY_RATIO of the start with a wandering envelope is not one.  Records shorter
+    than MIN_PERIODS cycles are not judged."""
     n = seg.size
     f0 = _dominant_freq(seg, fs)
     period = max(1, int(round(fs / f0)))
+    if n < MIN_PERIODS * period:
+        return  # too few cycles to tell a decay from a wandering envelope
     env = np.abs(sg.hilbert(seg))
     k = min(period, max(1, n // 8))  # smooth over ~ one period (the envelope's ripple)
     sm = np.convolve(env, np.ones(k) / k, mode="same")
     a0 = float(np.max(sm[: max(k, n // 16)]))
     a2 = float(np.max(sm[n // 2: max(n // 2 + 1, n - k // 2)]))
-    if a0 <= 0 or a2 >= FREE_DECAY_RATIO * a0:
-        raise DataError(f"the record is not a free decay: its amplitude over the second half "
-                        f"is {a2 / a0 if a0 > 0 else math.inf:.2f} x the starting one (a "
-                        "forced or noise response?); damping needs a decay after an impulse "
-                        "or a release")
+    if a0 > 0 and a2 < FREE_DECAY_RATIO * a0:
+        return  # it decays
+    # no decay: an undamped (or growing) free vibration still has a smooth envelope,
+    # exp(-sigma t) -- a straight log-envelope -- while a random response's envelope wanders
+    # (Rayleigh-distributed, log-std ~0.5 over times of 1 / (zeta omega))
+    i = np.arange(k, max(k + 2, n - k))
+    ly = np.log(np.maximum(sm[i], 1e-300))
+    resid = ly - np.polyval(np.polyfit(i, ly, 1), i)
+    if a0 > 0 and float(np.std(resid)) < ENVELOPE_SPREAD:
+        return
+    raise DataError(f"the record is not a free decay: its amplitude over the second half "
+                    f"is {a2 / a0 if a0 > 0 else math.inf:.2f} x the starting one and its "
+                    "envelope wanders (a forced or noise response?); damping needs a decay "
+                    "after an impulse or a release")
 
 
 def _line_fit(tt: np.ndarray, yy: np.ndarray, level: float):

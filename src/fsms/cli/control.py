@@ -57,6 +57,11 @@ def control_cmd(params: Params = DEFAULT_RIG,
                     "--design-params", help="Rig the controller is designed on (mismatch; "
                                             "default: --params).")] = None,
                 q0: Q0 = None,
+                estimator: Annotated[str | None, typer.Option(
+                    "--estimator", help="State the law acts on: ideal (the simulation's "
+                                        "true state; default without a servo) or kalman "
+                                        "(a Kalman filter on the rig's sensors; default "
+                                        "with a servo).")] = None,
                 duration: with_help(Duration, "Simulated decay, s (default 8).") = None,
                 tip_impulse: with_help(TipImpulse, "Tip impulse that starts the decay, N s "
                                                    "(default 0.005).") = None,
@@ -72,16 +77,22 @@ def control_cmd(params: Params = DEFAULT_RIG,
     rig = load_rig(params)
     design = load_rig(design_params) if design_params else None
     res = control_run(rig, law, design_params=design, gain=gain, zeta=zeta, poles=pole_list,
-                      q=q, r=r, q0=parse_q0(q0), rate=rate, out=out, plot=plot,
+                      q=q, r=r, q0=parse_q0(q0), estimator=estimator, rate=rate, out=out,
+                      plot=plot,
                       **given(duration=duration, tip_impulse=tip_impulse))
-    if as_json:
-        emit_json(res)
-        return
-    typer.echo(f"{res['law']} on {res['params']} (designed on {res['design_params']}): "
-               f"zeta {res['zeta_open']:.4f} -> {res['zeta_closed']:.4f}, "
-               f"f {res['f_closed_hz']:.3f} Hz, peak joint {res['peak_joint_rad']:.3g} rad")
-    for note in dict.fromkeys(res["statuses"]):  # each once, in order
-        typer.echo(f"note: {note}")
+    if as_json:  # JSON has no NaN: an unmeasurable number (no free decay) is null
+        emit_json({k: None if isinstance(v, float) and v != v else v for k, v in res.items()})
+    elif not res["failed"]:
+        typer.echo(f"{res['law']} on {res['params']} (designed on {res['design_params']}): "
+                   f"mode {res['target_mode']} ({res['f_mode_hz']:.3f} Hz locked) zeta "
+                   f"{res['zeta_open']:.4f} -> {res['zeta_closed']:.4f}, decay f "
+                   f"{res['f_closed_hz']:.3f} Hz, peak joint {res['peak_joint_rad']:.3g} rad")
+    if not as_json:
+        for note in dict.fromkeys(res["statuses"]):  # each once, in order
+            typer.echo(f"note: {note}")
+    if res["failed"]:  # a run failure, not bad input: exit 1, as `fsms simulate` does
+        typer.echo(f"error: {res['message']}", err=True)
+        raise typer.Exit(code=1)
 
 
 def tune_cmd(params: Params = DEFAULT_RIG, modes: Modes = None,
@@ -106,6 +117,8 @@ def tune_cmd(params: Params = DEFAULT_RIG, modes: Modes = None,
              rate: with_help(Rate, "Controller rate (the engines' fixed step), Hz.") = 1000.0,
              tip_impulse: with_help(TipImpulse, "Tip impulse that starts the decay, N s "
                                                 "(default 0.005).") = None,
+             q0: with_help(Q0, "Home joint angle the law holds and the decay starts "
+                               "from, rad (default 0).") = None,
              engine: Annotated[str, typer.Option(
                  "--engine", help="Batch engine: linear (closed loop linearised about home, "
                                   "exact discretisation; fast), nonlinear (the model's "
@@ -152,6 +165,7 @@ def tune_cmd(params: Params = DEFAULT_RIG, modes: Modes = None,
         task = bar.add_task("tune", total=1)
         res = tune(rig, gains=gains, n_draws=draws, uncertainty=uncertainty,
                    constraints=constraints, rate=rate, engine=engine, limits=limits,
+                   q_home=_one_angle(parse_q0(q0)),
                    workers=workers, scheduler=scheduler, seed=seed, out=out, plot=plot,
                    progress=lambda k, n: bar.update(task, completed=k, total=n),
                    **given(duration=duration, tip_impulse=tip_impulse))
@@ -168,3 +182,12 @@ def tune_cmd(params: Params = DEFAULT_RIG, modes: Modes = None,
                f"worst {b['zeta_worst']:.4f}, peak joint {b['peak_joint_rad']:.3g} rad, "
                f"peak torque {b['peak_torque']:.3g} N m")
 
+
+
+def _one_angle(q0: list[float] | None) -> float:
+    """The tuner's home angle (its rigs have one link)."""
+    if not q0:
+        return 0.0
+    if len(q0) != 1:
+        raise UserError(f"--q0: fsms tune runs 1-link rigs, give one angle (got {len(q0)})")
+    return q0[0]

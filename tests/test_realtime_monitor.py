@@ -14,6 +14,7 @@ import subprocess
 import tempfile
 import threading
 import time
+import urllib.error
 import urllib.request
 
 import pytest
@@ -54,20 +55,40 @@ def _get(url):
         return json.loads(r.read())
 
 
+def _split(url):
+    """The page URL printed by the run -> (base 'http://host:port/', token)."""
+    m = re.fullmatch(r"(http://[^/]+/)\?token=([A-Za-z0-9_-]{20,})", url)
+    assert m, url
+    return m[1], m[2]
+
+
+def _status(url, data=None, headers=(), method=None):
+    """HTTP status of a request (urllib raises on 4xx: return its code)."""
+    req = urllib.request.Request(url, data=data, headers=dict(headers), method=method)
+    try:
+        with urllib.request.urlopen(req, timeout=5) as r:
+            r.read()
+            return r.status
+    except urllib.error.HTTPError as exc:
+        return exc.code
+
+
 def test_monitor_api_serves_live_data_and_stops_the_run(tmp_path):
-    box, th, url = _start_run(tmp_path)
+    box, th, page = _start_run(tmp_path)
+    url, token = _split(page)
     assert url.startswith("http://127.0.0.1:")
-    info = _get(url + "api/info")
+    info = _get(url + f"api/info?token={token}")
     assert info["rig"] == "unitau" and info["rate_hz"] == 1000.0
     time.sleep(0.5)
-    d1 = _get(url + "api/data?since=0")
+    d1 = _get(url + f"api/data?since=0&token={token}")
     time.sleep(0.4)
-    d2 = _get(url + f"api/data?since={d1['count']}")
+    d2 = _get(url + f"api/data?since={d1['count']}&token={token}")
     assert d1["status"]["running"] and d1["status"]["samples"] > 0
     assert d2["status"]["samples"] > d1["status"]["samples"]  # live
     assert len(d1["t"]) == len(d1["tip_displacement"]) == len(d1["Va"]) == len(d1["jitter_us"]) > 10
-    with urllib.request.urlopen(urllib.request.Request(url + "api/stop", data=b"",
-                                                       method="POST"), timeout=5) as r:
+    with urllib.request.urlopen(urllib.request.Request(
+            url + "api/stop", data=b"", headers={"X-FSMS-Token": token},
+            method="POST"), timeout=5) as r:
         assert json.loads(r.read())["stop_requested"]
     th.join(30)
     res = box["result"]
@@ -245,3 +266,122 @@ def test_monitor_page_in_a_headless_browser(browser, tmp_path):
         assert ws.evaluate("document.getElementById('stop').disabled") is True
     finally:
         ws.close()
+
+
+# ---------------------------------------------------------------- who may stop a run
+
+
+def test_hostile_requests_are_refused_and_the_run_goes_on(tmp_path, capfd):
+    """Cross-origin, wrong-token, tokenless and foreign-Host stops: 403, the run goes on;
+    bad queries 400; a client hanging up prints nothing; the right token stops it."""
+    box, th, page = _start_run(tmp_path)
+    url, token = _split(page)
+    port = url.rsplit(":", 1)[1].rstrip("/")
+    stop = url + "api/stop"
+    # a web page elsewhere: text/plain "simple request", no preflight, with or without token
+    evil = {"Origin": "http://evil.example", "Content-Type": "text/plain"}
+    assert _status(stop, b"x", evil, "POST") == 403
+    assert _status(stop, b"x", {**evil, "X-FSMS-Token": token}, "POST") == 403
+    assert _status(stop + f"?token={token}", b"x", evil, "POST") == 403
+    assert _status(stop, b"", {"X-FSMS-Token": "wrong" + token[5:]}, "POST") == 403
+    assert _status(stop, b"", {}, "POST") == 403
+    assert _status(stop + "?token=", b"", {}, "POST") == 403
+    # DNS rebinding: the right token but a foreign Host
+    assert _status(stop, b"", {"X-FSMS-Token": token, "Host": f"evil.example:{port}"},
+                   "POST") == 403
+    assert _status(url + f"api/data?token={token}", headers={"Host": "evil.example"}) == 403
+    assert _status(url + "api/data?since=0") == 403
+    assert _status(url + "api/info?token=nope") == 403
+    assert _status(url + f"api/data?since=abc&token={token}") == 400
+    assert _status(url + f"api/data?since={'9' * 5000}&token={token}") == 400
+    # clients that hang up mid-request and mid-stream
+    for raw in (b"GET /api/stream?token=" + token.encode() + b" HTTP/1.1\r\nHost: 127.0.0.1:"
+                + port.encode() + b"\r\n\r\n", b"GET / HTTP/1.1\r\nHo"):
+        s = socket.create_connection(("127.0.0.1", int(port)), timeout=5)
+        s.setsockopt(socket.SOL_SOCKET, socket.SO_LINGER, struct.pack("ii", 1, 0))  # RST
+        s.sendall(raw)
+        time.sleep(0.3)
+        s.close()
+    time.sleep(0.5)
+    d = _get(url + f"api/data?token={token}")
+    assert d["status"]["running"] and not d["status"]["stop_requested"]
+    assert th.is_alive()
+    # the page's own origin with the token: stops
+    same = {"Origin": url.rstrip("/"), "X-FSMS-Token": token}
+    assert _status(stop, b"", same, "POST") == 200
+    th.join(30)
+    res = box["result"]
+    assert res.stop_reason == "stop button (monitor)" and res.outputs_at_stop["Va"] == 0.0
+    err = capfd.readouterr().err
+    assert "Traceback" not in err and "ConnectionResetError" not in err, err
+
+
+def _socket_inodes(pid):
+    out = set()
+    for fd in os.listdir(f"/proc/{pid}/fd"):
+        try:
+            link = os.readlink(f"/proc/{pid}/fd/{fd}")
+        except OSError:
+            continue
+        if link.startswith("socket:["):
+            out.add(link)
+    return out
+
+
+@pytest.mark.skipif(not os.path.isdir("/proc/self/fd"), reason="needs /proc")
+def test_the_listening_socket_is_not_inherited(tmp_path):
+    box, th, page = _start_run(tmp_path)
+    url, token = _split(page)
+    port = int(url.rsplit(":", 1)[1].rstrip("/"))
+    # the supervisor's listening socket, by its inode
+    ours = {l for l in _socket_inodes(os.getpid())}
+    listening = set()
+    with open("/proc/net/tcp") as fh:
+        for line in fh.readlines()[1:]:
+            f = line.split()
+            if int(f[1].split(":")[1], 16) == port and f[3] == "0A":
+                listening.add(f"socket:[{f[9]}]")
+    assert listening and listening <= ours
+    try:
+        for role in ("loop_pid", "logger_pid", "plant_pid"):
+            pid = box.get(role)
+            assert pid, role
+            assert not (_socket_inodes(pid) & listening), role
+    finally:
+        _status(url + "api/stop", b"", {"X-FSMS-Token": token}, "POST")
+        th.join(30)
+
+
+def test_a_remote_monitor_host_needs_an_explicit_opt_in(tmp_path, capsys):
+    from fsms.errors import InputError
+    from fsms.realtime.monitor import MonitorServer, check_monitor
+
+    with pytest.raises(InputError, match="--monitor-allow-remote"):
+        check_monitor(MonitorOptions(host="0.0.0.0", port=0))
+    srv = MonitorServer(None, MonitorOptions(host="0.0.0.0", port=0, allow_remote=True),
+                        rate_hz=1000.0, duration=1.0)
+    try:
+        err = capsys.readouterr().err
+        assert err.count("\n") == 1 and "WARNING" in err and "0.0.0.0" in err
+        assert "127.0.0.1" not in srv.url and f":{srv.port}/?token={srv.token}" in srv.url
+        assert srv.host_ok(f"127.0.0.1:{srv.port}") and srv.host_ok(f"10.1.2.3:{srv.port}")
+        assert not srv.host_ok(f"evil.example:{srv.port}")
+        assert not srv.host_ok(f"127.0.0.1:{srv.port + 1}") and not srv.host_ok(None)
+    finally:
+        srv.close()
+    loop = MonitorServer(None, MonitorOptions(port=0), rate_hz=1000.0, duration=1.0)
+    try:
+        assert capsys.readouterr().err == ""
+        assert loop.url.startswith("http://127.0.0.1:")
+        assert loop.host_ok(f"localhost:{loop.port}") and not loop.host_ok("localhost")
+        assert not loop.host_ok(f"attacker.localhost.evil:{loop.port}")
+    finally:
+        loop.close()
+    # the CLI: one line, exit 2
+    from fsms.cli import main
+
+    code = main(["rt", "run", "-T", "1", "--log", str(tmp_path / "a.h5"), "--monitor",
+                 "--monitor-host", "0.0.0.0"])
+    err = capsys.readouterr().err
+    assert code == 2 and "--monitor-allow-remote" in err and err.count("\n") == 1, err
+    assert not (tmp_path / "a.h5").exists()

@@ -75,6 +75,9 @@ def rt_run_cmd(
         "--monitor-host", help="Monitor address (default loopback only).")] = "127.0.0.1",
     monitor_port: Annotated[int, typer.Option(
         "--monitor-port", help="Monitor port (0: any).")] = 8765,
+    monitor_allow_remote: Annotated[bool, typer.Option(
+        "--monitor-allow-remote", help="Allow a non-loopback --monitor-host (whoever "
+                                       "reaches it with the URL can stop the run).")] = False,
     realtime: Annotated[str, typer.Option(
         "--realtime", help="auto | on | off: SCHED_FIFO, CPU pinning, mlockall (auto falls "
                            "back where refused).")] = "auto",
@@ -83,7 +86,7 @@ def rt_run_cmd(
     """Run the fixed-rate loop: read, estimate, control, write, log.
 
     Exit code 0 when the run completed (or was stopped from the monitor), 130 after Ctrl-C,
-    1 when a limit, fault, watchdog or controller error stopped it, 2 for bad input.
+    143 after SIGTERM, 1 when a limit, fault, watchdog or controller error stopped it, 2 for bad input.
     """
     if rig_old is not None:
         deprecated("`fsms rt run --rig`", "--params")
@@ -121,6 +124,7 @@ def rt_run_cmd(
                      rate=rate, duration=duration, log=log, experiment=experiment,
                      daq_config=daq_config, faults=parse_list(fault), monitor=monitor,
                      monitor_host=monitor_host, monitor_port=monitor_port,
+                     monitor_allow_remote=monitor_allow_remote,
                      realtime=realtime, seed=seed, on_event=on_event,
                      on_progress=on_progress, on_start=on_start)
     except KeyboardInterrupt:
@@ -140,6 +144,8 @@ def rt_run_cmd(
     reason = data["stop_reason"]
     if reason.startswith("interrupted"):
         raise typer.Exit(code=130)
+    if reason.startswith("terminated"):
+        raise typer.Exit(code=143)
     if reason not in ("completed", "stop button (monitor)"):
         raise typer.Exit(code=1)
 

@@ -61,7 +61,7 @@ def rt_run(*, backend: str = "virtual", rig: str = "unitau", controller: str | N
            duration: float = 10.0, log: str | Path = "run.h5", experiment: str | None = None,
            daq_config: str | Path | None = None, faults: Sequence[str] = (),
            monitor: bool = False, monitor_host: str = "127.0.0.1", monitor_port: int = 8765,
-           realtime: str = "auto", seed: int | None = None,
+           monitor_allow_remote: bool = False, realtime: str = "auto", seed: int | None = None,
            on_event: Callable | None = None, on_progress: Callable | None = None,
            on_start: Callable | None = None):
     """``fsms rt run``: validate everything, then :func:`fsms.realtime.supervisor.run`."""
@@ -97,7 +97,8 @@ def rt_run(*, backend: str = "virtual", rig: str = "unitau", controller: str | N
     exp = make_experiment(exp_name, exp_options if exp_name else {}, seed=seed)
     mon = None
     if monitor:
-        mon = MonitorOptions(host=monitor_host, port=monitor_port)
+        mon = MonitorOptions(host=monitor_host, port=monitor_port,
+                             allow_remote=monitor_allow_remote)
     return run(backend=backend, rig=params, controller=ctrl, rate_hz=rate, duration=duration,
                log=log, experiment=exp, daq_config=cfg, faults=fault_list,
                realtime=RealtimeSettings(mode=realtime), monitor=mon, seed=seed,

@@ -15,9 +15,11 @@ the errors).
 
 from __future__ import annotations
 
+import errno
 import multiprocessing as mp
 import os
 import signal
+import stat
 import tempfile
 import time
 from collections.abc import Mapping
@@ -170,23 +172,57 @@ def wait_until(deadline_ns: int, spin_ns: int) -> None:
 # ---------------------------------------------------------------- one run per machine
 
 
+LOCK_NAME = "fsms-realtime.lock"
+
+
+def _open_lock(path: str) -> tuple[int, bool]:
+    """Open the lock file without following a symlink, without truncating, without
+    blocking on a FIFO; ``(fd, ours)``, ``ours`` when we may write our pid into it (a
+    regular file of ours with one link).  Another user's lock file is opened read-only
+    (``flock`` works on that too).  A symlink or a non-regular file: :class:`InputError`."""
+    base = os.O_NOFOLLOW | os.O_NONBLOCK | getattr(os, "O_CLOEXEC", 0)
+    try:
+        fd = os.open(path, base | os.O_RDWR | os.O_CREAT, 0o644)
+    except OSError as exc:
+        if exc.errno == errno.ELOOP:
+            fd = None
+        elif exc.errno in (errno.EACCES, errno.EPERM, errno.EROFS):
+            try:
+                fd = os.open(path, base | os.O_RDONLY)
+            except OSError as exc2:
+                if exc2.errno != errno.ELOOP:
+                    raise InputError(f"cannot open the real-time lock {path} "
+                                     f"({exc2.strerror})") from None
+                fd = None
+        else:
+            raise InputError(f"cannot open the real-time lock {path} ({exc.strerror})") \
+                from None
+    if fd is None:
+        raise InputError(f"the real-time lock {path} is a symbolic link: refusing to "
+                         "follow it (remove it if it is not yours)")
+    st = os.fstat(fd)
+    if not stat.S_ISREG(st.st_mode):
+        os.close(fd)
+        raise InputError(f"the real-time lock {path} is not a regular file: refusing it")
+    ours = hasattr(os, "getuid") and st.st_uid == os.getuid() and st.st_nlink == 1
+    return fd, ours
+
+
 def machine_lock(timeout: float, on_event=None):
-    """One real-time run per machine: an exclusive ``flock`` on a file in the temp dir
-    (two SCHED_FIFO loops pinned to the same CPU would starve each other).  Waits up to
-    ``timeout`` s for another run to finish; the open file (None where there is no
-    ``flock``), for :func:`release_lock`."""
+    """One real-time run per machine: an exclusive ``flock`` on ``fsms-realtime.lock`` in
+    the temp dir, shared by all users (two SCHED_FIFO loops pinned to the same CPU would
+    starve each other).  Opened with ``O_NOFOLLOW`` and never truncated through a link
+    (:func:`_open_lock`).  Waits up to ``timeout`` s for another run to finish; the open
+    file (None where there is no ``flock``), for :func:`release_lock`."""
     try:
         import fcntl
     except ImportError:  # pragma: no cover - not POSIX
         return None
-    path = os.path.join(tempfile.gettempdir(), "fsms-realtime.lock")
-    try:
-        fh = open(path, "a+")
-    except OSError:
-        try:  # another user's lock file: flock works on a read-only descriptor too
-            fh = open(path)
-        except OSError:
-            return None
+    path = os.path.join(tempfile.gettempdir(), LOCK_NAME)
+    fd, ours = _open_lock(path)
+    mode = os.O_ACCMODE & fcntl.fcntl(fd, fcntl.F_GETFL)
+    ours = ours and mode == os.O_RDWR
+    fh = os.fdopen(fd, "r+" if mode == os.O_RDWR else "r")
     t_end = time.monotonic() + timeout
     told = False
     while True:
@@ -196,7 +232,7 @@ def machine_lock(timeout: float, on_event=None):
         except BlockingIOError:
             if time.monotonic() > t_end:
                 fh.seek(0)
-                holder = fh.read().strip() or "?"
+                holder = fh.read(32).strip() or "?"
                 fh.close()
                 raise InputError(f"another real-time run (pid {holder}) holds this machine "
                                  f"({path}); waited {timeout:g} s") from None
@@ -205,13 +241,14 @@ def machine_lock(timeout: float, on_event=None):
                           "reason": "another real-time run is active; waiting for it"})
                 told = True
             time.sleep(0.1)
-    try:
-        fh.seek(0)
-        fh.truncate()
-        fh.write(str(os.getpid()))
-        fh.flush()
-    except OSError:
-        pass
+    if ours:  # our own single-link file: the pid of the holder, for the message above
+        try:
+            fh.seek(0)
+            fh.truncate()
+            fh.write(str(os.getpid()))
+            fh.flush()
+        except OSError:
+            pass
     return fh
 
 

@@ -357,3 +357,131 @@ def test_replay(tmp_path, capsys):
     assert os.path.getsize(d["plot"]) > 10_000
     assert [e["kind"] for e in d["events"]] == ["tap", "stop"]
     assert d["analysis"] is not None and d["experiment"]["name"] == "decay"
+
+
+# ---------------------------------------------------------------- stop escalation
+
+_SUPERVISOR = r"""
+import json, sys
+from fsms.control.base import Controller
+from fsms.realtime import run
+
+class Const(Controller):
+    # a constant 1 V: the stop ramp is visible in the log
+    def update(self, t, y):
+        return {"Va": 1.0}
+
+def on_start(info):
+    with open(sys.argv[2], "w") as fh:
+        json.dump(info, fh)
+
+res = run(rig="unitau", controller=Const(1e-3), rate_hz=1000.0, duration=60.0,
+          log=sys.argv[1], daq_config={"safety": {"ramp_time": 10.0}}, on_start=on_start)
+print(json.dumps(res.to_json()))
+"""
+
+
+def _start_supervisor(tmp_path):
+    info = tmp_path / "info.json"
+    env = {**os.environ, "PYTHONPATH": os.pathsep.join(sys.path)}
+    p = subprocess.Popen([sys.executable, "-c", _SUPERVISOR, str(tmp_path / "s.h5"), str(info)],
+                         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env)
+    t_end = time.monotonic() + 120
+    while time.monotonic() < t_end and p.poll() is None:
+        if info.exists() and info.stat().st_size:
+            time.sleep(0.05)
+            return p, json.loads(info.read_text())
+        time.sleep(0.05)
+    p.kill()
+    raise AssertionError(p.communicate()[1])
+
+
+def _alive(pid) -> bool:
+    try:
+        with open(f"/proc/{pid}/status") as fh:
+            return "\nState:\tZ" not in fh.read()
+    except OSError:
+        return False
+
+
+@pytest.mark.parametrize("first, second", [(signal.SIGINT, signal.SIGINT),
+                                           (signal.SIGINT, signal.SIGTERM),
+                                           (signal.SIGTERM, signal.SIGTERM)])
+def test_a_second_stop_signal_zeroes_the_outputs_at_once(tmp_path, first, second):
+    """The longest allowed ramp (10 s) from 1 V: the first signal starts it, a second Ctrl-C
+    or SIGTERM during it zeroes the output within 50 ms (the loop's own clock)."""
+    p, info = _start_supervisor(tmp_path)
+    try:
+        time.sleep(0.5)
+        os.kill(p.pid, first)
+        time.sleep(0.6)
+        sent = time.monotonic_ns()
+        os.kill(p.pid, second)
+        out, err = p.communicate(timeout=30)
+        done = time.monotonic_ns()
+    finally:
+        if p.poll() is None:
+            p.kill()
+    assert p.returncode == 0, err
+    assert (done - sent) < 8e9  # not the 9.4 s left of the ramp
+    res = json.loads(out)
+    assert res["stop_reason"] == ("interrupted (Ctrl-C)" if first == signal.SIGINT
+                                  else "terminated (SIGTERM)")
+    assert res["outputs_at_stop"]["Va"] == 0.0
+    log = read_log(tmp_path / "s.h5")
+    esc = [e for e in log.events if e.get("kind") == "stop" and "escalated" in e["reason"]]
+    assert len(esc) == 1, log.events
+    ev = esc[0]
+    assert 0 <= ev["mono_ns"] - sent < 50e6, (ev["mono_ns"] - sent) / 1e6
+    # mid-ramp when escalated (about 1 - 0.6/10 of 1 V), zero from that sample on
+    assert 0.8 < ev["outputs_before"]["Va"] < 1.0
+    after = log.t >= ev["t"] - 1e-9
+    assert np.all(log["Va"][after] == 0.0) and after.sum() >= 1
+    before = log["Va"][~after]
+    assert before[-1] > 0.8 and np.all(np.diff(before[-500:]) <= 1e-12)  # was ramping
+
+
+def test_sigterm_exits_143(tmp_path):
+    log = tmp_path / "t.h5"
+    p = subprocess.Popen([sys.executable, "-m", "fsms.cli", "rt", "run", "--duration", "20",
+                          "--log", str(log), "--json"],
+                         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    t_end = time.monotonic() + 60
+    while not log.exists() and time.monotonic() < t_end and p.poll() is None:
+        time.sleep(0.1)
+    time.sleep(0.5)
+    p.send_signal(signal.SIGTERM)
+    out, err = p.communicate(timeout=60)
+    assert p.returncode == 143, err
+    assert json.loads(out)["stop_reason"] == "terminated (SIGTERM)"
+    assert read_log(log).stop_reason == "terminated (SIGTERM)"
+
+
+def test_sigkill_of_the_supervisor_zeroes_and_logs_the_stop(tmp_path):
+    """The supervisor dies at 1 V with a 10 s ramp configured: the loop (parent death)
+    zeroes at once, and the log ends at zero with a stop event giving the outputs."""
+    p, info = _start_supervisor(tmp_path)
+    pids = [info["loop_pid"], info["logger_pid"], info["plant_pid"]]
+    try:
+        time.sleep(0.8)
+        p.kill()
+        p.wait(10)
+        t_end = time.monotonic() + 20
+        while time.monotonic() < t_end and any(_alive(q) for q in pids[:2]):
+            time.sleep(0.05)
+        assert not any(_alive(q) for q in pids[:2])
+    finally:
+        for q in pids:
+            if q and _alive(q):
+                os.kill(q, signal.SIGKILL)
+    log = read_log(tmp_path / "s.h5")
+    assert log.stop_reason == "supervisor process died"
+    stops = [e for e in log.events if e.get("kind") == "stop"]
+    final = stops[-1]
+    assert final["reason"] == "supervisor process died" and final["loop_zeroed"], stops
+    assert final["outputs"] == {"Va": 0.0} and final["state"] == "zero"
+    # zeroed at once, not ramped: from (about) 1 V straight to 0
+    assert log["Va"][-1] == 0.0 and log["state"][-1] == 2
+    last_on = np.flatnonzero(log["Va"] != 0.0)[-1]
+    assert log["Va"][last_on] > 0.95 and last_on >= log.t.size - 3
+    assert np.max(log["Va"]) == 1.0 and 0.5 * RATE < log.t.size < 3 * RATE

@@ -438,3 +438,16 @@ def test_log_survives_sigkill_of_its_writer(tmp_path):
         assert np.array_equal(log.t, np.arange(log.t.size) / rate)
         kept = repair_log(path, "writer killed")
         assert kept == log.t.size and read_log(path).stop_reason == "writer killed"
+
+
+def test_ramp_time_is_bounded():
+    from fsms.errors import InputError
+    from fsms.realtime.safety import MAX_RAMP_TIME, limits_from_dict
+
+    assert limits_from_dict({"ramp_time": MAX_RAMP_TIME}).ramp_time == MAX_RAMP_TIME
+    for bad in (30, 1e9, float("inf"), -1, "abc"):
+        with pytest.raises(InputError) as ei:
+            limits_from_dict({"ramp_time": bad})
+        assert "safety.ramp_time" in str(ei.value) and "\n" not in str(ei.value)
+    with pytest.raises(InputError, match=r"at most 10 s \(got 30\)"):
+        limits_from_dict({"ramp_time": 30})

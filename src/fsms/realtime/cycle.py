@@ -40,16 +40,19 @@ from .log import signal_schema
 from .rtos import parent_death_signal, realtime_setup, wait_until
 from .safety import Ramp, SafetyMonitor
 
-__all__ = ["C_HEART", "C_LAST_NS", "C_PID", "C_STATE", "C_STOP", "C_T0_NS", "Cycle",
+__all__ = ["C_HEART", "C_LAST_NS", "C_PID", "C_STATE", "C_STOP", "C_T0_NS", "C_URGENT",
+           "Cycle",
            "LoopSpec", "PREFLIGHT_WINDOWS", "STOP_TEXT", "S_DONE", "S_INIT", "S_PREFLIGHT",
            "S_RUNNING", "S_STOPPING", "loop_main", "refusal", "signal_meta"]
 
 #: the stop codes written to ``ctl[C_STOP]`` and the stop reason each one logs
 STOP_TEXT = {1: "interrupted (Ctrl-C)", 2: "stop button (monitor)",
              3: "watchdog: loop heartbeat stalled", 4: "terminated (SIGTERM)",
-             5: "logger process failed", 6: "stop requested"}
-# ctl (shared int64) slots
-C_STOP, C_HEART, C_LAST_NS, C_STATE, C_T0_NS, C_PID = 0, 1, 2, 3, 4, 5
+             5: "logger process failed", 6: "stop requested",
+             7: "supervisor process died"}
+# ctl (shared int64) slots; C_URGENT: a stop code that zeroes the outputs at once (a
+# second Ctrl-C, a SIGTERM while stopping, the supervisor's death), no ramp
+C_STOP, C_HEART, C_LAST_NS, C_STATE, C_T0_NS, C_PID, C_URGENT = 0, 1, 2, 3, 4, 5, 6
 # the loop process's phase (ctl[C_STATE])
 S_INIT, S_PREFLIGHT, S_RUNNING, S_STOPPING, S_DONE = 0, 1, 2, 3, 4
 # the run's output state (the log's "state" column)
@@ -101,12 +104,20 @@ def loop_main(spec: LoopSpec, ring, ctl, conn) -> None:
     """Main of the loop process: real-time set-up, open the DAQ, dry run, run, close."""
     signal.signal(signal.SIGINT, signal.SIG_IGN)
 
+    parent = os.getppid()
+
     def on_term(signum, frame):
-        if ctl[C_STOP] == 0:
+        if os.getppid() != parent:  # the supervisor died: nobody watches a ramp, zero now
+            if ctl[C_STOP] == 0:
+                ctl[C_STOP] = 7
+            ctl[C_URGENT] = 7
+        elif ctl[C_STOP] == 0:
             ctl[C_STOP] = 4
+        else:  # SIGTERM while stopping: zero at once
+            ctl[C_URGENT] = 4
 
     signal.signal(signal.SIGTERM, on_term)
-    parent_death_signal(signal.SIGTERM)  # the supervisor died: orderly stop
+    parent_death_signal(signal.SIGTERM)  # the supervisor died: see on_term
     ctl[C_PID] = os.getpid()
     try:
         report = realtime_setup(spec.rt, name="fsms-rt-loop")
@@ -277,7 +288,14 @@ class Cycle:
         # t: the sample's time (k T, the log's t column); t_read: measured run time, which
         # runs ahead of k T by the deadlines skipped in long stalls (faults, limits and the
         # ramp act on it)
-        self.conn.send(("event", {"t": tn, "t_read": tr, "kind": "stop", "reason": why}))
+        self.tell(("event", {"t": tn, "t_read": tr, "kind": "stop", "reason": why}))
+
+    def tell(self, msg) -> None:
+        """A message to the supervisor, which may have died (then the log has the rows)."""
+        try:
+            self.conn.send(msg)
+        except (OSError, EOFError):
+            pass
 
     # ------------------------------------------------------------ the run
     def run(self) -> None:
@@ -353,7 +371,7 @@ class Cycle:
                 exc_v, on, tap = exp.at(kr, tn, e)
                 if tap:
                     ok = daq.event("tap", t, impulse=tap)
-                    conn.send(("event", {"t": tn, "t_read": tr, "kind": "tap",
+                    self.tell(("event", {"t": tn, "t_read": tr, "kind": "tap",
                                          "impulse": tap, "supported": ok}))
                 try:
                     cmd = ctrl.update(tn, Signals({**y, **e}))  # old names answer too
@@ -375,6 +393,14 @@ class Cycle:
                         u_out = u
                     if self.state == RUN and tn >= duration:
                         begin_stop("completed", tn, tr, u_out)
+            if self.state == RAMP and ctl[C_URGENT]:  # escalated: zero now, no ramp
+                urgent = int(ctl[C_URGENT])
+                self.state = DONE
+                self.tell(("event", {"t": tn, "t_read": tr, "kind": "stop",
+                                     "reason": f"escalated ({STOP_TEXT.get(urgent, urgent)}): "
+                                               "outputs zeroed at once",
+                                     "outputs_before": {"Va": u_out}, "mono_ns": now}))
+                u_out = 0.0
             if self.state == RAMP:
                 vals, finished = self.ramp.at(tr)
                 u_out = vals["Va"]
@@ -422,5 +448,5 @@ class Cycle:
         ctl[C_STATE] = S_DONE
         out = daq.last_output() if hasattr(daq, "last_output") else {
             "Va": 0.0 if zero_ok else None}
-        conn.send(("stopped", {"reason": self.reason, "cycles": kr + 1, "outputs": out,
+        self.tell(("stopped", {"reason": self.reason, "cycles": kr + 1, "outputs": out,
                                "zeroed_by_loop": zero_ok, "missed_periods": missed_total}))

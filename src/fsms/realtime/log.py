@@ -355,6 +355,8 @@ def logger_main(path: str, ring: SampleRing, meta: Mapping[str, Mapping], fs: fl
             elif parent_pid is not None and os.getppid() != parent_pid:
                 finish = ("finish", "supervisor process died", {})
             rows, cursor, l = ring.read_since(cursor)
+            if finish is not None and finish[1] == "supervisor process died":
+                rows, cursor, l = _drain_to_stop(ring, cursor, rows, l, cols, w)
             lost += l
             if len(rows):
                 w.append(rows)
@@ -394,6 +396,36 @@ def logger_main(path: str, ring: SampleRing, meta: Mapping[str, Mapping], fs: fl
         except Exception:  # noqa: BLE001
             pass
         raise
+
+
+def _drain_to_stop(ring, cursor, rows, lost, cols, w, wait_s: float = 2.0):
+    """The supervisor died: the loop zeroes the outputs by itself (parent death); keep
+    reading until its last row (state 2, done) or ``wait_s``, then log a stop event with
+    the outputs' last state."""
+    parts = [rows] if len(rows) else []
+    t_end = time.monotonic() + wait_s
+    i_state = cols.get("state")
+
+    def done():
+        return i_state is not None and parts and parts[-1][-1, i_state] >= 2
+
+    while not done() and time.monotonic() < t_end:
+        time.sleep(0.01)
+        more, cursor, l = ring.read_since(cursor)
+        lost += l
+        if len(more):
+            parts.append(more)
+    rows = np.concatenate(parts) if parts else rows
+    ev = {"t": None, "kind": "stop", "reason": "supervisor process died"}
+    if len(rows):
+        last = rows[-1]
+        ev["t"] = float(last[cols["t"]]) if "t" in cols else None
+        ev["outputs"] = {"Va": float(last[cols["Va"]])} if "Va" in cols else None
+        ev["state"] = ("running", "ramp", "zero")[min(int(last[i_state]), 2)] \
+            if i_state is not None else None
+    ev["loop_zeroed"] = bool(done())
+    w.event(ev)
+    return rows, cursor, lost
 
 
 # ---------------------------------------------------------------- reader

@@ -30,7 +30,10 @@ from typing import Any
 
 from ..errors import InputError
 
-__all__ = ["Limits", "Ramp", "SafetyMonitor", "limits_from_dict"]
+__all__ = ["Limits", "MAX_RAMP_TIME", "Ramp", "SafetyMonitor", "limits_from_dict"]
+
+#: the longest stop ramp (s): a stop is a stop, not a slow wind-down of the run
+MAX_RAMP_TIME = 10.0
 
 
 @dataclass(frozen=True)
@@ -64,6 +67,9 @@ class Limits:
             problems.append("safety.max_command must be > 0")
         if not problems and self.watchdog <= 0:
             problems.append("safety.watchdog must be > 0")
+        if not problems and self.ramp_time > MAX_RAMP_TIME:
+            problems.append(f"safety.ramp_time must be at most {MAX_RAMP_TIME:g} s "
+                            f"(got {self.ramp_time:g})")
         if problems:
             raise InputError("; ".join(problems))
 

@@ -49,6 +49,7 @@ from .cycle import (
     C_LAST_NS,
     C_STATE,
     C_STOP,
+    C_URGENT,
     S_RUNNING,
     S_STOPPING,
     LoopSpec,
@@ -123,6 +124,8 @@ class _Interrupt:
         def handler(signum, frame):
             if self.ctl[C_STOP] == 0:
                 self.ctl[C_STOP] = code
+            else:  # a second Ctrl-C, or SIGTERM, while stopping: outputs to zero at once
+                self.ctl[C_URGENT] = code
         return handler
 
     def __exit__(self, *exc):

@@ -86,7 +86,8 @@ def rt_run_cmd(
     """Run the fixed-rate loop: read, estimate, control, write, log.
 
     Exit code 0 when the run completed (or was stopped from the monitor), 130 after Ctrl-C,
-    143 after SIGTERM, 1 when a limit, fault, watchdog or controller error stopped it, 2 for bad input.
+    143 after SIGTERM, 1 when a limit, fault, watchdog or controller error stopped it, 2 for
+    bad input.
     """
     if rig_old is not None:
         deprecated("`fsms rt run --rig`", "--params")

@@ -300,7 +300,7 @@ class Cycle:
     # ------------------------------------------------------------ the run
     def run(self) -> None:
         """The run, from the dry run's deadline grid until the outputs are at zero."""
-        spec, daq, ctl, conn, ring = self.spec, self.daq, self.ctl, self.conn, self.ring
+        spec, daq, ctl, ring = self.spec, self.daq, self.ctl, self.ring
         T, T_ns, spin_ns, epoch = self.T, self.T_ns, self.spin_ns, self.epoch
         ctrl, exp, est, safety = spec.controller, spec.experiment, self.est, self.safety
         begin_stop = self.begin_stop

@@ -93,7 +93,7 @@ def check_monitor(opts: MonitorOptions) -> None:
 
 
 # sockets of live monitors: a forked child (loop, logger, plant) closes its copies
-_SOCKETS: "weakref.WeakSet[socket.socket]" = weakref.WeakSet()
+_SOCKETS: weakref.WeakSet[socket.socket] = weakref.WeakSet()
 
 
 def _close_in_child() -> None:

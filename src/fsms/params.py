@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import math
 import sys
+import warnings
 from dataclasses import MISSING, dataclass, field, fields, replace
 from importlib import resources
 from pathlib import Path
@@ -24,6 +25,7 @@ else:  # pragma: no cover - exercised only on Python 3.10
     import tomli as tomllib
 
 __all__ = [
+    "ParamsWarning",
     "field_rule",
     "field_rules",
     "BASES",
@@ -102,6 +104,46 @@ class Link:
 
 
 _RULES["link"] = {"length": "pos", "mass": "pos", "com": "nonneg", "inertia": "nonneg"}
+
+# Plausibility of the physical values, SI: (refuse below, warn below, warn above, refuse
+# above). Outside the outer pair no real rig exists (stiffer than diamond, a beam thinner
+# than an atom) and the model's numbers overflow or vanish (E = 1e308 runs for ever,
+# I = 1e-200 gives no modes), so the file is refused; between the pairs it is unusual for
+# a lab rig and the loader warns. A zero (e.g. inertia = 0) is never judged here.
+_LIMITS: dict[str, dict[str, tuple[float, float, float, float]]] = {
+    "beam": {"length": (1e-4, 1e-2, 50.0, 1e4),
+             "E": (1.0, 1e8, 1.2e12, 1e13),
+             "I": (1e-30, 1e-16, 1e-3, 10.0),
+             "mass_per_length": (1e-9, 1e-4, 1e4, 1e7),
+             "thickness": (1e-9, 1e-5, 1.0, 100.0),
+             "width": (1e-9, 1e-4, 10.0, 1e3),
+             "damping_ratio": (0.0, 0.0, 1.0, 1e3),
+             "gauge_position": (0.0, 0.0, 1e4, 1e4)},
+    "link": {"length": (1e-4, 1e-3, 20.0, 1e4),
+             "mass": (1e-9, 1e-4, 1e4, 1e7),
+             "com": (0.0, 0.0, 20.0, 1e4),
+             "inertia": (1e-30, 1e-12, 1e4, 1e7)},
+}
+
+
+class ParamsWarning(UserWarning):
+    """A rig value that is possible but unusual for a lab rig (one line)."""
+
+
+def _check_limits(kind: str, where: str, values: Any, problems: list[str]) -> None:
+    """Refuse impossible and warn about implausible values of one section."""
+    for name, (lo, lo_warn, hi_warn, hi) in _LIMITS[kind].items():
+        v = getattr(values, name)
+        if not _is_number(v) or v == 0:
+            continue
+        a = abs(v)
+        if a < lo or a > hi:
+            problems.append(f"{where}.{name} = {v:g} is not physically possible for a rig "
+                            f"(expected {lo:g} .. {hi:g})")
+        elif a < lo_warn or a > hi_warn:
+            warnings.warn(f"{where}.{name} = {v:g} is unusual for a lab rig (expected "
+                          f"{lo_warn:g} .. {hi_warn:g}); check the units (SI)",
+                          ParamsWarning, stacklevel=4)
 
 
 @dataclass(frozen=True)
@@ -346,6 +388,8 @@ def params_from_dict(data: dict[str, Any], source: str = "<dict>") -> Params:
     beam = None
     if "beam" in data:
         beam = _check_section(Beam, data["beam"], "beam", _RULES["beam"], problems)
+        if beam is not None:
+            _check_limits("beam", "beam", beam, problems)
     elif not lumped_model:
         problems.append("missing [beam] section")
 
@@ -369,6 +413,7 @@ def params_from_dict(data: dict[str, Any], source: str = "<dict>") -> Params:
         for i, raw in enumerate(raw_links):
             link = _check_section(Link, raw, f"micro.links[{i}]", _RULES["link"], problems)
             if link is not None:
+                _check_limits("link", f"micro.links[{i}]", link, problems)
                 links.append(link)
 
     macro = Macro()
@@ -468,6 +513,8 @@ def load_params(source: str | Path) -> Params:
         data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
         raise ParamsError(f"{src}: TOML syntax error: {exc}") from None
+    except RecursionError:  # tomllib parses nested arrays/tables recursively
+        raise ParamsError(f"{src}: TOML nested too deeply to be a rig file") from None
     return params_from_dict(data, source=src)
 
 

@@ -15,6 +15,7 @@ from __future__ import annotations
 import os
 import sys
 import traceback
+import warnings
 from typing import Annotated
 
 import typer
@@ -74,6 +75,11 @@ def _one_line(exc: BaseException) -> str:
     return " ".join(str(exc).split())
 
 
+def _show_warning(message, category, filename, lineno, file=None, line=None) -> None:
+    """A library warning as one line on stderr (no file name and source line)."""
+    typer.echo(f"warning: {_one_line(message)}", err=True)
+
+
 def main(argv: list[str] | None = None) -> int:
     """Run the CLI and return its exit code.
 
@@ -85,6 +91,8 @@ def main(argv: list[str] | None = None) -> int:
     command = typer.main.get_command(app)
     args = sys.argv[1:] if argv is None else list(argv)
     _state["debug"] = _debug_env()
+    shown = warnings.showwarning
+    warnings.showwarning = _show_warning
     try:
         rv = command.main(args=args, prog_name="fsms", standalone_mode=False)
         return rv if isinstance(rv, int) else 0
@@ -119,3 +127,5 @@ def main(argv: list[str] | None = None) -> int:
             typer.echo(f"internal error: {type(exc).__name__}: {_one_line(exc)} (run with "
                        "--debug for the traceback)", err=True)
         return 1
+    finally:
+        warnings.showwarning = shown

@@ -24,6 +24,8 @@ from .options import (
     TipImpulse,
     UserError,
     check_law,
+    check_out,
+    check_run_size,
     emit_json,
     given,
     load_rig,
@@ -65,7 +67,9 @@ def control_cmd(params: Params = DEFAULT_RIG,
                 plot: with_help(Plot, "Decay plot (PNG).") = None,
                 as_json: Json = False) -> None:
     """Closed-loop vibration damping from a tip impulse, against the same impulse open loop."""
+    check_out(out=out, plot=plot)
     law = check_law("control", law or "coupling", CONTROL_LAWS)
+    check_run_size(rate, duration, 8.0)
     pole_list = parse_complex_list(poles, "--poles")
     from ..control.workflow import control_run  # lazy: keeps fsms --help free of SymPy/SciPy
 
@@ -124,6 +128,7 @@ def tune_cmd(params: Params = DEFAULT_RIG, modes: Modes = None,
              plot: with_help(Plot, "Damping vs gain (PNG).") = None,
              as_json: Json = False) -> None:
     """Tune the damping gain over gains x parameter draws (batch simulator, local or Dask)."""
+    check_out(out=out, plot=plot)
     check_law("tune", law or "coupling", TUNE_LAWS)
     seed = 0 if seed is None else seed
     import numpy as np
@@ -138,6 +143,7 @@ def tune_cmd(params: Params = DEFAULT_RIG, modes: Modes = None,
             raise UserError(f"--random must be >= 1 (got {random})")
         lo, hi = float(gains.min()), float(gains.max())
         gains = np.sort(np.random.default_rng(seed).uniform(lo, hi, int(random)))
+    check_run_size(rate, duration, 10.0)
     rig = load_rig(params, modes=modes, formulation=formulation)
     from ..jit.backend import available  # lazy: keeps fsms --help free of SymPy/SciPy
 

@@ -20,6 +20,7 @@ from .options import (
     Periodic,
     Plot,
     UserError,
+    check_out,
     deprecated,
     emit_json,
     given,
@@ -67,6 +68,7 @@ def frf_cmd(data: Data,
             plot: with_help(Plot, "Write a PNG (magnitude, phase, coherence).") = None,
             as_json: Json = False) -> None:
     """Non-parametric FRFs (H1/H2/Hv) with coherence of outputs against one input (Hz)."""
+    check_out(out=out, plot=plot)
     from ..identify import frf_file  # lazy: keeps fsms --help free of SymPy/SciPy
 
     d = frf_file(data, input, parse_list(output), fs=fs, nperseg=nperseg, periodic=periodic,
@@ -112,6 +114,7 @@ def identify_cmd(data: Data,
 
     fit_percent is the time-domain fit of the simulated to the measured output.
     """
+    check_out(plot=plot)
     # --poles is a list of complex poles elsewhere (control): the orders are --n-poles/-zeros
     if old_poles is not None:
         deprecated("`fsms identify --poles N`", "--n-poles N")
@@ -146,6 +149,7 @@ def damping_cmd(data: Data,
                 plot: with_help(Plot, "Write a PNG of the fit.") = None,
                 as_json: Json = False) -> None:
     """Frequency (Hz) and damping ratio from a free decay, with 90 % intervals."""
+    check_out(plot=plot)
     from ..identify import damping_file  # lazy: keeps fsms --help free of SymPy/SciPy
 
     d = damping_file(data, signal, fs=fs, plot=plot, **given(method=method, n_modes=n_modes))
@@ -178,6 +182,7 @@ def greybox_cmd(data: Data,
                 out: with_help(Out, "Write the fitted rig (TOML).") = None,
                 as_json: Json = False) -> None:
     """Fit physical rig parameters jointly to several sensors' FRFs, with 90 % intervals."""
+    check_out(out=out)
     from ..identify.physical import greybox_file  # lazy: keeps fsms --help free of SymPy/SciPy
 
     d = greybox_file(data, params, input, parse_list(output), parse_list(free), fs=fs,

@@ -25,7 +25,8 @@ import typer
 from ..errors import InputError
 
 __all__ = [
-    "DEFAULT_RIG", "LAWS", "UserError", "check_law", "emit_json", "given", "load_rig",
+    "DEFAULT_RIG", "LAWS", "UserError", "check_law", "check_out", "check_run_size",
+    "emit_json", "given", "load_rig",
     "parse_complex_list", "parse_list", "parse_q0", "warn",
 ]
 
@@ -113,6 +114,10 @@ _OPS = {ast.Add: operator.add, ast.Sub: operator.sub, ast.Mult: operator.mul,
         ast.Div: operator.truediv, ast.USub: operator.neg, ast.UAdd: operator.pos}
 
 
+_MAX_ANGLE_TEXT = 100
+_MAX_ANGLE = 1e4
+
+
 def _eval_angle(text: str) -> float:
     """A number or a tiny arithmetic expression with ``pi`` (e.g. ``pi/3``), in radians."""
 
@@ -128,13 +133,22 @@ def _eval_angle(text: str) -> float:
         if isinstance(node, ast.UnaryOp) and type(node.op) in _OPS:
             return _OPS[type(node.op)](ev(node.operand))
         raise UserError("not an angle")
+    shown = text if len(text) <= 40 else text[:37] + "..."
+    # an angle is short: a long text (a 400-digit number, 5000 nested signs) is refused
+    # before the parser, whose recursion it could exhaust
+    if len(text) > _MAX_ANGLE_TEXT:
+        raise UserError(f"--q0: {shown!r} is too long for an angle in rad "
+                        f"(at most {_MAX_ANGLE_TEXT} characters, e.g. 0.5 or pi/3)")
     try:
         value = ev(ast.parse(text.strip(), mode="eval"))
-    except (SyntaxError, UserError, ZeroDivisionError):
-        raise UserError(f"--q0: cannot read {text!r} as an angle in rad (e.g. 0.5 or pi/3)") \
+    except (SyntaxError, UserError, ZeroDivisionError, OverflowError, RecursionError,
+            MemoryError):
+        raise UserError(f"--q0: cannot read {shown!r} as an angle in rad (e.g. 0.5 or pi/3)") \
             from None
     if not math.isfinite(value):
-        raise UserError(f"--q0: angle must be finite (got {text!r})")
+        raise UserError(f"--q0: angle must be finite (got {shown!r})")
+    if abs(value) > _MAX_ANGLE:  # cos/sin of such a number is rounding noise
+        raise UserError(f"--q0: angle {value:.3g} rad is outside +-{_MAX_ANGLE:g} rad")
     return value
 
 
@@ -157,6 +171,41 @@ def parse_complex_list(values: list[str] | None, option: str) -> list[complex]:
             raise UserError(f"{option}: cannot read {v!r} as a complex number (e.g. -2+13j)") \
                 from None
     return out
+
+
+# A simulated controller runs at most this fast, Hz (the real-time loop's limit too), and
+# one run holds at most this many controller samples (about 1.6 h at 20 kHz, some GiB of
+# results): beyond that a run would allocate for ever (control --duration 1e9 asked for
+# 7 TiB) or never end (--rate 1e7); refused before anything is built.
+MAX_RATE_HZ = 20000.0
+MAX_RUN_SAMPLES = 1e8
+
+
+def check_run_size(rate: float, duration: float | None, default_duration: float) -> None:
+    """``--rate`` within 0 .. MAX_RATE_HZ and ``--duration`` x ``--rate`` within
+    MAX_RUN_SAMPLES (one line naming the option otherwise)."""
+    if not (math.isfinite(rate) and 0 < rate <= MAX_RATE_HZ):
+        raise UserError(f"--rate must be > 0 and at most {MAX_RATE_HZ:g} Hz (got {rate:g})")
+    if duration is not None and not (math.isfinite(duration) and duration > 0):
+        raise UserError(f"--duration must be positive and finite in s (got {duration:g})")
+    n = (default_duration if duration is None else duration) * rate
+    if n > MAX_RUN_SAMPLES:
+        raise UserError(f"--duration x --rate is {n:.3g} controller samples (at most "
+                        f"{MAX_RUN_SAMPLES:.3g}): use a shorter --duration or a lower --rate")
+
+
+def check_out(**paths: Path | None) -> None:
+    """Output files (``out=``, ``plot=``) must go into an existing directory: said before
+    the run, not after a long fit (one line naming the option)."""
+    for option, path in paths.items():
+        if path is None:
+            continue
+        parent = Path(path).parent
+        if not parent.is_dir():
+            raise UserError(f"--{option}: directory {str(parent)!r} does not exist "
+                            f"(for {str(path)!r})")
+        if Path(path).is_dir():
+            raise UserError(f"--{option}: {str(path)!r} is a directory, not a file name")
 
 
 def given(**kw: Any) -> dict[str, Any]:

@@ -6,7 +6,7 @@ from pathlib import Path
 
 import typer
 
-from .options import Json, Out, UserError, emit_json, with_help
+from .options import Json, Out, UserError, check_out, emit_json, with_help
 
 __all__ = ["demo_cmd", "paper_cmd"]
 
@@ -15,6 +15,7 @@ def demo_cmd(out: with_help(Out, "Where to write the mode-shape plot (PNG; defau
                                  "fsms-demo.png).") = None,
              as_json: Json = False) -> None:
     """Derive the paper's model, print its equations and modes, and plot mode shapes."""
+    check_out(out=out)
     from ..report.demo import run_demo  # lazy: keeps fsms --help free of SymPy/SciPy
 
     data = run_demo(out if out is not None else Path("fsms-demo.png"), quiet=as_json)

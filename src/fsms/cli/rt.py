@@ -20,6 +20,7 @@ from .options import (
     Seed,
     UserError,
     check_law,
+    check_out,
     deprecated,
     emit_json,
     parse_list,
@@ -151,6 +152,7 @@ def rt_replay_cmd(log: Annotated[Path, typer.Argument(
                   out: with_help(Out, "PNG to write (default: LOG with .png).") = None,
                   as_json: Json = False) -> None:
     """Plot a run (q_f, q_r, command, loop timing, events) and print its summary."""
+    check_out(out=out)
     from ..realtime.commands import rt_replay  # lazy: keeps fsms --help free of SymPy/SciPy
 
     d = rt_replay(log, out)

@@ -24,6 +24,7 @@ from .options import (
     Seed,
     TipImpulse,
     UserError,
+    check_out,
     emit_json,
     given,
     load_rig,
@@ -106,6 +107,7 @@ def simulate_cmd(
     A failed integration keeps and saves the samples computed so far, says where it
     stopped, and exits with code 1.
     """
+    check_out(out=out, plot=plot)
     t_start = time.perf_counter()
     if duration is None:
         raise UserError("--duration (-T) is required: the simulated time, s")

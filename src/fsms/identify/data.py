@@ -269,6 +269,27 @@ def _write_csv(rec: Record, path: Path) -> None:
 # ---------------------------------------------------------------- HDF5
 
 
+def _attr_rate(attrs: Any, where: str) -> list[float]:
+    """The sampling rates, Hz, an HDF5 object's attributes state (``fs``/``sample_rate``/
+    ``sampling_rate`` in Hz, ``dt`` in s); one line for a value that is not a rate."""
+    rates = []
+    for key in ("fs", "sample_rate", "sampling_rate", "dt"):
+        if key not in attrs:
+            continue
+        raw = attrs[key]
+        try:
+            value = float(np.ravel(raw)[0])
+        except (IndexError, TypeError, ValueError):
+            raise DataError(f"{where}attribute {key!r} must be a number "
+                            f"(got {np.ravel(raw).tolist()!r:.60})") from None
+        if not math.isfinite(value) or value <= 0:
+            unit = "s" if key == "dt" else "Hz"
+            raise DataError(f"{where}attribute {key!r} must be positive and finite in {unit} "
+                            f"(got {value:g})")
+        rates.append(1.0 / value if key == "dt" else value)
+    return rates
+
+
 def _read_h5(path: Path, fs: float | None, time_column: str | None) -> Record:
     """Generic HDF5: every 1-D numeric dataset of the common length is a channel.
 
@@ -298,16 +319,8 @@ def _read_h5(path: Path, fs: float | None, time_column: str | None) -> Record:
                                    else str(labels[j])) if labels is not None else f"{j}"
                             found[f"{name}/{lab}" if labels is None else lab] = (
                                 arr[:, j], {})
-                for key in ("fs", "sample_rate", "sampling_rate"):
-                    if key in obj.attrs:
-                        attrs_fs.append(float(np.ravel(obj.attrs[key])[0]))
-                if "dt" in obj.attrs:
-                    attrs_fs.append(1.0 / float(np.ravel(obj.attrs["dt"])[0]))
-            for key in ("fs", "sample_rate", "sampling_rate"):
-                if key in fh.attrs:
-                    attrs_fs.append(float(np.ravel(fh.attrs[key])[0]))
-            if "dt" in fh.attrs:
-                attrs_fs.append(1.0 / float(np.ravel(fh.attrs["dt"])[0]))
+                attrs_fs.extend(_attr_rate(obj.attrs, f"{where}{name}: "))
+            attrs_fs.extend(_attr_rate(fh.attrs, where))
             fh.visititems(visit)
     except OSError as exc:
         raise DataError(f"{where}cannot read HDF5 file ({' '.join(str(exc).split())})") \
@@ -328,7 +341,13 @@ def _read_h5(path: Path, fs: float | None, time_column: str | None) -> Record:
     units = {k: str(v[1].get("unit", v[1].get("units", ""))) for k, v in short.items()
              if k in chans}
     units = {k: (u.decode() if isinstance(u, bytes) else u) for k, u in units.items()}
-    gains = {k: float(v[1]["gain"]) for k, v in short.items() if k in chans and "gain" in v[1]}
+    gains = {}
+    for k, v in short.items():
+        if k in chans and "gain" in v[1]:
+            try:
+                gains[k] = float(np.ravel(v[1]["gain"])[0])
+            except (IndexError, TypeError, ValueError):
+                raise DataError(f"{where}{k}: attribute 'gain' must be a number") from None
     if fs is None and time is None and attrs_fs:
         fs = attrs_fs[0]
     return _finish(chans, units, fs, time, tname, where, path.name, gains)
@@ -454,10 +473,15 @@ def _read_mat(path: Path, fs: float | None, time_column: str | None) -> Record:
     where = f"{path.name}: "
     variables: dict[str, np.ndarray] = {}
     if h5py.is_hdf5(path):
-        with h5py.File(path, "r") as fh:
-            for k, ds in fh.items():
-                if isinstance(ds, h5py.Dataset) and ds.dtype.kind in "fiu":
-                    variables[k] = np.asarray(ds[()], dtype=float).T  # MATLAB is column-major
+        try:
+            with h5py.File(path, "r") as fh:
+                for k, ds in fh.items():
+                    if isinstance(ds, h5py.Dataset) and ds.dtype.kind in "fiu":
+                        # MATLAB is column-major
+                        variables[k] = np.asarray(ds[()], dtype=float).T
+        except OSError as exc:  # a truncated or damaged v7.3 (HDF5) file
+            raise DataError(f"{where}cannot read MAT v7.3 file ({' '.join(str(exc).split())})"
+                            ) from None
     else:
         from scipy.io import loadmat
         try:

@@ -44,6 +44,9 @@ _METHODS = ("ml", "sk", "levy")
 #: (a, b, c quadratics): 5 poles, 3 zeros of which one at s = 0; eq. 14, joint velocity
 #: ``eta K_v b(s) / (s a(s) + K_v K_b b(s))``: 3 poles, 2 zeros.  (The factor a(s) shared by
 #: numerator and denominator of eq. 13 is a physical constraint for the grey-box fit.)
+# the highest denominator order fit_tf takes (30 modes)
+MAX_FIT_ORDER = 60
+
 PAPER_STRUCTURES = {"eq13": {"n_poles": 5, "n_zeros": 3, "zeros_at_origin": 1},
                     "eq14": {"n_poles": 3, "n_zeros": 2, "zeros_at_origin": 0}}
 
@@ -615,6 +618,12 @@ def fit_tf(frf, n_poles: int, n_zeros: int, *, output: int | str = 0,
     n_poles, n_zeros, zeros_at_origin = int(n_poles), int(n_zeros), int(zeros_at_origin)
     if n_poles < 1:
         raise InputError(f"n_poles must be >= 1 (got {n_poles})")
+    if n_poles > MAX_FIT_ORDER or n_zeros > 2 * MAX_FIT_ORDER:
+        # each extra order costs a dense solve per iteration and adds no physical mode
+        # a measured FRF can support: 500 poles ran for hours
+        raise InputError(f"n_poles must be at most {MAX_FIT_ORDER} and n_zeros at most "
+                         f"{2 * MAX_FIT_ORDER} (got {n_poles}, {n_zeros}): fit a band "
+                         "(fmin/fmax) with fewer modes")
     if n_zeros < 0 or (n_zeros > n_poles and not discrete):
         raise InputError(f"n_zeros must be between 0 and n_poles={n_poles} (got {n_zeros}); "
                          "only discrete fits may have more (a causal FIR extension)")

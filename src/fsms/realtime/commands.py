@@ -45,6 +45,8 @@ def load_daq_config(path: str | Path | None) -> dict[str, Any]:
         raise InputError(f"--daq-config: cannot read {p}: {exc}") from None
     except tomllib.TOMLDecodeError as exc:
         raise InputError(f"--daq-config: {p.name}: TOML syntax error: {exc}") from None
+    except RecursionError:  # tomllib parses nested arrays/tables recursively
+        raise InputError(f"--daq-config: {p.name}: TOML nested too deeply") from None
     bad = [k for k in data if k not in ("daq", "safety", "virtual")]
     if bad:
         raise InputError(f"--daq-config: {p.name}: " + "; ".join(

@@ -120,6 +120,37 @@ class StrainRateFeedback(Controller):
                 "equation": "Va = -gain * d(gauge)/dt (filtered)"}
 
 
+def _is_num(v: Any) -> bool:
+    return isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)
+
+
+# the type each option of a built-in law must have (a file can hold any TOML value):
+# "num" a finite number, "nums" a number or an array of numbers, "int" a whole number,
+# "str" a string
+_OPTION_TYPES = {"zeta": "nums", "q_home": "nums", "k_home": "num", "rate_limit": "num",
+                 "singular_fraction": "num", "cutoff_hz": "num", "n_modes": "int",
+                 "modes": "int", "form": "str", "estimator": "str"}
+_TYPE_TEXT = {"num": "a finite number", "nums": "a finite number or an array of them",
+              "int": "a whole number (how many modes)", "str": "a string"}
+
+
+def _check_option_types(law: str, options: Mapping[str, Any]) -> None:
+    """One line naming every option of the wrong type, before a constructor sees it."""
+    bad = []
+    for k, v in options.items():
+        kind = _OPTION_TYPES.get(k)
+        ok = (kind is None
+              or (kind == "num" and _is_num(v))
+              or (kind == "nums" and (_is_num(v) or (isinstance(v, (list, tuple)) and v
+                                                     and all(_is_num(x) for x in v))))
+              or (kind == "int" and isinstance(v, int) and not isinstance(v, bool))
+              or (kind == "str" and isinstance(v, str)))
+        if not ok:
+            bad.append(f"{k} must be {_TYPE_TEXT[kind]} (got {v!r})")
+    if bad:
+        raise InputError(f"law {law!r}: " + "; ".join(bad))
+
+
 def builtin_controller(law: str, gain: float | None, dt: float, *, model=None,
                        **options: Any) -> Controller:
     """One of the laws ``off``, ``strain``, ``strain-rate``, ``coupling`` at period dt
@@ -129,6 +160,7 @@ def builtin_controller(law: str, gain: float | None, dt: float, *, model=None,
                          "(or give --controller FILE.toml)")
     if law == "off":
         return ZeroController(dt)
+    _check_option_types(law, options)
     if law == "coupling":
         bad = [k for k in options if k not in _COUPLING_OPTIONS]
         if bad:
@@ -139,7 +171,12 @@ def builtin_controller(law: str, gain: float | None, dt: float, *, model=None,
             raise InputError("--gain: law 'coupling' needs a gain g (1/s) or, in a file, zeta")
         if gain is not None and not (math.isfinite(gain) and gain >= 0):
             raise InputError(f"--gain must be finite and >= 0 (got {gain})")
-        return CouplingDamping(model, dt, gain=gain, **options)
+        try:
+            return CouplingDamping(model, dt, gain=gain, **options)
+        except InputError:
+            raise
+        except (TypeError, ValueError) as exc:  # e.g. a zeta array of the wrong length
+            raise InputError(f"law 'coupling': {' '.join(str(exc).split())}") from None
     if gain is None:
         raise InputError(f"--gain: law '{law}' needs a gain")
     if not math.isfinite(gain):
@@ -238,6 +275,8 @@ def load_controller_file(path: str | Path, dt: float, model=None
         raise InputError(f"--controller: cannot read {p}: {exc}") from None
     except tomllib.TOMLDecodeError as exc:
         raise InputError(f"--controller: {p.name}: TOML syntax error: {exc}") from None
+    except RecursionError:  # tomllib parses nested arrays/tables recursively
+        raise InputError(f"--controller: {p.name}: TOML nested too deeply") from None
     if "controller" not in data:
         raise InputError(f"--controller: {p.name}: missing [controller] table")
     try:

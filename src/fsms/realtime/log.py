@@ -32,6 +32,7 @@ both under the new name, and ``log['q_f']`` still works with a DeprecationWarnin
 from __future__ import annotations
 
 import json
+import math
 import os
 import time
 from collections.abc import Mapping, Sequence
@@ -449,40 +450,84 @@ def _attr(v: Any) -> Any:
     return v
 
 
+def _log_json(text: Any, what: str, where: str) -> Any:
+    try:
+        return json.loads(text or ("[]" if what == "events" else "{}"))
+    except (TypeError, ValueError):
+        raise InputError(f"{where}attribute {what!r} is not valid JSON") from None
+
+
 def read_log(path: str | os.PathLike) -> LogData:
-    """Read a run log written by the real-time loop (also a crashed one)."""
+    """Read a run log written by the real-time loop (also a crashed one).
+
+    A file that is not such a log, or whose structure is damaged (no ``/samples`` group,
+    a signal that is not a 1-D dataset, no ``t``, a rate that is not positive), is an
+    :class:`~fsms.errors.InputError` naming the problem."""
     import h5py
 
     p = Path(path)
+    where = f"{p.name}: "
     try:
         with h5py.File(p, "r") as fh:
             attrs = {k: _attr(v) for k, v in fh.attrs.items()}
             if attrs.get("format") != FORMAT:
-                raise InputError(f"{p.name}: not an fsms real-time run log "
+                raise InputError(f"{where}not an fsms real-time run log "
                                  f"(format {attrs.get('format')!r})")
-            g = fh["samples"]
+            g = fh.get("samples")
+            if not isinstance(g, h5py.Group):
+                raise InputError(f"{where}damaged run log: no /samples group")
+            bad = [k for k in g if not (isinstance(g[k], h5py.Dataset) and g[k].ndim == 1
+                                        and g[k].dtype.kind in "fiub")]
+            if bad:
+                raise InputError(f"{where}damaged run log: /samples/{bad[0]} is not a 1-D "
+                                 "numeric dataset")
+            if "t" not in g:
+                raise InputError(f"{where}damaged run log: no /samples/t")
+            try:
+                fs = float(attrs.get("fs", attrs.get("rate_hz", 0.0)))  # version 1: rate_hz
+            except (TypeError, ValueError):
+                fs = math.nan
+            if not (math.isfinite(fs) and fs > 0):
+                raise InputError(f"{where}damaged run log: rate fs must be positive and "
+                                 f"finite in Hz (got {attrs.get('fs')!r})")
             lengths = [g[k].shape[0] for k in g]
             n = min(lengths) if lengths else 0
-            n_ok = int(attrs.get("n_samples", n))
+            try:
+                n_ok = int(attrs.get("n_samples", n))
+            except (TypeError, ValueError):
+                raise InputError(f"{where}damaged run log: n_samples must be a whole number "
+                                 f"(got {attrs.get('n_samples')!r})") from None
             if attrs.get("status") == "done":
-                n = min(n, n_ok)
+                n = max(0, min(n, n_ok))
             samples, units = {}, {}
-            old = int(attrs.get("version", 1)) < 2
+            try:
+                old = int(attrs.get("version", 1)) < 2
+            except (TypeError, ValueError):
+                raise InputError(f"{where}damaged run log: version must be a whole number "
+                                 f"(got {attrs.get('version')!r})") from None
             for k in g:
                 a = np.array(g[k][:n], dtype=float)
                 a.setflags(write=False)
                 name = sn.canonical(k, warn=False) if old else k  # version-1 names
                 samples[name] = a
                 units[name] = _attr(g[k].attrs.get("unit", ""))
-            config = json.loads(_attr(fh["config"][()])) if "config" in fh else {}
+            config = {}
+            if "config" in fh:
+                if not isinstance(fh["config"], h5py.Dataset):
+                    raise InputError(f"{where}damaged run log: /config is not a dataset")
+                config = _log_json(_attr(fh["config"][()]), "config", where)
     except OSError as exc:
-        raise InputError(f"{p.name}: cannot read the run log ({' '.join(str(exc).split())})") \
+        raise InputError(f"{where}cannot read the run log ({' '.join(str(exc).split())})") \
             from None
-    events = tuple(json.loads(attrs.get("events", "[]") or "[]"))
-    summary = json.loads(attrs.get("summary", "{}") or "{}")
-    return LogData(path=p, fs=float(attrs.get("fs", 0.0)), samples=MappingProxyType(samples),
+    events = _log_json(attrs.get("events"), "events", where)
+    summary = _log_json(attrs.get("summary"), "summary", where)
+    if not (isinstance(events, list) and all(isinstance(e, dict) for e in events)
+            and isinstance(summary, dict) and isinstance(config, dict)):
+        raise InputError(f"{where}damaged run log: events, summary or config has the wrong "
+                         "shape")
+    return LogData(path=p, fs=fs, samples=MappingProxyType(samples),
                    units=MappingProxyType(units), attrs=MappingProxyType(attrs),
-                   config=MappingProxyType(config), events=events,
+                   config=MappingProxyType(config), events=tuple(events),
                    summary=MappingProxyType(summary))
 
 

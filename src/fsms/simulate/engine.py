@@ -69,6 +69,8 @@ _MODE_CODE = {"free": be.J_TORQUE, "torque": be.J_TORQUE, "locked": be.J_LOCKED,
               "prescribed": be.J_PRESCRIBED}
 _STATUS = {0: "ok", 1: "event", -1: "small step", -2: "max steps", -3: "non-finite",
            -4: "singular"}
+# the largest result a run may allocate (refused before allocating, exit 2 on the CLI)
+MEMORY_BUDGET = 4 * 2**30
 RK4_STABILITY = 2.5  # substeps='auto' keeps omega_max * h below this (RK4's limit: 2.83)
 
 
@@ -719,7 +721,7 @@ def simulate(model: NumericModel, duration: float, *, x0=None, q0=None, qd0=None
              joints=None, torque=None, prescribed=None, base: BaseMotion | None = None,
              damping=None, method: str = "adaptive", dt: float = 1e-3, substeps="auto",
              rtol: float = 1e-8, atol=None, max_step: float = math.inf,
-             max_steps: int = 50_000_000, limits=None, on_limit: str = "stop",
+             max_steps: int | None = None, limits=None, on_limit: str = "stop",
              t0: float = 0.0, progress=None, label: str = "") -> SimulationResult:
     """Integrate the nonlinear model for ``duration`` s and return every signal.
 
@@ -750,6 +752,10 @@ def simulate(model: NumericModel, duration: float, *, x0=None, q0=None, qd0=None
     limits : joint limits (lo, hi) in rad, one pair per joint (or None); reaching one
         stops the run (``on_limit='stop'``) or stops the joint in a perfectly plastic
         impact and holds it there (``'lock'``)
+    max_steps : the adaptive methods' step budget; None sizes it from the model: 200
+        steps per radian of the highest linear mode over ``duration`` plus 1e5, far more
+        than a run inside the model's range needs, so a runaway input (a 1e9 N s impulse)
+        ends as a failed run in seconds instead of running for hours
     progress : True for a progress bar on runs longer than 1 s, or a callable(fraction)
 
     Returns
@@ -779,12 +785,22 @@ def simulate(model: NumericModel, duration: float, *, x0=None, q0=None, qd0=None
         if atol_arr.size != nx or not np.all(np.isfinite(atol_arr)) or np.any(atol_arr <= 0):
             raise InputError(f"atol must be one positive number or {nx} of them")
     max_step = _finite_number("max_step", max_step, positive=True, allow_inf=True)
-    if not isinstance(max_steps, (int, np.integer)) or max_steps < 1:
+    if max_steps is not None and (not isinstance(max_steps, (int, np.integer))
+                                  or max_steps < 1):
         raise InputError(f"max_steps must be a positive integer (got {max_steps!r})")
-    n_samples = int(math.floor(duration / dt * (1 + 1e-12))) + 1
-    if n_samples < 2:
+    n_samples_f = math.floor(duration / dt * (1 + 1e-12)) + 1
+    if n_samples_f < 2:
         raise InputError(f"duration {duration:g} s is shorter than one sample interval "
                          f"dt = {dt:g} s")
+    # the result holds about 6 arrays of 2n + a few values per sample: refuse before
+    # allocating rather than fail (or swap) half way
+    need = n_samples_f * (6 * 2 * model.n + 16) * 8
+    if need > MEMORY_BUDGET:
+        raise InputError(f"duration {duration:g} s at dt = {dt:g} s is {n_samples_f:.3g} "
+                         f"samples, about {need / 2**30:.3g} GiB of results (the budget is "
+                         f"{MEMORY_BUDGET / 2**30:g} GiB): use a larger dt or a shorter "
+                         "duration")
+    n_samples = int(n_samples_f)
 
     inp = _inputs(model, joints, torque, prescribed, base)
     x = _initial_state(model, x0, q0, qd0)
@@ -824,6 +840,10 @@ def simulate(model: NumericModel, duration: float, *, x0=None, q0=None, qd0=None
         else:
             raise InputError(f"substeps must be 'auto' or a positive integer (got {substeps!r})")
 
+    if max_steps is None:
+        w_max = _auto_substeps(model, x, inp.modes, 1.0) * RK4_STABILITY
+        # no linear modes (a model that cannot be linearized): the former fixed budget
+        max_steps = int(min(1e5 + 200 * duration * w_max, 5e7)) if w_max > 0 else 50_000_000
     K = be.kernels(model)
     cf, ci0 = be.pack(model, inp.codes, inp.terms, q_joint0, D, moving)
     ci = ci0.copy()  # the kernels lock joints in place when they hit a stop
@@ -918,7 +938,9 @@ def _assemble(model, K, cf, ci0, inp: _Inputs, calls: _Callables, grid, run: _Ru
         status = "failed"
         why = {-1: "the step size fell below the smallest step representable (a stiff or "
                    "singular problem, or an unstable input)",
-               -2: "the maximum number of steps was reached",
+               -2: f"the step budget ({run.steps} steps) was spent: the motion is far "
+                   "outside what the model resolves (a runaway input?) or max_steps is "
+                   "too small",
                -3: "the state became non-finite (unstable: use a smaller dt or more "
                    "substeps, or an adaptive method)",
                -4: "the system matrix became singular"}.get(status_code, "unknown error")

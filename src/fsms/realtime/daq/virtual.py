@@ -352,6 +352,10 @@ class VirtualDAQ(DAQ):
                     problems.append(f"virtual.{k} must be a number >= 0 (got {v!r})")
                     continue
             opts[k] = v
+        seed_v = options.get("seed")
+        if seed_v is not None and (not isinstance(seed_v, int) or isinstance(seed_v, bool)
+                                   or seed_v < 0):
+            problems.append(f"virtual.seed must be a whole number >= 0 (got {seed_v!r})")
         if opts["substep_hz"] <= 0:
             problems.append("virtual.substep_hz must be > 0")
         fault_list = list(faults)

@@ -78,6 +78,9 @@ def d(tmp_path_factory) -> Path:
         fh["y"] = np.cos(40 * T)
     data = mat.read_bytes()
     (d / "trunc.mat").write_bytes(data[:len(data) // 3])
+    (d / "zeroresp.csv").write_text("t,Va,pot\n" + "\n".join(
+        f"{t},{a},0" for t, a in zip(T, np.random.default_rng(1).standard_normal(T.size)))
+        + "\n")
     rows = "\n".join(f"{t},{math.sin(40 * t)}" for t in T)
     (d / "noresp.csv").write_text("t,u\n" + rows + "\n")
     u = np.random.default_rng(0).standard_normal(T.size)  # broadband: every line excited
@@ -152,6 +155,26 @@ CASES = [
     ("simulate-base-slew-1e9", ["simulate", "-T", "0.05", "--base-slew", "1e9",
                                 "--slew-time", "0.01", "-o", "{d}/slew.csv"], 1,
      "partial result saved"),
+    ("simulate-rk4-1e9-substeps", ["simulate", "-T", "0.01", "--method", "rk4",
+                                   "--substeps", "1000000000", "-o", "{d}/o.csv"], 2,
+     "step budget"),
+    ("simulate-excite-sweep-1e9-hz", ["simulate", "-T", "0.01", "--excite", "sweep", "--band",
+                                      "1e9,1e10", "-o", "{d}/sweep.csv"], 1,
+     "partial result saved"),
+    ("simulate-spin-up-1e12", ["simulate", "-T", "0.01", "--spin-up", "1e12", "--spin-time",
+                               "1e-9", "-o", "{d}/spin.csv"], 1, "partial result saved"),
+    ("simulate-amplitude-1e300", ["simulate", "-T", "0.01", "--excite", "random",
+                                  "--amplitude", "1e300", "-o", "{d}/amp.csv"], 1,
+     "partial result saved"),
+    ("model-modes-99999", ["model", "--modes", "99999"], 2, "model.modes"),
+    ("tf-q0-1e300", ["tf", "--q0", "1e300"], 2, "outside"),
+    ("frf-fs-negative", ["frf", "{d}/zeroresp.csv", "-i", "Va", "--output", "Va", "--fs",
+                         "-1"], 2, "fs"),
+    ("frf-nperseg-1e9", ["frf", "{d}/ok.csv", "-i", "u", "--output", "y", "--nperseg",
+                         "1000000000"], 2, "nperseg"),
+    ("rt-duration-1e9", ["rt", "run", "--duration", "1e9", "--log", "{d}/l.h5"], 2,
+     "--duration"),
+    ("rt-rate-1e9", [*RT, "--rate", "1e9", "--log", "{d}/l.h5"], 2, "--rate"),
     # control / tune sizes
     ("control-duration-1e9", ["control", "--duration", "1e9"], 2, "--duration"),
     ("control-rate-1e7", ["control", "--rate", "1e7"], 2, "--rate"),
@@ -169,6 +192,12 @@ CASES = [
     ("mat73-truncated", ["identify", "{d}/trunc.mat", *ID], 2, "trunc.mat"),
     ("record-no-response", ["identify", "{d}/noresp.csv", *ID], 2, "'y'"),
     ("frf-no-response", ["frf", "{d}/noresp.csv", "--input", "u", "--output", "y"], 2, "'y'"),
+    ("greybox-zero-response", ["greybox", "{d}/zeroresp.csv", "--output", "pot", "--free",
+                               "beam.E"], 2, "no response"),
+    ("identify-zero-response", ["identify", "{d}/zeroresp.csv", "-i", "Va", "--output", "pot",
+                                "--n-poles", "2", "--n-zeros", "0"], 2, "no response"),
+    ("frf-zero-response", ["frf", "{d}/zeroresp.csv", "-i", "Va", "--output", "pot"], 2,
+     "no response"),
     ("identify-500-poles", ["identify", "{d}/ok.csv", "--input", "u", "--output", "y",
                             "--n-poles", "500", "--n-zeros", "2"], 2, "n_poles"),
     ("identify-plot-missing-dir", ["identify", "{d}/ok.csv", *ID, "--plot",

@@ -790,6 +790,10 @@ def frf_from_record(record: Record, input: str, outputs: Sequence[str] | str, **
     Y = np.vstack([record.signal(o) for o in outputs])
     if np.ptp(u) == 0:
         raise DataError(f"input channel '{input}' is constant: it excites nothing")
+    flat = [o for o, y in zip(outputs, Y) if np.ptp(y) == 0]
+    if flat:  # a fit to it would report a confident model of nothing
+        raise DataError(f"output channel '{flat[0]}' is constant: the record has no response "
+                        "to identify")
     return estimate_frf(u, Y, record.fs, input_name=input, output_names=list(outputs),
                         input_unit=record.units[input],
                         output_units=[record.units[o] for o in outputs], **kw)

@@ -753,7 +753,8 @@ def simulate(model: NumericModel, duration: float, *, x0=None, q0=None, qd0=None
         stops the run (``on_limit='stop'``) or stops the joint in a perfectly plastic
         impact and holds it there (``'lock'``)
     max_steps : the adaptive methods' step budget; None sizes it from the model: 200
-        steps per radian of the highest linear mode over ``duration`` plus 1e5, far more
+        steps per radian of the highest linear mode over ``duration`` plus 1e5 (more for
+        an rtol below 1e-6, by (1e-6/rtol)**(1/order) of the method), far more
         than a run inside the model's range needs, so a runaway input (a 1e9 N s impulse)
         ends as a failed run in seconds instead of running for hours
     progress : True for a progress bar on runs longer than 1 s, or a callable(fraction)
@@ -843,7 +844,16 @@ def simulate(model: NumericModel, duration: float, *, x0=None, q0=None, qd0=None
     if max_steps is None:
         w_max = _auto_substeps(model, x, inp.modes, 1.0) * RK4_STABILITY
         # no linear modes (a model that cannot be linearized): the former fixed budget
-        max_steps = int(min(1e5 + 200 * duration * w_max, 5e7)) if w_max > 0 else 50_000_000
+        # a tighter rtol needs more steps, the more so the lower the method's order
+        order = {"rk45": 5, "stiff": 3, "rk4": 4}.get(method, 8 if method in ("adaptive",
+                                                                             "dop853") else 3)
+        per_rad = 200 * max(1.0, (1e-6 / rtol) ** (1 / order))
+        max_steps = (int(min(1e5 + per_rad * duration * w_max, 5e7)) if w_max > 0
+                     else 50_000_000)
+    if method == "rk4" and n_sub * (n_samples - 1) > max_steps:
+        raise InputError(f"rk4: {n_sub} substeps x {n_samples - 1} samples is "
+                         f"{n_sub * (n_samples - 1):.3g} steps, above the step budget "
+                         f"{max_steps:.3g} (max_steps): use fewer substeps or 'auto'")
     K = be.kernels(model)
     cf, ci0 = be.pack(model, inp.codes, inp.terms, q_joint0, D, moving)
     ci = ci0.copy()  # the kernels lock joints in place when they hit a stop

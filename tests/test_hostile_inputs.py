@@ -111,6 +111,10 @@ def d(tmp_path_factory) -> Path:
     (d / "daq_seed.toml").write_text('[virtual]\nseed = "abc"\n')
     (d / "daq_seed_float.toml").write_text("[virtual]\nseed = 1.5\n")
     (d / "daq_nested.toml").write_text("x = " + "[" * 5000 + "]" * 5000 + "\n")
+    (d / "textcol.csv").write_text("t,u,y\n0,1,abc\n0.001,2,3\n")
+    (d / "binary.toml").write_bytes(b"\xff\xfe\x00bad")
+    (d / "syntax.toml").write_text("name = \n")
+    (d / "E_str.toml").write_text('[beam]\nE = "steel"\n')
     return d
 
 
@@ -137,6 +141,10 @@ CASES = [
     # rig files
     ("toml-nested-arrays", ["model", "--params", "{d}/nested_arrays.toml"], 2, "nested"),
     ("toml-nested-tables", ["model", "--params", "{d}/nested_tables.toml"], 2, "nested"),
+    ("toml-binary", ["model", "--params", "{d}/binary.toml"], 2, "binary.toml"),
+    ("toml-syntax", ["model", "--params", "{d}/syntax.toml"], 2, "TOML syntax"),
+    ("toml-directory", ["model", "--params", "{d}"], 2, "not found"),
+    ("beam-E-string", ["model", "--params", "{d}/E_str.toml"], 2, "beam.E must be a number"),
     ("beam-E-1e308", ["modes", "--params", "{d}/E308.toml"], 2, "beam.E"),
     ("beam-I-1e-200", ["modes", "--params", "{d}/I200.toml"], 2, "beam.I"),
     ("link-mass-1e300", ["modes", "--params", "{d}/mass_huge.toml"], 2, "mass"),
@@ -188,6 +196,11 @@ CASES = [
     ("h5-fs-empty", ["identify", "{d}/fsempty.h5", *ID], 2, "'fs'"),
     ("h5-fs-string", ["identify", "{d}/fsstr.h5", *ID], 2, "'fs'"),
     ("h5-fs-nan", ["identify", "{d}/fsnan.h5", *ID], 2, "'fs'"),
+    ("csv-text-in-column", ["identify", "{d}/textcol.csv", *ID], 2, "line 2"),
+    ("simulate-torque-text", ["simulate", "-T", "0.01", "--torque", "{d}/textcol.csv", "-o",
+                              "{d}/o.csv"], 2, "not a number"),
+    ("simulate-duration-nan", ["simulate", "-T", "nan", "-o", "{d}/o.csv"], 2, "finite"),
+    ("simulate-dt-0", ["simulate", "-T", "0.01", "--dt", "0", "-o", "{d}/o.csv"], 2, "dt"),
     ("h5-garbage", ["identify", "{d}/garbage.h5", *ID], 2, "garbage.h5"),
     ("mat73-truncated", ["identify", "{d}/trunc.mat", *ID], 2, "trunc.mat"),
     ("record-no-response", ["identify", "{d}/noresp.csv", *ID], 2, "'y'"),

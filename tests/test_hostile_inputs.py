@@ -189,6 +189,7 @@ CASES = [
     ("control-rate-0", ["control", "--rate", "0"], 2, "--rate"),
     ("control-duration-nan", ["control", "--duration", "nan"], 2, "--duration"),
     ("tune-rate-1e7", ["tune", "--rate", "1e7"], 2, "--rate"),
+    ("tune-duration-1e9", ["tune", "--duration", "1e9"], 2, "--duration"),
     ("control-out-missing-dir", ["control", "--out", "{d}/nodir/c.csv"], 2, "--out"),
     # measured data
     ("h5-dt-0", ["identify", "{d}/dt0.h5", *ID], 2, "'dt'"),

@@ -75,7 +75,7 @@ import matplotlib
 import matplotlib.pyplot as plt
 import numpy as np
 
-matplotlib.use("module://userbackend")
+matplotlib.rcParams["backend"] = "module://userbackend"  # as a user selects it
 plt.figure()  # the user's own figure: pyplot's list must stay exactly this
 backend, fignums = matplotlib.get_backend(), plt.get_fignums()
 out = Path(sys.argv[1])

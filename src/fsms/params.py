@@ -9,7 +9,6 @@ fixes a file in one pass.
 from __future__ import annotations
 
 import math
-import sys
 import warnings
 from dataclasses import MISSING, dataclass, field, fields, replace
 from importlib import resources
@@ -17,12 +16,8 @@ from pathlib import Path
 from typing import Any
 
 from ._deprecation import renamed_kwarg
+from ._toml import parse_toml
 from .errors import ParamsError
-
-if sys.version_info >= (3, 11):
-    import tomllib
-else:  # pragma: no cover - exercised only on Python 3.10
-    import tomli as tomllib
 
 __all__ = [
     "ParamsWarning",
@@ -481,7 +476,7 @@ def list_presets() -> dict[str, str]:
     out = {}
     for entry in sorted(_preset_dir().iterdir(), key=lambda p: p.name):
         if entry.name.endswith(".toml"):
-            data = tomllib.loads(entry.read_text(encoding="utf-8"))
+            data = parse_toml(entry.read_text(encoding="utf-8"), entry.name, ParamsError)
             out[entry.name[:-5]] = data.get("description", "")
     return out
 
@@ -509,13 +504,7 @@ def load_params(source: str | Path) -> Params:
             raise ParamsError(f"unknown preset '{src}' (presets: {', '.join(list_presets())}; "
                               "or give a path to a .toml file)")
         text = entry.read_text(encoding="utf-8")
-    try:
-        data = tomllib.loads(text)
-    except tomllib.TOMLDecodeError as exc:
-        raise ParamsError(f"{src}: TOML syntax error: {exc}") from None
-    except RecursionError:  # tomllib parses nested arrays/tables recursively
-        raise ParamsError(f"{src}: TOML nested too deeply to be a rig file") from None
-    return params_from_dict(data, source=src)
+    return params_from_dict(parse_toml(text, src, ParamsError), source=src)
 
 
 # ---------------------------------------------------------------------------- writing

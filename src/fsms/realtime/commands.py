@@ -6,11 +6,11 @@ input is here and raises ``ValueError`` with one line, before anything is starte
 
 from __future__ import annotations
 
-import sys
 from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
 
+from .._toml import read_toml
 from ..errors import InputError
 from ..model.compile import build_model
 from ..params import load_params
@@ -24,11 +24,6 @@ from .replay import log_summary, plot_log
 from .rtos import RealtimeSettings
 from .supervisor import run, validate_rate
 
-if sys.version_info >= (3, 11):
-    import tomllib
-else:  # pragma: no cover
-    import tomli as tomllib
-
 __all__ = ["load_daq_config", "rt_replay", "rt_run"]
 
 
@@ -37,16 +32,7 @@ def load_daq_config(path: str | Path | None) -> dict[str, Any]:
     if path is None:
         return {}
     p = Path(path)
-    try:
-        data = tomllib.loads(p.read_text(encoding="utf-8"))
-    except FileNotFoundError:
-        raise InputError(f"--daq-config: file not found: {p}") from None
-    except (OSError, UnicodeDecodeError) as exc:
-        raise InputError(f"--daq-config: cannot read {p}: {exc}") from None
-    except tomllib.TOMLDecodeError as exc:
-        raise InputError(f"--daq-config: {p.name}: TOML syntax error: {exc}") from None
-    except RecursionError:  # tomllib parses nested arrays/tables recursively
-        raise InputError(f"--daq-config: {p.name}: TOML nested too deeply") from None
+    data = read_toml(p, "--daq-config")
     bad = [k for k in data if k not in ("daq", "safety", "virtual")]
     if bad:
         raise InputError(f"--daq-config: {p.name}: " + "; ".join(

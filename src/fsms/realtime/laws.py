@@ -41,19 +41,14 @@ from __future__ import annotations
 
 import importlib
 import math
-import sys
 from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
+from .._toml import read_toml
 from ..control.base import Controller, ZeroController
 from ..control.laws import CouplingDamping
 from ..errors import InputError
-
-if sys.version_info >= (3, 11):
-    import tomllib
-else:  # pragma: no cover
-    import tomli as tomllib
 
 __all__ = ["LAWS", "StrainFeedback", "StrainRateFeedback", "builtin_controller",
            "check_controller", "controller_from_config", "load_controller_file"]
@@ -267,16 +262,7 @@ def load_controller_file(path: str | Path, dt: float, model=None
                          ) -> tuple[Controller, dict[str, Any]]:
     """Read a controller TOML file: (controller, the file's other tables)."""
     p = Path(path)
-    try:
-        data = tomllib.loads(p.read_text(encoding="utf-8"))
-    except FileNotFoundError:
-        raise InputError(f"--controller: file not found: {p}") from None
-    except (OSError, UnicodeDecodeError) as exc:
-        raise InputError(f"--controller: cannot read {p}: {exc}") from None
-    except tomllib.TOMLDecodeError as exc:
-        raise InputError(f"--controller: {p.name}: TOML syntax error: {exc}") from None
-    except RecursionError:  # tomllib parses nested arrays/tables recursively
-        raise InputError(f"--controller: {p.name}: TOML nested too deeply") from None
+    data = read_toml(p, "--controller")
     if "controller" not in data:
         raise InputError(f"--controller: {p.name}: missing [controller] table")
     try:

@@ -225,7 +225,8 @@ class Cycle:
                 y = daq.read(t)
                 e = est.update(y)
                 if pre is None:
-                    ctrl.update(k * T, Signals({**y, **e}))
+                    # each window runs the controller from t = 0, as the run will
+                    ctrl.update((k - k_base) * T, Signals({**y, **e}))
                 nxt = base + int(round((k - k_base + 1) * T_ns))
                 daq.write(t, {"Va": 0.0}, next_read=(nxt - epoch) * 1e-9)
                 end = mono()
@@ -248,6 +249,7 @@ class Cycle:
                         comp, late, k_pre = [], [], 0
                         base = deadline = mono() + int(T_ns)  # a fresh grid: no inherited lag
                         k_base = k
+                        ctrl.reset()
                         continue
                     else:
                         window["reason"] = refusal(rate, T, c90, l90, windows)

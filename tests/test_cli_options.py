@@ -61,9 +61,18 @@ def long_name(p):
     return next(o for o in p.opts if o.startswith("--"))
 
 
+def _type_of(p):
+    # typer >= 0.29 describes a parameter's type by its annotation, earlier ones by a click
+    # ParamType: either way the same option must have the same type everywhere
+    desc = getattr(p, "type_descriptor", None)
+    if desc is not None:
+        return repr(desc.annotation)
+    return type(p.type).__name__ + repr(sorted(getattr(p.type, "choices", None) or []))
+
+
 def signature(p):
     return {"short": sorted(o for o in p.opts if not o.startswith("--")),
-            "type": repr(p.type_descriptor.annotation), "multiple": p.multiple,
+            "type": _type_of(p), "multiple": p.multiple,
             "default": p.default, "required": p.required}
 
 
@@ -108,7 +117,7 @@ def test_short_o_is_always_an_output_file_and_params_the_one_rig():
         for p in options(cmd):
             if "-o" in p.opts:
                 assert long_name(p) == "--out", path
-                assert "Path" in repr(p.type_descriptor.annotation), path
+                assert "Path" in _type_of(p), path
             assert long_name(p) != "--rig", f"{path}: --rig is only a hidden alias"
             if long_name(p) == "--params":
                 assert p.default == DEFAULT_RIG == "unitau", path

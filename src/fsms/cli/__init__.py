@@ -47,7 +47,8 @@ app = typer.Typer(add_completion=False, no_args_is_help=True, pretty_exceptions_
 
 # in the order `fsms --help` lists them
 for _name, _cmd in (("model", model.model_cmd), ("modes", model.modes_cmd),
-                    ("params", model.params_cmd), ("demo", report.demo_cmd),
+                    ("params", model.params_cmd), ("compile", model.compile_cmd),
+                    ("demo", report.demo_cmd),
                     ("tf", model.tf_cmd), ("frf", identify.frf_cmd),
                     ("identify", identify.identify_cmd), ("damping", identify.damping_cmd),
                     ("greybox", identify.greybox_cmd), ("simulate", simulate.simulate_cmd),

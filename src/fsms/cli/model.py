@@ -20,11 +20,12 @@ from .options import (
     deprecated,
     emit_json,
     load_rig,
+    parse_list,
     parse_q0,
     warn,
 )
 
-__all__ = ["model_cmd", "modes_cmd", "params_cmd", "tf_cmd"]
+__all__ = ["compile_cmd", "model_cmd", "modes_cmd", "params_cmd", "tf_cmd"]
 
 
 def params_cmd(name: Annotated[str | None, typer.Argument(
@@ -202,3 +203,29 @@ def tf_cmd(params: Params = DEFAULT_RIG,
                f"{len(h.poles)} poles" + (f", delay {h.delay:g} s" if h.delay else ""))
     for md in data["modes"]:
         typer.echo(f"  mode {md['f_hz']:10.4f} Hz   zeta {md['zeta']:.4f}")
+
+
+def compile_cmd(params: Annotated[str, typer.Option(
+                    "--params", "-p", help="Rig(s) to compile for: preset names or TOML paths, "
+                                           "comma-separated, or 'all' (every preset); "
+                                           f"default {DEFAULT_RIG}.")] = DEFAULT_RIG,
+                only: Annotated[str | None, typer.Option(
+                    "--only", help="Commands to compile for, comma-separated: simulate, "
+                                   "control, tune (default: all three).")] = None,
+                as_json: Json = False) -> None:
+    """Compile the kernels of simulate, control and tune for rigs now: later runs start at once."""
+    from ..warm import COMMANDS, warm  # lazy: keeps fsms --help free of SymPy/numba
+
+    rigs = parse_list([params])
+    if not rigs:
+        raise UserError("--params: name at least one rig")
+    commands = tuple(parse_list([only])) if only else COMMANDS
+
+    def tell(e):
+        if not as_json:
+            note = f" ({e['message']})" if e["status"] != "ok" else ""
+            typer.echo(f"{e['params']} {e['command']}: {e['status']}, {e['seconds']:.1f} s{note}")
+
+    entries = warm(rigs, commands, report=tell)
+    if as_json:
+        emit_json({"compiled": entries})

@@ -89,3 +89,14 @@ def test_forced_noise_is_not_a_free_decay(method):
             damping_from_decay(_forced_noise(seed), FS, method=method)
     # the free decay of the same mode still passes (the test above, and here)
     assert damping_from_decay(decay([(1.0, 2.0, 0.018)]), FS, method=method).modes
+
+
+@pytest.mark.parametrize("n", [1, 2, 7, 64, 1001])
+def test_analytic_signal_is_scipys_hilbert(n):
+    """The decay fits' own analytic signal equals scipy.signal.hilbert (even, odd, tiny)."""
+    from scipy.signal import hilbert
+
+    from fsms.identify.decay import _analytic
+
+    x = np.random.default_rng(n).standard_normal(n)
+    np.testing.assert_allclose(_analytic(x), hilbert(x), rtol=0, atol=1e-12)

@@ -279,8 +279,10 @@ def test_top_level_imports_are_light():
     for stmt in ("import fsms", "import fsms.params", "import fsms.errors",
                  "import fsms; fsms.__version__; dir(fsms)"):
         assert _imported_heavy(stmt) == [], stmt
-    # the lazy re-exports still arrive (and pull in what they need)
-    assert "sympy" in _imported_heavy("import fsms; fsms.build_model")
+    # the lazy re-exports still arrive (and pull in what they need) ...
+    assert "sympy" in _imported_heavy("import fsms; fsms.model.derive")
+    # ... and only that: a model loaded from the cache needs no SymPy (decision PERF16d)
+    assert "sympy" not in _imported_heavy("import fsms; fsms.build_model")
 
 
 def test_lazy_reexports_are_listed():

@@ -3,6 +3,7 @@ files rebuilt, concurrent builders, unwritable cache folders, the compile notice
 
 from __future__ import annotations
 
+import hashlib
 import json
 import os
 import stat
@@ -69,6 +70,12 @@ def test_file_is_named_by_kind_and_hash_and_checked(cache):
     assert not list(cache.glob(".*.tmp"))  # no temporary file left behind
 
 
+def _edited(key, tag):
+    """The per-process record of a library file as if its text had changed."""
+    digest, deps = modules._LIB_DIGESTS[key]
+    return hashlib.sha256(digest + tag).digest(), deps
+
+
 def test_hash_follows_the_library_modules_imported(monkeypatch):
     """The hash covers fsms modules the source imports, transitively (numba's cache only
     checks the file a function is defined in)."""
@@ -76,12 +83,12 @@ def test_hash_follows_the_library_modules_imported(monkeypatch):
     h0 = modules.module_hash(src)
     origin = str(Path(backend.__file__).resolve())
     key = next(k for k in modules._LIB_DIGESTS if str(Path(k).resolve()) == origin)
-    monkeypatch.setitem(modules._LIB_DIGESTS, key, modules._LIB_DIGESTS[key] + b"# edit")
+    monkeypatch.setitem(modules._LIB_DIGESTS, key, _edited(key, b"# edit"))
     assert modules.module_hash(src) != h0
     # relative imports inside fsms are followed too: fsms.simulate._signals imports
     # fsms.jit.backend with "from ..jit.backend import njit"
     sig = modules.module_hash("from fsms.simulate._signals import eval_channels\n")
-    monkeypatch.setitem(modules._LIB_DIGESTS, key, modules._LIB_DIGESTS[key] + b"# again")
+    monkeypatch.setitem(modules._LIB_DIGESTS, key, _edited(key, b"# again"))
     assert modules.module_hash("from fsms.simulate._signals import eval_channels\n") != sig
 
 

@@ -18,12 +18,11 @@ from collections.abc import Sequence
 
 import numpy as np
 from scipy.linalg import solve_discrete_are
-from scipy.signal import place_poles
 
 from .._deprecation import deprecated_alias
 from ..errors import InputError
 from ..lti.linearization import linearize
-from ..lti.statespace import PLANT_INPUTS, plant
+from ..lti.statespace import PLANT_INPUTS, plant_arrays
 from ..model.compile import NumericModel
 from .estimate import discretize
 from .laws import StateFeedback
@@ -33,8 +32,8 @@ __all__ = ["check_poles", "design_model", "lqr", "lqr_feedback", "place", "place
 
 def design_model(model: NumericModel, dt: float, q0=None, command: str = "Va"):
     """(Ad, Bd, n_design, n_total) of the sampled plant for input ``command``."""
-    sys = plant(model, q0)
-    n_filter = sum(1 for s in sys.state_labels if s.startswith("acc_filter"))
+    sys = plant_arrays(model, q0)
+    n_filter = sum(1 for s in sys.states if s.startswith("acc_filter"))
     A, B = np.asarray(sys.A), np.asarray(sys.B)[:, [PLANT_INPUTS.index(command)]]
     nd = A.shape[0] - n_filter
     Ad, Bd = discretize(A[:nd, :nd], B[:nd], dt)
@@ -86,6 +85,8 @@ def place_feedback(model: NumericModel, dt: float, poles: Sequence[complex], *, 
         for j in range(i):
             if abs(zt[i] - zt[j]) < 1e-9:
                 zt[i] *= 1 + 1e-7
+    from scipy.signal import place_poles  # scipy.signal is slow to import; only placement uses it
+
     res = place_poles(Ad, Bd, zt, method="YT")
     K = np.zeros((1, ntot))
     K[0, :nd] = res.gain_matrix[0]

@@ -17,7 +17,7 @@ from scipy.linalg import solve_discrete_are
 from ..errors import InputError
 from ..lti import zoh as discretize  # the name fsms.control.design imports
 from ..lti.linearization import linearize
-from ..lti.statespace import PLANT_INPUTS, PLANT_OUTPUTS, plant
+from ..lti.statespace import PLANT_INPUTS, PLANT_OUTPUTS, plant_arrays
 from ..model.compile import NumericModel
 
 __all__ = ["ESTIMATORS", "KalmanObserver", "discretize"]
@@ -77,7 +77,7 @@ class KalmanObserver:
         if bad or not measurements:
             raise InputError(f"observer measurements must be some of pot, acc, gauge (got "
                              f"{list(measurements)})")
-        sys = plant(model, q0)
+        sys = plant_arrays(model, q0)
         self.model = model
         self.dt = float(dt)
         self.measurements = tuple(measurements)

@@ -24,7 +24,6 @@ from dataclasses import dataclass
 
 import numpy as np
 from scipy import linalg as sl
-from scipy import signal as sg
 from scipy.optimize import least_squares
 
 from ..errors import DataError, InputError
@@ -84,6 +83,21 @@ def _noise_std(x: np.ndarray) -> float:
     return float(1.4826 * np.median(np.abs(d - np.median(d))) / math.sqrt(2))
 
 
+def _analytic(x: np.ndarray) -> np.ndarray:
+    """The analytic signal x + i H[x] by its definition through the FFT (what
+    ``scipy.signal.hilbert`` returns): the decay fits need only this of scipy.signal, whose
+    import costs about a second of every ``fsms control`` run (decision PERF16d)."""
+    n = x.size
+    h = np.zeros(n)
+    h[0] = 1.0
+    if n % 2 == 0:
+        h[n // 2] = 1.0
+        h[1:n // 2] = 2.0
+    else:
+        h[1:(n + 1) // 2] = 2.0
+    return np.fft.ifft(np.fft.fft(x) * h)
+
+
 def detect_decay_start(x, fs: float, *, threshold: float = 5.0) -> tuple[int, int, float]:
     """``(start, stop, noise_std)`` of the free decay in ``x``.
 
@@ -102,7 +116,7 @@ def detect_decay_start(x, fs: float, *, threshold: float = 5.0) -> tuple[int, in
     if np.ptp(x) == 0:
         raise InputError("the decay record is constant: no decay to analyse")
     xc = x - np.median(x[-max(8, x.size // 10):])
-    env = np.abs(sg.hilbert(xc))
+    env = np.abs(_analytic(xc))
     i_max = int(np.argmax(env))
     # noise: before the impulse if there is room, else the last tenth of the record
     onset = int(np.argmax(env > 0.2 * env[i_max]))
@@ -156,7 +170,7 @@ def _check_free_decay(seg: np.ndarray, fs: float) -> None:
     period = max(1, int(round(fs / f0)))
     if n < MIN_PERIODS * period:
         return  # too few cycles to tell a decay from a wandering envelope
-    env = np.abs(sg.hilbert(seg))
+    env = np.abs(_analytic(seg))
     k = min(period, max(1, n // 8))  # smooth over ~ one period (the envelope's ripple)
     sm = np.convolve(env, np.ones(k) / k, mode="same")
     a0 = float(np.max(sm[: max(k, n // 16)]))
@@ -194,7 +208,9 @@ def _line_fit(tt: np.ndarray, yy: np.ndarray, level: float):
 def _logdec(x, fs, level, noise):
     f0 = _dominant_freq(x, fs)
     half = fs / (2 * f0)  # samples per half cycle
-    pk, _ = sg.find_peaks(np.abs(x), distance=max(1, int(0.8 * half)))
+    from scipy.signal import find_peaks  # lazy: scipy.signal takes ~1 s to import
+
+    pk, _ = find_peaks(np.abs(x), distance=max(1, int(0.8 * half)))
     # peaks well above the noise only: near the noise floor max(|signal + noise|) is biased up
     pk = pk[np.abs(x[pk]) > 10 * noise]
     h = max(1, int(round(half / 8)))
@@ -235,7 +251,7 @@ def _dominant_freq(x, fs):
 
 def _hilbert(x, fs, level):
     n = x.size
-    a = sg.hilbert(x)
+    a = _analytic(x)
     trim = max(2, n // 10)
     tt = np.arange(n)[trim:-trim] / fs
     env = np.abs(a)[trim:-trim]

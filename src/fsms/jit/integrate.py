@@ -11,8 +11,8 @@ per model structure; everything here is compiled once and cached with this file.
 import math
 
 import numpy as np
-from scipy.integrate import DOP853, RK45
 
+from ._tableaus import TABLEAUS
 from .backend import njit
 
 __all__ = ["DOP_A", "DOP_AX", "DOP_B", "DOP_C", "DOP_CX", "DOP_D", "DOP_E3", "DOP_E5",
@@ -23,16 +23,17 @@ __all__ = ["DOP_A", "DOP_AX", "DOP_B", "DOP_C", "DOP_CX", "DOP_D", "DOP_E3", "DO
            "rk4_stage", "skip_stops", "step_to"]
 
 
-def _table(a) -> np.ndarray:
-    return np.ascontiguousarray(np.asarray(a, dtype=np.float64))
+def _table(name: str) -> np.ndarray:
+    shape, values = TABLEAUS[name]
+    return np.ascontiguousarray(np.array(values, dtype=np.float64).reshape(shape))
 
 
 # explicit Runge-Kutta pairs, exactly scipy's (so the steps match solve_ivp)
-DOP_A, DOP_B, DOP_C = _table(DOP853.A), _table(DOP853.B), _table(DOP853.C)
-DOP_E3, DOP_E5, DOP_D = _table(DOP853.E3), _table(DOP853.E5), _table(DOP853.D)
-DOP_AX, DOP_CX = _table(DOP853.A_EXTRA), _table(DOP853.C_EXTRA)
-RK_A, RK_B, RK_C, RK_E, RK_P = (_table(RK45.A), _table(RK45.B), _table(RK45.C),
-                                _table(RK45.E), _table(RK45.P))
+DOP_A, DOP_B, DOP_C = _table("DOP_A"), _table("DOP_B"), _table("DOP_C")
+DOP_E3, DOP_E5, DOP_D = _table("DOP_E3"), _table("DOP_E5"), _table("DOP_D")
+DOP_AX, DOP_CX = _table("DOP_AX"), _table("DOP_CX")
+RK_A, RK_B, RK_C, RK_E, RK_P = (_table("RK_A"), _table("RK_B"), _table("RK_C"),
+                                _table("RK_E"), _table("RK_P"))
 
 # Rang & Angermann (2005) ROS34PW2: 4-stage Rosenbrock-W method of order 3 with an
 # embedded order-2 solution, L-stable and stiffly accurate; as a W-method it keeps its

@@ -31,6 +31,7 @@ import importlib.util
 import json
 import linecache
 import os
+import re
 import secrets
 import stat
 import sys
@@ -48,7 +49,7 @@ __all__ = ["cold_functions", "compile_notice", "jit_dir", "load_generated", "mod
 
 _HEADER = "# fsms generated module: kind={kind} sha256={body}; do not edit\n"
 _LOADED: dict[str, ModuleType] = {}
-_LIB_DIGESTS: dict[str, bytes] = {}
+_LIB_DIGESTS: dict[str, tuple[bytes, list[str]]] = {}  # origin -> (sha256, fsms imports)
 _LOCK = threading.Lock()
 _REFUSED: set[Path] = set()
 _DEFAULT_ESTIMATE_S = 30.0
@@ -57,10 +58,27 @@ NOTICE_DELAY_S = 0.5  # a block that loads cached machine code is done before th
 
 # ------------------------------------------------------------------ hashing
 
-def _imported_fsms_modules(tree: ast.AST, package: str | None) -> set[str]:
-    """Names of the fsms modules a parsed source imports (absolute or relative)."""
+# import statements, at any indentation, parenthesised ones whole: only these lines are
+# parsed (parsing whole modules was most of the time of loading a cached kernel); a line of
+# a docstring that looks like an import only makes the hash more conservative
+_IMPORT_LINE = re.compile(r"^[ \t]*(?:from[ \t]+[.\w]+[ \t]+import[ \t]*(?:\([^)]*\)|[^\n]*)"
+                          r"|import[ \t]+[^\n]*)", re.M)
+
+
+def _import_statements(source: str) -> list[ast.stmt]:
+    found = []
+    for m in _IMPORT_LINE.finditer(source):
+        try:
+            found.extend(ast.parse(m.group(0).strip()).body)
+        except SyntaxError:  # prose that starts like an import
+            continue
+    return found
+
+
+def _imported_fsms_modules(source: str, package: str | None) -> set[str]:
+    """Names of the fsms modules a source imports (absolute or relative)."""
     found: set[str] = set()
-    for node in ast.walk(tree):
+    for node in _import_statements(source):
         if isinstance(node, ast.Import):
             found.update(a.name for a in node.names if a.name.split(".")[0] == "fsms")
         elif isinstance(node, ast.ImportFrom):
@@ -95,13 +113,16 @@ def _library_digest(name: str, seen: set[str], h) -> None:
     if spec is None or not spec.origin or not spec.origin.endswith(".py"):
         h.update(f"<{name}: no source>".encode())
         return
-    data = _LIB_DIGESTS.get(spec.origin)
-    if data is None:
+    known = _LIB_DIGESTS.get(spec.origin)
+    if known is None:  # a library file is read and parsed once per process
         data = Path(spec.origin).read_bytes()
-        _LIB_DIGESTS[spec.origin] = data
-    h.update(name.encode() + b"\0" + hashlib.sha256(data).digest())
-    package = name if spec.submodule_search_locations else name.rpartition(".")[0]
-    for dep in sorted(_imported_fsms_modules(ast.parse(data), package)):
+        package = name if spec.submodule_search_locations else name.rpartition(".")[0]
+        known = (hashlib.sha256(data).digest(),
+                 sorted(_imported_fsms_modules(data.decode("utf-8"), package)))
+        _LIB_DIGESTS[spec.origin] = known
+    digest, deps = known
+    h.update(name.encode() + b"\0" + digest)
+    for dep in deps:
         _library_digest(dep, seen, h)
 
 
@@ -109,7 +130,7 @@ def _hash(source: str) -> tuple[str, bool]:
     """(module hash, whether the module compiles anything: it imports fsms.jit.backend)."""
     lib = hashlib.sha256()
     seen: set[str] = set()
-    for dep in sorted(_imported_fsms_modules(ast.parse(source), None)):
+    for dep in sorted(_imported_fsms_modules(source, None)):
         _library_digest(dep, seen, lib)
     h = hashlib.sha256(source.encode("utf-8"))
     h.update(b"\0" + lib.digest())

@@ -3,6 +3,8 @@
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import numpy as np
 
 from ..model.compile import NumericModel
@@ -12,7 +14,8 @@ from ..rig.sensors import acc_filter
 from ..rig.servo import joint_additions, servo_linear
 from .linearization import linearize, spin_base
 
-__all__ = ["PLANT_INPUTS", "PLANT_OUTPUTS", "output_rows", "plant"]
+__all__ = ["PLANT_INPUTS", "PLANT_OUTPUTS", "PlantArrays", "output_rows", "plant",
+           "plant_arrays"]
 
 PLANT_INPUTS = ("Va", "torque", "base_radial", "base_slew")
 PLANT_OUTPUTS = ("pot", "acc", "gauge", "strain", "tip_displacement", "tip_acceleration", "q_r1",
@@ -29,6 +32,19 @@ def output_rows(model: NumericModel, q0: np.ndarray, names: tuple[str, ...], bas
     return tuple(np.array([J[name][k] for name in names]) for k in range(3))
 
 
+@dataclass(frozen=True)
+class PlantArrays:
+    """The matrices of :func:`plant` without python-control (whose import costs more than a
+    short closed-loop run): x' = A x + B u, y = C x + D u, with the names of u, y and x."""
+    A: np.ndarray
+    B: np.ndarray
+    C: np.ndarray
+    D: np.ndarray
+    inputs: tuple[str, ...]
+    outputs: tuple[str, ...]
+    states: tuple[str, ...]
+
+
 def plant(model: NumericModel, q0=None, *, spin: float = 0.0):
     """Linear model of servo + mechanism + sensors about ``(q0, qd = 0)``, base at rest
     (or, with ``spin`` in rad/s, about the steady state at that slew rate, joints held at
@@ -40,9 +56,17 @@ def plant(model: NumericModel, q0=None, *, spin: float = 0.0):
     outputs ``pot``, ``acc``, ``gauge`` (sensor voltages, V), ``strain``, ``tip_displacement`` (m),
     ``tip_acceleration`` (m/s^2), ``q_r1`` (rad) and ``torque`` (servo torque on joint 1).
     Sensor transport delay is not included (see :func:`fsms.lti.transfer.transfer_function`).
+    The same matrices without python-control: :func:`plant_arrays`.
     """
-    import control  # heavy (python-control): imported when a plant is first built
+    import control  # heavy (python-control): imported when a StateSpace is first built
 
+    a = plant_arrays(model, q0, spin=spin)
+    return control.ss(a.A, a.B, a.C, a.D, inputs=list(a.inputs), outputs=list(a.outputs),
+                      states=list(a.states))
+
+
+def plant_arrays(model: NumericModel, q0=None, *, spin: float = 0.0) -> PlantArrays:
+    """The matrices and signal names of :func:`plant` as NumPy arrays."""
     params = model.params
     servo, sensors = params.servo, params.sensors
     lin = linearize(model, q0, "free", spin=spin)
@@ -123,5 +147,4 @@ def plant(model: NumericModel, q0=None, *, spin: float = 0.0):
     states = (list(model.dofs) + [rate_name(d) for d in model.dofs]
               + list(sl.names if sl else ()) + [f"acc_filter{k + 1}" for k in range(na)])
     del nl
-    return control.ss(A, Bm, C, Dm, inputs=list(PLANT_INPUTS), outputs=list(PLANT_OUTPUTS),
-                      states=states)
+    return PlantArrays(A, Bm, C, Dm, PLANT_INPUTS, PLANT_OUTPUTS, tuple(states))

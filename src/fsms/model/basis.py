@@ -26,7 +26,6 @@ from functools import cache, lru_cache
 
 import numpy as np
 from numpy.polynomial import Legendre
-from scipy.optimize import brentq
 
 from ..errors import InputError
 from ..params import BASES, MAX_MODES, Beam
@@ -53,6 +52,8 @@ def _gauss(n: int) -> tuple[np.ndarray, np.ndarray]:
 @cache
 def clamped_free_roots(n: int) -> tuple[float, ...]:
     """First ``n`` roots beta_i L of cos(b) cosh(b) = -1 (cantilever eigenvalues)."""
+    from scipy.optimize import brentq  # scipy.optimize is slow to import; only derives need it
+
     f = lambda b: np.cos(b) + 1.0 / np.cosh(b)  # noqa: E731 - same roots, no overflow
     # the i-th root lies between (i - 1) pi and i pi
     return tuple(brentq(f, (i - 1) * np.pi, i * np.pi, xtol=1e-15, rtol=1e-15)

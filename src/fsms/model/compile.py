@@ -14,7 +14,7 @@ import tempfile
 from dataclasses import dataclass
 from functools import cached_property
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -25,7 +25,10 @@ from ..params import Params
 from . import codegen
 from .basis import beam_constants
 from .damping import modal_damping
-from .derive import SymbolicModel, derive, model_key
+from .key import model_key
+
+if TYPE_CHECKING:
+    from .derive import SymbolicModel
 
 __all__ = ["NumericModel", "build_model", "generate_source", "parameter_vector"]
 
@@ -66,6 +69,8 @@ def _load_code(formulation: str, n_links: int, n_modes: int,
     sm = None
     code = _read_code(path) if cache else None
     if code is None:
+        from .derive import derive  # lazy: SymPy (~0.4 s) only when the model is not cached
+
         sm = derive(formulation, n_links, n_modes, cache=cache)
         code = codegen.lower(sm)
         if cache:
@@ -251,6 +256,8 @@ class NumericModel:
     @cached_property
     def symbolic(self) -> SymbolicModel:
         if self._symbolic is None:
+            from .derive import derive  # lazy: SymPy only for the symbolic side
+
             s = self.spec
             self._symbolic = derive(s.formulation, s.n_links, s.n_modes)
         return self._symbolic

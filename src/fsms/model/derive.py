@@ -36,22 +36,19 @@ Formulations
 
 from __future__ import annotations
 
-import hashlib
 import os
 import pickle
 from dataclasses import dataclass, field
-from pathlib import Path
 
 import sympy as sp
 
 from .._paths import cache_dir  # re-exported: it always lived here
-from .._version import __version__
 from ..errors import InputError
+from .key import SCHEMA, model_key  # model_key re-exported: it always lived here
 
 __all__ = ["SymbolicModel", "cache_dir", "derive", "derive_uncached", "model_key"]
 
-# Bump when the derivation changes, so cached models from older code are not reused.
-_SCHEMA = 6
+_SCHEMA = SCHEMA  # the derivation's schema number lives with the cache key (model/key.py)
 
 
 @dataclass(frozen=True, eq=False)
@@ -577,29 +574,6 @@ def derive_uncached(formulation: str, n_links: int, n_modes: int) -> SymbolicMod
 
 
 # ------------------------------------------------------------------ cache
-
-
-def _source_digest() -> str:
-    """Hash of the modelling code itself: editing it invalidates every cached model."""
-    here = Path(__file__).resolve().parent
-    h = hashlib.sha1()
-    for name in ("derive.py", "compile.py"):
-        try:
-            h.update((here / name).read_bytes())
-        except OSError:
-            h.update(name.encode())
-    return h.hexdigest()[:10]
-
-
-_DIGEST = _source_digest()
-
-
-def model_key(formulation: str, n_links: int, n_modes: int) -> str:
-    """Cache key: structure, code version and the modelling source."""
-    text = (f"{formulation}-{n_links}-{n_modes}-{_SCHEMA}-{__version__}-{sp.__version__}-"
-            f"{_DIGEST}")
-    digest = hashlib.sha1(text.encode()).hexdigest()[:12]
-    return f"{formulation}-L{n_links}-N{n_modes}-{digest}"
 
 
 def derive(formulation: str, n_links: int, n_modes: int, *, cache: bool = True) -> SymbolicModel:

@@ -18,7 +18,7 @@ import numpy as np
 from ..jit.modules import cold_functions, compile_notice, load_generated
 from ..model.codegen import flat_function
 from ..model.compile import NumericModel
-from ..model.derive import model_key
+from ..model.key import model_key
 
 J_TORQUE, J_LOCKED, J_PRESCRIBED, J_ACCEL, J_TORQUE_EXT = 0, 1, 2, 3, 4
 LIM_NONE, LIM_STOP, LIM_LOCK = 0, 1, 2

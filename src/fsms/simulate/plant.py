@@ -34,7 +34,7 @@ from ..errors import InputError
 from ..jit.modules import load_generated
 from ..model.codegen import flat_function
 from ..model.compile import build_model
-from ..model.derive import model_key
+from ..model.key import model_key
 from ..rig.sensors import SENSOR_NAMES, sensor_vector
 from ..rig.servo import servo_state_names, servo_vector
 from ._backend import PLACES, model_functions

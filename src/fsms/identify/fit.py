@@ -32,6 +32,7 @@ from .._deprecation import deprecated_alias, renamed_band
 from ..errors import InputError
 from .data import check_fs
 from .frf import spectra_estimate
+from .frf_error import LPMErrorModel, WelchErrorModel, error_model_from_info
 from .modal import Mode
 
 __all__ = ["PAPER_STRUCTURES", "TFFit", "fit_tf", "paper_structure", "simulate_tf",
@@ -310,15 +311,17 @@ def fit_weights(frf, i, mode, keep, smooth: int):
     return np.maximum(sig, 1e-3 * np.median(sig)), None
 
 
-def _jackknife(groups, gf, f, i, model, p, sig, bounds):
-    """Delete-a-group jackknife covariance of the NLS parameters over Welch segment groups."""
+def _jackknife(groups, f, i, model, p, sig, bounds):
+    """Delete-a-group jackknife covariance of the NLS parameters over Welch segment groups
+    (:class:`~fsms.identify.frf_error.SegmentGroups`)."""
+    gf = groups.f
     idx = np.searchsorted(gf, f)
     idx = np.clip(idx, 0, gf.size - 1)
     if not np.allclose(gf[idx], f, rtol=1e-12, atol=1e-12 * max(1.0, float(gf[-1]))):
         raise InputError("jackknife: the FRF lines do not match its segment groups")
-    gxx, gyy, gxy = groups["Gxx"][:, idx], groups["Gyy"][:, i, idx], groups["Gxy"][:, i, idx]
+    gxx, gyy, gxy = groups.Gxx[:, idx], groups.Gyy[:, i, idx], groups.Gxy[:, i, idx]
     txx, tyy, txy = gxx.sum(0), gyy.sum(0), gxy.sum(0)
-    est = groups.get("estimator", "H1")
+    est = groups.estimator
     # linearized (one Gauss-Newton step) delete-a-group estimates around the full fit
     G0, J = model.eval(p, jac=True)
     J = (J / sig).T
@@ -371,16 +374,16 @@ def sandwich(Jr: np.ndarray, rho: tuple[float, ...], K: int,
     return M
 
 
-def _lpm_lines(lp: dict, f: np.ndarray) -> np.ndarray:
+def _lpm_lines(lp: LPMErrorModel, f: np.ndarray) -> np.ndarray:
     """Indices of the lines ``f`` (Hz) among an LPM FRF's own lines."""
-    lf = np.asarray(lp["f"])
-    idx = np.clip(np.searchsorted(lf, f - 0.5 * lp["df"]), 0, lf.size - 1)  # nearest
-    if not np.allclose(lf[idx], f, rtol=1e-12, atol=1e-9 * lp["df"]):
+    lf = lp.f
+    idx = np.clip(np.searchsorted(lf, f - 0.5 * lp.df), 0, lf.size - 1)  # nearest
+    if not np.allclose(lf[idx], f, rtol=1e-12, atol=1e-9 * lp.df):
         raise InputError("the FRF lines do not match its LPM weights")
     return idx
 
 
-def _lpm_covariance(lp: dict, f: np.ndarray, i: int, J: np.ndarray,
+def _lpm_covariance(lp: LPMErrorModel, f: np.ndarray, i: int, J: np.ndarray,
                     sig: np.ndarray) -> np.ndarray:
     """``J' Cov(e) J`` for an LPM FRF: its errors are ``G_k - G = w_k . V(window_k)``.
 
@@ -389,8 +392,9 @@ def _lpm_covariance(lp: dict, f: np.ndarray, i: int, J: np.ndarray,
     ``j`` (independent, circular, variance ``s_j**2``), the stacked real residual
     projections have covariance ``Re(H diag(s**2) H^H) / 2``.
     """
+    lp = error_model_from_info(lp)  # an old-style info["lpm"] dict too
     idx = _lpm_lines(lp, f)
-    w, start = np.asarray(lp["weights"])[idx], np.asarray(lp["start"])[idx]
+    w, start = lp.weights[idx], lp.start[idx]
     m = w.shape[1]
     j0 = int(start.min())
     nj = int(start.max()) + m - j0
@@ -400,7 +404,7 @@ def _lpm_covariance(lp: dict, f: np.ndarray, i: int, J: np.ndarray,
         cols = start - j0 + r
         np.add.at(Hm.T, cols, (Jw * w[:, r]).T)
     # noise variance at every DFT line of the windows (the LPM's, interpolated)
-    s2 = np.interp(np.arange(j0, j0 + nj), np.asarray(lp["k"]), np.asarray(lp["noise_var"])[i])
+    s2 = np.interp(np.arange(j0, j0 + nj), lp.k, lp.noise_var[i])
     return 0.5 * ((Hm * s2) @ Hm.conj().T).real
 
 
@@ -516,16 +520,17 @@ def _ml_start(roots, b, x, Hc, sig, nb, m0, discrete, stable, delay, tau_int, fr
     # the model as the estimator sees it: smoothed by the Welch window's kernel, or by the
     # LPM's own per-line operator (E[G_k] = sum_r kernel[k, r] G(j_k + r): the LPM estimate
     # is linear in the data and flattens a resonance narrower than its window)
-    info = frf.info if isinstance(frf.info, dict) else {}
-    win, lp = info.get("window"), info.get("lpm")
+    em = frf.error_model
+    win = em.window if isinstance(em, WelchErrorModel) else None
+    lp = em if isinstance(em, LPMErrorModel) else None
     smooth = leakage is True or leakage == "auto"
     kernel = gather = None
-    if smooth and lp is not None and "kernel" in lp:
+    if smooth and lp is not None:
         idx = _lpm_lines(lp, w / (2 * np.pi))
-        kernel = np.asarray(lp["kernel"])[idx].T
-        jg = np.asarray(lp["start"])[idx][None, :] + np.arange(kernel.shape[0])[:, None]
+        kernel = lp.kernel[idx].T
+        jg = lp.start[idx][None, :] + np.arange(kernel.shape[0])[:, None]
         j0 = int(jg.min())
-        wg, gather = 2 * np.pi * float(lp["df"]) * np.arange(j0, int(jg.max()) + 1), jg - j0
+        wg, gather = 2 * np.pi * lp.df * np.arange(j0, int(jg.max()) + 1), jg - j0
     elif smooth and win is not None:
         off_hz, kernel = window_kernel(np.asarray(win), frf.fs)
         wg = w[None, :] + 2 * np.pi * off_hz[:, None]
@@ -754,27 +759,30 @@ def fit_tf(frf, n_poles: int, n_zeros: int, *, output: int | str = 0,
             cov = JtJ_inv @ Mid @ JtJ_inv * (1.0 if absolute_sigma else chi2)
     except np.linalg.LinAlgError:
         cov = np.full((p.size, p.size), np.nan)
-    groups = frf.info.get("groups") if isinstance(frf.info, dict) else None
-    lpm = frf.info.get("lpm") if isinstance(frf.info, dict) else None
+    em = frf.error_model
+    groups = em.groups if isinstance(em, WelchErrorModel) else None
+    lpm = em if isinstance(em, LPMErrorModel) else None
     if covariance not in ("auto", "jackknife", "sandwich", "lpm"):
         raise InputError(f"covariance must be 'auto', 'jackknife', 'sandwich' or 'lpm' "
                          f"(got {covariance!r})")
     if covariance == "lpm" and lpm is None:
         raise InputError("covariance='lpm' needs an LPM FRF (estimate_frf(..., "
                          "estimator='LPM'))")
+    cov_kind = "sandwich"
     if lpm is not None and covariance in ("auto", "lpm"):
+        cov_kind = "lpm"
         _, Jc = model.eval(p, jac=True)
         Mid = _lpm_covariance(lpm, frf.f[keep], i, Jc, sig)
         chi2 = float(r @ r / max(1, w.size - p.size / 2))  # r: the weighted residuals
         cov = JtJ_inv @ Mid @ JtJ_inv * (1.0 if absolute_sigma else max(1.0, chi2))
-    if covariance == "jackknife" and (groups is None or len(groups["counts"]) < 4):
+    if covariance == "jackknife" and (groups is None or len(groups.counts) < 4):
         raise InputError("covariance='jackknife' needs a Welch FRF with >= 4 segment groups")
     cov_dof = math.inf
-    if method == "ml" and groups is not None and len(groups["counts"]) >= 4 and \
+    if method == "ml" and groups is not None and len(groups.counts) >= 4 and \
             covariance in ("auto", "jackknife"):
-        cov = _jackknife(groups, frf.info["groups_f"], frf.f[keep], i, model, p, sig,
-                         (lo, hi))
-        cov_dof = len(groups["counts"]) - 1
+        cov = _jackknife(groups, frf.f[keep], i, model, p, sig, (lo, hi))
+        cov_dof = len(groups.counts) - 1
+        cov_kind = "jackknife"
     sd = np.sqrt(np.clip(np.diag(cov), 0, None))
     # modes with CIs, physical units
     modes = []
@@ -819,8 +827,24 @@ def fit_tf(frf, n_poles: int, n_zeros: int, *, output: int | str = 0,
                  tuple(modes), np.real_if_close(real_poles),
                  p, cov, tuple(names), fitp, G - H, w, chi2, converged, method, level,
                  {"sk_iterations": n_it, "sk_converged": sk_conv, "w_scale": ws,
-                  "sigma": sig,
+                  "sigma": sig, "covariance": cov_kind,
+                  "notes": error_model_notes(frf, weighting),
                   "warnings": resolution_warnings(modes, frf, model.gather is not None)})
+
+
+def error_model_notes(frf, weighting="auto") -> tuple[str, ...]:
+    """What a fit of ``frf`` lacks when the FRF carries no error model (an FRF read from a
+    UFF/CSV file of another tool, or an fsms HDF5 file written before error models were
+    stored): said in the result instead of guessed silently."""
+    if frf.error_model is not None or not isinstance(weighting, str) or \
+            weighting not in ("auto", "variance"):
+        return ()
+    has_var = bool(np.any(np.isfinite(frf.variance) & (frf.variance > 0)))
+    how = ("lines weighted by its stored variances" if has_var else
+           "equal weights on every line (no variances)")
+    return (f"the FRF ({frf.method}) carries no error model: {how}, no leakage kernel, "
+            "intervals from the linearized sandwich scaled by the residuals (no jackknife "
+            "or LPM covariance)",)
 
 
 #: half-power bandwidths (2 zeta f) narrower than this many DFT lines of an LPM FRF bias the
@@ -846,10 +870,10 @@ def resolution_warnings(modes, frf, kernel: bool = True) -> tuple[str, ...]:
     transient).  The interval may or may not reach the truth.  Welch FRFs are fitted through
     the window's leakage kernel and whole-period DFTs have no leakage: no warning there.
     """
-    lp = frf.info.get("lpm") if frf.method == "lpm" else None
-    if not lp:
+    lp = frf.error_model
+    if frf.method != "lpm" or not isinstance(lp, LPMErrorModel):
         return ()
-    df = float(lp["df"])
+    df = lp.df
     limit = LPM_KERNEL_MIN_LINES if kernel else LPM_MIN_LINES
     out = []
     for m in modes:

@@ -22,13 +22,22 @@ import math
 from collections.abc import Sequence
 from dataclasses import dataclass, field, replace
 from pathlib import Path
+from types import MappingProxyType
 
 import numpy as np
 from scipy import signal as _sig
 
-from .._deprecation import renamed_band
+from .._deprecation import renamed_band, warn_renamed
 from ..errors import InputError
-from .data import DataError, Record, check_fs, read_uff58, write_frf
+from .data import DataError, Record, check_fs, write_frf
+from .frf_error import (
+    ErrorModel,
+    LPMErrorModel,
+    PeriodicErrorModel,
+    SegmentGroups,
+    WelchErrorModel,
+    error_model_from_info,
+)
 
 __all__ = ["ESTIMATORS", "FRF", "canonical_estimator", "detect_period", "estimate_frf",
            "excited", "frf_from_record", "read_frf"]
@@ -67,6 +76,10 @@ class FRF:
         empty when lines are independent (whole-period DFTs).
     Gxx : (n_f,) array
         Input auto-spectral density (units**2/Hz; for periodic data units**2 per line).
+    error_model : WelchErrorModel, LPMErrorModel, PeriodicErrorModel or None
+        What the estimator knows about its errors (window and segment groups, LPM weights
+        and noise variance, periods); ``None`` for an FRF read from another tool's file.
+        The fits weight the lines and compute their intervals from it.
     """
 
     f: np.ndarray
@@ -83,7 +96,7 @@ class FRF:
     line_correlation: tuple[float, ...] = ()
     Gxx: np.ndarray | None = None
     method: str = "welch"
-    info: dict = field(default_factory=dict, compare=False)
+    error_model: ErrorModel | None = field(default=None, compare=False)
 
     def __post_init__(self) -> None:
         f = np.asarray(self.f, dtype=float)
@@ -107,6 +120,20 @@ class FRF:
         if len(units) != H.shape[0]:
             units = ("",) * H.shape[0]
         object.__setattr__(self, "output_units", units)
+        if self.error_model is not None and not isinstance(
+                self.error_model, (WelchErrorModel, LPMErrorModel, PeriodicErrorModel)):
+            # an old-style info dict passed positionally: typed here
+            object.__setattr__(self, "error_model", error_model_from_info(self.error_model))
+
+    @property
+    def info(self):
+        """Deprecated read-only dict view of :attr:`error_model` (fsms <= 0.2's ``info``)."""
+        warn_renamed("FRF.info", "FRF.error_model")
+        m = self.error_model
+        if m is None:
+            return MappingProxyType({})
+        return MappingProxyType({"lpm": m.to_info()} if isinstance(m, LPMErrorModel)
+                                else m.to_info())
 
     # --- frequency axis, scikit-rf style
     @property
@@ -166,20 +193,10 @@ class FRF:
                              f"{self.f[0]:.6g} to {self.f[-1]:.6g} Hz)")
         rows = (list(range(self.n_outputs)) if outputs is None
                 else [self.output_index(o) for o in outputs])
-        info = dict(self.info)
-        if "groups" in info and rows != list(range(self.n_outputs)):
-            g = dict(info["groups"])
-            g["Gyy"], g["Gxy"] = g["Gyy"][:, rows], g["Gxy"][:, rows]
-            info["groups"] = g
-        if "lpm" in info and rows != list(range(self.n_outputs)):
-            lp = dict(info["lpm"])
-            lp["noise_var"], lp["noise_var_raw"] = lp["noise_var"][rows], \
-                lp["noise_var_raw"][rows]
-            info["lpm"] = lp
-        for key in ("Gyy", "Gxy"):
-            if key in info and np.ndim(info[key]) == 2:
-                info[key] = info[key][rows]
-        return replace(self, f=self.f[keep], H=self.H[np.ix_(rows, keep)], info=info,
+        model = self.error_model
+        if model is not None and rows != list(range(self.n_outputs)):
+            model = model.rows(rows)
+        return replace(self, f=self.f[keep], H=self.H[np.ix_(rows, keep)], error_model=model,
                        coherence=self.coherence[np.ix_(rows, keep)],
                        variance=self.variance[np.ix_(rows, keep)],
                        Gxx=None if self.Gxx is None else self.Gxx[keep],
@@ -511,9 +528,8 @@ def _periodic(u: np.ndarray, Y: np.ndarray, fs: float, period: int | None, estim
             coh = np.clip(1 / (1 + variance / np.abs(H) ** 2), 0, 1)
         navg = 1.0
         noise_from = "unexcited lines"
-    info = {"period_samples": int(period), "n_periods": int(n_per), "noise_from": noise_from,
-            "excited_lines": lines.tolist()}
-    return f_all[lines], H, coh, variance, navg, np.abs(Um[lines]) ** 2, info
+    model = PeriodicErrorModel(int(period), int(n_per), noise_from, tuple(lines.tolist()))
+    return f_all[lines], H, coh, variance, navg, np.abs(Um[lines]) ** 2, model
 
 
 # ---------------------------------------------------------------- local polynomial method
@@ -637,17 +653,15 @@ def _lpm(u: np.ndarray, Y: np.ndarray, fs: float, order: int, half_width: int | 
         coh = np.clip(sig_pow / (sig_pow + s2s), 0.0, 1.0)
         n_eff = float(np.nanmedian(1 / (suu[ok] * gain[ok])))
     f = k_lines * df
-    info = {"lpm": {"order": R, "half_width": n, "dof": q, "df": df, "n_samples": N,
-                    "f": _ro(f), "k": _ro(k_lines, int), "start": _ro(start, int),
-                    "weights": _ro(wts, complex),
-                    # E[G_k] = sum_r kernel[k, r] G(line start_k + r) for a model G: what
-                    # the fit compares the estimate with (the LPM's own smoothing of G)
-                    "kernel": _ro(wts * U[start[:, None] + idx_m], complex),
-                    "noise_var": _ro(s2s),
-                    "noise_var_raw": _ro(s2), "valid": _ro(ok, bool),
-                    "lines_inflated": n_inflated}}
+    model = LPMErrorModel(
+        order=R, half_width=n, dof=q, df=df, n_samples=N, f=f, k=k_lines.astype(int),
+        start=start.astype(int), weights=wts.astype(complex),
+        # E[G_k] = sum_r kernel[k, r] G(line start_k + r) for a model G: what the fit
+        # compares the estimate with (the LPM's own smoothing of G)
+        kernel=(wts * U[start[:, None] + idx_m]).astype(complex), noise_var=s2s,
+        noise_var_raw=s2, valid=ok.astype(bool), lines_inflated=n_inflated)
     Gxx = suu * 2 / (fs * N)
-    return f, G, coh, var, n_eff, Gxx, info
+    return f, G, coh, var, n_eff, Gxx, model
 
 
 # ---------------------------------------------------------------- public estimator
@@ -769,12 +783,10 @@ def estimate_frf(u, y, fs: float, *, estimator: str = "H1", window="hann",
         with np.errstate(divide="ignore", invalid="ignore"):
             var = np.abs(H) ** 2 * (1 - coh) / (coh * navg)
         f = np.fft.rfftfreq(nperseg, 1 / fs)
-        groups["estimator"] = estimator
+        model = WelchErrorModel(nperseg, noverlap, n_seg, w, Gyy, Gxy, SegmentGroups(
+            groups["counts"], groups["Gxx"], groups["Gyy"], groups["Gxy"], f, estimator))
         frf = FRF(f, H, coh, var, fs, navg, estimator, input_name, names, input_unit, units,
-                  _line_correlation(w), Gxx, "welch",
-                  {"nperseg": nperseg, "noverlap": noverlap, "n_segments": n_seg,
-                   "Gyy": Gyy, "Gxy": Gxy, "window": _ro(w),
-                   "groups": groups, "groups_f": f})
+                  _line_correlation(w), Gxx, "welch", model)
     if fmin_hz is not None or fmax_hz is not None:
         frf = frf.select(fmin_hz, fmax_hz)
     return frf

@@ -57,6 +57,7 @@ from ..params import (
 from .data import read_record
 from .fit import fit_weights, sandwich, window_kernel
 from .frf import FRF, excited, frf_from_record, spectra_estimate
+from .frf_error import WelchErrorModel
 from .greybox import SearchSpace, conditioned_covariance, strong_correlations
 
 __all__ = ["PhysicalFit", "fit_physical", "greybox_file", "parameter_paths",
@@ -453,7 +454,8 @@ def _sensor_data(sensor, frf, row, fmin_hz, fmax_hz, sampling, weighting, smooth
     if not keep.any():
         raise InputError(f"{sensor}: no frequency lines to fit between {fmin_hz} and {fmax_hz} Hz")
     sig, raw, honest = _sigma(frf, row, keep, weighting, smooth)
-    win = frf.info.get("window") if isinstance(frf.info, dict) else None
+    em = frf.error_model
+    win = em.window if isinstance(em, WelchErrorModel) else None
     if leakage is True and win is None:
         raise InputError(f"leakage=True needs Welch FRFs that record their window "
                          f"({sensor}'s does not)")
@@ -496,17 +498,18 @@ def _jackknife_steps(J, rows, data, G):
     R = None
     for (_, frf, row), dat, g in zip(rows, data, G):
         keep, sd = dat.keep, dat.sig
-        groups = frf.info.get("groups") if isinstance(frf.info, dict) else None
-        if groups is None or len(groups["counts"]) < 4:
+        em = frf.error_model
+        groups = em.groups if isinstance(em, WelchErrorModel) else None
+        if groups is None or len(groups.counts) < 4:
             return None
-        gf = frf.info["groups_f"]
+        gf = groups.f
         idx = np.clip(np.searchsorted(gf, frf.f[keep]), 0, gf.size - 1)
-        gxx, gyy, gxy = (groups["Gxx"][:, idx], groups["Gyy"][:, row, idx],
-                         groups["Gxy"][:, row, idx])
+        gxx, gyy, gxy = (groups.Gxx[:, idx], groups.Gyy[:, row, idx],
+                         groups.Gxy[:, row, idx])
         txx, tyy, txy = gxx.sum(0), gyy.sum(0), gxy.sum(0)
         e = []
         for k in range(gxx.shape[0]):
-            Hk = spectra_estimate(txx - gxx[k], tyy - gyy[k], txy - gxy[k], groups["estimator"])[0]
+            Hk = spectra_estimate(txx - gxx[k], tyy - gyy[k], txy - gxy[k], groups.estimator)[0]
             ek = (g - Hk) / sd * math.sqrt(2)
             e.append(np.concatenate([ek.real, ek.imag]))
         e = np.array(e)

@@ -39,9 +39,7 @@ def frf_file(data, input: str, outputs: list[str], *, fs: float | None = None,
     if plot is not None:
         _save(plot_frf(frf, title=Path(data).name, outputs="all"), plot)
     d = frf.to_dict()
-    d["info"] = {k: v for k, v in frf.info.items() if k in ("nperseg", "noverlap",
-                                                            "n_segments", "period_samples",
-                                                            "n_periods", "noise_from")}
+    d["info"] = frf.error_model.summary() if frf.error_model is not None else {}
     return d
 
 
@@ -75,8 +73,8 @@ def identify_file(data, input: str, output: str, poles: int, zeros: int, *,
     fit = fit_tf(frf, poles, zeros, fmin_hz=fmin_hz, fmax_hz=fmax_hz, discrete=discrete,
                  delay=delay)
     if periodic:
-        P = frf.info["period_samples"]
-        n = frf.info["n_periods"] * P
+        P = frf.error_model.period_samples
+        n = frf.error_model.n_periods * P
         fp, ym = simulation_fit(fit, u[:P], np.mean(y[:n].reshape(-1, P), axis=0), rec.fs,
                                 periodic=True)
         fp, _ = _fit_percent(y[:n], np.tile(ym, n // P))

@@ -9,15 +9,18 @@ import typer
 
 from .options import (
     DEFAULT_RIG,
+    Columns,
     Fmax,
     Fmin,
     Fs,
+    GainUnit,
     Json,
     Modes,
     Nperseg,
     Out,
     Params,
     Periodic,
+    PhaseUnit,
     Plot,
     UserError,
     check_out,
@@ -30,8 +33,12 @@ from .options import (
 
 __all__ = ["damping_cmd", "frf_cmd", "greybox_cmd", "identify_cmd"]
 
-DATA_HELP = "Measured data: .csv (header; time column or --fs), .h5, .uff/.unv, .mat."
+DATA_HELP = ("Measured data: CSV or text (.csv/.txt/.dat; header, '# t u y' line or "
+             "--columns; time column or --fs), .h5, .uff/.unv, .mat.")
 Data = Annotated[Path, typer.Argument(help=DATA_HELP)]
+FRF_DATA_HELP = (DATA_HELP[:-1] + "; or an FRF file: fsms .h5, UFF 58 function type 4, "
+                 "text table of f + gain/phase or re/im (decided by the content).")
+FrfData = Annotated[Path, typer.Argument(help=FRF_DATA_HELP)]
 
 
 def _print_modes(modes: list[dict], title: str) -> None:
@@ -64,7 +71,10 @@ def frf_cmd(data: Data,
             period: Annotated[int | None, typer.Option(
                 "--period", help="Period in samples (implies --periodic; default: "
                                  "detected).")] = None,
-            out: with_help(Out, "Write the FRF: .uff or .h5.") = None,
+            fmin: with_help(Fmin, "Lowest line kept, Hz.") = None,
+            fmax: with_help(Fmax, "Highest line kept, Hz.") = None,
+            columns: Columns = None,
+            out: with_help(Out, "Write the FRF: .uff or .h5 (.h5 keeps the error model).") = None,
             plot: with_help(Plot, "Write a PNG (magnitude, phase, coherence).") = None,
             as_json: Json = False) -> None:
     """Non-parametric FRFs (H1/H2/Hv) with coherence of outputs against one input (Hz)."""
@@ -72,7 +82,8 @@ def frf_cmd(data: Data,
     from ..identify import frf_file  # lazy: keeps fsms --help free of SymPy/SciPy
 
     d = frf_file(data, input, parse_list(output), fs=fs, nperseg=nperseg, periodic=periodic,
-                 period=period, out=out, plot=plot, **given(estimator=estimator))
+                 period=period, out=out, plot=plot, fmin_hz=fmin, fmax_hz=fmax,
+                 columns=columns, **given(estimator=estimator))
     if as_json:
         emit_json(d)
         return
@@ -87,9 +98,13 @@ def frf_cmd(data: Data,
                    f"{sum(coh) / max(1, len(coh)):.3f}")
 
 
-def identify_cmd(data: Data,
-                 input: Annotated[str, typer.Option("--input", "-i", help="Input column.")],
-                 output: Annotated[str, typer.Option("--output", help="Output column.")],
+def identify_cmd(data: FrfData,
+                 input: Annotated[str | None, typer.Option(
+                     "--input", "-i", help="Input column (of an FRF file: its input; "
+                                           "optional).")] = None,
+                 output: Annotated[str | None, typer.Option(
+                     "--output", help="Output column (of an FRF file: which output; "
+                                      "optional with one).")] = None,
                  n_poles: Annotated[int | None, typer.Option(
                      "--n-poles", help="Denominator order (required).")] = None,
                  n_zeros: Annotated[int | None, typer.Option(
@@ -108,6 +123,8 @@ def identify_cmd(data: Data,
                                          "| Hv (Welch).")] = None,
                  nperseg: with_help(Nperseg, "Welch segment length, samples; implies Welch "
                                              "for random data.") = None,
+                 columns: Columns = None, gain_unit: GainUnit = None,
+                 phase_unit: PhaseUnit = None,
                  plot: with_help(Plot, "Write a PNG of the fit.") = None,
                  as_json: Json = False) -> None:
     """Fit a rational transfer function; modes (Hz, zeta) with 90 % intervals.
@@ -127,13 +144,18 @@ def identify_cmd(data: Data,
     from ..identify import identify_file  # lazy: keeps fsms --help free of SymPy/SciPy
 
     d = identify_file(data, input, output, n_poles, n_zeros, fs=fs, fmin_hz=fmin, fmax_hz=fmax,
-                      discrete=discrete, nperseg=nperseg, plot=plot,
+                      discrete=discrete, nperseg=nperseg, plot=plot, columns=columns,
+                      gain_unit=gain_unit, phase_unit=phase_unit,
                       **given(estimator=estimator))
     if as_json:
         emit_json(d)
         return
-    _print_modes(d["modes"], f"{output}/{input}: {n_poles} poles, {n_zeros} zeros, "
-                             f"simulation fit {d['fit_percent']:.1f} %")
+    fit = (f"simulation fit {d['fit_percent']:.1f} %" if d["fit_percent"] is not None else
+           f"FRF fit {d['frf_fit_percent']:.1f} % (an FRF file: no time-domain check)")
+    _print_modes(d["modes"], f"{d['output']}/{d['input']}: {n_poles} poles, {n_zeros} zeros, "
+                             f"{fit}")
+    for n in d.get("notes", ()):
+        typer.echo(f"note: {n}")
     for w in d["warnings"]:
         typer.echo(f"warning: {w}")
 
@@ -146,13 +168,15 @@ def damping_cmd(data: Data,
                     "--method", help="logdec | hilbert | nls (default) | pencil "
                                      "(multi-mode).")] = None,
                 n_modes: with_help(Modes, "Modes to fit (pencil, nls; default 1).") = None,
+                columns: Columns = None,
                 plot: with_help(Plot, "Write a PNG of the fit.") = None,
                 as_json: Json = False) -> None:
     """Frequency (Hz) and damping ratio from a free decay, with 90 % intervals."""
     check_out(plot=plot)
     from ..identify import damping_file  # lazy: keeps fsms --help free of SymPy/SciPy
 
-    d = damping_file(data, signal, fs=fs, plot=plot, **given(method=method, n_modes=n_modes))
+    d = damping_file(data, signal, fs=fs, plot=plot, columns=columns,
+                     **given(method=method, n_modes=n_modes))
     if as_json:
         emit_json(d)
         return
@@ -160,7 +184,7 @@ def damping_cmd(data: Data,
                              f"{d['start_s']:.3g}..{d['stop_s']:.3g} s")
 
 
-def greybox_cmd(data: Data,
+def greybox_cmd(data: FrfData,
                 output: Annotated[list[str], typer.Option(
                     "--output", help="Sensor column named as the plant output (pot, acc, "
                                      "gauge, ...) or COLUMN=SENSOR; repeat or separate by "
@@ -179,6 +203,8 @@ def greybox_cmd(data: Data,
                 sampling: Annotated[str, typer.Option(
                     "--sampling", help="zoh (input held between samples, as a DAQ does) | "
                                        "continuous.")] = "zoh",
+                columns: Columns = None, gain_unit: GainUnit = None,
+                phase_unit: PhaseUnit = None,
                 out: with_help(Out, "Write the fitted rig (TOML).") = None,
                 as_json: Json = False) -> None:
     """Fit physical rig parameters jointly to several sensors' FRFs, with 90 % intervals."""
@@ -187,7 +213,8 @@ def greybox_cmd(data: Data,
 
     d = greybox_file(data, params, input, parse_list(output), parse_list(free), fs=fs,
                      nperseg=nperseg, periodic=periodic, fmin_hz=fmin, fmax_hz=fmax,
-                     sampling=sampling, out=out)
+                     sampling=sampling, out=out, columns=columns, gain_unit=gain_unit,
+                     phase_unit=phase_unit)
     if as_json:
         emit_json(d)
         return

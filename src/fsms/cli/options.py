@@ -78,6 +78,15 @@ Fs = Annotated[float | None, typer.Option(
     "--fs", help="Sampling rate, Hz (when the file has no time column / rate).")]
 Fmin = Annotated[float | None, typer.Option("--fmin", help="Lowest line to fit, Hz.")]
 Fmax = Annotated[float | None, typer.Option("--fmax", help="Highest line to fit, Hz.")]
+Columns = Annotated[str | None, typer.Option(
+    "--columns", help="Names of the columns of a text file without a header line, in order, "
+                      "e.g. t,u,y (also renames a header's).")]
+GainUnit = Annotated[str | None, typer.Option(
+    "--gain-unit", help="FRF text file: the gain column is dB | linear (default: dB when its "
+                        "header says [dB] or _db, else linear).")]
+PhaseUnit = Annotated[str | None, typer.Option(
+    "--phase-unit", help="FRF text file: the phase column is deg | rad (default: from its "
+                         "header, [deg]/[rad] or _deg/_rad).")]
 Nperseg = Annotated[int | None, typer.Option(
     "--nperseg", help="Welch segment length, samples.")]
 Periodic = Annotated[bool, typer.Option(

@@ -2,10 +2,12 @@
 
 Measured data
     :class:`Record`, :func:`read_record`, :func:`write_record` (CSV, HDF5, UFF 58, MAT),
-    :func:`read_frf`, :func:`write_frf`.
+    :func:`read_frf`, :func:`write_frf` (fsms HDF5, UFF 58 type 4, text f + gain/phase or
+    re/im), :func:`read_measurement` (a record or an FRF, by the file's content).
 Non-parametric FRFs
     :class:`FRF`, :func:`estimate_frf` (H1/H2/Hv, Welch or whole periods),
-    :func:`frf_from_record`, :func:`detect_period`.
+    :func:`frf_from_record`, :func:`detect_period`; their error models
+    :class:`WelchErrorModel`, :class:`LPMErrorModel`, :class:`PeriodicErrorModel`.
 Parametric fits
     :func:`fit_tf` (Levy -> Sanathanan-Koerner -> weighted NLS/ML, continuous or discrete,
     stable poles, optional delay) -> :class:`TFFit`; :func:`simulation_fit`;
@@ -25,7 +27,7 @@ Free decay
 Frequencies are rad/s in the API; ``fs`` and anything named ``*_hz`` are in Hz.
 """
 
-from .data import DataError, Record, read_record, write_frf, write_record
+from .data import DataError, Record, read_record, write_record
 from .decay import DECAY_METHODS, DecayFit, damping_from_decay, detect_decay_start
 from .fit import (
                   PAPER_STRUCTURES,
@@ -36,7 +38,17 @@ from .fit import (
                   simulate_tf,
                   simulation_fit,
 )
-from .frf import ESTIMATORS, FRF, detect_period, estimate_frf, frf_from_record, read_frf
+from .frf import (
+                  ESTIMATORS,
+                  FRF,
+                  detect_period,
+                  estimate_frf,
+                  frf_from_record,
+                  read_frf,
+                  read_measurement,
+)
+from .frf_error import LPMErrorModel, PeriodicErrorModel, WelchErrorModel
+from .frf_io import write_frf
 from .greybox import GreyBoxFit, fit_greybox
 from .modal import Mode, modes_from_poles
 from .order import StabilizationChart, stabilization
@@ -50,12 +62,15 @@ __all__ = [
     "ESTIMATORS",
     "FRF",
     "GreyBoxFit",
+    "LPMErrorModel",
     "Mode",
     "PAPER_STRUCTURES",
+    "PeriodicErrorModel",
     "PhysicalFit",
     "Record",
     "StabilizationChart",
     "TFFit",
+    "WelchErrorModel",
     "damping_file",
     "damping_from_decay",
     "detect_decay_start",
@@ -74,6 +89,7 @@ __all__ = [
     "simulation_fit",
     "stabilization",
     "read_frf",
+    "read_measurement",
     "read_record",
     "write_frf",
     "write_record",

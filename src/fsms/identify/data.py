@@ -1,10 +1,13 @@
 """Measured-data containers and readers/writers: CSV, fsms HDF5, UFF 58, MATLAB ``.mat``.
 
 A :class:`Record` is a set of equally sampled channels (``fs`` in Hz) that carry their names,
-units and calibration gains.  :func:`read_record` picks a reader from the file's extension;
-:func:`write_record` writes CSV, HDF5, UFF 58 or MAT.  Every problem with a file (a missing
-column, NaN samples, non-uniform time stamps, a corrupted file) raises :class:`DataError`, a
-``ValueError`` whose message is one line naming the file and the problem.
+units and calibration gains.  :func:`read_record` picks a reader from the file's content
+(:func:`file_format`; text tables through :func:`read_table`: CSV, whitespace-separated,
+headerless with given column names, ``#`` header lines); :func:`write_record` writes CSV,
+HDF5, UFF 58 or MAT (FRF files: :mod:`fsms.identify.frf_io`).  Every problem with a file
+(a missing column, NaN samples, non-uniform time stamps, a corrupted file) raises
+:class:`DataError`, a ``ValueError`` whose message is one line naming the file and the
+problem.
 
 Calibration: ``Record.signal(name)`` returns ``raw * gain`` in the channel's ``unit``; the raw
 samples are kept so that a gain can be corrected later (``with_gains``).
@@ -12,10 +15,9 @@ samples are kept so that a gain can be corrected later (``with_gains``).
 
 from __future__ import annotations
 
-import csv
 import math
 import re
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 from types import MappingProxyType
@@ -29,9 +31,15 @@ from ..names import canonical
 __all__ = [
     "DataError",
     "Record",
+    "Table",
     "check_fs",
+    "file_format",
+    "parse_columns",
+    "pyuff_module",
     "read_record",
-    "write_frf",
+    "read_table",
+    "read_uff58",
+    "uff58_dataset",
     "write_record",
 ]
 
@@ -208,53 +216,172 @@ def _finish(channels: dict[str, np.ndarray], units: dict[str, str], fs: float | 
     return Record(check_fs(fs), channels, units, gains or {}, t0, source)
 
 
-# ---------------------------------------------------------------- CSV
+# ---------------------------------------------------------------- CSV and text tables
 
 
-def _read_csv(path: Path, fs: float | None, time_column: str | None) -> Record:
-    where = f"{path.name}: "
-    with open(path, newline="") as fh:
-        text = fh.read()
-    lines = [ln for ln in text.splitlines() if ln.strip() and not ln.lstrip().startswith("#")]
-    if not lines:
-        raise DataError(f"{where}empty file")
-    try:  # header and data rows together: "gauge [V]" over plain numbers is one column
-        dialect = csv.Sniffer().sniff("\n".join(lines[:20]), delimiters=",;\t ")
-    except csv.Error:  # no delimiter common to the lines: a single column
-        dialect = csv.excel
-    header = next(csv.reader([lines[0]], dialect))
+@dataclass(frozen=True)
+class Table:
+    """A numeric text table: column names and units (from the header, ``# name`` comment
+    line or ``columns``) and the data, one column per name."""
+
+    names: tuple[str, ...]
+    units: tuple[str, ...]
+    data: np.ndarray  # (n_rows, n_columns)
+
+    def column(self, name: str) -> np.ndarray:
+        return self.data[:, self.names.index(name)]
+
+
+def _delimiter(line: str) -> str | None:
+    """The field separator of a data line: ',', ';' or tab if present, else runs of
+    whitespace (``None``)."""
+    for d in (",", ";", "\t"):
+        if d in line:
+            return d
+    return None
+
+
+def _fields(line: str, delim: str | None) -> list[str]:
+    return [v.strip() for v in line.split(delim)] if delim else line.split()
+
+
+def _header_fields(line: str, delim: str | None) -> list[str]:
+    parts = [p.strip("\"'") for p in _fields(line, delim)]
+    if delim is None:  # "t [s] u [V]": a bracketed unit belongs to the name before it
+        merged: list[str] = []
+        for p in parts:
+            if merged and p[:1] in "[(" and p[-1:] in "])":
+                merged[-1] += " " + p
+            else:
+                merged.append(p)
+        parts = merged
+    return parts
+
+
+def _is_numeric(parts: list[str]) -> bool:
     try:
-        [float(h) for h in header]
-        numeric = True
+        [float(v) for v in parts if v]
     except ValueError:
-        numeric = False
-    if numeric:
-        raise DataError(f"{where}first line must be a header naming the columns")
+        return False
+    return bool(parts)
+
+
+def parse_columns(columns: str | Sequence[str] | None) -> tuple[str, ...] | None:
+    """Column names given as ``"t,u,y"`` or a sequence (``None``: none given)."""
+    if columns is None:
+        return None
+    items = columns.split(",") if isinstance(columns, str) else list(columns)
+    names = tuple(str(c).strip() for c in items if str(c).strip())
+    if not names:
+        raise InputError("columns: give at least one column name (e.g. t,u,y)")
+    return names
+
+
+def read_table(path: str | Path, columns: str | Sequence[str] | None = None, *,
+               max_rows: int | None = None) -> Table:
+    """Read a numeric text table (CSV, ``.txt``, ``.dat``).
+
+    Fields are separated by commas, semicolons, tabs or runs of whitespace (read from the
+    first data line).  Lines starting with ``#`` are comments; the first other line is
+    the header (``name`` or ``name [unit]`` per column) unless it is numbers: then the
+    names come from ``columns`` or from the last ``#`` comment line before the data with
+    one name per column (``# t u y``).  ``columns`` also renames the columns of a file with
+    a header.  ``max_rows`` stops after that many data rows (to look at the columns).
+    Errors are one :class:`DataError` line naming the file, line and column.
+    """
+    path = Path(path)
+    where = f"{path.name}: "
+    given = parse_columns(columns)
+    try:
+        with open(path, newline="", encoding="utf-8", errors="replace") as fh:
+            raw_lines = fh.read().splitlines()
+    except OSError as exc:
+        raise DataError(f"{where}cannot read file ({' '.join(str(exc).split())})") from None
+    comment = None
+    first = None
+    for i, ln in enumerate(raw_lines):
+        st = ln.strip()
+        if not st:
+            continue
+        if st.startswith("#"):
+            comment = st.lstrip("#").strip() or comment
+            continue
+        first = i
+        break
+    if first is None:
+        raise DataError(f"{where}empty file")
+    body_from = first
+    # the separator from the first data line (a header may hold spaces: "t [s]")
+    data_line = next((ln for ln in raw_lines[first + 1:] if ln.strip()
+                      and not ln.lstrip().startswith("#")), raw_lines[first])
+    if _is_numeric(_fields(raw_lines[first], _delimiter(raw_lines[first]))):
+        data_line = raw_lines[first]
+    delim = _delimiter(data_line)
+    head_parts = _header_fields(raw_lines[first], delim)
+    if _is_numeric(_fields(raw_lines[first], delim)):  # no header line
+        n_fields = len(_fields(raw_lines[first], delim))
+        if given is not None:
+            header = list(given)
+        elif comment is not None and len(_header_fields(comment, delim)) == n_fields \
+                and not _is_numeric(_header_fields(comment, delim)):
+            header = _header_fields(comment, delim)
+        else:
+            raise DataError(f"{where}first line must be a header naming the columns (line "
+                            f"{first + 1} is numbers): give the names with --columns "
+                            f"(columns=), e.g. --columns " + ",".join(
+                                ["t", "u", "y", "y2", "y3"][:n_fields] if n_fields <= 5
+                                else ["t", "u", "y", "..."]))
+    else:
+        header = head_parts
+        body_from = first + 1
+        if given is not None:
+            if len(given) != len(header):
+                raise DataError(f"{where}--columns names {len(given)} columns, the header "
+                                f"has {len(header)}")
+            header = list(given)
     parsed = [_split_unit(h) for h in header]
     names = [p[0] for p in parsed]
     if len(set(names)) != len(names):
         raise DataError(f"{where}duplicate column names in header: {header}")
     rows = []
-    for i, row in enumerate(csv.reader(lines[1:], dialect), start=2):
+    for i in range(body_from, len(raw_lines)):
+        if max_rows is not None and len(rows) >= max_rows:
+            break
+        st = raw_lines[i].strip()
+        if not st or st.startswith("#"):
+            continue
+        row = _fields(st, delim)
         if len(row) != len(names):
-            raise DataError(f"{where}line {i} has {len(row)} fields, header has {len(names)}")
-        try:
-            rows.append([float(v) if v.strip() else math.nan for v in row])
-        except ValueError:
-            raise DataError(f"{where}line {i}: cannot read {row} as numbers") from None
+            raise DataError(f"{where}line {i + 1} has {len(row)} fields, header has "
+                            f"{len(names)}")
+        vals = []
+        for j, v in enumerate(row):
+            try:
+                vals.append(float(v) if v else math.nan)
+            except ValueError:
+                raise DataError(f"{where}line {i + 1}, column {j + 1} ('{names[j]}'): "
+                                f"cannot read {v[:30]!r} as a number") from None
+        rows.append(vals)
     if not rows:
         raise DataError(f"{where}no data rows")
-    data = np.array(rows, dtype=float)
+    return Table(tuple(names), tuple(p[1] for p in parsed), np.array(rows, dtype=float))
+
+
+def _read_csv(path: Path, fs: float | None, time_column: str | None,
+              columns: Sequence[str] | None = None) -> Record:
+    where = f"{path.name}: "
+    table = read_table(path, columns)
+    names = list(table.names)
     tname = _pick_time(names, time_column)
     if tname is not None and tname not in names:
         raise DataError(f"{where}time column '{tname}' not found; available: "
                         f"{', '.join(names)}")
     chans, units, time = {}, {}, None
-    for j, (n, u) in enumerate(parsed):
+    for j, (n, u) in enumerate(zip(table.names, table.units)):
         if n == tname:
-            time = data[:, j]
+            time = table.data[:, j]
         else:
-            chans[n], units[n] = data[:, j], u
+            chans[n], units[n] = table.data[:, j], u
     return _finish(chans, units, fs, time, tname, where, path.name)
 
 
@@ -370,7 +497,8 @@ def _write_h5(rec: Record, path: Path) -> None:
 # ---------------------------------------------------------------- UFF 58
 
 
-def _pyuff():
+def pyuff_module():
+    """The ``pyuff`` module, or a one-line :class:`DataError` saying how to install it."""
     try:
         import pyuff
     except ImportError:  # pragma: no cover - depends on the environment
@@ -379,8 +507,9 @@ def _pyuff():
     return pyuff
 
 
-def _prep58(pyuff, **kw) -> dict:
-    """A complete dataset-58 dict: pyuff's writer needs every field, unused ones zero."""
+def uff58_dataset(pyuff, **kw) -> dict:
+    """A complete dataset-58 dict for ``pyuff.UFF.write_sets``: pyuff's writer needs every
+    field, unused ones zero."""
     d = pyuff.prepare_58(return_full_dict=True, **kw)
     for k, v in d.items():
         if v is None:
@@ -390,7 +519,7 @@ def _prep58(pyuff, **kw) -> dict:
 
 def read_uff58(path: Path) -> list[dict]:
     """All type-58 datasets of a UFF file (pyuff dicts), or a one-line :class:`DataError`."""
-    pyuff = _pyuff()
+    pyuff = pyuff_module()
     where = f"{Path(path).name}: "
     _check_uff_end(Path(path), where)
     try:
@@ -446,13 +575,13 @@ def _read_uff(path: Path, fs: float | None, time_column: str | None) -> Record:
 
 
 def _write_uff(rec: Record, path: Path) -> None:
-    pyuff = _pyuff()
+    pyuff = pyuff_module()
     if path.exists():
         path.unlink()
     uff = pyuff.UFF(str(path))
     t = rec.t
     for k, n in enumerate(rec.names, 1):
-        uff.write_sets(_prep58(
+        uff.write_sets(uff58_dataset(
             pyuff, binary=1, func_type=1, id1=n, rsp_node=k, rsp_dir=1, ref_node=0, ref_dir=0,
             data=np.asarray(rec.signal(n), dtype=float), x=t, abscissa_axis_units_lab="s",
             ordinate_axis_units_lab=rec.units[n] or "-", abscissa_spec_data_type=17,
@@ -533,27 +662,59 @@ def _write_mat(rec: Record, path: Path) -> None:
 
 # ---------------------------------------------------------------- dispatch
 
-_READERS = {".csv": _read_csv, ".txt": _read_csv, ".h5": _read_h5, ".hdf5": _read_h5,
-            ".uff": _read_uff, ".unv": _read_uff, ".mat": _read_mat}
+_READERS = {".csv": _read_csv, ".txt": _read_csv, ".dat": _read_csv, ".asc": _read_csv,
+            ".h5": _read_h5, ".hdf5": _read_h5, ".uff": _read_uff, ".unv": _read_uff,
+            ".mat": _read_mat}
 _WRITERS = {".csv": _write_csv, ".h5": _write_h5, ".hdf5": _write_h5, ".uff": _write_uff,
             ".unv": _write_uff, ".mat": _write_mat}
 
 
+def file_format(path: str | Path) -> str:
+    """What a data file holds, from its first bytes (not its name): ``'hdf5'`` (also MATLAB
+    v7.3), ``'mat'`` (MATLAB v5), ``'uff'`` (a UFF file opens with a ``-1`` line) or
+    ``'text'``; a one-line :class:`DataError` for a missing file or binary data of another
+    kind."""
+    path = Path(path)
+    if not path.is_file():
+        raise DataError(f"{path}: file not found")
+    with open(path, "rb") as fh:
+        head = fh.read(512)
+    if head.startswith(b"\x89HDF\r\n\x1a\n"):
+        return "mat" if path.suffix.lower() == ".mat" else "hdf5"
+    if head.startswith(b"MATLAB 5.0"):
+        return "mat"
+    first = head.lstrip().split(b"\n", 1)[0].strip()
+    if first == b"-1":
+        return "uff"
+    if b"\x00" in head:
+        raise DataError(f"{path.name}: binary data of an unknown format (expected CSV/text, "
+                        "HDF5, UFF 58 or MAT)")
+    return "text"
+
+
+_BY_CONTENT = {"hdf5": _read_h5, "mat": _read_mat, "uff": _read_uff, "text": _read_csv}
+
+
 def read_record(path: str | Path, fs: float | None = None, *, time_column: str | None = None,
                 gains: Mapping[str, float] | None = None,
-                units: Mapping[str, str] | None = None) -> Record:
-    """Read measured channels from CSV, HDF5 (``.h5``), UFF 58 (``.uff``/``.unv``) or MAT.
+                units: Mapping[str, str] | None = None,
+                columns: str | Sequence[str] | None = None) -> Record:
+    """Read measured channels from CSV/text, HDF5 (``.h5``), UFF 58 (``.uff``/``.unv``) or MAT.
 
     Parameters
     ----------
     path : path
-        The file; its extension selects the reader.
+        The file; its first bytes select the reader (HDF5, MAT v5, UFF, else a text table:
+        comma/semicolon/tab/whitespace separated, ``.csv``, ``.txt``, ``.dat``, ...).
     fs : float, optional
         Sampling rate in Hz, needed when the file has no time column / rate attribute.
     time_column : str, optional
         Name of the time column (default: one named ``t``/``time``/``time_s`` if present).
     gains, units : mapping, optional
         Calibration gains and units to apply (override what the file says).
+    columns : str or sequence of str, optional
+        Text files: the column names (``"t,u,y"``) of a file without a header line, or new
+        names for the header's.
 
     Returns
     -------
@@ -561,14 +722,22 @@ def read_record(path: str | Path, fs: float | None = None, *, time_column: str |
     """
     path = Path(path)
     reader = _READERS.get(path.suffix.lower())
-    if reader is None:
+    if reader is None and not path.is_file():
         raise DataError(f"{path.name}: unknown data format '{path.suffix}'; expected one of "
-                        f"{', '.join(sorted(_READERS))}")
-    if not path.is_file():
-        raise DataError(f"{path}: file not found")
+                        f"{', '.join(sorted(_READERS))} (or any text table)")
+    kind = file_format(path)
+    if reader is None or reader is not _BY_CONTENT[kind] and not (
+            kind == "hdf5" and reader is _read_mat):
+        reader = _BY_CONTENT[kind]
     if fs is not None:
         fs = check_fs(fs)
-    rec = reader(path, fs, time_column)
+    if columns is not None:
+        if reader is not _read_csv:
+            raise DataError(f"{path.name}: --columns names the columns of a text file; this "
+                            f"is a {kind.upper()} file")
+        rec = _read_csv(path, fs, time_column, parse_columns(columns))
+    else:
+        rec = reader(path, fs, time_column)
     if gains:
         rec = rec.with_gains(**gains)
     if units:
@@ -584,54 +753,4 @@ def write_record(record: Record, path: str | Path) -> Path:
         raise DataError(f"{path.name}: cannot write format '{path.suffix}'; expected one of "
                         f"{', '.join(sorted(_WRITERS))}")
     writer(record, path)
-    return path
-
-
-# ---------------------------------------------------------------- FRF files
-
-
-def write_frf(frf, path: str | Path) -> Path:
-    """Write an :class:`~fsms.identify.frf.FRF` as UFF 58 (FRF + coherence) or HDF5."""
-    path = Path(path)
-    suffix = path.suffix.lower()
-    if suffix in (".uff", ".unv"):
-        pyuff = _pyuff()
-        if path.exists():
-            path.unlink()
-        uff = pyuff.UFF(str(path))
-        for k, name in enumerate(frf.output_names):
-            common = dict(binary=1, rsp_node=k + 1, rsp_dir=1, ref_node=0, ref_dir=1,
-                          x=np.asarray(frf.f), abscissa_axis_units_lab="Hz",
-                          abscissa_spec_data_type=18, rsp_ent_name=name[:10],
-                          ref_ent_name=frf.input_name[:10])
-            uff.write_sets(_prep58(
-                pyuff, func_type=4, id1=f"{name}/{frf.input_name}", id2=frf.estimator,
-                data=np.asarray(frf.H[k]),
-                ordinate_axis_units_lab=(frf.output_units[k] or "-")[:20],
-                orddenom_axis_units_lab=(frf.input_unit or "-")[:20],
-                **common), mode="add")
-            uff.write_sets(_prep58(
-                pyuff, func_type=6, id1=f"{name}/{frf.input_name}", id2="coherence",
-                data=np.nan_to_num(np.asarray(frf.coherence[k], dtype=float)),
-                **common), mode="add")
-    elif suffix in (".h5", ".hdf5"):
-        import h5py
-
-        with h5py.File(path, "w") as fh:
-            fh.attrs["format"] = "fsms-frf"
-            for key in ("fs", "n_averages", "estimator", "input_name", "input_unit",
-                        "method"):
-                fh.attrs[key] = getattr(frf, key)
-            fh.attrs["output_names"] = list(frf.output_names)
-            fh.attrs["output_units"] = list(frf.output_units)
-            fh.attrs["line_correlation"] = list(frf.line_correlation)
-            fh["f"] = np.asarray(frf.f)
-            fh["f"].attrs["unit"] = "Hz"
-            fh["H"] = np.asarray(frf.H)
-            fh["coherence"] = np.asarray(frf.coherence)
-            fh["variance"] = np.asarray(frf.variance)
-            if frf.Gxx is not None:
-                fh["Gxx"] = np.asarray(frf.Gxx)
-    else:
-        raise DataError(f"{path.name}: cannot write an FRF as '{path.suffix}'; use .uff or .h5")
     return path

@@ -136,7 +136,8 @@ class TFFit:
                 "num": [float(c) for c in self.num], "den": [float(c) for c in self.den],
                 "dt": self.dt, "delay": self.delay, "frf_fit_percent": self.fit_percent,
                 "chi2_reduced": self.chi2_reduced, "converged": self.converged,
-                "method": self.method}
+                "method": self.method, "covariance": self.info.get("covariance"),
+                "notes": list(self.info.get("notes", ()))}
 
 
 # ---------------------------------------------------------------- parametrization
@@ -659,6 +660,9 @@ def fit_tf(frf, n_poles: int, n_zeros: int, *, output: int | str = 0,
     H = frf.H[i, keep]
     sig, var_raw = fit_weights(frf, i, weighting, keep, sigma_smooth)
     if discrete:
+        if dt is None and not math.isfinite(frf.fs):
+            raise InputError(f"a discrete fit needs the sampling rate, which this FRF "
+                             f"({frf.method} file) does not store: give dt (--fs HZ)")
         dt = 1 / frf.fs if dt is None else float(dt)
         if not dt > 0:
             raise InputError(f"dt must be positive (got {dt})")

@@ -29,7 +29,7 @@ from scipy import signal as _sig
 
 from .._deprecation import renamed_band, warn_renamed
 from ..errors import InputError
-from .data import DataError, Record, check_fs, write_frf
+from .data import DataError, Record, check_fs, read_record
 from .frf_error import (
     ErrorModel,
     LPMErrorModel,
@@ -38,9 +38,10 @@ from .frf_error import (
     WelchErrorModel,
     error_model_from_info,
 )
+from .frf_io import frf_file_kind, read_frf_fields, write_frf
 
 __all__ = ["ESTIMATORS", "FRF", "canonical_estimator", "detect_period", "estimate_frf",
-           "excited", "frf_from_record", "read_frf"]
+           "excited", "frf_channels", "frf_from_record", "read_frf", "read_measurement"]
 
 ESTIMATORS = ("H1", "H2", "Hv", "LPM")
 _CHUNK_BYTES = 1 << 21  # segment block processed at once (fits in L2/L3)
@@ -811,56 +812,51 @@ def frf_from_record(record: Record, input: str, outputs: Sequence[str] | str, **
                         output_units=[record.units[o] for o in outputs], **kw)
 
 
-# ------------------------------------------------------- FRF files (written by data.write_frf)
+def frf_channels(frf: FRF, input: str | None, outputs: Sequence[str] | None,
+                 where: str = "") -> FRF:
+    """The FRF of the named outputs (all when ``None``), its input checked or named.
+
+    ``input``/``outputs`` name an FRF file's channels as ``--input/--output`` name a
+    record's; an FRF of another tool's file that does not name its input (``u``) takes the
+    given name.
+    """
+    where = f"{where}: " if where else ""
+    outputs = list(frf.output_names) if outputs is None else list(outputs)
+    missing = [o for o in outputs if o not in frf.output_names]
+    if missing:
+        raise InputError(f"{where}output '{missing[0]}' not in this FRF; its outputs: "
+                         f"{', '.join(frf.output_names)}")
+    named = not (frf.method in ("uff", "table") and frf.input_name == "u")
+    if input is not None and input != frf.input_name and named:
+        raise InputError(f"{where}the FRF's input is '{frf.input_name}', not '{input}'")
+    if outputs != list(frf.output_names):
+        frf = frf.select(outputs=outputs)
+    return frf if input is None else replace(frf, input_name=input)
 
 
-def read_frf(path: str | Path):
-    """Read an FRF written by :func:`fsms.identify.data.write_frf` (UFF 58 function types
-    4 and 6, or HDF5)."""
-    path = Path(path)
-    where = f"{path.name}: "
-    if not path.is_file():
-        raise DataError(f"{path}: file not found")
-    suffix = path.suffix.lower()
-    if suffix in (".uff", ".unv"):
-        sets = read_uff58(path)
-        frfs = [s for s in sets if int(s.get("func_type", 0)) in (4, 3, 2)]
-        cohs = {str(s.get("id1", "")).strip(): s for s in sets
-                if int(s.get("func_type", 0)) == 6}
-        if not frfs:
-            raise DataError(f"{where}no UFF 58 frequency response functions (types 2-4)")
-        f = np.real(np.asarray(frfs[0]["x"], dtype=complex))
-        H, coh, names, units = [], [], [], []
-        for s in frfs:
-            if len(s["x"]) != f.size:
-                raise DataError(f"{where}FRFs have different frequency axes")
-            key = str(s.get("id1", "")).strip()
-            H.append(np.asarray(s["data"], dtype=complex))
-            c = cohs.get(key)
-            coh.append(np.real(np.asarray(c["data"])) if c is not None else np.full(f.size,
-                                                                                    np.nan))
-            names.append(key.split("/")[0] or str(s.get("rsp_ent_name", "y")).strip())
-            units.append(str(s.get("ordinate_axis_units_lab", "")).strip().replace("-", ""))
-        inp = str(frfs[0].get("id1", "u/u")).split("/")[-1].strip() or "u"
-        df = float(np.median(np.diff(f))) if f.size > 1 else 1.0
-        return FRF(f, np.array(H), np.array(coh), np.full((len(H), f.size), np.nan),
-                   fs=2 * float(f[-1]) if f[-1] > 0 else 1.0, n_averages=math.nan,
-                   estimator=str(frfs[0].get("id2", "H1")).strip() or "H1", input_name=inp,
-                   output_names=tuple(names), output_units=tuple(units), method="uff",
-                   info={"df": df})
-    if suffix in (".h5", ".hdf5"):
-        import h5py
+# ------------------------------------------------------------------ FRF files
 
-        try:
-            with h5py.File(path, "r") as fh:
-                a = fh.attrs
-                return FRF(fh["f"][()], fh["H"][()], fh["coherence"][()], fh["variance"][()],
-                           float(a["fs"]), float(a["n_averages"]), str(a["estimator"]),
-                           str(a["input_name"]), tuple(str(x) for x in a["output_names"]),
-                           str(a["input_unit"]), tuple(str(x) for x in a["output_units"]),
-                           tuple(float(x) for x in a["line_correlation"]),
-                           fh["Gxx"][()] if "Gxx" in fh else None, str(a["method"]))
-        except (OSError, KeyError) as exc:
-            raise DataError(f"{where}not an fsms FRF file ({' '.join(str(exc).split())})") \
-                from None
-    raise DataError(f"{where}cannot read an FRF from '{path.suffix}'; use .uff or .h5")
+
+def read_frf(path: str | Path, *, fs: float | None = None, gain_unit: str | None = None,
+             phase_unit: str | None = None, columns=None) -> FRF:
+    """Read an FRF file: fsms HDF5 (with its error model), UFF 58 function type 4 (written
+    by any tool; coherence from type 6), or a text table of ``f`` and gain/phase or re/im
+    (see :mod:`fsms.identify.frf_io`).  ``fs`` (Hz) gives the sampling rate of the
+    measurement where the file does not store it (UFF and text files of other tools; needed
+    by discrete-time and ZOH fits)."""
+    fields = read_frf_fields(path, gain_unit=gain_unit, phase_unit=phase_unit,
+                             columns=columns)
+    if fs is not None:
+        fields["fs"] = check_fs(fs)
+    return FRF(**fields)
+
+
+def read_measurement(path: str | Path, fs: float | None = None, *, columns=None,
+                     gain_unit: str | None = None, phase_unit: str | None = None
+                     ) -> Record | FRF:
+    """A data file's content: an :class:`FRF` for an FRF file (decided by the content,
+    :func:`fsms.identify.frf_io.frf_file_kind`), else a :class:`Record`."""
+    if frf_file_kind(path, columns) == "frf":
+        return read_frf(path, fs=fs, gain_unit=gain_unit, phase_unit=phase_unit,
+                        columns=columns)
+    return read_record(path, fs, columns=columns)

@@ -31,6 +31,7 @@ import re
 import warnings
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field, fields, replace
+from pathlib import Path
 
 import numpy as np
 
@@ -54,9 +55,15 @@ from ..params import (
     to_dict,
     to_toml,
 )
-from .data import read_record
 from .fit import fit_weights, sandwich, window_kernel
-from .frf import FRF, excited, frf_from_record, spectra_estimate
+from .frf import (
+    FRF,
+    excited,
+    frf_channels,
+    frf_from_record,
+    read_measurement,
+    spectra_estimate,
+)
 from .frf_error import WelchErrorModel
 from .greybox import SearchSpace, conditioned_covariance, strong_correlations
 
@@ -740,13 +747,15 @@ def greybox_file(data, params, input: str, outputs: Sequence[str], free, *,
                  fs: float | None = None, nperseg: int | None = None,
                  periodic: bool = False, fmin_hz: float | None = None,
                  fmax_hz: float | None = None, sampling: str = "zoh", out=None,
+                 columns=None, gain_unit: str | None = None, phase_unit: str | None = None,
                  **deprecated) -> dict:
     """Welch (or whole-period) FRFs of ``outputs`` against ``input`` from a data file ->
     :func:`fit_physical`; JSON-ready dict.  Without ``fmin_hz`` / ``fmax_hz`` the band is the
     input's excited lines (input spectrum within 20 dB of its 90th percentile).  Channels
     are named as the plant's input and outputs, or mapped ``COLUMN=NAME``; ``free`` takes
     ``PATH`` or ``PATH=LO:HI`` strings (or a mapping); ``out`` writes the fitted rig as
-    TOML."""
+    TOML.  ``data`` may be an FRF file (fsms HDF5, UFF 58 type 4, text f + gain/phase or
+    re/im): it is fitted as it is (no FRF estimation; its outputs named by ``outputs``)."""
     fmin_hz, fmax_hz = renamed_band(deprecated, fmin_hz, fmax_hz, "greybox_file")
     rig = load_params(params) if isinstance(params, str) else params
 
@@ -759,8 +768,20 @@ def greybox_file(data, params, input: str, outputs: Sequence[str], free, *,
     _check_names(in_name, sensors, " (map a data column with COLUMN=NAME)")
     free = free if isinstance(free, Mapping) else parse_free(free)
     _bounds(rig, free)  # bad paths and bounds fail before the data are read
-    rec = read_record(data, fs)
-    frf = frf_from_record(rec, in_col, list(cols), nperseg=nperseg, periodic=periodic)
+    src = read_measurement(data, fs, columns=columns, gain_unit=gain_unit,
+                           phase_unit=phase_unit)
+    if isinstance(src, FRF):  # an FRF file: fitted as it is, no FRF estimation
+        if nperseg is not None or periodic:
+            raise InputError(f"{'--nperseg' if nperseg is not None else '--periodic'}: "
+                             f"{Path(data).name} holds an FRF ({src.method}), not a time "
+                             "record: there is nothing to estimate")
+        frf = frf_channels(src, in_col, list(cols), Path(data).name)
+        if sampling == "zoh" and not math.isfinite(frf.fs):
+            raise InputError(f"{Path(data).name}: --sampling zoh needs the sampling rate, "
+                             "which this FRF file does not store: give --fs HZ (or "
+                             "--sampling continuous)")
+    else:
+        frf = frf_from_record(src, in_col, list(cols), nperseg=nperseg, periodic=periodic)
     frf = replace(frf, output_names=tuple(sensors))
     if fmin_hz is None or fmax_hz is None:
         # default band: the lines the input excites (within 20 dB of its level, the 90th
@@ -782,7 +803,8 @@ def greybox_file(data, params, input: str, outputs: Sequence[str], free, *,
         except OSError as exc:
             raise InputError(f"cannot write {out}: {exc}") from None
     d = res.to_dict()
-    d.update({"rig": rig.name, "input": in_name, "fs": rec.fs, "band_hz": [fmin_hz, fmax_hz],
+    d.update({"rig": rig.name, "input": in_name,
+              "fs": frf.fs if math.isfinite(frf.fs) else None, "band_hz": [fmin_hz, fmax_hz],
               "out": None if out is None else str(out),
               "n_lines": sum(int(res.f[s].size) for s in res.sensors)})
     return d

@@ -310,6 +310,19 @@ def test_frf_fmin_fmax_keeps_the_band(record, capsys):
     np.testing.assert_array_equal(f, full.f[(full.f >= 2) & (full.f <= 8.5)])
 
 
+def test_python_api_with_auto_gives_what_fsms_identify_gives(record, capsys):
+    # the how-to's Python path and the CLI on the same file: one rule, the same numbers
+    p, *_ = record
+    code, out, err = run(capsys, "identify", p, "--input", "v_a", "--output", "eps",
+                         "--n-poles", "2", "--n-zeros", "0", "--fmax", "20", "--json")
+    assert code == 0, err
+    d = json.loads(out)
+    frf = frf_from_record(read_record(p), "v_a", ["eps"], estimator="auto")
+    assert frf.method == d["frf_method"] == "lpm"
+    np.testing.assert_allclose(_modes(d), _mem_modes(fit_tf(frf, 2, 0, fmax_hz=20)),
+                               rtol=1e-12)
+
+
 # ---------------------------------------------------------------- bad input: one line, exit 2
 
 

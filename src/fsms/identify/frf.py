@@ -30,6 +30,7 @@ from scipy import signal as _sig
 from .._deprecation import renamed_band, warn_renamed
 from ..errors import InputError
 from .data import DataError, Record, check_fs, read_record
+from .defaults import AUTO_MIN_LPM_LINES, FRF_ESTIMATOR
 from .frf_error import (
     ErrorModel,
     LPMErrorModel,
@@ -40,7 +41,8 @@ from .frf_error import (
 )
 from .frf_io import frf_file_kind, read_frf_fields, write_frf
 
-__all__ = ["ESTIMATORS", "FRF", "canonical_estimator", "detect_period", "estimate_frf",
+__all__ = ["ESTIMATORS", "FRF", "canonical_estimator", "choose_estimator", "detect_period",
+           "estimate_frf",
            "excited", "frf_channels", "frf_from_record", "read_frf", "read_measurement"]
 
 ESTIMATORS = ("H1", "H2", "Hv", "LPM")
@@ -668,7 +670,7 @@ def _lpm(u: np.ndarray, Y: np.ndarray, fs: float, order: int, half_width: int | 
 # ---------------------------------------------------------------- public estimator
 
 
-def estimate_frf(u, y, fs: float, *, estimator: str = "H1", window="hann",
+def estimate_frf(u, y, fs: float, *, estimator: str = FRF_ESTIMATOR, window="hann",
                  nperseg: int | None = None, noverlap: int | None = None,
                  detrend: str | bool = "constant", periodic: bool = False,
                  period: int | None = None, fmin_hz: float | None = None,
@@ -688,8 +690,10 @@ def estimate_frf(u, y, fs: float, *, estimator: str = "H1", window="hann",
         Output samples; several outputs share the input's spectra (one pass).
     fs : float
         Sampling rate in Hz.
-    estimator : {'H1', 'H2', 'Hv', 'LPM'}
-        H1 = Gxy/Gxx (noise on the output), H2 = Gyy/Gyx (noise on the input), Hv (total
+    estimator : {'H1', 'H2', 'Hv', 'LPM', 'auto'}
+        'auto': as ``fsms identify`` chooses (:func:`choose_estimator`; periodicity looked
+        for unless ``periodic`` or ``period`` is given).  H1 = Gxy/Gxx
+        (noise on the output), H2 = Gyy/Gyx (noise on the input), Hv (total
         least squares, equal noise on both); 'LPM' the local polynomial method on the DFT
         of the whole record (no window, resolution ``fs / n``; transient/leakage removed;
         noise variance per line from the local residuals; noise on the output).
@@ -729,6 +733,9 @@ def estimate_frf(u, y, fs: float, *, estimator: str = "H1", window="hann",
     """
     fmin_hz, fmax_hz = renamed_band(deprecated, fmin_hz, fmax_hz, "estimate_frf")
     fs = check_fs(fs)
+    if str(estimator).lower() == "auto":
+        estimator, periodic = choose_estimator(u, "auto", nperseg=nperseg, periodic=(
+            periodic or None) if period is None else True)
     estimator = canonical_estimator(estimator)
     welch = estimator != "LPM" and not periodic and period is None
     # Welch: a NaN/inf sample shows in the spectra of its segments, checked there (saves a
@@ -793,8 +800,38 @@ def estimate_frf(u, y, fs: float, *, estimator: str = "H1", window="hann",
     return frf
 
 
+def choose_estimator(u, estimator: str = "auto", *, nperseg: int | None = None,
+                     periodic: bool | None = None) -> tuple[str, bool]:
+    """``(estimator, periodic)`` that ``estimator='auto'`` means for input ``u`` (the rule of
+    ``fsms identify``): whole periods when the input is periodic (``periodic=None``: looked
+    for), else the LPM on the whole record -- Welch H1 only when ``nperseg`` asks for it or
+    the record has fewer than :data:`~fsms.identify.defaults.AUTO_MIN_LPM_LINES` lines.
+    Another estimator is returned as it is (canonical spelling)."""
+    estimator = canonical_estimator(estimator, ("auto",) + ESTIMATORS)
+    u = np.asarray(u, dtype=float)
+    if periodic is None:
+        periodic = estimator != "LPM" and _is_periodic(u)
+    if estimator == "auto":
+        estimator = ("H1" if periodic or nperseg is not None
+                     or u.size // 2 < AUTO_MIN_LPM_LINES else "LPM")
+    return estimator, bool(periodic)
+
+
+def _is_periodic(u) -> bool:
+    try:
+        detect_period(u)
+    except ValueError:
+        return False
+    return True
+
+
 def frf_from_record(record: Record, input: str, outputs: Sequence[str] | str, **kw) -> FRF:
-    """:func:`estimate_frf` on named, calibrated channels of a :class:`Record`."""
+    """:func:`estimate_frf` on named, calibrated channels of a :class:`Record`.
+
+    ``estimator='auto'`` chooses as ``fsms identify`` does (:func:`choose_estimator`:
+    whole periods, LPM or Welch); the default is :data:`~fsms.identify.defaults.
+    FRF_ESTIMATOR`, ``fsms frf``'s.
+    """
     if isinstance(outputs, str):
         outputs = [outputs]
     if not outputs:

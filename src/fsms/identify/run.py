@@ -14,12 +14,11 @@ from .._deprecation import renamed_band
 from ..errors import InputError
 from .data import read_record
 from .decay import damping_from_decay
+from .defaults import FRF_ESTIMATOR, IDENTIFY_ESTIMATOR
 from .fit import fit_tf, simulation_fit
 from .frf import (
-    ESTIMATORS,
     FRF,
-    canonical_estimator,
-    detect_period,
+    choose_estimator,
     frf_channels,
     frf_from_record,
     read_measurement,
@@ -36,7 +35,7 @@ def _save(fig, plot):
 
 
 def frf_file(data, input: str, outputs: list[str], *, fs: float | None = None,
-             estimator: str = "H1", nperseg: int | None = None, periodic: bool = False,
+             estimator: str = FRF_ESTIMATOR, nperseg: int | None = None, periodic: bool = False,
              period: int | None = None, fmin_hz: float | None = None, fmax_hz: float | None = None,
              out=None, plot=None, columns=None, **deprecated) -> dict:
     """FRFs of ``outputs`` against ``input`` from a data file, on ``fmin_hz``..``fmax_hz``
@@ -58,7 +57,7 @@ def identify_file(data, input: str | None, output: str | None, poles: int, zeros
                   fs: float | None = None, fmin_hz: float | None = None,
                   fmax_hz: float | None = None, discrete: bool = False,
                   periodic: bool | None = None, nperseg: int | None = None,
-                  delay: bool = False, estimator: str = "auto", plot=None,
+                  delay: bool = False, estimator: str = IDENTIFY_ESTIMATOR, plot=None,
                   columns=None, gain_unit: str | None = None, phase_unit: str | None = None,
                   **deprecated) -> dict:
     """FRF (whole periods if the input is periodic, else LPM or Welch) -> rational fit -> modes.
@@ -108,12 +107,7 @@ def identify_file(data, input: str | None, output: str | None, poles: int, zeros
                          f"(its channels: {', '.join(rec.names)})")
     u, y = rec.signal(input), rec.signal(output)
 
-    estimator = canonical_estimator(estimator, ("auto",) + ESTIMATORS)
-    if periodic is None:
-        periodic = estimator != "LPM" and _is_periodic(u)
-    if estimator == "auto":
-        # random record: the LPM needs a few dozen lines in the fitted band; else Welch
-        estimator = "H1" if periodic or nperseg is not None or u.size // 2 < 64 else "LPM"
+    estimator, periodic = choose_estimator(u, estimator, nperseg=nperseg, periodic=periodic)
     frf = frf_from_record(rec, input, [output], periodic=periodic, nperseg=nperseg,
                           estimator=estimator)
     fit = fit_tf(frf, poles, zeros, fmin_hz=fmin_hz, fmax_hz=fmax_hz, discrete=discrete,
@@ -134,14 +128,6 @@ def identify_file(data, input: str | None, output: str | None, poles: int, zeros
               "estimator": frf.estimator, "frf_method": frf.method,
               "fs": rec.fs, "input": input, "output": output, "source": "record"})
     return d
-
-
-def _is_periodic(u) -> bool:
-    try:
-        detect_period(u)
-    except ValueError:
-        return False
-    return True
 
 
 def _fit_percent(y, ym):

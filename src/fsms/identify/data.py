@@ -15,6 +15,7 @@ samples are kept so that a gain can be corrected later (``with_gains``).
 
 from __future__ import annotations
 
+import io
 import math
 import re
 from collections.abc import Mapping, Sequence
@@ -343,6 +344,16 @@ def read_table(path: str | Path, columns: str | Sequence[str] | None = None, *,
     names = [p[0] for p in parsed]
     if len(set(names)) != len(names):
         raise DataError(f"{where}duplicate column names in header: {header}")
+    body = [ln for ln in raw_lines[body_from:] if ln.strip() and not ln.lstrip().startswith("#")]
+    if max_rows is None and body:
+        # fast path: numpy's C parser; on any problem the loop below finds and names it
+        try:
+            data = np.loadtxt(io.StringIO("\n".join(body)), delimiter=delim, ndmin=2,
+                              dtype=float)
+        except ValueError:
+            data = None
+        if data is not None and data.shape[1] == len(names):
+            return Table(tuple(names), tuple(p[1] for p in parsed), data)
     rows = []
     for i in range(body_from, len(raw_lines)):
         if max_rows is not None and len(rows) >= max_rows:

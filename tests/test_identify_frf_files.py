@@ -387,6 +387,17 @@ def test_identify_frf_file_bad_options_one_line_exit_2(record, tmp_path, capsys,
     assert code == 2 and err.count("\n") == 1 and fragment in err, err
 
 
+def test_frf_file_where_a_record_is_needed_and_record_without_channels(record, tmp_path,
+                                                                      capsys):
+    p, _, u, y = record
+    h5 = write_frf(estimate_frf(u, y, FS, nperseg=256), tmp_path / "F.h5")
+    code, _, err = run(capsys, "frf", h5, "--input", "u", "--output", "y")
+    assert code == 2 and "holds an FRF, not a time record" in err and err.count("\n") == 1
+    code, _, err = run(capsys, "identify", p, "--n-poles", "2", "--n-zeros", "0")
+    assert code == 2 and err.count("\n") == 1
+    assert "is a time record: give --input and --output (its channels: v_a, eps)" in err
+
+
 def test_discrete_fit_of_an_frf_without_rate_asks_for_fs(tmp_path, capsys):
     p = _pyuff_frf(tmp_path / "a.uff")
     code, _, err = run(capsys, "identify", p, "--n-poles", "4", "--n-zeros", "2", "--discrete")

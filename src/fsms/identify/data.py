@@ -443,6 +443,11 @@ def _read_h5(path: Path, fs: float | None, time_column: str | None) -> Record:
     attrs_fs: list[float] = []
     try:
         with h5py.File(path, "r") as fh:
+            fmt = fh.attrs.get("format", "")
+            if (fmt.decode() if isinstance(fmt, bytes) else str(fmt)) == "fsms-frf":
+                raise DataError(f"{where}holds an FRF, not a time record (read it with "
+                                "read_frf; `fsms identify`/`greybox` take it as it is)")
+
             def visit(name: str, obj: Any) -> None:
                 if isinstance(obj, h5py.Dataset):
                     if obj.ndim == 1 and obj.dtype.kind in "fiu":

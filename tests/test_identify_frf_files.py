@@ -410,6 +410,14 @@ def test_discrete_fit_of_an_frf_without_rate_asks_for_fs(tmp_path, capsys):
 
 # ---------------------------------------------------------------- greybox on an FRF file
 
+
+def test_greybox_zoh_on_an_frf_without_rate_asks_for_fs(tmp_path, capsys):
+    p = _pyuff_frf(tmp_path / "a.uff")
+    code, _, err = run(capsys, "greybox", p, "--input", "force=Va", "--output", "acc",
+                       "--free", "beam.EI")
+    assert code == 2 and err.count("\n") == 1
+    assert "--sampling zoh needs the sampling rate" in err and "give --fs HZ" in err
+
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "benchmarks"))
 
 

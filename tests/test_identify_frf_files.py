@@ -300,6 +300,12 @@ def test_raw_text_records_read_like_the_csv(record, tmp_path, capsys):
     np.testing.assert_allclose(d["outputs"][0]["re"], mem.H[0].real, rtol=1e-12)
 
 
+def test_a_record_with_a_force_column_f_stays_a_record(tmp_path):
+    p = _table(tmp_path / "force.csv", "t,f,y", [np.arange(8) / 10, np.ones(8), np.zeros(8)])
+    rec = read_measurement(p)
+    assert rec.names == ("f", "y") and rec.fs == pytest.approx(10.0)
+
+
 def test_frf_fmin_fmax_keeps_the_band(record, capsys):
     p, *_ = record
     code, out, err = run(capsys, "frf", p, "--input", "v_a", "--output", "eps", "--fmin", "2",

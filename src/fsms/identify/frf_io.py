@@ -28,7 +28,14 @@ from pathlib import Path
 import numpy as np
 
 from ..errors import DataError, InputError
-from .data import file_format, pyuff_module, read_table, read_uff58, uff58_dataset
+from .data import (
+    TIME_NAMES,
+    file_format,
+    pyuff_module,
+    read_table,
+    read_uff58,
+    uff58_dataset,
+)
 from .frf_error import read_error_model, write_error_model
 
 __all__ = ["FRF_FORMAT_VERSION", "UFF_FUNCTION_TYPES", "frf_file_kind", "read_frf_fields",
@@ -64,8 +71,9 @@ _FSMS_ID3 = re.compile(r"fsms\s+fs=(?P<fs>[-+0-9.eE]+)")
 
 def frf_file_kind(path: str | Path, columns=None) -> str:
     """``'frf'`` if the file holds an FRF (an fsms HDF5 FRF, a UFF whose datasets are no
-    time series, a text table with a frequency column or re/im/gain/phase columns), else
-    ``'record'`` (``columns``: the names of a headerless text file)."""
+    time series, a text table without a time column and with a frequency column or
+    re/im/gain/phase columns), else ``'record'`` (``columns``: the names of a headerless
+    text file)."""
     path = Path(path)
     kind = file_format(path)
     if kind == "hdf5":
@@ -87,6 +95,8 @@ def frf_file_kind(path: str | Path, columns=None) -> str:
         except DataError:
             return "record"  # the record reader reports the problem
         low = [n.lower() for n in names]
+        if any(n in TIME_NAMES for n in low):
+            return "record"  # a time column: a record (whose force may be called 'f')
         if any(n in _FREQ | _OMEGA for n in low) or any(
                 _role(n)[1] in ("re", "im", "gain", "phase") for n in low):
             return "frf"

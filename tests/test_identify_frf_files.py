@@ -452,5 +452,6 @@ def test_greybox_on_frf_file_equals_greybox_on_the_record(tmp_path, capsys):
     for k, v in a["parameters"].items():
         assert b["parameters"][k]["value"] == pytest.approx(v["value"], rel=1e-10)
         np.testing.assert_allclose(b["parameters"][k]["ci"], v["ci"], rtol=1e-8)
+    assert a["notes"] == b["notes"] == []
     code, _, err = run(capsys, "greybox", h5, "--nperseg", "100", *common)
     assert code == 2 and "holds an FRF" in err and err.count("\n") == 1

@@ -233,6 +233,8 @@ def greybox_cmd(data: FrfData,
     typer.echo("fit: " + ", ".join(f"{s} NRMSE {v['nrmse']:.3g}"
                                    for s, v in d["sensors"].items())
                + f"; chi2 {d['chi2_reduced']:.3g}")
+    for n in d.get("notes", ()):
+        typer.echo(f"note: {n}")
     for w in d["warnings"]:
         typer.echo(f"warning: {w}")
     if out is not None:

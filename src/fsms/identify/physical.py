@@ -55,7 +55,7 @@ from ..params import (
     to_dict,
     to_toml,
 )
-from .fit import fit_weights, sandwich, window_kernel
+from .fit import error_model_notes, fit_weights, sandwich, window_kernel
 from .frf import (
     FRF,
     excited,
@@ -806,5 +806,6 @@ def greybox_file(data, params, input: str, outputs: Sequence[str], free, *,
     d.update({"rig": rig.name, "input": in_name,
               "fs": frf.fs if math.isfinite(frf.fs) else None, "band_hz": [fmin_hz, fmax_hz],
               "out": None if out is None else str(out),
+              "notes": list(error_model_notes(frf)),
               "n_lines": sum(int(res.f[s].size) for s in res.sensors)})
     return d

@@ -22,16 +22,28 @@ import math
 from collections.abc import Sequence
 from dataclasses import dataclass, field, replace
 from pathlib import Path
+from types import MappingProxyType
 
 import numpy as np
 from scipy import signal as _sig
 
-from .._deprecation import renamed_band
+from .._deprecation import renamed_band, warn_renamed
 from ..errors import InputError
-from .data import DataError, Record, check_fs, read_uff58, write_frf
+from .data import DataError, Record, check_fs, read_record
+from .defaults import AUTO_MIN_LPM_LINES, FRF_ESTIMATOR
+from .frf_error import (
+    ErrorModel,
+    LPMErrorModel,
+    PeriodicErrorModel,
+    SegmentGroups,
+    WelchErrorModel,
+    error_model_from_info,
+)
+from .frf_io import frf_file_kind, read_frf_fields, write_frf
 
-__all__ = ["ESTIMATORS", "FRF", "canonical_estimator", "detect_period", "estimate_frf",
-           "excited", "frf_from_record", "read_frf"]
+__all__ = ["ESTIMATORS", "FRF", "canonical_estimator", "choose_estimator", "detect_period",
+           "estimate_frf",
+           "excited", "frf_channels", "frf_from_record", "read_frf", "read_measurement"]
 
 ESTIMATORS = ("H1", "H2", "Hv", "LPM")
 _CHUNK_BYTES = 1 << 21  # segment block processed at once (fits in L2/L3)
@@ -67,6 +79,10 @@ class FRF:
         empty when lines are independent (whole-period DFTs).
     Gxx : (n_f,) array
         Input auto-spectral density (units**2/Hz; for periodic data units**2 per line).
+    error_model : WelchErrorModel, LPMErrorModel, PeriodicErrorModel or None
+        What the estimator knows about its errors (window and segment groups, LPM weights
+        and noise variance, periods); ``None`` for an FRF read from another tool's file.
+        The fits weight the lines and compute their intervals from it.
     """
 
     f: np.ndarray
@@ -83,7 +99,7 @@ class FRF:
     line_correlation: tuple[float, ...] = ()
     Gxx: np.ndarray | None = None
     method: str = "welch"
-    info: dict = field(default_factory=dict, compare=False)
+    error_model: ErrorModel | None = field(default=None, compare=False)
 
     def __post_init__(self) -> None:
         f = np.asarray(self.f, dtype=float)
@@ -107,6 +123,20 @@ class FRF:
         if len(units) != H.shape[0]:
             units = ("",) * H.shape[0]
         object.__setattr__(self, "output_units", units)
+        if self.error_model is not None and not isinstance(
+                self.error_model, (WelchErrorModel, LPMErrorModel, PeriodicErrorModel)):
+            # an old-style info dict passed positionally: typed here
+            object.__setattr__(self, "error_model", error_model_from_info(self.error_model))
+
+    @property
+    def info(self):
+        """Deprecated read-only dict view of :attr:`error_model` (fsms <= 0.2's ``info``)."""
+        warn_renamed("FRF.info", "FRF.error_model")
+        m = self.error_model
+        if m is None:
+            return MappingProxyType({})
+        return MappingProxyType({"lpm": m.to_info()} if isinstance(m, LPMErrorModel)
+                                else m.to_info())
 
     # --- frequency axis, scikit-rf style
     @property
@@ -166,20 +196,10 @@ class FRF:
                              f"{self.f[0]:.6g} to {self.f[-1]:.6g} Hz)")
         rows = (list(range(self.n_outputs)) if outputs is None
                 else [self.output_index(o) for o in outputs])
-        info = dict(self.info)
-        if "groups" in info and rows != list(range(self.n_outputs)):
-            g = dict(info["groups"])
-            g["Gyy"], g["Gxy"] = g["Gyy"][:, rows], g["Gxy"][:, rows]
-            info["groups"] = g
-        if "lpm" in info and rows != list(range(self.n_outputs)):
-            lp = dict(info["lpm"])
-            lp["noise_var"], lp["noise_var_raw"] = lp["noise_var"][rows], \
-                lp["noise_var_raw"][rows]
-            info["lpm"] = lp
-        for key in ("Gyy", "Gxy"):
-            if key in info and np.ndim(info[key]) == 2:
-                info[key] = info[key][rows]
-        return replace(self, f=self.f[keep], H=self.H[np.ix_(rows, keep)], info=info,
+        model = self.error_model
+        if model is not None and rows != list(range(self.n_outputs)):
+            model = model.rows(rows)
+        return replace(self, f=self.f[keep], H=self.H[np.ix_(rows, keep)], error_model=model,
                        coherence=self.coherence[np.ix_(rows, keep)],
                        variance=self.variance[np.ix_(rows, keep)],
                        Gxx=None if self.Gxx is None else self.Gxx[keep],
@@ -511,9 +531,8 @@ def _periodic(u: np.ndarray, Y: np.ndarray, fs: float, period: int | None, estim
             coh = np.clip(1 / (1 + variance / np.abs(H) ** 2), 0, 1)
         navg = 1.0
         noise_from = "unexcited lines"
-    info = {"period_samples": int(period), "n_periods": int(n_per), "noise_from": noise_from,
-            "excited_lines": lines.tolist()}
-    return f_all[lines], H, coh, variance, navg, np.abs(Um[lines]) ** 2, info
+    model = PeriodicErrorModel(int(period), int(n_per), noise_from, tuple(lines.tolist()))
+    return f_all[lines], H, coh, variance, navg, np.abs(Um[lines]) ** 2, model
 
 
 # ---------------------------------------------------------------- local polynomial method
@@ -637,23 +656,21 @@ def _lpm(u: np.ndarray, Y: np.ndarray, fs: float, order: int, half_width: int | 
         coh = np.clip(sig_pow / (sig_pow + s2s), 0.0, 1.0)
         n_eff = float(np.nanmedian(1 / (suu[ok] * gain[ok])))
     f = k_lines * df
-    info = {"lpm": {"order": R, "half_width": n, "dof": q, "df": df, "n_samples": N,
-                    "f": _ro(f), "k": _ro(k_lines, int), "start": _ro(start, int),
-                    "weights": _ro(wts, complex),
-                    # E[G_k] = sum_r kernel[k, r] G(line start_k + r) for a model G: what
-                    # the fit compares the estimate with (the LPM's own smoothing of G)
-                    "kernel": _ro(wts * U[start[:, None] + idx_m], complex),
-                    "noise_var": _ro(s2s),
-                    "noise_var_raw": _ro(s2), "valid": _ro(ok, bool),
-                    "lines_inflated": n_inflated}}
+    model = LPMErrorModel(
+        order=R, half_width=n, dof=q, df=df, n_samples=N, f=f, k=k_lines.astype(int),
+        start=start.astype(int), weights=wts.astype(complex),
+        # E[G_k] = sum_r kernel[k, r] G(line start_k + r) for a model G: what the fit
+        # compares the estimate with (the LPM's own smoothing of G)
+        kernel=(wts * U[start[:, None] + idx_m]).astype(complex), noise_var=s2s,
+        noise_var_raw=s2, valid=ok.astype(bool), lines_inflated=n_inflated)
     Gxx = suu * 2 / (fs * N)
-    return f, G, coh, var, n_eff, Gxx, info
+    return f, G, coh, var, n_eff, Gxx, model
 
 
 # ---------------------------------------------------------------- public estimator
 
 
-def estimate_frf(u, y, fs: float, *, estimator: str = "H1", window="hann",
+def estimate_frf(u, y, fs: float, *, estimator: str = FRF_ESTIMATOR, window="hann",
                  nperseg: int | None = None, noverlap: int | None = None,
                  detrend: str | bool = "constant", periodic: bool = False,
                  period: int | None = None, fmin_hz: float | None = None,
@@ -673,8 +690,10 @@ def estimate_frf(u, y, fs: float, *, estimator: str = "H1", window="hann",
         Output samples; several outputs share the input's spectra (one pass).
     fs : float
         Sampling rate in Hz.
-    estimator : {'H1', 'H2', 'Hv', 'LPM'}
-        H1 = Gxy/Gxx (noise on the output), H2 = Gyy/Gyx (noise on the input), Hv (total
+    estimator : {'H1', 'H2', 'Hv', 'LPM', 'auto'}
+        'auto': as ``fsms identify`` chooses (:func:`choose_estimator`; periodicity looked
+        for unless ``periodic`` or ``period`` is given).  H1 = Gxy/Gxx
+        (noise on the output), H2 = Gyy/Gyx (noise on the input), Hv (total
         least squares, equal noise on both); 'LPM' the local polynomial method on the DFT
         of the whole record (no window, resolution ``fs / n``; transient/leakage removed;
         noise variance per line from the local residuals; noise on the output).
@@ -714,6 +733,9 @@ def estimate_frf(u, y, fs: float, *, estimator: str = "H1", window="hann",
     """
     fmin_hz, fmax_hz = renamed_band(deprecated, fmin_hz, fmax_hz, "estimate_frf")
     fs = check_fs(fs)
+    if str(estimator).lower() == "auto":
+        estimator, periodic = choose_estimator(u, "auto", nperseg=nperseg, periodic=(
+            periodic or None) if period is None else True)
     estimator = canonical_estimator(estimator)
     welch = estimator != "LPM" and not periodic and period is None
     # Welch: a NaN/inf sample shows in the spectra of its segments, checked there (saves a
@@ -769,19 +791,47 @@ def estimate_frf(u, y, fs: float, *, estimator: str = "H1", window="hann",
         with np.errstate(divide="ignore", invalid="ignore"):
             var = np.abs(H) ** 2 * (1 - coh) / (coh * navg)
         f = np.fft.rfftfreq(nperseg, 1 / fs)
-        groups["estimator"] = estimator
+        model = WelchErrorModel(nperseg, noverlap, n_seg, w, Gyy, Gxy, SegmentGroups(
+            groups["counts"], groups["Gxx"], groups["Gyy"], groups["Gxy"], f, estimator))
         frf = FRF(f, H, coh, var, fs, navg, estimator, input_name, names, input_unit, units,
-                  _line_correlation(w), Gxx, "welch",
-                  {"nperseg": nperseg, "noverlap": noverlap, "n_segments": n_seg,
-                   "Gyy": Gyy, "Gxy": Gxy, "window": _ro(w),
-                   "groups": groups, "groups_f": f})
+                  _line_correlation(w), Gxx, "welch", model)
     if fmin_hz is not None or fmax_hz is not None:
         frf = frf.select(fmin_hz, fmax_hz)
     return frf
 
 
+def choose_estimator(u, estimator: str = "auto", *, nperseg: int | None = None,
+                     periodic: bool | None = None) -> tuple[str, bool]:
+    """``(estimator, periodic)`` that ``estimator='auto'`` means for input ``u`` (the rule of
+    ``fsms identify``): whole periods when the input is periodic (``periodic=None``: looked
+    for), else the LPM on the whole record -- Welch H1 only when ``nperseg`` asks for it or
+    the record has fewer than :data:`~fsms.identify.defaults.AUTO_MIN_LPM_LINES` lines.
+    Another estimator is returned as it is (canonical spelling)."""
+    estimator = canonical_estimator(estimator, ("auto",) + ESTIMATORS)
+    u = np.asarray(u, dtype=float)
+    if periodic is None:
+        periodic = estimator != "LPM" and _is_periodic(u)
+    if estimator == "auto":
+        estimator = ("H1" if periodic or nperseg is not None
+                     or u.size // 2 < AUTO_MIN_LPM_LINES else "LPM")
+    return estimator, bool(periodic)
+
+
+def _is_periodic(u) -> bool:
+    try:
+        detect_period(u)
+    except ValueError:
+        return False
+    return True
+
+
 def frf_from_record(record: Record, input: str, outputs: Sequence[str] | str, **kw) -> FRF:
-    """:func:`estimate_frf` on named, calibrated channels of a :class:`Record`."""
+    """:func:`estimate_frf` on named, calibrated channels of a :class:`Record`.
+
+    ``estimator='auto'`` chooses as ``fsms identify`` does (:func:`choose_estimator`:
+    whole periods, LPM or Welch); the default is :data:`~fsms.identify.defaults.
+    FRF_ESTIMATOR`, ``fsms frf``'s.
+    """
     if isinstance(outputs, str):
         outputs = [outputs]
     if not outputs:
@@ -799,56 +849,51 @@ def frf_from_record(record: Record, input: str, outputs: Sequence[str] | str, **
                         output_units=[record.units[o] for o in outputs], **kw)
 
 
-# ------------------------------------------------------- FRF files (written by data.write_frf)
+def frf_channels(frf: FRF, input: str | None, outputs: Sequence[str] | None,
+                 where: str = "") -> FRF:
+    """The FRF of the named outputs (all when ``None``), its input checked or named.
+
+    ``input``/``outputs`` name an FRF file's channels as ``--input/--output`` name a
+    record's; an FRF of another tool's file that does not name its input (``u``) takes the
+    given name.
+    """
+    where = f"{where}: " if where else ""
+    outputs = list(frf.output_names) if outputs is None else list(outputs)
+    missing = [o for o in outputs if o not in frf.output_names]
+    if missing:
+        raise InputError(f"{where}output '{missing[0]}' not in this FRF; its outputs: "
+                         f"{', '.join(frf.output_names)}")
+    named = not (frf.method in ("uff", "table") and frf.input_name == "u")
+    if input is not None and input != frf.input_name and named:
+        raise InputError(f"{where}the FRF's input is '{frf.input_name}', not '{input}'")
+    if outputs != list(frf.output_names):
+        frf = frf.select(outputs=outputs)
+    return frf if input is None else replace(frf, input_name=input)
 
 
-def read_frf(path: str | Path):
-    """Read an FRF written by :func:`fsms.identify.data.write_frf` (UFF 58 function types
-    4 and 6, or HDF5)."""
-    path = Path(path)
-    where = f"{path.name}: "
-    if not path.is_file():
-        raise DataError(f"{path}: file not found")
-    suffix = path.suffix.lower()
-    if suffix in (".uff", ".unv"):
-        sets = read_uff58(path)
-        frfs = [s for s in sets if int(s.get("func_type", 0)) in (4, 3, 2)]
-        cohs = {str(s.get("id1", "")).strip(): s for s in sets
-                if int(s.get("func_type", 0)) == 6}
-        if not frfs:
-            raise DataError(f"{where}no UFF 58 frequency response functions (types 2-4)")
-        f = np.real(np.asarray(frfs[0]["x"], dtype=complex))
-        H, coh, names, units = [], [], [], []
-        for s in frfs:
-            if len(s["x"]) != f.size:
-                raise DataError(f"{where}FRFs have different frequency axes")
-            key = str(s.get("id1", "")).strip()
-            H.append(np.asarray(s["data"], dtype=complex))
-            c = cohs.get(key)
-            coh.append(np.real(np.asarray(c["data"])) if c is not None else np.full(f.size,
-                                                                                    np.nan))
-            names.append(key.split("/")[0] or str(s.get("rsp_ent_name", "y")).strip())
-            units.append(str(s.get("ordinate_axis_units_lab", "")).strip().replace("-", ""))
-        inp = str(frfs[0].get("id1", "u/u")).split("/")[-1].strip() or "u"
-        df = float(np.median(np.diff(f))) if f.size > 1 else 1.0
-        return FRF(f, np.array(H), np.array(coh), np.full((len(H), f.size), np.nan),
-                   fs=2 * float(f[-1]) if f[-1] > 0 else 1.0, n_averages=math.nan,
-                   estimator=str(frfs[0].get("id2", "H1")).strip() or "H1", input_name=inp,
-                   output_names=tuple(names), output_units=tuple(units), method="uff",
-                   info={"df": df})
-    if suffix in (".h5", ".hdf5"):
-        import h5py
+# ------------------------------------------------------------------ FRF files
 
-        try:
-            with h5py.File(path, "r") as fh:
-                a = fh.attrs
-                return FRF(fh["f"][()], fh["H"][()], fh["coherence"][()], fh["variance"][()],
-                           float(a["fs"]), float(a["n_averages"]), str(a["estimator"]),
-                           str(a["input_name"]), tuple(str(x) for x in a["output_names"]),
-                           str(a["input_unit"]), tuple(str(x) for x in a["output_units"]),
-                           tuple(float(x) for x in a["line_correlation"]),
-                           fh["Gxx"][()] if "Gxx" in fh else None, str(a["method"]))
-        except (OSError, KeyError) as exc:
-            raise DataError(f"{where}not an fsms FRF file ({' '.join(str(exc).split())})") \
-                from None
-    raise DataError(f"{where}cannot read an FRF from '{path.suffix}'; use .uff or .h5")
+
+def read_frf(path: str | Path, *, fs: float | None = None, gain_unit: str | None = None,
+             phase_unit: str | None = None, columns=None) -> FRF:
+    """Read an FRF file: fsms HDF5 (with its error model), UFF 58 function type 4 (written
+    by any tool; coherence from type 6), or a text table of ``f`` and gain/phase or re/im
+    (see :mod:`fsms.identify.frf_io`).  ``fs`` (Hz) gives the sampling rate of the
+    measurement where the file does not store it (UFF and text files of other tools; needed
+    by discrete-time and ZOH fits)."""
+    fields = read_frf_fields(path, gain_unit=gain_unit, phase_unit=phase_unit,
+                             columns=columns)
+    if fs is not None:
+        fields["fs"] = check_fs(fs)
+    return FRF(**fields)
+
+
+def read_measurement(path: str | Path, fs: float | None = None, *, columns=None,
+                     gain_unit: str | None = None, phase_unit: str | None = None
+                     ) -> Record | FRF:
+    """A data file's content: an :class:`FRF` for an FRF file (decided by the content,
+    :func:`fsms.identify.frf_io.frf_file_kind`), else a :class:`Record`."""
+    if frf_file_kind(path, columns) == "frf":
+        return read_frf(path, fs=fs, gain_unit=gain_unit, phase_unit=phase_unit,
+                        columns=columns)
+    return read_record(path, fs, columns=columns)

@@ -31,6 +31,7 @@ import re
 import warnings
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field, fields, replace
+from pathlib import Path
 
 import numpy as np
 
@@ -54,9 +55,16 @@ from ..params import (
     to_dict,
     to_toml,
 )
-from .data import read_record
-from .fit import fit_weights, sandwich, window_kernel
-from .frf import FRF, excited, frf_from_record, spectra_estimate
+from .fit import error_model_notes, fit_weights, sandwich, window_kernel
+from .frf import (
+    FRF,
+    excited,
+    frf_channels,
+    frf_from_record,
+    read_measurement,
+    spectra_estimate,
+)
+from .frf_error import WelchErrorModel
 from .greybox import SearchSpace, conditioned_covariance, strong_correlations
 
 __all__ = ["PhysicalFit", "fit_physical", "greybox_file", "parameter_paths",
@@ -453,7 +461,8 @@ def _sensor_data(sensor, frf, row, fmin_hz, fmax_hz, sampling, weighting, smooth
     if not keep.any():
         raise InputError(f"{sensor}: no frequency lines to fit between {fmin_hz} and {fmax_hz} Hz")
     sig, raw, honest = _sigma(frf, row, keep, weighting, smooth)
-    win = frf.info.get("window") if isinstance(frf.info, dict) else None
+    em = frf.error_model
+    win = em.window if isinstance(em, WelchErrorModel) else None
     if leakage is True and win is None:
         raise InputError(f"leakage=True needs Welch FRFs that record their window "
                          f"({sensor}'s does not)")
@@ -496,17 +505,18 @@ def _jackknife_steps(J, rows, data, G):
     R = None
     for (_, frf, row), dat, g in zip(rows, data, G):
         keep, sd = dat.keep, dat.sig
-        groups = frf.info.get("groups") if isinstance(frf.info, dict) else None
-        if groups is None or len(groups["counts"]) < 4:
+        em = frf.error_model
+        groups = em.groups if isinstance(em, WelchErrorModel) else None
+        if groups is None or len(groups.counts) < 4:
             return None
-        gf = frf.info["groups_f"]
+        gf = groups.f
         idx = np.clip(np.searchsorted(gf, frf.f[keep]), 0, gf.size - 1)
-        gxx, gyy, gxy = (groups["Gxx"][:, idx], groups["Gyy"][:, row, idx],
-                         groups["Gxy"][:, row, idx])
+        gxx, gyy, gxy = (groups.Gxx[:, idx], groups.Gyy[:, row, idx],
+                         groups.Gxy[:, row, idx])
         txx, tyy, txy = gxx.sum(0), gyy.sum(0), gxy.sum(0)
         e = []
         for k in range(gxx.shape[0]):
-            Hk = spectra_estimate(txx - gxx[k], tyy - gyy[k], txy - gxy[k], groups["estimator"])[0]
+            Hk = spectra_estimate(txx - gxx[k], tyy - gyy[k], txy - gxy[k], groups.estimator)[0]
             ek = (g - Hk) / sd * math.sqrt(2)
             e.append(np.concatenate([ek.real, ek.imag]))
         e = np.array(e)
@@ -737,13 +747,15 @@ def greybox_file(data, params, input: str, outputs: Sequence[str], free, *,
                  fs: float | None = None, nperseg: int | None = None,
                  periodic: bool = False, fmin_hz: float | None = None,
                  fmax_hz: float | None = None, sampling: str = "zoh", out=None,
+                 columns=None, gain_unit: str | None = None, phase_unit: str | None = None,
                  **deprecated) -> dict:
     """Welch (or whole-period) FRFs of ``outputs`` against ``input`` from a data file ->
     :func:`fit_physical`; JSON-ready dict.  Without ``fmin_hz`` / ``fmax_hz`` the band is the
     input's excited lines (input spectrum within 20 dB of its 90th percentile).  Channels
     are named as the plant's input and outputs, or mapped ``COLUMN=NAME``; ``free`` takes
     ``PATH`` or ``PATH=LO:HI`` strings (or a mapping); ``out`` writes the fitted rig as
-    TOML."""
+    TOML.  ``data`` may be an FRF file (fsms HDF5, UFF 58 type 4, text f + gain/phase or
+    re/im): it is fitted as it is (no FRF estimation; its outputs named by ``outputs``)."""
     fmin_hz, fmax_hz = renamed_band(deprecated, fmin_hz, fmax_hz, "greybox_file")
     rig = load_params(params) if isinstance(params, str) else params
 
@@ -756,8 +768,20 @@ def greybox_file(data, params, input: str, outputs: Sequence[str], free, *,
     _check_names(in_name, sensors, " (map a data column with COLUMN=NAME)")
     free = free if isinstance(free, Mapping) else parse_free(free)
     _bounds(rig, free)  # bad paths and bounds fail before the data are read
-    rec = read_record(data, fs)
-    frf = frf_from_record(rec, in_col, list(cols), nperseg=nperseg, periodic=periodic)
+    src = read_measurement(data, fs, columns=columns, gain_unit=gain_unit,
+                           phase_unit=phase_unit)
+    if isinstance(src, FRF):  # an FRF file: fitted as it is, no FRF estimation
+        if nperseg is not None or periodic:
+            raise InputError(f"{'--nperseg' if nperseg is not None else '--periodic'}: "
+                             f"{Path(data).name} holds an FRF ({src.method}), not a time "
+                             "record: there is nothing to estimate")
+        frf = frf_channels(src, in_col, list(cols), Path(data).name)
+        if sampling == "zoh" and not math.isfinite(frf.fs):
+            raise InputError(f"{Path(data).name}: --sampling zoh needs the sampling rate, "
+                             "which this FRF file does not store: give --fs HZ (or "
+                             "--sampling continuous)")
+    else:
+        frf = frf_from_record(src, in_col, list(cols), nperseg=nperseg, periodic=periodic)
     frf = replace(frf, output_names=tuple(sensors))
     if fmin_hz is None or fmax_hz is None:
         # default band: the lines the input excites (within 20 dB of its level, the 90th
@@ -779,7 +803,9 @@ def greybox_file(data, params, input: str, outputs: Sequence[str], free, *,
         except OSError as exc:
             raise InputError(f"cannot write {out}: {exc}") from None
     d = res.to_dict()
-    d.update({"rig": rig.name, "input": in_name, "fs": rec.fs, "band_hz": [fmin_hz, fmax_hz],
+    d.update({"rig": rig.name, "input": in_name,
+              "fs": frf.fs if math.isfinite(frf.fs) else None, "band_hz": [fmin_hz, fmax_hz],
               "out": None if out is None else str(out),
+              "notes": list(error_model_notes(frf)),
               "n_lines": sum(int(res.f[s].size) for s in res.sensors)})
     return d

@@ -108,11 +108,22 @@ def identify_cmd(data: Data,
                                          "| Hv (Welch).")] = None,
                  nperseg: with_help(Nperseg, "Welch segment length, samples; implies Welch "
                                              "for random data.") = None,
+                 method: Annotated[str | None, typer.Option(
+                     "--method", help="auto (default: chosen by the record, reported) | "
+                                      "frequency (FRF -> rational fit) | oe (output-error "
+                                      "fit of the simulated output).")] = None,
+                 validate: Annotated[Path | None, typer.Option(
+                     "--validate", help="Validate on another record (same channels, same "
+                                        "rate): NRMSE fit and residual tests.")] = None,
+                 split: Annotated[float | None, typer.Option(
+                     "--split", help="Fit this fraction of the record (e.g. 0.5), validate "
+                                     "on the rest.")] = None,
                  plot: with_help(Plot, "Write a PNG of the fit.") = None,
                  as_json: Json = False) -> None:
     """Fit a rational transfer function; modes (Hz, zeta) with 90 % intervals.
 
-    fit_percent is the time-domain fit of the simulated to the measured output.
+    fit_percent is the time-domain fit of the simulated to the measured output (its metric
+    is printed with it); --validate / --split add the fit on held-out data.
     """
     check_out(plot=plot)
     # --poles is a list of complex poles elsewhere (control): the orders are --n-poles/-zeros
@@ -127,15 +138,35 @@ def identify_cmd(data: Data,
     from ..identify import identify_file  # lazy: keeps fsms --help free of SymPy/SciPy
 
     d = identify_file(data, input, output, n_poles, n_zeros, fs=fs, fmin_hz=fmin, fmax_hz=fmax,
-                      discrete=discrete, nperseg=nperseg, plot=plot,
-                      **given(estimator=estimator))
+                      discrete=discrete, nperseg=nperseg, plot=plot, validate=validate,
+                      split=split, **given(estimator=estimator, method=method))
     if as_json:
         emit_json(d)
         return
-    _print_modes(d["modes"], f"{output}/{input}: {n_poles} poles, {n_zeros} zeros, "
-                             f"simulation fit {d['fit_percent']:.1f} %")
+    ident = d["identification"]
+    typer.echo(f"method: {ident['method']} ({ident['reason']})")
+    _print_modes(d["modes"], f"{output}/{input}: {n_poles} poles, {n_zeros} zeros")
+    typer.echo(f"fit: {d['fit_percent']:.1f} % ({d['fit_metric']}, in-sample)")
+    if "steady_state_fit_percent" in d:
+        typer.echo(f"fit: {d['steady_state_fit_percent']:.1f} % ({d['steady_state_metric']}, "
+                   "in-sample)")
+    if "validation" in d:
+        _print_validation(d["validation"])
     for w in d["warnings"]:
         typer.echo(f"warning: {w}")
+
+
+def _print_validation(v: dict) -> None:
+    w, x = v["whiteness"], v["cross_correlation"]
+    typer.echo(f"validation on {v['data']} ({v['n_samples']} samples): {v['fit_percent']:.1f} "
+               f"% ({v['metric']})")
+    typer.echo(f"  residual whiteness: {'white' if w['white'] else 'NOT white'} "
+               f"(max |r(k)| {w['max_abs_r']:.3f}, {w['level']:.0%} bound {w['bound']:.3f}, "
+               f"{w['n_outside']} lags outside; Ljung-Box p {w['p_value']:.2g})")
+    typer.echo(f"  input-residual cross-correlation: "
+               f"{'none' if x['independent'] else 'PRESENT (unmodelled dynamics)'} "
+               f"(max |r(k)| {x['max_abs_r']:.3f}, {x['level']:.0%} bound {x['bound']:.3f}, "
+               f"{x['n_outside']} lags outside)")
 
 
 def damping_cmd(data: Data,

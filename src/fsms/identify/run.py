@@ -6,18 +6,23 @@ frequencies in Hz where named ``*_hz``); an optional plot is written to ``plot``
 
 from __future__ import annotations
 
+import math
+import warnings
 from pathlib import Path
 
 import numpy as np
 
 from .._deprecation import renamed_band
-from .data import read_record, write_frf
+from ..errors import DataError, InputError
+from .data import Record, read_record, write_frf
 from .decay import damping_from_decay
 from .fit import fit_tf, simulation_fit
 from .frf import ESTIMATORS, canonical_estimator, detect_period, frf_from_record
+from .oe import fit_oe
 from .plot import plot_decay, plot_frf
+from .validate import METRIC_SIM, METRIC_SIM_REST, METRIC_STEADY, steady_state_fit, validate_model
 
-__all__ = ["damping_file", "frf_file", "identify_file"]
+__all__ = ["choose_method", "damping_file", "frf_file", "identify_file"]
 
 
 def _save(fig, plot):
@@ -49,21 +54,114 @@ def identify_file(data, input: str, output: str, poles: int, zeros: int, *,
                   fs: float | None = None, fmin_hz: float | None = None,
                   fmax_hz: float | None = None, discrete: bool = False,
                   periodic: bool | None = None, nperseg: int | None = None,
-                  delay: bool = False, estimator: str = "auto", plot=None, **deprecated) -> dict:
-    """FRF (whole periods if the input is periodic, else LPM or Welch) -> rational fit -> modes.
+                  delay: bool = False, estimator: str = "auto", method: str = "auto",
+                  validate=None, split: float | None = None, plot=None,
+                  **deprecated) -> dict:
+    """Identify a rational model of ``output`` / ``input``: modes, fit and validation.
+
+    ``method`` 'frequency': FRF (whole periods if the input is periodic, else LPM or Welch)
+    -> rational fit (:func:`fit_tf`); 'oe': output-error fit of the simulated output in the
+    time domain (:func:`~fsms.identify.oe.fit_oe`, started from the frequency fit where one
+    can be made); 'auto' (default): chosen by the record's properties
+    (:func:`choose_method`), the choice and its reason returned in ``identification``.
 
     ``estimator`` 'auto' (default): whole periods when the input is periodic, else the
     local polynomial method on the whole record (resolution ``1/T``, no leakage, the
     transient removed) — Welch H1 only when the record is too short for its windows or
     ``nperseg`` asks for Welch.  'LPM' forces the LPM (periodicity is not looked for),
-    'H1' / 'H2' / 'Hv' Welch (or whole periods).  ``fit_percent`` is the time-domain fit of
-    the model's simulated output to the measured one (periodic steady state for periodic
-    data, from rest otherwise).
+    'H1' / 'H2' / 'Hv' Welch (or whole periods).  ``fit_percent`` is the in-sample
+    time-domain fit, named by ``fit_metric``.
+
+    ``validate`` (another data file with the same channels and rate) or ``split`` (the
+    fraction of the record fitted; the rest validates): ``validation`` holds the NRMSE fit
+    on the held-out data (simulated from its estimated initial state) and the residual
+    whiteness and input-residual cross-correlation tests.
     """
     fmin_hz, fmax_hz = renamed_band(deprecated, fmin_hz, fmax_hz, "identify_file")
+    if validate is not None and split is not None:
+        raise InputError("give --validate or --split, not both")
     rec = read_record(data, fs)
     u, y = rec.signal(input), rec.signal(output)
+    held_out = None
+    if split is not None:
+        split = float(split)
+        n1 = int(round(split * u.size))
+        if not (0 < split < 1) or min(n1, u.size - n1) < 16:
+            raise InputError(f"split must be a fraction in (0, 1) leaving >= 16 samples on "
+                             f"each side (got {split} of {u.size} samples)")
+        held_out = (u[n1:], y[n1:], f"the last {u.size - n1} samples of {Path(data).name}")
+        u, y = u[:n1], y[:n1]
+        rec = Record(rec.fs, {input: u, output: y}, source=rec.source)
+    elif validate is not None:
+        vrec = read_record(validate, rec.fs if fs is None else fs)
+        if not math.isclose(vrec.fs, rec.fs, rel_tol=1e-9):
+            raise DataError(f"{Path(validate).name}: the validation record is sampled at "
+                            f"{vrec.fs:g} Hz, the fitted one at {rec.fs:g} Hz")
+        held_out = (vrec.signal(input), vrec.signal(output), Path(validate).name)
+    band = fmin_hz is not None or fmax_hz is not None
+    chosen, reason = choose_method(u, rec.fs, method, band=band,
+                                   frf_options=estimator != "auto" or nperseg is not None)
+    if chosen == "oe":
+        d, fit, frf = _identify_oe(rec, input, output, poles, zeros, discrete, periodic)
+    else:
+        d, fit, frf = _identify_frequency(rec, input, output, poles, zeros, fmin_hz, fmax_hz,
+                                          discrete, periodic, nperseg, delay, estimator)
+    d["identification"] = {"method": chosen, "chosen_by": "auto" if method == "auto"
+                           else "user", "reason": reason}
+    if held_out is not None:
+        uv, yv, where = held_out
+        d["validation"] = validate_model(fit, uv, yv, rec.fs).to_dict() | {"data": where}
+    if plot is not None and frf is not None:
+        _save(plot_frf(frf, [fit], title=Path(data).name), plot)
+    return d
 
+
+#: records shorter than this many samples go to the output-error fit under 'auto': their
+#: FRFs have too few lines per resonance for the frequency-domain fit's error model
+OE_MAX_SAMPLES = 8192
+#: spectral flatness (geometric / arithmetic mean of the input's PSD) below which the
+#: input counts as coloured under 'auto'
+OE_FLATNESS = 0.3
+
+
+def choose_method(u, fs: float, method: str = "auto", *, band: bool = False,
+                  frf_options: bool = False) -> tuple[str, str]:
+    """``(method, reason)``: 'frequency' or 'oe' for the input ``u``, and why.
+
+    'auto': a frequency band or FRF options asked for -> 'frequency'; a periodic input, a
+    record shorter than :data:`OE_MAX_SAMPLES` samples, or a coloured input (spectral
+    flatness below :data:`OE_FLATNESS`) -> 'oe' (the time-domain fit uses every sample and
+    needs no FRF error model); otherwise (long broadband noise) -> 'frequency', whose
+    error model gives calibrated intervals there.
+    """
+    if method not in METHODS:
+        raise InputError(f"method must be one of {', '.join(METHODS)} (got {method!r})")
+    if method != "auto":
+        return method, f"{method} (asked for)"
+    if band or frf_options:
+        return "frequency", "a frequency band or FRF estimator was asked for"
+    if _is_periodic(u):
+        return "oe", f"the input is periodic ({u.size} samples)"
+    if u.size < OE_MAX_SAMPLES:
+        return "oe", f"short record ({u.size} < {OE_MAX_SAMPLES} samples)"
+    from scipy.signal import welch
+
+    _, p = welch(u - np.mean(u), fs, nperseg=min(u.size, 1024))
+    p = p[1: int(0.8 * p.size)]
+    p = p[p > 0]
+    flat = float(np.exp(np.mean(np.log(p))) / np.mean(p)) if p.size else 0.0
+    if flat < OE_FLATNESS:
+        return "oe", f"coloured input (spectral flatness {flat:.2f} < {OE_FLATNESS})"
+    return "frequency", (f"long broadband record ({u.size} samples, spectral flatness "
+                         f"{flat:.2f})")
+
+
+METHODS = ("auto", "frequency", "oe")
+
+
+def _identify_frequency(rec, input, output, poles, zeros, fmin_hz, fmax_hz, discrete,
+                        periodic, nperseg, delay, estimator):
+    u, y = rec.signal(input), rec.signal(output)
     estimator = canonical_estimator(estimator, ("auto",) + ESTIMATORS)
     if periodic is None:
         periodic = estimator != "LPM" and _is_periodic(u)
@@ -82,14 +180,38 @@ def identify_file(data, input: str, output: str, poles: int, zeros: int, *,
         fp, _ = _fit_percent(y[:n], np.tile(ym, n // P))
     else:
         fp, ym = simulation_fit(fit, u, y, rec.fs)
-    if plot is not None:
-        _save(plot_frf(frf, [fit], title=Path(data).name), plot)
     d = fit.to_dict()
-    d.update({"fit_percent": fp, "periodic": bool(periodic), "n_lines": int(fit.w.size),
+    d.update({"fit_percent": fp, "fit_metric": METRIC_STEADY if periodic else METRIC_SIM_REST,
+              "periodic": bool(periodic), "n_lines": int(fit.w.size),
               "warnings": list(fit.info.get("warnings", ())),
               "estimator": frf.estimator, "frf_method": frf.method,
               "fs": rec.fs, "input": input, "output": output})
-    return d
+    return d, fit, frf
+
+
+def _identify_oe(rec, input, output, poles, zeros, discrete, periodic):
+    """Output-error fit, started from the frequency-domain fit when one can be made."""
+    u, y = rec.signal(input), rec.signal(output)
+    if periodic is None:
+        periodic = _is_periodic(u)
+    start = frf = None
+    try:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", RuntimeWarning)
+            _, start, frf = _identify_frequency(rec, input, output, poles, zeros, None, None,
+                                                discrete, periodic, None, False, "auto")
+    except InputError:
+        pass  # a record too short for an FRF: the time-domain starts remain
+    fit = fit_oe(u, y, rec.fs, poles, zeros, discrete=discrete, start=start)
+    d = fit.to_dict()
+    d.update({"fit_percent": fit.fit_percent, "fit_metric": METRIC_SIM,
+              "periodic": bool(periodic), "n_samples": int(u.size),
+              "oe_start": fit.info["start"], "warnings": list(fit.info.get("warnings", ())),
+              "fs": rec.fs, "input": input, "output": output})
+    if periodic:
+        d["steady_state_fit_percent"], _ = steady_state_fit(fit, u, y, rec.fs)
+        d["steady_state_metric"] = METRIC_STEADY
+    return d, fit, frf
 
 
 def _is_periodic(u) -> bool:

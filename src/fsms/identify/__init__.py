@@ -11,7 +11,12 @@ Parametric fits
     stable poles, optional delay) -> :class:`TFFit`; :func:`simulation_fit`;
     :func:`fit_greybox` (any ``params -> LTI`` callable, several FRFs) -> :class:`GreyBoxFit`;
     :func:`fit_physical` (an fsms rig's parameters by dotted path, several sensors)
-    -> :class:`PhysicalFit`.
+    -> :class:`PhysicalFit`; :func:`fit_oe` (output-error fit of the simulated output in
+    the time domain, continuous or discrete, initial state estimated) -> :class:`TFFit`.
+Validation
+    :func:`validate_model` -> :class:`Validation` (NRMSE fit on held-out data, residual
+    whiteness and input-residual cross-correlation tests), :func:`nrmse_percent`,
+    :func:`whiteness_test`, :func:`cross_correlation_test`.
 Modes
     :class:`Mode`, :func:`stabilization` -> :class:`StabilizationChart`.
 Workflows (CLI)
@@ -39,9 +44,17 @@ from .fit import (
 from .frf import ESTIMATORS, FRF, detect_period, estimate_frf, frf_from_record, read_frf
 from .greybox import GreyBoxFit, fit_greybox
 from .modal import Mode, modes_from_poles
+from .oe import fit_oe
 from .order import StabilizationChart, stabilization
 from .physical import PhysicalFit, fit_physical, parameter_paths
-from .run import damping_file, frf_file, identify_file
+from .run import choose_method, damping_file, frf_file, identify_file
+from .validate import (
+                       Validation,
+                       cross_correlation_test,
+                       nrmse_percent,
+                       validate_model,
+                       whiteness_test,
+)
 
 __all__ = [
     "DECAY_METHODS",
@@ -56,23 +69,30 @@ __all__ = [
     "Record",
     "StabilizationChart",
     "TFFit",
+    "Validation",
+    "choose_method",
+    "cross_correlation_test",
     "damping_file",
     "damping_from_decay",
     "detect_decay_start",
     "detect_period",
     "estimate_frf",
     "fit_greybox",
+    "fit_oe",
     "fit_physical",
     "fit_tf",
     "frf_file",
     "frf_from_record",
     "identify_file",
     "modes_from_poles",
+    "nrmse_percent",
     "paper_structure",
     "parameter_paths",
     "simulate_tf",
     "simulation_fit",
     "stabilization",
+    "validate_model",
+    "whiteness_test",
     "read_frf",
     "read_record",
     "write_frf",

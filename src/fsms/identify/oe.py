@@ -14,7 +14,8 @@ output-error model) with :func:`scipy.optimize.least_squares`:
   state (the free response of ``1 / A``), so both are solved by linear least squares
   (variable projection) and the search runs over the poles only;
 * several starts (the frequency-domain fit when one is given, an ARX equation-error fit,
-  Steiglitz-McBride iterations from it); the lowest simulation cost wins.
+  Steiglitz-McBride iterations from it, a PO-MOESP subspace model); the lowest
+  simulation cost wins.
 
 The covariance is the sandwich ``(J'J)^-1 J' R J (J'J)^-1`` with ``R`` the residuals'
 autocovariance (Bartlett-tapered): the OE residual is the output noise, usually coloured,
@@ -225,6 +226,26 @@ def _steiglitz_mcbride(u, y, a, n: int, n_zeros: int, delay: int, iters: int = 1
     return a
 
 
+def _subspace_poles(u, y, n: int, block: int | None = None) -> np.ndarray:
+    """Poles (``z``) of an order-``n`` PO-MOESP subspace model (past inputs and outputs as
+    instruments: consistent for white or coloured output noise, no iterations)."""
+    i = block or max(2 * n, 10)
+    cols = u.size - 2 * i + 1
+    if cols <= 4 * i:
+        raise np.linalg.LinAlgError("too few samples for the subspace start")
+
+    def hankel(x, start):
+        return np.lib.stride_tricks.sliding_window_view(x[start:], cols)[:i]
+
+    M = np.vstack([hankel(u, i), hankel(u, 0), hankel(y, 0), hankel(y, i)])
+    L = np.linalg.qr(M.T, mode="r").T
+    L32 = L[3 * i: 4 * i, i: 3 * i]
+    U, S, _ = np.linalg.svd(L32)
+    G = U[:, :n] * np.sqrt(S[:n])  # extended observability matrix
+    A = np.linalg.lstsq(G[:-1], G[1:], rcond=None)[0]
+    return np.linalg.eigvals(A)
+
+
 def _reflect(roots, discrete: bool):
     """Unstable roots mirrored into the stable region."""
     roots = np.asarray(roots, complex)
@@ -371,6 +392,10 @@ def fit_oe(u, y, fs: float, n_poles: int, n_zeros: int, *, discrete: bool = Fals
             u, y, a_arx, n_poles, min(n_zeros, n_poles), input_delay))
     except np.linalg.LinAlgError:
         pass
+    try:
+        z_starts["subspace"] = _subspace_poles(u, y, n_poles)
+    except np.linalg.LinAlgError:
+        pass
     if start is not None:
         p = np.asarray(start.poles, complex)
         p = p[np.abs(p) > 1e-300] if start.dt is not None else p  # FIR-extension poles
@@ -392,7 +417,11 @@ def fit_oe(u, y, fs: float, n_poles: int, n_zeros: int, *, discrete: bool = Fals
     for name, zr in z_starts.items():
         zr = _reflect(zr, True)
         zr = np.where(np.abs(zr) < 1e-9, 1e-9, zr)
-        roots = zr if discrete else np.log(zr.astype(complex)) / dt
+        if discrete:
+            roots = zr
+        else:  # s = log(z) / dt; a negative real z (no continuous equivalent): a real pole
+            real = np.abs(zr.imag) <= 1e-12 * np.abs(zr)
+            roots = np.where(real, np.log(np.abs(zr)) + 0j, np.log(zr.astype(complex))) / dt
         th0, lo, hi, names, n_pairs, n_real = _theta_from_roots(roots, discrete, ws)
         model = _OEModel(n_pairs, n_real, n_zeros, discrete, dt, ws)
 

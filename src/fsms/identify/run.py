@@ -204,7 +204,8 @@ def _identify_oe(rec, input, output, poles, zeros, discrete, periodic):
         pass  # a record too short for an FRF: the time-domain starts remain
     fit = fit_oe(u, y, rec.fs, poles, zeros, discrete=discrete, start=start)
     d = fit.to_dict()
-    d.update({"fit_percent": fit.fit_percent, "fit_metric": METRIC_SIM,
+    d.update({"chi2_reduced": None,  # no known noise level in the time domain
+              "fit_percent": fit.fit_percent, "fit_metric": METRIC_SIM,
               "periodic": bool(periodic), "n_samples": int(u.size),
               "oe_start": fit.info["start"], "warnings": list(fit.info.get("warnings", ())),
               "fs": rec.fs, "input": input, "output": output})

@@ -110,7 +110,10 @@ def identify_file(data, input: str, output: str, poles: int, zeros: int, *,
                            else "user", "reason": reason}
     if held_out is not None:
         uv, yv, where = held_out
-        d["validation"] = validate_model(fit, uv, yv, rec.fs).to_dict() | {"data": where}
+        rest = validate_model(fit, uv, yv, rec.fs, initial_state="zero")
+        d["validation"] = validate_model(fit, uv, yv, rec.fs).to_dict() | {
+            "data": where, "fit_percent_from_rest": rest.fit_percent,
+            "metric_from_rest": rest.metric}
     if plot is not None and frf is not None:
         _save(plot_frf(frf, [fit], title=Path(data).name), plot)
     return d

@@ -32,7 +32,6 @@ import warnings
 
 import numpy as np
 from scipy import signal as sg
-from scipy.linalg import expm
 from scipy.optimize import least_squares
 
 from ..errors import InputError
@@ -154,28 +153,28 @@ class _OEModel:
             a = np.concatenate([den, np.zeros(order - self.n)])
             bs = [np.eye(order + 1)[order - j] for j in range(self.nb)]
             return bs, a
-        # ZOH of every x**j / den(x) at once: controllable canonical form of 1 / den
-        # (state [z^(n-1), ..., z], time scaled by ws so the step is ws dt), one matrix
-        # exponential, one ss2tf with a row per basis function
-        n = self.n
-        A = np.zeros((n, n))
-        A[0] = -den[1:]
-        A[1:, :-1] = np.eye(n - 1)
-        E = np.zeros((n + 1, n + 1))
-        E[:n, :n] = A
-        E[0, n] = 1.0
-        F = expm(E * (self.ws * self.dt))
-        Ad, Bd = F[:n, :n], F[:n, n:]
-        C = np.zeros((self.nb, n))
-        D = np.zeros((self.nb, 1))
+        # ZOH of every x**j / den(x) by partial fractions (time scaled by ws: the step is
+        # T = ws dt): 1 / den = sum_k r_k / (x - l_k), r_k = 1 / den'(l_k), and the ZOH of
+        # 1 / (x - l) is ((e^{lT} - 1) / l) / (z - e^{lT}); distinct poles (repeated ones
+        # have measure zero in the search)
+        T = self.ws * self.dt
+        lam = np.roots(den)
+        r = 1 / np.polyval(np.polyder(den), lam)
+        g = np.where(np.abs(lam) * T < 1e-12, T, np.expm1(lam * T) / np.where(
+            lam == 0, 1, lam))
+        zp = np.exp(lam * T)
+        a = np.real(np.poly(zp))
+        # sum_k c_k / (z - p_k) over the common denominator: c_k prod_{i != k} (z - p_i)
+        others = [np.poly(np.delete(zp, k)) for k in range(self.n)]
+        bs = []
         for j in range(self.nb):
-            if j < n:
-                C[j, n - 1 - j] = 1.0
-            else:  # x**n / den = 1 - (den - x**n) / den
-                C[j] = -den[1:]
-                D[j] = 1.0
-        num, a = sg.ss2tf(Ad, Bd, C, D)
-        return list(np.atleast_2d(num)), a
+            c = lam**j * r * g
+            num = np.zeros(self.n + 1, complex)
+            num[1:] = sum(ck * ok for ck, ok in zip(c, others))
+            if j == self.n:  # x**n / den = 1 + sum_k l_k**n r_k / (x - l_k)
+                num += np.poly(zp)
+            bs.append(np.real(num))
+        return bs, a
 
     def basis(self, theta, u, initial_state: bool):
         bs, a = self.filters(theta)

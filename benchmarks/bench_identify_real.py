@@ -208,7 +208,7 @@ def main(argv=None):
     lines = ["## Real records: fsms vs N4SID, OE (scipy) and LSCF, validated on held-out data",
              "",
              f"`python benchmarks/bench_identify_real.py --order {a.order} --repeat "
-             f"{a.repeat}` ({date}; 2-core machine shared with other jobs, BLAS 1 thread). "
+             f"{a.repeat}` ({date}; 2-core machine shared with other jobs). "
              "First half fitted, second half validated; every model scored by "
              "`fsms.identify.validate_model`. Order "
              f"{a.order} poles / {a.order} zeros.", "",

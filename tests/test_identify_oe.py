@@ -114,7 +114,7 @@ def test_auto_choice_by_record_properties():
     m, why = choose_method(coloured, FS)
     assert m == "oe" and "coloured" in why
     assert choose_method(white[:2000], FS, band=True)[0] == "frequency"
-    assert choose_method(white, FS, "oe") == ("oe", "oe (asked for)")
+    assert choose_method(white, FS, "oe") == ("oe", "asked for")
 
 
 def run(capsys, *args):

@@ -89,7 +89,7 @@ def identify_file(data, input: str, output: str, poles: int, zeros: int, *,
         if not (0 < split < 1) or min(n1, u.size - n1) < 16:
             raise InputError(f"split must be a fraction in (0, 1) leaving >= 16 samples on "
                              f"each side (got {split} of {u.size} samples)")
-        held_out = (u[n1:], y[n1:], f"the last {u.size - n1} samples of {Path(data).name}")
+        held_out = (u[n1:], y[n1:], f"{Path(data).name} from sample {n1}")
         u, y = u[:n1], y[:n1]
         rec = Record(rec.fs, {input: u, output: y}, source=rec.source)
     elif validate is not None:
@@ -140,7 +140,7 @@ def choose_method(u, fs: float, method: str = "auto", *, band: bool = False,
     if method not in METHODS:
         raise InputError(f"method must be one of {', '.join(METHODS)} (got {method!r})")
     if method != "auto":
-        return method, f"{method} (asked for)"
+        return method, "asked for"
     if band or frf_options:
         return "frequency", "a frequency band or FRF estimator was asked for"
     if _is_periodic(u):

@@ -379,6 +379,8 @@ def fit_oe(u, y, fs: float, n_poles: int, n_zeros: int, *, discrete: bool = Fals
         raise InputError(f"{u.size} samples: too few for {n_par} parameters")
     if not np.any(u != u[0]):
         raise InputError("the input is constant: nothing to identify")
+    if not np.any(y != y[0]):
+        raise InputError("the output is constant: no response to the input to identify")
     dt = 1 / fs
     est_x0 = initial_state == "estimate"
 
@@ -429,14 +431,22 @@ def fit_oe(u, y, fs: float, n_poles: int, n_zeros: int, *, discrete: bool = Fals
             c = np.linalg.lstsq(Phi, y, rcond=None)[0]
             return Phi @ c - y
 
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore", RuntimeWarning)
-            sol = least_squares(resid, th0, bounds=(lo, hi), x_scale="jac", method="trf",
-                                max_nfev=max_nfev or 100 * (th0.size + 1), ftol=1e-12,
-                                xtol=1e-12, gtol=1e-12)
+        try:
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore", RuntimeWarning)
+                sol = least_squares(resid, th0, bounds=(lo, hi), x_scale="jac",
+                                    method="trf", max_nfev=max_nfev or 100 * (th0.size + 1),
+                                    ftol=1e-12, xtol=1e-12, gtol=1e-12)
+        except (np.linalg.LinAlgError, ValueError):
+            continue  # a degenerate start (non-finite simulation): the others remain
+        if not np.isfinite(sol.cost):
+            continue
         costs[name] = float(sol.cost)
         if best is None or sol.cost < best[0].cost:
             best = (sol, model, names, lo, hi)
+    if best is None:
+        raise InputError("the output-error fit failed from every start (the record does "
+                         "not determine a model of this order)")
     sol, model, names, lo, hi = best
     theta = sol.x
     Phi = model.basis(theta, u, est_x0)

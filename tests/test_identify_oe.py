@@ -203,3 +203,14 @@ def test_bad_input_exit_2_one_line(capsys, tmp_path, args, fragment):
     assert code == 2, (out, err)
     assert err.startswith("error: ") and err.count("\n") == 1, err
     assert fragment in err
+
+
+def test_oe_with_a_band_says_the_band_is_not_applied(tmp_path):
+    from fsms.identify import identify_file
+
+    u, y = _record(1200, 0.01, 8, transient=100)
+    p = tmp_path / "r.csv"
+    np.savetxt(p, np.column_stack([u, y]), delimiter=",", header="u,y", comments="")
+    d = identify_file(p, "u", "y", 4, 1, fs=FS, method="oe", fmax_hz=20)
+    assert any("not applied with method 'oe'" in w for w in d["warnings"])
+    assert d["identification"] == {"method": "oe", "chosen_by": "user", "reason": "asked for"}

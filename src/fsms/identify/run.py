@@ -103,6 +103,10 @@ def identify_file(data, input: str, output: str, poles: int, zeros: int, *,
                                    frf_options=estimator != "auto" or nperseg is not None)
     if chosen == "oe":
         d, fit, frf = _identify_oe(rec, input, output, poles, zeros, discrete, periodic)
+        if band or delay:
+            d["warnings"].append("the output-error fit uses the whole record's band and no "
+                                 "delay: --fmin/--fmax and delay are not applied with "
+                                 "method 'oe'")
     else:
         d, fit, frf = _identify_frequency(rec, input, output, poles, zeros, fmin_hz, fmax_hz,
                                           discrete, periodic, nperseg, delay, estimator)

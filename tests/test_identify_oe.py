@@ -81,6 +81,20 @@ def test_noisy_fit_close_and_intervals_cover_in_a_seeded_study():
     assert 0.82 <= cover <= 0.97, cover
 
 
+def test_intervals_cover_with_coloured_output_noise():
+    # AR(0.8) output noise (independent of the input), 20 dB: the residual-autocovariance
+    # sandwich keeps the intervals calibrated where the white-noise formula runs narrow
+    inside = []
+    for seed in range(40):
+        u, _, y0 = _record(1000, 0.0, 500 + seed, transient=200, clean=True)
+        v = sg.lfilter([1.0], [1.0, -0.8],
+                       np.random.default_rng(10_000 + seed).standard_normal(u.size))
+        fit = fit_oe(u, y0 + 0.1 * np.std(y0) / np.std(v) * v, FS, 4, 1)
+        for m, (w, z) in zip(fit.modes, sorted(TRUE)):
+            inside += [m.omega_ci[0] <= w <= m.omega_ci[1], m.zeta_ci[0] <= z <= m.zeta_ci[1]]
+    assert 0.82 <= np.mean(inside) <= 0.97, np.mean(inside)
+
+
 def test_start_from_a_frequency_fit_is_used():
     from fsms.identify import Record, fit_tf, frf_from_record
 

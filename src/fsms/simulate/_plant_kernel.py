@@ -14,9 +14,16 @@ Data layout (built by :class:`fsms.simulate.plant.VirtualPlant`):
   cf (float64): p[NP] | K[N*N] | D[N*N] | b[N] (input column of joint 1)
                 | j_tip[N] (d tip displacement / dq: a transverse tip force's column)
                 | servo vector (fsms.rig.servo) | sensor vector (fsms.rig.sensors)
-                | base at rest[5]
-  ci (int64):   servo states | accelerometer-chain states
+                | base at rest[5] | signal data of the base motion (from OFF_SIG)
+  ci (int64):   servo states | accelerometer-chain states | n_terms | kinds | channels
+                | offsets (the base motion's signal terms, fsms.simulate._signals; channel
+                0 = radial position r(t) - r0, channel 1 = slew angle theta(t))
   x (state):    q[N] | qd[N] | servo states | accelerometer-chain states
+
+The base (the macro manipulator carrying the beam clamp) is at rest unless the signal terms
+describe a prescribed motion: then every evaluation at time t puts [r0 + r(t), r'(t),
+r''(t), theta'(t), theta''(t)] where the model functions read the base, and the model's
+base forcing enters the right-hand side (the engine's convention, fsms.simulate._kernels).
 
 A tip force is piecewise constant: ``tb`` its breakpoints (increasing), ``fv[i]`` its value
 on [tb[i], tb[i+1]) and zero before tb[0] (fv[-1] is the value after the last one).
@@ -48,11 +55,13 @@ from fsms.rig.sensors import (
     SEN_SIZE,
 )
 from fsms.rig.servo import SV_BADD, SV_JADD, SV_SIZE
+from fsms.simulate._signals import eval_channels
 
 # the structure (sizes) and the flat model functions of the generated part
-N, NL, NM, NP, NOUT = provided(globals(), {"N": 1, "NL": 1, "NM": 0, "NP": 0, "NOUT": 0})
-mm_w, vt_w, out_w, sens_w = provided(globals(), dict.fromkeys(
-    ("mm_w", "vt_w", "out_w", "sens_w"), no_model))
+N, NL, NM, NP, NOUT, HAS_BASE = provided(globals(), {"N": 1, "NL": 1, "NM": 0, "NP": 0,
+                                                     "NOUT": 0, "HAS_BASE": False})
+mm_w, vt_w, bf_w, out_w, sens_w = provided(globals(), dict.fromkeys(
+    ("mm_w", "vt_w", "bf_w", "out_w", "sens_w"), no_model))
 
 
 
@@ -95,10 +104,16 @@ OFF_JT = OFF_B + N
 OFF_SV = OFF_JT + N
 OFF_SEN = OFF_SV + SV_SIZE
 OFF_BASE = OFF_SEN + SEN_SIZE
-CF_SIZE = OFF_BASE + 5
+OFF_SIG = OFF_BASE + 5
+CF_SIZE = OFF_SIG  # without the base motion's signal data
 
 CI_NS = 0
 CI_NA = 1
+CI_NT = 2  # signal terms of the base motion (0: at rest)
+CI_TERMS = 3
+NCH = 2  # base-motion channels: radial position, slew angle
+CH_R = 0
+CH_TH = 1
 
 # work array layout (the offsets the flat model functions read and write)
 W_M = 0
@@ -111,7 +126,8 @@ W_QDD = W_QDS + N
 W_BASE = W_QDD + N
 W_R = W_BASE + 5
 W_YS = W_R + N  # the sensed outputs: strain, tip acceleration (sens_w)
-W_SIZE = W_YS + 2
+W_CH = W_YS + 2  # the base-motion channels' value, rate, acceleration
+W_SIZE = W_CH + 3 * NCH
 
 # measurements a compiled law reads: pot, acc, gauge, then q[N], qd[N]
 NZ = 3 + 2 * N
@@ -129,20 +145,43 @@ def init_work(cf, wk):
         wk[W_BASE + i] = cf[OFF_BASE + i]
 
 
-def derivative(cf, ci, x, va, ftip, wk, dx, j0):
-    """dx/dt of the rig (into ``dx[j0:]``) with servo reference ``va`` and a transverse
-    force ``ftip`` (N) on the beam tip; returns the tip acceleration (m/s^2).  Leaves the
-    strain and the tip acceleration at ``wk[W_YS:]``."""
+@njit(inline="always")
+def set_base(cf, ci, t, wk):
+    """The base's state at time ``t`` where the model functions read it; True if the base
+    moves (a prescribed motion: its forcing enters the equations)."""
+    for i in range(5):
+        wk[W_BASE + i] = cf[OFF_BASE + i]
+    nt = ci[CI_NT]
+    if nt == 0:
+        return False
+    eval_channels(t, ci, CI_TERMS, nt, cf, OFF_SIG, NCH, wk, W_CH)
+    wk[W_BASE] += wk[W_CH + 3 * CH_R]
+    wk[W_BASE + 1] = wk[W_CH + 3 * CH_R + 1]
+    wk[W_BASE + 2] = wk[W_CH + 3 * CH_R + 2]
+    wk[W_BASE + 3] = wk[W_CH + 3 * CH_TH + 1]
+    wk[W_BASE + 4] = wk[W_CH + 3 * CH_TH + 2]
+    return True
+
+
+def derivative(cf, ci, t, x, va, ftip, wk, dx, j0):
+    """dx/dt of the rig at time ``t`` (into ``dx[j0:]``) with servo reference ``va`` and a
+    transverse force ``ftip`` (N) on the beam tip; returns the tip acceleration (m/s^2).
+    Leaves the strain and the tip acceleration at ``wk[W_YS:]``."""
     ns = ci[CI_NS]
+    moving = set_base(cf, ci, t, wk)
     for i in range(N):
         wk[W_QS + i] = x[i]
         wk[W_QDS + i] = x[N + i]
     mm_w(cf, wk)
     wk[W_M] += cf[OFF_SV + SV_JADD]
     vt_w(cf, wk)
+    if HAS_BASE and moving:
+        bf_w(cf, wk)
     tau, _e = servo_law(cf, OFF_SV, x, 2 * N, va, x[N], dx, j0 + 2 * N)
     for i in range(N):
         s = -wk[W_HV + i]
+        if HAS_BASE and moving:
+            s += wk[W_FB + i]
         for j in range(N):
             s -= cf[OFF_D + i * N + j] * x[N + j] + cf[OFF_K + i * N + j] * x[j]
         wk[W_R + i] = s + cf[OFF_B + i] * tau + cf[OFF_JT + i] * ftip
@@ -162,10 +201,12 @@ rhs = _inlined(derivative)  # the RK4 stages: millions of calls per run
 derivative_c = njit(derivative)  # the sensor reads: once or twice per sample
 
 
-@_entry(f"int64({_V}, {_I}, {_V}, float64, float64, float64, float64, {_V}, {_V}, {_V})")
-def advance(cf, ci, x, duration, va, ftip, h_max, wk, kk, xs):
-    """Advance ``x`` in place by ``duration`` s with a constant command and tip force
-    (classic RK4 in equal steps no longer than ``h_max``); returns the number of steps."""
+@_entry(f"int64({_V}, {_I}, {_V}, float64, float64, float64, float64, float64, {_V}, {_V}, "
+        f"{_V})")
+def advance(cf, ci, x, t, duration, va, ftip, h_max, wk, kk, xs):
+    """Advance ``x`` in place from time ``t`` by ``duration`` s with a constant command and
+    tip force (classic RK4 in equal steps no longer than ``h_max``); returns the number of
+    steps."""
     if duration <= 0.0:
         return 0
     nx = x.shape[0]
@@ -173,12 +214,15 @@ def advance(cf, ci, x, duration, va, ftip, h_max, wk, kk, xs):
     if steps < 1:
         steps = 1
     h = duration / steps
-    for _ in range(steps):
+    for n_step in range(steps):
+        ts = t + n_step * h
         # the four stages through one (inlined) right-hand side: one copy to compile
         for i in range(nx):
             xs[i] = x[i]
         for stage in range(4):
-            rhs(cf, ci, xs, va, ftip, wk, kk, stage * nx)
+            # stage times t, t + h/2, t + h/2, t + h (the base motion's clock)
+            tc = ts if stage == 0 else (ts + h if stage == 3 else ts + 0.5 * h)
+            rhs(cf, ci, tc, xs, va, ftip, wk, kk, stage * nx)
             if stage < 3:
                 rk4_stage(x, kk, stage * nx, h if stage == 2 else 0.5 * h, xs, nx)
         rk4_combine(x, kk, h, nx)
@@ -207,12 +251,12 @@ def hold(cf, ci, x, t, t_end, va, tb, fv, h_max, wk, kk, xs):
     for i in range(tb.shape[0]):
         b = tb[i]
         if a < b < t_end:
-            steps += advance(cf, ci, x, b - a, va, force_at(tb, fv, 0.5 * (a + b)), h_max,
-                             wk, kk, xs)
+            steps += advance(cf, ci, x, a, b - a, va, force_at(tb, fv, 0.5 * (a + b)),
+                             h_max, wk, kk, xs)
             a = b
     if t_end > a:
-        steps += advance(cf, ci, x, t_end - a, va, force_at(tb, fv, 0.5 * (a + t_end)), h_max,
-                         wk, kk, xs)
+        steps += advance(cf, ci, x, a, t_end - a, va, force_at(tb, fv, 0.5 * (a + t_end)),
+                         h_max, wk, kk, xs)
     return steps
 
 
@@ -226,12 +270,14 @@ def read_sensors(cf, ci, x, acc, wk):
     return pot, accv, gauge
 
 
-@_entry(f"{_V}({_V}, {_I}, {_V}, float64, float64, {_V}, {_V}, {_V}, {_V})")
-def sensor_values(cf, ci, x, va, ftip, wk, dx, x2, out):
-    """Sensor voltages [pot, acc, gauge] at ``x``, their time derivatives in out[3:6]
-    (difference along the state derivative) and the true strain in out[6]."""
+@_entry(f"{_V}({_V}, {_I}, float64, {_V}, float64, float64, {_V}, {_V}, {_V}, "
+        f"{_V})")
+def sensor_values(cf, ci, t, x, va, ftip, wk, dx, x2, out):
+    """Sensor voltages [pot, acc, gauge] at time ``t`` and state ``x``, their time
+    derivatives in out[3:6] (difference along the state derivative) and the true strain
+    in out[6]."""
     eps = 1e-7
-    acc = derivative_c(cf, ci, x, va, ftip, wk, dx, 0)
+    acc = derivative_c(cf, ci, t, x, va, ftip, wk, dx, 0)
     pot, accv, gauge = read_sensors(cf, ci, x, acc, wk)
     out[0] = pot
     out[1] = accv
@@ -239,7 +285,7 @@ def sensor_values(cf, ci, x, va, ftip, wk, dx, x2, out):
     out[6] = wk[W_YS]
     for i in range(x.shape[0]):
         x2[i] = x[i] + eps * dx[i]
-    acc = derivative_c(cf, ci, x2, va, ftip, wk, dx, 0)
+    acc = derivative_c(cf, ci, t + eps, x2, va, ftip, wk, dx, 0)
     pot, accv, gauge = read_sensors(cf, ci, x2, acc, wk)
     out[3] = (pot - out[0]) / eps
     out[4] = (accv - out[1]) / eps
@@ -247,9 +293,11 @@ def sensor_values(cf, ci, x, va, ftip, wk, dx, x2, out):
     return out
 
 
-@_entry(f"void({_V}, {_V}, float64, {_V})")
-def tip_impulse(cf, x, impulse, wk):
-    """An ideal transverse impulse (N s) on the beam tip: qd += M(q)^-1 j_tip impulse."""
+@_entry(f"void({_V}, {_I}, float64, {_V}, float64, {_V})")
+def tip_impulse(cf, ci, t, x, impulse, wk):
+    """An ideal transverse impulse (N s) on the beam tip at time ``t``:
+    qd += M(q)^-1 j_tip impulse."""
+    set_base(cf, ci, t, wk)
     for i in range(N):
         wk[W_QS + i] = x[i]
     mm_w(cf, wk)
@@ -273,13 +321,14 @@ def begin_sample(cf, ci, x, k, t, va_held, tb, fv, imp, conv, Q, QD, R, z, wk, d
     """Sample k at time t: the ideal tap, the state and the sensors (see module
     docstring); the measurements a law reads are left in ``z``."""
     if imp[k] != 0.0:
-        tip_impulse(cf, x, imp[k], wk)
+        tip_impulse(cf, ci, t, x, imp[k], wk)
     for i in range(N):
         Q[k, i] = x[i]
         QD[k, i] = x[N + i]
     if cf[OFF_SEN + SEN_ACC_D] != 0.0:  # the reading has the tip acceleration in it
-        acc = derivative_c(cf, ci, x, va_held, force_at(tb, fv, t), wk, dx, 0)
+        acc = derivative_c(cf, ci, t, x, va_held, force_at(tb, fv, t), wk, dx, 0)
     else:  # only the strain (a function of q) and the chain's states
+        set_base(cf, ci, t, wk)
         for i in range(N):
             wk[W_QS + i] = x[i]
             wk[W_QDS + i] = x[N + i]
@@ -404,14 +453,17 @@ def run(cf, ci, x, t0, dt, m, h_max, va_held, tb, fv, imp, va_in, fb, conv, use_
     return steps, va, bad
 
 
-@_entry(f"void({_V}, {_M}, {_M}, {_M}, {_M}, {_V}, {_M})")
-def post(cf, Q, QD, QDD, Y, E, CM):
-    """Model outputs, energy (with the rotor's inertia at the joint) and coupling momentum
-    of each recorded sample."""
+@_entry(f"void({_V}, {_I}, {_V}, {_M}, {_M}, {_M}, {_M}, {_V}, {_M}, {_M})")
+def post(cf, ci, T, Q, QD, QDD, Y, E, CM, BASE):
+    """Model outputs, energy (with the rotor's inertia at the joint; relative to the
+    base), coupling momentum and the base's state of each recorded sample (times ``T``)."""
     wk = np.zeros(W_SIZE)
     init_work(cf, wk)
     jadd = cf[OFF_SV + SV_JADD]
     for k in range(Q.shape[0]):
+        set_base(cf, ci, T[k], wk)
+        for i in range(5):
+            BASE[k, i] = wk[W_BASE + i]
         for i in range(N):
             wk[W_QS + i] = Q[k, i]
             wk[W_QDS + i] = QD[k, i]

@@ -16,6 +16,15 @@ equations of :mod:`fsms.rig`), stepped by classic RK4 in sub-steps of at most
   ``fsms simulate``, closed-loop runs on the servoed plant, the paper's virtual
   experiments).
 
+The base (the macro manipulator carrying the beam clamp) is at rest unless the plant is
+given a prescribed macro motion, ``VirtualPlant(params, base=BaseMotion(slew=...,
+radial=...))`` (:class:`fsms.simulate.scenarios.BaseMotion`, the signals ``simulate()``
+takes; formulation 'full'): its slew angle theta(t) and radial position r(t), counted on
+the plant's clock (``plant.t``, 0 after :meth:`~VirtualPlant.reset`), enter the equations
+through the model's base forcing at every RK4 stage, evaluated in the compiled code by
+:func:`fsms.simulate._signals.eval_channels` as in the simulation engine.  The model's
+outputs (end effector, tip) are in the frame turning with the slew, as ``simulate()``'s.
+
 It lives here, upstream of both, so that neither simulation nor control imports the
 real-time package.
 """
@@ -39,6 +48,7 @@ from ..rig.sensors import SENSOR_NAMES, sensor_vector
 from ..rig.servo import servo_state_names, servo_vector
 from ._backend import PLACES, model_functions
 from .sampled import run_sampled
+from .scenarios import BaseMotion
 
 __all__ = ["SENSORS", "VirtualPlant", "kernels"]
 
@@ -65,7 +75,7 @@ def _generated_part(model) -> str:
     """The structure's sizes and model functions (flat form), which the template reads."""
     s = model.spec
     sizes = {"N": model.n, "NL": model.n_links, "NM": model.n_modes, "NP": len(model.p),
-             "NOUT": len(model.output_names)}
+             "NOUT": len(model.output_names), "HAS_BASE": bool(model.has_base_motion)}
     functions = model_functions(model, "@njit(inline='always')") + [_sensed_outputs(model)]
     key = model_key(s.formulation, s.n_links, s.n_modes)
     return "\n".join(
@@ -122,13 +132,18 @@ class VirtualPlant:
         electrical pole at 5000 rad/s gives h*|lambda| = 0.5).
     tap_duration : float
         Contact time (s) of a tap: a half-sine force pulse (0: an ideal impulse).
+    base : BaseMotion, optional
+        A prescribed motion of the macro manipulator (slew angle and radial position, as
+        ``simulate()`` takes it), on the plant's clock; None or a motion without signals:
+        the base at rest.  Fixed for the plant's life (make another plant for another
+        move: the model and the compiled kernels are shared).
     """
 
     sensors = SENSORS
     _SEG = 8  # a tap's half-sine force is held piecewise constant over this many pieces
 
     def __init__(self, params, model=None, *, substep_hz: float = 10000.0,
-                 tap_duration: float = 0.008):
+                 tap_duration: float = 0.008, base: BaseMotion | None = None):
         if params.servo is None:
             raise InputError(f"rig '{params.name}' has no [servo] section: the virtual "
                              "rig needs one (the DAC output Va drives the servo)")
@@ -143,6 +158,12 @@ class VirtualPlant:
             if model is None:
                 model = _MODELS[key] = build_model(params)
         self.model = model
+        if base is not None and not isinstance(base, BaseMotion):
+            raise InputError(f"base must be a BaseMotion (got {type(base).__name__})")
+        if base is not None and base.moving and not model.has_base_motion:
+            raise InputError(f"formulation {model.spec.formulation!r} has no base-motion "
+                             "terms; a macro motion needs formulation 'full'")
+        self.base = base if base is not None and base.moving else None
         self.substep_hz = float(substep_hz)
         self.tap_duration = float(tap_duration)
         self.k = kernels(model)
@@ -158,13 +179,25 @@ class VirtualPlant:
         # a transverse tip force's generalized force: d(tip displacement)/dq at rest
         self._tip_jacobian = np.ascontiguousarray(
             m.output_jacobians(np.zeros(m.n))["tip_displacement"][0], dtype=float)
+        # the base motion's signal terms: channel 0 radial position, 1 slew angle
+        terms = []
+        if self.base is not None:
+            for channel, sig in enumerate((self.base.radial, self.base.slew)):
+                if sig is not None:
+                    terms += [(channel, kind, np.asarray(d, float).ravel())
+                              for kind, d in sig.terms]
+        offs = np.cumsum([0] + [d.size for _, _, d in terms])[:-1]
         self.cf = np.ascontiguousarray(np.concatenate([
             np.asarray(m.p, float), np.asarray(m.K, float).ravel(),
             np.asarray(m.D, float).ravel(), np.asarray(m.B, float)[:, 0], self._tip_jacobian,
-            servo_vector(params.servo), sen, np.asarray(m.base_at_rest, float)]))
-        if self.cf.size != self.k.CF_SIZE:  # pragma: no cover - layout and kernels agree
-            raise RuntimeError("sampled-plant data layout does not match its kernels")
-        self.ci = np.array([self.ns, self.na], dtype=np.int64)
+            servo_vector(params.servo), sen, np.asarray(m.base_at_rest, float)]
+            + [d for _, _, d in terms]))
+        if self.cf.size != self.k.CF_SIZE + sum(d.size for _, _, d in terms):
+            raise RuntimeError(  # pragma: no cover - layout and kernels agree
+                "sampled-plant data layout does not match its kernels")
+        self.ci = np.ascontiguousarray(np.concatenate([
+            [self.ns, self.na, len(terms)], [k for _, k, _ in terms],
+            [c for c, _, _ in terms], offs]).astype(np.int64))
         nx = 2 * self.n + self.ns + self.na
         self._wk = np.zeros(self.k.W_SIZE)
         self.k.init_work(self.cf, self._wk)
@@ -228,8 +261,9 @@ class VirtualPlant:
     def sample(self) -> np.ndarray:
         """[pot, acc, gauge] (V, analog: before the ADC), their time derivatives (V/s) and
         the true strain, at the current state."""
-        return self.k.sensor_values(self.cf, self.ci, self.x, self.va, self._force(self.t),
-                                    self._wk, self._dx, self._x2, self._out).copy()
+        return self.k.sensor_values(self.cf, self.ci, self.t, self.x, self.va,
+                                    self._force(self.t), self._wk, self._dx, self._x2,
+                                    self._out).copy()
 
     def step(self, dt: float, va: float) -> dict[str, float]:
         """Hold ``Va`` for ``dt`` s; the analog sensor voltages at the end (V)."""
@@ -246,15 +280,31 @@ class VirtualPlant:
         if tau > 0:
             self.pulses.append((self.t, tau, float(impulse)))
             return
-        self.k.tip_impulse(self.cf, self.x, float(impulse), self._wk)
+        self.k.tip_impulse(self.cf, self.ci, self.t, self.x, float(impulse), self._wk)
 
     def truth(self) -> dict[str, float]:
         """Physical state: joint angle/rate, tip displacement, strain (for tests/logs)."""
         q, qd = self.x[:self.n], self.x[self.n:2 * self.n]
-        out = self.model.outputs(q, qd)
+        out = self.model.outputs(q, qd, base=self.base_state(self.t))
         return {"t": self.t, "q_r1": float(q[0]), "qd_r1": float(qd[0]),
                 "tip_displacement": out["tip_displacement"], "strain": out["strain"],
                 "Va": self.va}
+
+    def base_state(self, t: float) -> np.ndarray:
+        """The base's state [r, r', r'', theta', theta''] at plant time ``t`` (the vector
+        the model functions read; at rest: [r0, 0, 0, 0, 0])."""
+        b = np.array(self.model.base_at_rest, dtype=float)
+        if self.base is not None:
+            if self.base.radial is not None:
+                v, d1, d2 = (float(np.asarray(a).ravel()[0])
+                             for a in self.base.radial.derivatives(np.array([t])))
+                b[0] += v
+                b[1], b[2] = d1, d2
+            if self.base.slew is not None:
+                _, d1, d2 = (float(np.asarray(a).ravel()[0])
+                             for a in self.base.slew.derivatives(np.array([t])))
+                b[3], b[4] = d1, d2
+        return b
 
     # -- a whole run -------------------------------------------------------------------
     def run(self, dt: float, duration: float, controller=None, experiment=None, **options):
@@ -262,8 +312,8 @@ class VirtualPlant:
         return run_sampled(self, dt, duration, controller, experiment, **options)
 
     def __reduce__(self):  # rebuilt (not copied) when sent to a spawned process
-        return (_rebuild_plant, (self.params, self.substep_hz, self.tap_duration))
+        return (_rebuild_plant, (self.params, self.substep_hz, self.tap_duration, self.base))
 
 
-def _rebuild_plant(params, substep_hz, tap_duration):
-    return VirtualPlant(params, substep_hz=substep_hz, tap_duration=tap_duration)
+def _rebuild_plant(params, substep_hz, tap_duration, base=None):
+    return VirtualPlant(params, substep_hz=substep_hz, tap_duration=tap_duration, base=base)

@@ -161,7 +161,9 @@ def run_sampled(plant, dt: float, duration: float, controller=None,
     Parameters
     ----------
     plant : VirtualPlant
-        Its state moves to the end of the run (it can go on sample by sample).
+        Its state moves to the end of the run (it can go on sample by sample); its base
+        motion, if any (``VirtualPlant(..., base=BaseMotion(...))``), runs on the plant's
+        clock, so a run that starts at plant time t0 sees the base where it is at t0.
     dt, duration : sample period and length of the run, s; samples at t0 + k dt for
         k = 0 .. floor(duration/dt) (``samples`` overrides the count), t0 the plant's time
     controller : None (open loop), :class:`LinearLaw` (compiled into the loop), or an object
@@ -284,7 +286,9 @@ def _result(plant, t, dt, Q, QD, R, steps, bad, method, wall0, label) -> Simulat
     Y = np.zeros((m, len(model.output_names)))
     E = np.zeros(m)
     CM = np.zeros((m, model.n_modes))
-    k.post(plant.cf, Q, QD, np.ascontiguousarray(QDD), Y, E, CM)
+    BASE = np.zeros((m, 5))
+    k.post(plant.cf, plant.ci, np.ascontiguousarray(t, dtype=float), Q, QD,
+           np.ascontiguousarray(QDD), Y, E, CM, BASE)
     outs = {name: Y[:, i] for i, name in enumerate(model.output_names)}
     outs["Va"] = R[:, k.R_VA]
     for i, s in enumerate(SENSOR_NAMES):
@@ -296,6 +300,8 @@ def _result(plant, t, dt, Q, QD, R, steps, bad, method, wall0, label) -> Simulat
             "substep_hz": plant.substep_hz, "params": model.params.name,
             "steps": int(steps), "non_finite_commands": int(bad), "backend": backend(),
             "wall_time_s": time.perf_counter() - wall0, "label": label}
-    return SimulationResult(t=t, q=Q, qd=QD, qdd=QDD, u=U, base=np.zeros((m, 5)),
+    if plant.base is not None:
+        meta["base"] = plant.base.describe()
+    return SimulationResult(t=t, q=Q, qd=QD, qdd=QDD, u=U, base=BASE,
                             energy=E, coupling_momentum=CM, outputs=outs,
                             dofs=model.dofs, metadata=meta)

@@ -1,13 +1,8 @@
-"""``fsms move``: a macro slew and how the end point settles after it (issue 20, first
-part): the nonlinear model with the micro joints locked, the slew planned as a rest-to-rest
-profile, unshaped and, with ``--shaper``, input-shaped on the beam's locked modes at the
-configuration.  Damping laws during the move and end-point compensation are not in it yet.
-
-The end-point error is the distance of the end effector from where the rigid (undeformed)
-system puts it, in the frame turning with the macro slew; its settling time to a tolerance
-is the time (from the start of the move) after which the error stays within the
-tolerance to the end of the record, for at least one period of the first locked mode
-(else "not settled": simulate longer with ``--settle``).
+"""``fsms move``: a macro slew and how the end point settles after it (issue 20), for
+the strategies of :mod:`fsms.control.move` (none / shaping / damping / shaping + damping /
++ end-point compensation).  The scenario, strategies and metrics live there; this module
+parses the options and prints.  ``run_move`` stays importable here (the first part's
+signature: ``run_move(model, slew, move_time, shaper=..., settle=...)``).
 """
 
 from __future__ import annotations
@@ -38,103 +33,27 @@ from .options import (
 __all__ = ["move_cmd", "run_move"]
 
 _O = typer.Option
-SHAPER_CHOICES = ("none", "zv", "zvd", "zvdd", "ei")
+STRATEGIES = ("none", "shaping", "damping", "shaping+damping",
+              "shaping+damping+compensation")  # fsms.control.move.STRATEGIES (no import)
 
 
-def _settling_time(t, err, tol: float, hold: float):
-    """First sample time (s) after which the error stays within ``tol`` to the record's
-    end; None unless it then stays there for at least ``hold`` s (one period of the first
-    mode: a zero crossing of the vibration near the end is not settling)."""
-    import numpy as np  # lazy: keeps fsms --help free of NumPy
+def run_move(model, slew_or_spec, move_time: float | None = None, *, warn_fn=None,
+             progress=None, **options) -> tuple[dict, dict]:
+    """:func:`fsms.control.move.run_move` with a :class:`~fsms.control.move.MoveSpec`, or
+    with the first part's arguments (``slew`` rad, ``move_time``, ``shaper`` ...: the
+    unshaped and, with a shaper, the shaped move)."""
+    from ..control import move  # lazy: keeps fsms --help free of NumPy/SciPy
 
-    above = np.flatnonzero(err > tol)
-    if above.size == 0:
-        return 0.0
-    if above[-1] == err.size - 1 or t[-1] - t[above[-1] + 1] < hold:
-        return None
-    return float(t[above[-1] + 1])
-
-
-def run_move(model, slew: float, move_time: float | None, *, profile_name: str = "quintic",
-             vmax: float | None = None, amax: float | None = None, shaper: str = "none",
-             shaper_modes: int = 1, v_tol: float = 0.05, shaper_from=None, q0=None,
-             settle: float = 3.0,
-             tolerances=(1e-3, 1e-4), warn_fn=None) -> tuple[dict, dict]:
-    """Simulate the slew (rad) unshaped and, with ``shaper``, shaped (on the model's locked
-    modes at ``q0``, or on the modes of ``shaper_from``: an identification result, see
-    :func:`fsms.control.shaping.from_identified`); returns (summary,
-    histories: strategy -> (t, end-point error m, the SimulationResult))."""
-    import numpy as np  # lazy: keeps fsms --help free of NumPy
-
-    from ..control import shaping  # lazy: keeps fsms --help free of SciPy
-    from ..errors import InputError  # lazy: as above
-    from ..lti.linearization import check_q0  # lazy: as above
-    from ..lti.linearization import modes as _modes  # lazy: as above
-    from ..simulate import simulate  # lazy: as above
-    from ..simulate.profiles import profile  # lazy: as above
-    from ..simulate.scenarios import BaseMotion, base_motion_warning  # lazy: as above
-
-    if not model.has_base_motion:
-        raise InputError("fsms move needs a rig with macro motion (formulation 'full')")
-    if shaper_from is not None and shaper == "none":
-        raise InputError("--shaper-from needs --shaper (zv, zvd, zvdd or ei)")
-    if shaper not in SHAPER_CHOICES:
-        raise InputError(f"--shaper: expected one of {', '.join(SHAPER_CHOICES)} "
-                         f"(got {shaper!r})")
-    if int(shaper_modes) < 1:
-        raise InputError(f"--shaper-modes must be >= 1 (got {shaper_modes})")
-    settle = float(settle)
-    if not (math.isfinite(settle) and settle > 0):
-        raise InputError(f"--settle must be > 0 s (got {settle:g})")
-    tols = [float(v) for v in tolerances]
-    if not tols or any(not (math.isfinite(v) and v > 0) for v in tols):
-        raise InputError("--tol: tolerances must be positive lengths in m")
-    q = check_q0(model, q0)
-    joints = q[:model.n_links]
-    move = profile(profile_name, slew, move_time, vmax=vmax, amax=amax)
-    T = float(move.breakpoints()[-1])
-    strategies = {"none": (move, None)}
-    if shaper != "none":
-        which = tuple(range(int(shaper_modes)))
-        if shaper_from is None:
-            s = shaping.from_model(shaper, model, joints, modes=which, v_tol=v_tol)
-        else:
-            s = shaping.from_identified(shaper, shaper_from, modes=which, v_tol=v_tol)
-        strategies["shaping"] = (s.shape(move), s)
-    period = 1.0 / float(_modes(model, joints, "locked").frequencies_hz[0])
-    rigid = model.outputs(np.concatenate([joints, np.zeros(model.n_modes)]),
-                          np.zeros(model.n))
-    out, hist = {}, {}
-    for name, (cmd, sh) in strategies.items():
-        t_cmd = T + (sh.duration if sh is not None else 0.0)
-        base = BaseMotion(slew=cmd)
-        if warn_fn is not None:
-            warn_fn(base_motion_warning(model, base, t_cmd, q))
-        res = simulate(model, t_cmd + settle, q0=q, joints="locked", base=base, dt=1e-3,
-                       rtol=1e-8)
-        if res.status == "failed":
-            raise InputError(f"the {name} move's simulation failed: {res.message}")
-        t = res["t"]
-        err = np.hypot(res["end_effector_x"] - rigid["end_effector_x"],
-                       res["end_effector_y"] - rigid["end_effector_y"])
-        after = t >= t_cmd
-        _, rate, acc = cmd.derivatives(t)
-        out[name] = {
-            "move_time_s": t_cmd,
-            "settling_time_s": {f"{v:g}": _settling_time(t, err, v, period) for v in tols},
-            "residual_end_point_m": float(np.max(err[after])),
-            "residual_tip_displacement_m": float(np.max(np.abs(res["tip_displacement"][after]))),
-            "peak_end_point_error_m": float(np.max(err)),
-            "peak_slew_rate_rad_s": float(np.max(np.abs(rate))),
-            "peak_slew_acceleration_rad_s2": float(np.max(np.abs(acc))),
-            "shaper": sh.to_dict() if sh is not None else None,
-        }
-        hist[name] = (t, err, res)
-    summary = {"params": model.params.name, "q0": [float(v) for v in joints],
-               "shaper_from": None if shaper_from is None else str(shaper_from),
-               "slew_deg": math.degrees(slew), "profile": profile_name, "profile_time_s": T,
-               "settle_s": settle, "joints": "locked", "strategies": out}
-    return summary, hist
+    if isinstance(slew_or_spec, move.MoveSpec):
+        spec = slew_or_spec
+    else:
+        names = {"profile_name": "profile", "tolerances": "tolerances"}
+        kw = {names.get(k, k): v for k, v in options.items()}
+        shaper = kw.setdefault("shaper", "none")
+        kw["tolerances"] = tuple(kw.get("tolerances", (1e-3, 1e-4)))
+        kw.setdefault("strategies", ("none",) if shaper == "none" else ("none", "shaping"))
+        spec = move.MoveSpec(slew=float(slew_or_spec), move_time=move_time, **kw)
+    return move.run_move(model, spec, warn_fn=warn_fn, progress=progress)
 
 
 def _plot(path: Path, hist: dict, title: str, tols) -> None:
@@ -142,7 +61,7 @@ def _plot(path: Path, hist: dict, title: str, tols) -> None:
 
     fig, ax = subplots(figsize=(7, 4), constrained_layout=True)
     for name, (t, err, _) in hist.items():
-        ax.semilogy(t, err * 1e3 + 1e-9, label=name)
+        ax.semilogy(t, err * 1e3 + 1e-9, lw=0.9, label=name)
     for v in tols:
         ax.axhline(v * 1e3, color="0.5", lw=0.8, ls="--")
     ax.set_ylim(bottom=min(tols) * 1e3 / 100)  # zero crossings would fill decades
@@ -151,6 +70,34 @@ def _plot(path: Path, hist: dict, title: str, tols) -> None:
     ax.set_title(title)
     ax.legend()
     fig.savefig(path, dpi=120)
+
+
+def _strategies(text: str | None, shaper: str | None, law: str | None,
+                compensate: bool) -> tuple[str, ...]:
+    if text is not None:
+        names = [v.strip() for v in text.split(",") if v.strip()]
+        if names == ["all"]:
+            return STRATEGIES
+        bad = [v for v in names if v not in STRATEGIES]
+        if bad or not names:
+            raise UserError(f"--strategies: unknown {', '.join(bad) or '(none)'}; expected "
+                            f"'all' or some of {', '.join(STRATEGIES)}")
+        return tuple(names)
+    out = ["none"]
+    if shaper not in (None, "none"):
+        out.append("shaping")
+    if law is not None:
+        out.append("damping")
+        if "shaping" in out:
+            out.append("shaping+damping")
+    if compensate:
+        if "shaping" not in out:
+            raise UserError("--compensate is added to shaping + damping: give --shaper too "
+                            "(or --strategies all)")
+        if "shaping+damping" not in out:
+            out.append("shaping+damping")
+        out.append("shaping+damping+compensation")
+    return tuple(out)
 
 
 def move_cmd(
@@ -164,9 +111,10 @@ def move_cmd(
         vmax: Annotated[float | None, _O("--vmax", help="Slew-rate limit, deg/s.")] = None,
         amax: Annotated[float | None, _O("--amax", help="Slew-acceleration limit, "
                                                         "deg/s^2.")] = None,
-        shaper: Annotated[str, _O(
+        shaper: Annotated[str | None, _O(
             "--shaper", help="none | zv | zvd | zvdd | ei: input shaper on the beam's locked "
-                             "modes at --q0 (compared with the unshaped move).")] = "none",
+                             "modes at --q0 (default none; zvd when --strategies asks for "
+                             "shaping).")] = None,
         shaper_modes: Annotated[int, _O(
             "--shaper-modes", help="Locked modes the shaper cancels (convolved), default "
                                    "1.")] = 1,
@@ -175,6 +123,31 @@ def move_cmd(
         shaper_from: Annotated[Path | None, _O(
             "--shaper-from", help="Design the shaper on identified modes: the JSON of "
                                   "`fsms identify --json` or `fsms damping --json`.")] = None,
+        law: Annotated[str | None, _O(
+            "--law", help="Damping law during and after the move: coupling | rns (adds the "
+                          "damping strategies; default coupling when --strategies asks).")]
+        = None,
+        zeta: Annotated[float | None, _O(
+            "--zeta", help="Target damping ratio of the damped mode (default 0.1).")] = None,
+        gain: Annotated[float | None, _O(
+            "--gain", help="Modal damping gain g, 1/s (instead of --zeta).")] = None,
+        estimator: Annotated[str | None, _O(
+            "--estimator", help="State the law acts on: kalman (pot + gauge; default with a "
+                                "servo) | ideal (the simulation's true state).")] = None,
+        k_home: Annotated[float | None, _O(
+            "--k-home", help="Rate of the law's return to q0, 1/s (default the law's, "
+                             "0.3).")] = None,
+        compensate: Annotated[bool, _O(
+            "--compensate", help="Add end-point compensation to shaping + damping: the micro "
+                                 "joint holds the end point on the planned path.")] = False,
+        strategies: Annotated[str | None, _O(
+            "--strategies", help="'all' or a comma list of none, shaping, damping, "
+                                 "shaping+damping, shaping+damping+compensation.")] = None,
+        joint_limit: Annotated[float, _O(
+            "--joint-limit", help="Micro joint angle limit about --q0, deg (default 90; the "
+                                  "rig files have none).")] = 90.0,
+        rate: Annotated[float, _O("--rate", help="Controller / sampled-plant rate, Hz "
+                                                 "(default 1000).")] = 1000.0,
         q0: Q0 = None,
         settle: Annotated[float, _O("--settle", help="Simulated time after the move, s "
                                                      "(default 3).")] = 3.0,
@@ -183,16 +156,24 @@ def move_cmd(
         = None,
         modes: Modes = None, basis: Basis = None,
         plot: Plot = None, as_json: Json = False) -> None:
-    """Slew the macro manipulator and report how the end point settles (shaped or not).
+    """Slew the macro manipulator and report how the end point settles, per strategy.
 
-    The micro joints are locked; damping laws during the move and end-point compensation
-    are not part of this command yet.
+    With a velocity servo the micro joint runs on the sampled plant (servo + sensors; the
+    strategies without a law hold it at zero command), without one it is locked or
+    prescribed by the law.  Settling times are measured from the start of the move.
     """
     check_out(plot=plot)
     try:
         tols = [float(v) for v in parse_list(tol)] if tol else [1e-3, 1e-4]
     except ValueError:
         raise UserError(f"--tol: expected lengths in m (got {','.join(tol)!r})") from None
+    names = _strategies(strategies, shaper, law, compensate)
+    if shaper is None:
+        shaper = "zvd" if any("shaping" in v for v in names) else "none"
+    if law is None:
+        law = "coupling"
+    if zeta is None and gain is None:
+        zeta = 0.1
     if move_time is None and (vmax is None or amax is None):
         move_time = 1.0
     if move_time is not None and (vmax is not None or amax is not None):
@@ -207,17 +188,22 @@ def move_cmd(
             raise UserError(f"--amax: the {profile_name} slew of {slew:g} deg in "
                             f"{move_time:g} s peaks at {a:.4g} deg/s^2, above {amax:g} "
                             "deg/s^2")
-    from ..model.compile import build_model  # lazy: keeps fsms --help free of SymPy/SciPy
+    from ..control.move import MoveSpec  # lazy: keeps fsms --help free of NumPy/SciPy
+    from ..model.compile import build_model  # lazy: as above
 
     rig = load_rig(params, modes, basis)
     model = build_model(rig)
-    summary, hist = run_move(
-        model, math.radians(slew), move_time, profile_name=profile_name,
+    spec = MoveSpec(
+        slew=math.radians(slew), move_time=move_time, profile=profile_name,
         vmax=None if vmax is None else math.radians(vmax),
         amax=None if amax is None else math.radians(amax), shaper=shaper,
-        shaper_modes=shaper_modes, v_tol=v_tol, shaper_from=shaper_from, q0=parse_q0(q0),
-        settle=settle,
-        tolerances=tols, warn_fn=warn)
+        shaper_modes=shaper_modes, v_tol=v_tol, shaper_from=shaper_from, law=law, zeta=zeta,
+        gain=gain, estimator=estimator, k_home=k_home, q0=parse_q0(q0), settle=settle,
+        tolerances=tuple(tols), rate_hz=rate, joint_limit=math.radians(joint_limit),
+        strategies=names)
+    summary, hist = run_move(model, spec, warn_fn=warn,
+                             progress=None if as_json else
+                             (lambda name: typer.echo(f"running {name} ...", err=True)))
     if plot is not None:
         _plot(plot, hist, f"{rig.name}: {slew:g} deg slew", tols)
         summary["plot"] = str(plot)
@@ -228,4 +214,6 @@ def move_cmd(
         st = ", ".join(f"{k} m: " + ("not settled" if v is None else f"{v:.3f} s")
                        for k, v in r["settling_time_s"].items())
         typer.echo(f"{rig.name} {name}: move {r['move_time_s']:.3f} s, settling ({st}), "
-                   f"residual end point {r['residual_end_point_m'] * 1e3:.4g} mm")
+                   f"residual end point {r['residual_end_point_m'] * 1e3:.4g} mm, peak joint "
+                   f"{math.degrees(r['peak_joint_angle_rad']):.3g} deg, "
+                   f"{r['peak_joint_torque_nm']:.3g} N m")

@@ -17,9 +17,11 @@ strategies:
 ``damping``
     the unshaped slew with a vibration-damping law (``coupling`` or ``rns``, designed by
     :func:`fsms.control.workflow.make_controller` as ``fsms control`` designs it) active
-    during the move and after; with a servo through the sampled plant (Kalman estimator
-    on the pot and gauge by default), without one as the joint's prescribed acceleration
-    (the law's acceleration form on the true state).  Gain-scheduled over the joint angle:
+    during the move and after, about the deflection the planned move needs
+    (:class:`PlannedDeflection`); with a servo through the sampled plant (the law's
+    ``Va``; Kalman estimator on the pot and gauge by default), without one the law's joint
+    rate through the stiff velocity loop ``fsms control`` uses for such rigs (the joint
+    prescribed, the true state).  Gain-scheduled over the joint angle:
     the damped mode's shape and frequency (hence the gain 2 zeta omega) are those of the
     locked beam at the current q_r, interpolated from designs on a grid over the range the
     joint may move in.
@@ -27,7 +29,8 @@ strategies:
     both.
 ``shaping+damping+compensation``
     both, and the micro joint corrects the beam's tip deflection w and slope w' (from the
-    law's state estimate) so that the end effector stays on the planned path: inverse
+    law's state estimate, the damped modes' part of it) so that the end effector stays on
+    the planned path: inverse
     kinematics with the deflection, l sin(q_des + w') = l sin(q0) - w for the transverse
     coordinate (the one a single joint can hold; the along-beam error left is second order
     in the deflection), tracked at :data:`COMPENSATION_BANDWIDTH` with the damping law's
@@ -170,10 +173,11 @@ class MoveController(Controller):
     """The micro joint's command during a move: a damping law (gain-scheduled over q_r)
     and/or end-point compensation, on the law's own state estimate.
 
-    ``law`` is a :class:`~fsms.control.laws.CouplingDamping` (or RNS) in velocity form
-    (output ``Va``: a servo rig) or acceleration form (``qdd_r1``: no servo).  Its
-    ``joint_command`` gives the damping part; the compensation part tracks the angle that
-    puts the end effector back on the planned path (see the module docstring).
+    ``law`` is a :class:`~fsms.control.laws.CouplingDamping` (or RNS) in velocity form:
+    output ``Va`` on a servo rig, the joint rates ``qd_r1``.. without one.  Its
+    ``joint_command`` gives the damping part (on the deviation from ``reference``, a
+    :class:`PlannedDeflection`); the compensation part tracks the angle that puts the end
+    effector back on the planned path (see the module docstring), as a rate.
     """
 
     def __init__(self, law, *, damping: bool = True, compensate: bool = False,
@@ -464,20 +468,15 @@ def run_move(model: NumericModel, spec: MoveSpec, *, warn_fn: Callable | None = 
     lim = float(spec.joint_limit)
     out: dict[str, dict] = {}
     hist: dict[str, tuple] = {}
-    peak_defl = None
-    for name in spec.strategies:
+
+    def strategy(name: str):
+        """(command, shaper, command time, controller, result, joint torque) of one."""
         shaped = "shaping" in name
         cmd, sh = cmds["shaped"] if shaped else (move, None)
         t_cmd = T + (sh.duration if sh is not None else 0.0)
         base = BaseMotion(slew=cmd)
-        if warn_fn is not None:
-            warn_fn(base_motion_warning(model, base, t_cmd, q))
         ctrl = None
         if "damping" in name:
-            if name.endswith("compensation"):
-                if peak_defl is None:
-                    peak_defl = _uncompensated_peak(spec, model, joints, q, cmds, T, dt, hist)
-                _check_compensation(model, joints, lim, *peak_defl)
             law = _law(spec, model, joints, dt)
             grid = (np.linspace(joints[0] - lim, joints[0] + lim, _GRID)
                     if spec.schedule else None)
@@ -493,6 +492,20 @@ def run_move(model: NumericModel, spec: MoveSpec, *, warn_fn: Callable | None = 
             res, torque = _run_one(spec, model, joints, q, base, t_cmd + spec.settle, ctrl, dt)
         if res.status == "failed" or not np.all(np.isfinite(res.q)):
             raise InputError(f"the {name} move's simulation failed: {res.message or 'blew up'}")
+        return cmd, sh, t_cmd, ctrl, res, torque
+
+    done = {}
+    if any(v.endswith("compensation") for v in spec.strategies):
+        # refuse before the compensated run: judged on the same move without compensation
+        done["shaping+damping"] = strategy("shaping+damping")
+        res0 = done["shaping+damping"][4]
+        _check_compensation(model, joints, lim,
+                            float(np.max(np.abs(res0["tip_displacement"]))),
+                            float(np.max(np.abs(res0["tip_slope"]))))
+    for name in spec.strategies:
+        cmd, sh, t_cmd, ctrl, res, torque = done.pop(name, None) or strategy(name)
+        if warn_fn is not None:
+            warn_fn(base_motion_warning(model, BaseMotion(slew=cmd), t_cmd, q))
         t = res.t
         err = end_point_error(model, res, joints)
         dq = res.q[:, 0] - joints[0]
@@ -504,7 +517,7 @@ def run_move(model: NumericModel, spec: MoveSpec, *, warn_fn: Callable | None = 
         _, rate, acc = cmd.derivatives(t)
         joint_mode = ("locked" if not servo and ctrl is None else
                       "servo, zero command (Va = 0)" if ctrl is None else
-                      "servo, law's Va" if servo else "prescribed acceleration (law)")
+                      "servo, law's Va" if servo else "law's rate, stiff velocity loop")
         r = {
             "move_time_s": t_cmd,
             "settling_time_s": {f"{v:g}": settling_time(t, err, v, period)
@@ -542,21 +555,3 @@ def run_move(model: NumericModel, spec: MoveSpec, *, warn_fn: Callable | None = 
                          "simulate(): joint locked, or prescribed by the law"),
                "first_locked_mode_hz": 1.0 / period, "strategies": out}
     return summary, hist
-
-
-def _uncompensated_peak(spec, model, joints, q, cmds, T, dt, hist) -> tuple[float, float]:
-    """Peak |tip deflection| and |tip slope| of the shaped, damped move without
-    compensation (run here if that strategy was not asked for)."""
-    name = "shaping+damping"
-    if name in hist:
-        res = hist[name][2]
-    else:
-        cmd, sh = cmds["shaped"]
-        law = _law(spec, model, joints, dt)
-        ctrl = MoveController(law, compensate=False)
-        with np.errstate(all="ignore"):
-            res, _ = _run_one(spec, model, joints, q, BaseMotion(slew=cmd),
-                              T + sh.duration + spec.settle, ctrl, dt)
-    return (float(np.max(np.abs(res["tip_displacement"]))),
-            float(np.max(np.abs(res["tip_slope"]))))
-

@@ -34,14 +34,15 @@ def model(rig):
     return fsms.build_model(rig)
 
 
-def test_servo_held_joint_during_a_slew_matches_the_engine(rig, model):
-    """A 60 deg quintic slew in 0.6 s from 0.05 s; the servo commanded a smooth 0.4 s
-    pulse of Va (up to 0.3 V), then 0 (the joint moves, then the servo holds it): the
-    plant's beam coordinates, tip displacement and servo torque against simulate() with
-    the joint prescribed to the plant's recorded angle.  The plant's base channel reports
-    the slew rate."""
-    slew = rest_to_rest(math.radians(60.0), 0.6, 0.05)
-    base = BaseMotion(slew=slew)
+@pytest.mark.parametrize("axis", ["slew", "radial"])
+def test_servo_held_joint_during_a_slew_matches_the_engine(rig, model, axis):
+    """A 60 deg quintic slew (or a 0.3 m radial move) in 0.6 s from 0.05 s; the servo
+    commanded a smooth 0.4 s pulse of Va (up to 0.3 V), then 0 (the joint moves, then the
+    servo holds it): the plant's beam coordinates, tip displacement and servo torque
+    against simulate() with the joint prescribed to the plant's recorded angle.  The
+    plant's base channels report the motion."""
+    slew = rest_to_rest(math.radians(60.0) if axis == "slew" else 0.3, 0.6, 0.05)
+    base = BaseMotion(**{axis: slew})
     plant = VirtualPlant(rig, model, base=base, substep_hz=20000.0)
     m = 1001
     tk = np.arange(m) * DT
@@ -69,10 +70,12 @@ def test_servo_held_joint_during_a_slew_matches_the_engine(rig, model):
     # after the pulse: the servo holds the joint at Va = 0 (the slew goes on until 0.65 s)
     inner = (t > 0.45) & (t < 0.99)
     assert np.max(np.abs(res.u[inner, 0] - tau_ref[inner])) <= 1e-2 * np.max(np.abs(tau_ref))
-    # the slew moved the beam far more than the 0.2 V joint command alone would
-    _, rate, acc = slew.derivatives(t)
-    np.testing.assert_allclose(res.base[:, 3], rate, rtol=0, atol=1e-12)
-    np.testing.assert_allclose(res.base[:, 4], acc, rtol=0, atol=1e-9)
+    value, rate, acc = slew.derivatives(t)
+    cols = (3, 4) if axis == "slew" else (1, 2)
+    np.testing.assert_allclose(res.base[:, cols[0]], rate, rtol=0, atol=1e-12)
+    np.testing.assert_allclose(res.base[:, cols[1]], acc, rtol=0, atol=1e-9)
+    if axis == "radial":  # r = r0 + r(t)
+        np.testing.assert_allclose(res.base[:, 0], model.base_at_rest[0] + value, atol=1e-12)
     assert res.metadata["base"] == base.describe()
 
 

@@ -94,28 +94,36 @@ def test_gain_schedule_equals_the_design_at_each_angle(unitau):
     assert ctrl.law.g[0] == pytest.approx(0.1 * (om2 + om3), rel=1e-12)
 
 
-def test_damping_decays_at_the_designed_ratio(unitau):
+@pytest.mark.parametrize("rig", ["unitau", "table1"])
+def test_damping_decays_at_the_designed_ratio(rig, request):
     """After a 20 deg slew in 1 s with the coupling law at zeta 0.1 (true state), the
     first mode's vibration decays at the beam's own damping plus the law's: zeta 0.017 +
     0.1 (g = 2 zeta w adds g eta' to the mode), so the end-point error's envelope falls by
     e every 1 / (zeta w) s and the settling time to 1 mm is where the envelope crosses it.
-    The 'none' strategy's envelope falls at the beam's zeta alone."""
+    The 'none' strategy's mode decays at the beam's zeta alone (unitau: the servo
+    holds the joint; table1: undamped beam, joint locked; its law runs through the stiff
+    velocity loop)."""
+    unitau = request.getfixturevalue(rig)
     spec = MoveSpec(slew=math.radians(20.0), move_time=1.0, strategies=("none", "damping"),
                     zeta=0.1, estimator="ideal", settle=4.0, k_home=2.0)
     summary, hist = run_move(unitau, spec)
     w = 2 * math.pi * summary["first_locked_mode_hz"]
     zb = unitau.params.beam.damping_ratio
     rates = {}
+    om, phi, _ = locked_modes(unitau, [0.0])
+    ph = phi[:, 0]
     for name in ("none", "damping"):
+        # the first locked mode's energy (eta'^2 + w^2 eta^2) / 2, eta = phi^T M_ff q_f,
+        # decays as exp(-2 zeta w t): fitted 0.3-3 s after the move
         t, err, res = hist[name]
-        # envelope of the first mode: |q_f1| peaks 0.5-2.5 s after the move
-        x = np.abs(res.q[:, 1])
-        sel = (t > 1.5) & (t < 3.5)
-        k = np.flatnonzero(sel[1:-1] & (x[1:-1] >= x[:-2]) & (x[1:-1] >= x[2:])) + 1
-        slope = np.polyfit(t[k], np.log(x[k]), 1)[0]
-        rates[name] = -slope / w
-    assert rates["none"] == pytest.approx(zb, rel=0.15)
-    assert rates["damping"] == pytest.approx(zb + 0.1, rel=0.15)
+        sel = (t > 1.3) & (t < 4.0)
+        Mff = unitau.mass_matrix(np.zeros(unitau.n))[1:, 1:]
+        eta, etad = res.q[sel, 1:] @ Mff @ ph, res.qd[sel, 1:] @ Mff @ ph
+        energy = 0.5 * (etad**2 + om[0] ** 2 * eta**2)
+        slope = np.polyfit(t[sel], np.log(energy), 1)[0]
+        rates[name] = -slope / (2 * om[0])
+    assert rates["none"] == pytest.approx(zb, rel=0.15, abs=2e-3)
+    assert rates["damping"] == pytest.approx(zb + 0.1, rel=0.1)
     # the settling time to 1 mm from the envelope through the error peaks after the move
     t, err, _ = hist["damping"]
     sel = (t > 1.3) & (t < 2.3)

@@ -393,8 +393,6 @@ def _law(spec: MoveSpec, model, joints, dt):
     law = make_controller(spec.law, model, dt, gain=spec.gain,
                           zeta=None if spec.gain is not None else spec.zeta,
                           q0=list(joints), estimator=spec.estimator)
-    if spec.k_home is not None:
-        law.k_home = float(spec.k_home)
     if model.params.servo is None and law.form != "velocity":
         # no servo: the law's velocity form (joint-rate commands) through the ideal stiff
         # velocity loop fsms control uses for them (fsms.control.run.VELOCITY_LOOP_GAIN),
@@ -402,6 +400,8 @@ def _law(spec: MoveSpec, model, joints, dt):
         law = type(law)(model, dt, spec.gain, zeta=None if spec.gain is not None
                         else spec.zeta, form="velocity", q_home=list(joints),
                         estimator=law.source.kind)
+    if spec.k_home is not None:
+        law.k_home = float(spec.k_home)
     return law
 
 

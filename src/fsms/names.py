@@ -87,6 +87,7 @@ _FIXED = (
     Signal("base_r", "m", "base motion", "radial base position r"),
     Signal("base_rdot", "m/s", "base motion", "radial base rate dr/dt"),
     Signal("base_rddot", "m/s^2", "base motion", "radial base acceleration"),
+    Signal("base_theta", "rad", "base motion", "slew angle of the base from its start"),
     Signal("base_thetadot", "rad/s", "base motion", "slew rate of the base"),
     Signal("base_thetaddot", "rad/s^2", "base motion", "slew acceleration of the base"),
     Signal("energy", "J", "energy", "0.5 qd^T M qd + 0.5 q^T K q"),

@@ -10,6 +10,7 @@ import typer
 
 from .options import (
     DEFAULT_RIG,
+    Q0,
     Duration,
     Gain,
     Json,
@@ -24,6 +25,7 @@ from .options import (
     deprecated,
     emit_json,
     parse_list,
+    parse_q0,
     with_help,
 )
 
@@ -64,7 +66,9 @@ def rt_run_cmd(
         "--log", help="Run log to write (HDF5, .h5; required).")] = None,
     experiment: Annotated[str | None, typer.Option(
         "--experiment", help="decay (tap, free/controlled decay) | noise (random excitation "
-                             "for identification).")] = None,
+                             "for identification) | move (a macro slew, fsms move's "
+                             "scenario: --slew, --time, --profile, --shaper, --q0).")]
+    = None,
     daq_config: Annotated[Path | None, typer.Option(
         "--daq-config", help="DAQ TOML: tables 'daq' (hardware channels), 'safety' (limits), "
                              "'virtual' (simulated board).")] = None,
@@ -84,6 +88,30 @@ def rt_run_cmd(
         "--realtime", help="auto | on | off: SCHED_FIFO, CPU pinning, mlockall (auto falls "
                            "back where refused).")] = "auto",
     seed: with_help(Seed, "Seed of the noise (excitation, virtual sensors).") = None,
+    slew: Annotated[float | None, typer.Option(
+        "--slew", help="--experiment move: macro slew, deg (default 90).")] = None,
+    move_time: Annotated[float | None, typer.Option(
+        "--time", help="--experiment move: duration of the slew profile, s (default 1; "
+                       "with --vmax and --amax and no --time: the shortest they allow).")]
+    = None,
+    profile_name: Annotated[str | None, typer.Option(
+        "--profile", help="--experiment move: quintic | minimum-jerk | cycloidal | "
+                          "trapezoidal.")] = None,
+    vmax: Annotated[float | None, typer.Option(
+        "--vmax", help="--experiment move: slew-rate limit, deg/s.")] = None,
+    amax: Annotated[float | None, typer.Option(
+        "--amax", help="--experiment move: slew-acceleration limit, deg/s^2.")] = None,
+    shaper: Annotated[str | None, typer.Option(
+        "--shaper", help="--experiment move: none | zv | zvd | zvdd | ei, on the beam's "
+                         "locked modes at --q0.")] = None,
+    shaper_modes: Annotated[int | None, typer.Option(
+        "--shaper-modes", help="--experiment move: locked modes the shaper cancels.")]
+    = None,
+    q0: with_help(Q0, "--experiment move: the micro joint angles, rad (the virtual rig "
+                      "starts there; the shaper is designed there).") = None,
+    tol: Annotated[list[str] | None, typer.Option(
+        "--tol", help="--experiment move: settling tolerances of the end point, m "
+                      "(default 1e-3,1e-4).")] = None,
     as_json: Json = False) -> None:
     """Run the fixed-rate loop: read, estimate, control, write, log.
 
@@ -102,6 +130,13 @@ def rt_run_cmd(
         raise UserError("--log is required: the run log to write (HDF5, .h5)")
     from ..realtime.commands import rt_run  # lazy: keeps fsms --help free of SymPy/SciPy
 
+    try:
+        tols = [float(v) for v in parse_list(tol)] if tol else None
+    except ValueError:
+        raise UserError(f"--tol: expected lengths in m (got {','.join(tol)!r})") from None
+    move = {"slew": slew, "time": move_time, "profile": profile_name, "vmax": vmax,
+            "amax": amax, "shaper": shaper, "shaper_modes": shaper_modes, "q0": parse_q0(q0),
+            "tol": tols}
     quiet = as_json
 
     def on_event(ev: dict) -> None:
@@ -129,7 +164,7 @@ def rt_run_cmd(
                      monitor_host=monitor_host, monitor_port=monitor_port,
                      monitor_allow_remote=monitor_allow_remote,
                      realtime=realtime, seed=seed, on_event=on_event,
-                     on_progress=on_progress, on_start=on_start)
+                     on_progress=on_progress, on_start=on_start, move=move)
     except KeyboardInterrupt:
         typer.echo("error: interrupted before the run started (nothing was driven)", err=True)
         raise typer.Exit(code=130) from None

@@ -6,7 +6,7 @@ input is here and raises ``ValueError`` with one line, before anything is starte
 
 from __future__ import annotations
 
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -51,8 +51,12 @@ def rt_run(*, backend: str = "virtual", rig: str = "unitau", controller: str | N
            monitor: bool = False, monitor_host: str = "127.0.0.1", monitor_port: int = 8765,
            monitor_allow_remote: bool = False, realtime: str = "auto", seed: int | None = None,
            on_event: Callable | None = None, on_progress: Callable | None = None,
-           on_start: Callable | None = None):
-    """``fsms rt run``: validate everything, then :func:`fsms.realtime.supervisor.run`."""
+           on_start: Callable | None = None, move: Mapping[str, Any] | None = None):
+    """``fsms rt run``: validate everything, then :func:`fsms.realtime.supervisor.run`.
+
+    ``move``: options of the ``move`` experiment given on the command line (``slew``,
+    ``time``, ``profile``, ``shaper``, ``q0`` ...: :class:`~fsms.realtime.experiments.
+    MoveExperiment`); they override the controller file's ``[experiment]`` table."""
     if backend not in BACKENDS:
         raise InputError(f"--backend: unknown DAQ back end {backend!r}; expected one of "
                          f"{', '.join(BACKENDS)}")
@@ -82,6 +86,15 @@ def rt_run(*, backend: str = "virtual", rig: str = "unitau", controller: str | N
     path = cfg.pop("_path", None)
     fault_list = [parse_fault(f) for f in faults]
     exp_name = experiment or exp_options.pop("name", None)
+    move = {k: v for k, v in (move or {}).items() if v is not None}
+    if move:
+        if exp_name != "move":
+            raise InputError(f"--{next(iter(move)).replace('_', '-')} is an option of "
+                             "--experiment move")
+        if experiment is not None and exp_options.get("name", "move") != "move":
+            exp_options = {}  # the file's table is another experiment's
+        exp_options.pop("name", None)
+        exp_options.update(move)
     exp = make_experiment(exp_name, exp_options if exp_name else {}, seed=seed)
     mon = None
     if monitor:

@@ -33,9 +33,11 @@ from typing import Any
 
 import numpy as np
 
+from .. import names as sn
 from ..errors import DAQError
 from ..names import Signals
 from .conditioning import Estimator
+from .experiments import MACRO_COLUMNS
 from .log import signal_schema
 from .rtos import parent_death_signal, realtime_setup, wait_until
 from .safety import Ramp, SafetyMonitor
@@ -43,7 +45,7 @@ from .safety import Ramp, SafetyMonitor
 __all__ = ["C_HEART", "C_LAST_NS", "C_PID", "C_STATE", "C_STOP", "C_T0_NS", "C_URGENT",
            "Cycle",
            "LoopSpec", "PREFLIGHT_WINDOWS", "STOP_TEXT", "S_DONE", "S_INIT", "S_PREFLIGHT",
-           "S_RUNNING", "S_STOPPING", "loop_main", "refusal", "signal_meta"]
+           "S_RUNNING", "S_STOPPING", "loop_main", "macro_stop_ramp", "refusal", "signal_meta"]
 
 #: the stop codes written to ``ctl[C_STOP]`` and the stop reason each one logs
 STOP_TEXT = {1: "interrupted (Ctrl-C)", 2: "stop button (monitor)",
@@ -80,10 +82,18 @@ class LoopSpec:
     names: tuple[str, ...]
 
 
-def signal_meta(inputs, units) -> tuple[tuple[str, ...], dict[str, dict]]:
+def signal_meta(inputs, units, *, macro: bool = False
+                ) -> tuple[tuple[str, ...], dict[str, dict]]:
     """The ring's (and the log's) row: signal names in order, and each one's unit and
-    description; the schema lives in :mod:`fsms.realtime.log`."""
-    return signal_schema(inputs, units)
+    description; the schema lives in :mod:`fsms.realtime.log`.  With ``macro`` (an
+    experiment that moves the macro axis) the macro command's columns
+    (:data:`~fsms.realtime.experiments.MACRO_COLUMNS`) follow."""
+    names, meta = signal_schema(inputs, units)
+    if not macro:
+        return names, meta
+    extra = {n: {"unit": sn.unit(n), "description": "commanded " + sn.describe(n)}
+             for n in MACRO_COLUMNS}
+    return names + MACRO_COLUMNS, {**meta, **extra}
 
 
 def refusal(rate: float, T: float, c90: float, l90: float, windows: int) -> str:
@@ -146,6 +156,19 @@ def loop_main(spec: LoopSpec, ring, ctl, conn) -> None:
             daq.close()
         except Exception:  # noqa: BLE001
             pass
+
+
+def macro_stop_ramp(tau: float, angle: float, rate: float, ramp_time: float
+                    ) -> tuple[float, float, float]:
+    """The macro axis ``tau`` s into a stop: from ``rate`` (rad/s) at ``angle`` (rad) to
+    rest at constant deceleration over ``ramp_time`` s, the same time the outputs take to
+    ramp to zero (0: at once); (angle, rate, acceleration)."""
+    if ramp_time <= 0 or rate == 0.0:
+        return angle, 0.0, 0.0
+    if tau >= ramp_time:
+        return angle + 0.5 * rate * ramp_time, 0.0, 0.0
+    acc = -rate / ramp_time
+    return angle + rate * tau + 0.5 * acc * tau * tau, rate + acc * tau, acc
 
 
 class Cycle:
@@ -331,6 +354,13 @@ class Cycle:
         i_uc, i_ex, i_va, i_on, i_tap = (ix["u_ctrl"], ix["excitation"], ix["Va"],
                                          ix["controller_on"], ix["tap"])
         u_out = 0.0
+        # the macro axis (an experiment that moves it): its command, and once stopping the
+        # (t_read, angle, rate) the stop ramp decelerates from
+        macro = MACRO_COLUMNS[0] in ix
+        i_mac = [ix[n] for n in MACRO_COLUMNS] if macro else []
+        mac = (0.0, 0.0, 0.0)
+        mac_stop = None
+        ramp_time = spec.limits.ramp_time
         prev = self.last_idle  # the run continues the dry run's deadline grid
         overrun = False
         duration = spec.duration
@@ -409,9 +439,19 @@ class Cycle:
                 if finished:
                     self.state = DONE
                     u_out = 0.0
+            values = {"Va": u_out}
+            if macro:
+                if self.state == RUN:
+                    mac = exp.macro_at(kr, tn)
+                else:
+                    if mac_stop is None:
+                        mac_stop = (tr, mac[0], mac[1])
+                    mac = macro_stop_ramp(tr - mac_stop[0], mac_stop[1], mac_stop[2],
+                                          ramp_time)
+                values.update(zip(MACRO_COLUMNS, mac))
             nxt = t0_ns + int(round((kr + 1) * T_ns))
             try:
-                daq.write(t, {"Va": u_out}, next_read=(nxt - epoch) * 1e-9)
+                daq.write(t, values, next_read=(nxt - epoch) * 1e-9)
             except DAQError as exc:
                 self.reason = self.reason or f"DAQ error: {exc}"
                 break
@@ -434,6 +474,8 @@ class Cycle:
             row[i_va] = u_out
             row[i_on] = 1.0 if on else 0.0
             row[i_tap] = tap
+            for i, v in zip(i_mac, mac):
+                row[i] = v
             ring.push(row)
             ctl[C_HEART] = kr
             ctl[C_LAST_NS] = end  # alive at the end of the cycle (the watchdog's heartbeat)

@@ -17,6 +17,12 @@ command, whether the controller's command is applied, and when to tap the beam:
     beam tip at ``t_tap`` s, then the free (``--law off``) or controlled decay.  The log
     feeds ``fsms damping LOG --signal tip_displacement`` directly.
     :func:`fsms.realtime.procedures.fig89` runs it twice, controller off and on.
+``move`` (:class:`MoveExperiment`)
+    a rest-to-rest macro slew (issue 20), the scenario of ``fsms move``: the planned,
+    optionally input-shaped slew profile sent every cycle to the macro axis (log columns
+    ``base_theta``, ``base_thetadot``, ``base_thetaddot``), the micro law (``--law``, or
+    off) active throughout; the quick analysis is the end point's settling time per
+    tolerance, computed from the logged estimates with ``fsms move``'s settling function.
 """
 
 from __future__ import annotations
@@ -27,18 +33,33 @@ from typing import Any
 
 import numpy as np
 
-from ..errors import InputError
+from ..control import shaping
+from ..errors import DAQConfigError, InputError
+from ..lti.linearization import check_q0
+from ..lti.linearization import modes as _modes
+from ..model.compile import build_model
+from ..simulate.profiles import PROFILES, peak_rate_acceleration, profile
+from ..simulate.scenarios import BaseMotion, base_motion_warning
+from .daq.base import MACRO_RATE_OUTPUT
 
-__all__ = ["EXPERIMENTS", "DecayTest", "Experiment", "NoiseExcitation", "decay_damping",
-           "make_experiment", "noise_modes"]
+__all__ = ["EXPERIMENTS", "MACRO_COLUMNS", "DecayTest", "Experiment", "MoveExperiment",
+           "NoiseExcitation", "decay_damping", "end_point_error", "make_experiment",
+           "noise_modes"]
 
-EXPERIMENTS = ("none", "noise", "decay")
+EXPERIMENTS = ("none", "noise", "decay", "move")
+#: the macro axis's command, as the loop logs it and the DAQ takes it (slew angle from the
+#: start, rad; its rate, rad/s; its acceleration, rad/s^2)
+MACRO_COLUMNS = ("base_theta", "base_thetadot", "base_thetaddot")
 
 
 class Experiment:
     """No excitation, controller always on (the base class: override :meth:`at`)."""
 
     name = "none"
+    #: True when the experiment drives the macro axis (:meth:`macro_at`)
+    moves_macro = False
+    #: joint angles (rad) the rig should start at (None: wherever it is / at rest at 0)
+    initial_joints: tuple[float, ...] | None = None
 
     def prepare(self, rate_hz: float, duration: float, rig) -> None:
         self.rate_hz = float(rate_hz)
@@ -47,6 +68,15 @@ class Experiment:
     def at(self, k: int, t: float, est: Mapping[str, float]) -> tuple[float, bool, float]:
         """(excitation V added to Va, controller applied?, tap impulse N s or 0) at cycle k."""
         return 0.0, True, 0.0
+
+    def macro_at(self, k: int, t: float) -> tuple[float, float, float]:
+        """The macro axis's command at cycle k: (slew angle rad, rate rad/s, acceleration
+        rad/s^2), from the start of the run.  Only called when :attr:`moves_macro`."""
+        return 0.0, 0.0, 0.0
+
+    def check_daq(self, daq) -> None:
+        """Refuse a back end the experiment cannot run on (before anything is driven)."""
+        return None
 
     def config(self) -> dict[str, Any]:
         return {"name": self.name}
@@ -146,6 +176,216 @@ class DecayTest(Experiment):
         return {"f_hz": f, "zeta": z, "peaks": n}
 
 
+class MoveExperiment(Experiment):
+    """A rest-to-rest macro slew (``fsms move``'s scenario) and how the end point settles.
+
+    Options (the ``[experiment]`` table, or ``fsms rt run --slew/--time/...``), in the
+    units of ``fsms move``: ``slew`` deg, ``time`` s (None with ``vmax`` and ``amax``: the
+    shortest move the limits allow), ``profile`` (one of
+    :data:`fsms.simulate.profiles.PROFILES`), ``vmax`` deg/s, ``amax`` deg/s^2,
+    ``shaper`` (none | zv | zvd | zvdd | ei, designed on the beam's locked modes at
+    ``q0``), ``shaper_modes``, ``v_tol``, ``q0`` (the micro joint angles, rad: the rig
+    starts there, the shaper and the rigid reference are designed there), ``start`` s of
+    rest before the move, ``tol`` settling tolerances of the end point, m.
+
+    The macro command is sampled at the loop's cycle times: slew angle, rate and
+    acceleration of the planned (shaped) profile.  The micro law (``--law``, or off) acts
+    throughout.  Every check (limits of the profile, the shaper, a move that does not fit
+    in the run, a rig or a DAQ without a macro axis) raises a one-line error in
+    :meth:`prepare` / :meth:`check_daq`, before anything moves.
+    """
+
+    name = "move"
+    moves_macro = True
+
+    def __init__(self, slew: float = 90.0, time: float | None = None,
+                 profile: str = "quintic", vmax: float | None = None,
+                 amax: float | None = None, shaper: str = "none", shaper_modes: int = 1,
+                 v_tol: float = 0.05, q0=None, start: float = 0.2, tol=(1e-3, 1e-4)):
+        problems = []
+
+        def number(key, value, *, positive=False, allow_none=False):
+            if value is None and allow_none:
+                return None
+            try:
+                v = float(value)
+            except (TypeError, ValueError):
+                problems.append(f"experiment.{key} must be a number (got {value!r})")
+                return None
+            if not math.isfinite(v) or (positive and v <= 0):
+                problems.append(f"experiment.{key} must be a {'positive' if positive else 'finite'}"
+                                f" number (got {value!r})")
+                return None
+            return v
+
+        self.slew = number("slew", slew)
+        self.vmax = number("vmax", vmax, positive=True, allow_none=True)
+        self.amax = number("amax", amax, positive=True, allow_none=True)
+        if time is None and (self.vmax is None or self.amax is None):
+            time = 1.0  # fsms move's default
+        self.time = number("time", time, positive=True, allow_none=True)
+        self.start = number("start", start)
+        if self.start is not None and self.start < 0:
+            problems.append(f"experiment.start must be >= 0 s (got {start!r})")
+        if profile not in PROFILES:
+            problems.append(f"experiment.profile must be one of {', '.join(PROFILES)} "
+                            f"(got {profile!r})")
+        self.profile = profile
+        if shaper not in SHAPERS:
+            problems.append(f"experiment.shaper must be one of {', '.join(SHAPERS)} "
+                            f"(got {shaper!r})")
+        self.shaper = shaper
+        if not (isinstance(shaper_modes, int) and not isinstance(shaper_modes, bool)
+                and shaper_modes >= 1):
+            problems.append(f"experiment.shaper_modes must be a whole number >= 1 "
+                            f"(got {shaper_modes!r})")
+        self.shaper_modes = shaper_modes
+        self.v_tol = number("v_tol", v_tol, positive=True)
+        tols = [tol] if isinstance(tol, (int, float)) else list(tol or ())
+        self.tol = [number("tol", v, positive=True) for v in tols]
+        if not self.tol:
+            problems.append("experiment.tol: give at least one tolerance, m")
+        try:
+            self.q0 = None if q0 is None else tuple(float(v) for v in np.atleast_1d(q0))
+        except (TypeError, ValueError):
+            problems.append(f"experiment.q0 must be joint angles in rad (got {q0!r})")
+            self.q0 = None
+        if problems:
+            raise InputError("; ".join(problems))
+        self.initial_joints = self.q0
+
+    def prepare(self, rate_hz, duration, rig):
+        super().prepare(rate_hz, duration, rig)
+        if rig.model.formulation != "full":
+            raise InputError(f"experiment 'move' needs a rig with macro motion (formulation "
+                             f"'full'); rig '{rig.name}' has formulation "
+                             f"'{rig.model.formulation}'")
+        self._rig = rig
+        model = build_model(rig)
+        q = check_q0(model, self.q0)
+        joints = q[:model.n_links]
+        rad = math.radians
+        if self.time is not None:  # in the user's units (deg), as fsms move says it
+            v, a = peak_rate_acceleration(self.profile, self.slew, self.time)
+            for key, peak, limit, unit in (("vmax", v, self.vmax, "deg/s"),
+                                           ("amax", a, self.amax, "deg/s^2")):
+                if limit is not None and peak > limit * (1 + 1e-9):
+                    raise InputError(f"experiment.{key}: the {self.profile} slew of "
+                                     f"{self.slew:g} deg in {self.time:g} s peaks at "
+                                     f"{peak:.4g} {unit}, above {limit:g} {unit}")
+        move = profile(self.profile, rad(self.slew), self.time,
+                       vmax=None if self.vmax is None else rad(self.vmax),
+                       amax=None if self.amax is None else rad(self.amax))
+        T = float(move.breakpoints()[-1])
+        self._shaper = None
+        if self.shaper != "none":
+            self._shaper = shaping.from_model(self.shaper, model, joints,
+                                              modes=tuple(range(self.shaper_modes)),
+                                              v_tol=self.v_tol)
+            move = self._shaper.shape(move)
+            T += self._shaper.duration
+        self.move_time = T
+        self.command = move
+        self.warning = base_motion_warning(model, BaseMotion(slew=move), T, q)
+        # one period of the first locked mode: the settling function's hold (fsms move's)
+        self.period = 1.0 / float(_modes(model, joints, "locked").frequencies_hz[0])
+        if self.start + T + self.period > duration:
+            raise InputError(f"experiment 'move': the move ({self.start:g} s of rest, then "
+                             f"{T:.3g} s) and one period of the first mode "
+                             f"({self.period:.3g} s) do not fit in --duration {duration:g} s")
+        n = int(math.ceil(duration * rate_hz)) + 2
+        th, rate, acc = move.derivatives(np.arange(n) / rate_hz - self.start)
+        before = np.arange(n) / rate_hz < self.start  # at rest until the move starts
+        th[before] = rate[before] = acc[before] = 0.0
+        self._cmd = list(zip(th.tolist(), rate.tolist(), acc.tolist()))
+        self._peaks = (float(np.max(np.abs(rate))), float(np.max(np.abs(acc))))
+        self.joints = joints
+
+    def at(self, k, t, est):
+        return 0.0, True, 0.0
+
+    def macro_at(self, k, t):
+        cmd = self._cmd
+        return cmd[k] if k < len(cmd) else (cmd[-1][0], 0.0, 0.0)
+
+    def check_daq(self, daq):
+        have = getattr(daq, "macro_outputs", ())
+        if not have:
+            raise DAQConfigError(
+                f"experiment 'move' needs a macro-axis output on the {daq.backend} back end: "
+                + ("its rig has no macro motion" if daq.backend == "virtual" else
+                   f"add an output named '{MACRO_RATE_OUTPUT}' (the macro drive's slew-rate "
+                   "command, rad/s; gain in V per rad/s) to [[daq.outputs]]"))
+        limit = getattr(daq, "macro_rate_limit", None)
+        if limit is not None and self._peaks[0] > limit * (1 + 1e-9):
+            raise DAQConfigError(
+                f"experiment 'move': the move peaks at {math.degrees(self._peaks[0]):.4g} "
+                f"deg/s, above what the output '{MACRO_RATE_OUTPUT}' can command "
+                f"({math.degrees(limit):.4g} deg/s: its range / gain)")
+
+    def config(self):
+        return {"name": self.name, "slew_deg": self.slew, "time_s": self.time,
+                "profile": self.profile, "vmax_deg_s": self.vmax, "amax_deg_s2": self.amax,
+                "shaper": None if getattr(self, "_shaper", None) is None
+                else self._shaper.to_dict(), "shaper_modes": self.shaper_modes,
+                "q0": None if self.q0 is None else list(self.q0), "start_s": self.start,
+                "tol_m": list(self.tol), "move_time_s": getattr(self, "move_time", None),
+                "warning": getattr(self, "warning", None)}
+
+    def analyse(self, log):
+        model = build_model(self._rig)  # the supervisor's process: the cached model
+        t = np.asarray(log.t, float)
+        err = end_point_error(model, log["q_r1"], log["tip_displacement"], self.joints)
+        return settling_summary(t - self.start, err, self.tol, self.period, self.move_time,
+                                self._peaks)
+
+
+SHAPERS = ("none", "zv", "zvd", "zvdd", "ei")
+
+
+def end_point_error(model, q_r1, tip, joints) -> np.ndarray:
+    """The end point's distance (m) from where the rigid system at ``joints`` puts it, in
+    the frame turning with the macro, from the loop's estimates: joint 1 at ``q_r1``
+    (rad), the beam in its first locked mode with tip displacement ``tip`` (m; the
+    estimator's strain-gauge estimate), the other joints at ``joints``."""
+    q_r1 = np.asarray(q_r1, float)
+    tip = np.asarray(tip, float)
+    joints = np.asarray(joints, float)
+    md = _modes(model, joints, "locked")
+    shape = np.asarray(md.shapes[:, 0], float)
+    zero = np.zeros(model.n)
+    rest = np.concatenate([joints, np.zeros(model.n_modes)])
+    tip_1 = float(model.outputs(np.concatenate([joints, shape]), zero)["tip_displacement"])
+    rigid = model.outputs(rest, zero)
+    x0, y0 = float(rigid["end_effector_x"]), float(rigid["end_effector_y"])
+    err = np.empty(q_r1.size)
+    q = rest.copy()
+    for i in range(q_r1.size):
+        q[0] = q_r1[i]
+        q[model.n_links:] = shape * (tip[i] / tip_1)
+        out = model.outputs(q, zero)
+        err[i] = math.hypot(out["end_effector_x"] - x0, out["end_effector_y"] - y0)
+    return err
+
+
+def settling_summary(t, err, tolerances, hold: float, move_time: float, peaks) -> dict:
+    """Settling time (s from the move's start) per tolerance, computed by ``fsms move``'s
+    settling function, and the residual and peak end-point error (m)."""
+    from ..cli.move import _settling_time  # lazy: the one settling function, fsms move's
+
+    t = np.asarray(t, float)
+    err = np.asarray(err, float)
+    ok = np.isfinite(err) & (t >= 0)
+    t, err = t[ok], err[ok]
+    after = t >= move_time
+    return {"move_time_s": move_time,
+            "settling_time_s": {f"{v:g}": _settling_time(t, err, v, hold)
+                                for v in tolerances},
+            "residual_end_point_m": float(np.max(err[after])) if after.any() else None,
+            "peak_end_point_error_m": float(np.max(err)) if err.size else None,
+            "peak_slew_rate_rad_s": peaks[0], "peak_slew_acceleration_rad_s2": peaks[1]}
+
+
 def make_experiment(name: str | None, options: Mapping[str, Any] | None = None,
                     seed: int | None = None) -> Experiment:
     """An experiment by name with options from an ``[experiment]`` table."""
@@ -155,7 +395,7 @@ def make_experiment(name: str | None, options: Mapping[str, Any] | None = None,
         if options:
             raise InputError(f"experiment 'none' takes no options (got {', '.join(options)})")
         return Experiment()
-    classes = {"noise": NoiseExcitation, "decay": DecayTest}
+    classes = {"noise": NoiseExcitation, "decay": DecayTest, "move": MoveExperiment}
     if name not in classes:
         raise InputError(f"--experiment: unknown experiment {name!r}; expected one of "
                          f"{', '.join(EXPERIMENTS)}")

@@ -201,6 +201,9 @@ def run(*, backend: str = "virtual", rig: Any = "unitau", controller=None,
         raise InputError(f"preflight must be > 0 s (got {preflight})")
     daq = make_daq(backend, rig=params, config=daq_config, rate_hz=rate_hz, faults=faults,
                    seed=seed)
+    experiment.check_daq(daq)  # e.g. a move on a back end without a macro-axis output
+    if experiment.initial_joints is not None and hasattr(daq, "set_initial_joints"):
+        daq.set_initial_joints(experiment.initial_joints)  # the virtual rig starts there
     mon_opts = monitor
     if mon_opts is not None:
         if mon_opts is True:
@@ -242,7 +245,7 @@ def run(*, backend: str = "virtual", rig: Any = "unitau", controller=None,
             daq.prepare(rt=rt.for_process("plant")) if backend == "virtual" else daq.prepare()
         except DAQConfigError:
             raise
-        names, meta = signal_meta(daq.inputs, daq.units)
+        names, meta = signal_meta(daq.inputs, daq.units, macro=experiment.moves_macro)
         capacity = int(max(4096, min(rate_hz * 20, 400000)))
         ring = SampleRing(names, capacity)
         ctl = ctx.RawArray("q", 8)

@@ -7,7 +7,13 @@ from abc import ABC, abstractmethod
 from collections.abc import Mapping
 from typing import Any
 
-__all__ = ["DAQ"]
+__all__ = ["DAQ", "MACRO_RATE_OUTPUT"]
+
+#: the output a hardware back end drives the macro axis through: the macro drive's slew-rate
+#: command (rad/s; board volts = gain * rate + offset).  A rate, not a position: zeroed
+#: outputs (a stop, a dead loop process, the supervisor's final zeroing) then stop the axis
+#: where it is instead of sending it back to the zero of a position command.
+MACRO_RATE_OUTPUT = "base_thetadot"
 
 
 class DAQ(ABC):
@@ -20,6 +26,20 @@ class DAQ(ABC):
     outputs: tuple[str, ...] = ()
     #: unit of every input and output
     units: Mapping[str, str] = {}
+
+    @property
+    def macro_outputs(self) -> tuple[str, ...]:
+        """The macro-axis commands this back end drives (``()``: it has no macro axis).
+        ``write`` then takes ``base_theta`` (rad from the start), ``base_thetadot`` (rad/s)
+        and ``base_thetaddot`` (rad/s^2) with ``Va``; a hardware back end drives the one
+        output named :data:`MACRO_RATE_OUTPUT` of its channel map."""
+        return (MACRO_RATE_OUTPUT,) if MACRO_RATE_OUTPUT in self.outputs else ()
+
+    @property
+    def macro_rate_limit(self) -> float | None:
+        """The largest slew rate (rad/s) the macro output can command unclipped (None: no
+        limit known)."""
+        return None
 
     def prepare(self) -> None:
         """Supervisor side, before the loop process starts: check the driver and devices,

@@ -15,6 +15,7 @@ import math
 from collections.abc import Callable, Mapping, Sequence
 
 from ...errors import DAQError
+from .base import MACRO_RATE_OUTPUT
 
 __all__ = ["ScaledIO"]
 
@@ -58,6 +59,18 @@ class ScaledIO:
             raise DAQError(f"tap output failed: {exc}") from None
         self._tap_off = t + float(self.cfg["tap"]["width"])
         return True
+
+    @property
+    def macro_rate_limit(self) -> float | None:
+        """The largest slew rate (rad/s) of the macro output (``base_thetadot``) that its
+        board volts ``gain * rate + offset`` reach unclipped (None: no macro output)."""
+        for c in self.cfg["outputs"]:
+            if c["name"] == MACRO_RATE_OUTPUT:
+                # the device's own span once prepare() read it, else the configured range
+                span = (getattr(self, "spans", None) or {}).get("ao", {}).get(c["name"])
+                lo, hi = span if span else (-c["range"], c["range"])
+                return max(min(hi - c["offset"], c["offset"] - lo), 0.0) / abs(c["gain"])
+        return None
 
     def last_output(self) -> dict[str, float]:
         """The last command of every output (what the loop last asked for)."""

@@ -154,7 +154,7 @@ _MB = 24  # mailbox doubles
 _MB_ID, _MB_T, _MB_Y, _MB_YD, _MB_NOISE, _MB_STRAIN, _MB_PT, _MB_U, _MB_ERR = (
     0, 1, 2, 5, 8, 11, 12, 13, 14)
 _MB_TRUTH = 15  # q_r1, qd_r1, tip, va at plant time (for tests)
-_W = struct.Struct("<cqddd")   # W, id, t_write, Va, t_next
+_W = struct.Struct("<cqddddd")  # W, id, t_write, Va, t_next, macro rate, macro acceleration
 _R = struct.Struct("<cqd")     # R, id, t_read
 _T = struct.Struct("<cdd")     # T, t, impulse
 _B = struct.Struct("<cd")      # B (begin at loop time t), Z (zero), Q (quit), S (status)
@@ -184,6 +184,16 @@ _OPTIONS = {
 }
 
 
+_PLANT_MOVES_MACRO = False
+
+
+def _advance_moving(plant: VirtualPlant, dt: float, va: float, rate: float,
+                    acc: float) -> None:
+    """Hold ``va`` for ``dt`` s while the macro axis slews from ``rate`` rad/s at the
+    constant acceleration ``acc`` rad/s^2."""
+    raise DAQError("virtual rig: this plant has no macro motion")
+
+
 def _serve(plant: VirtualPlant, loop_conn, sup_conn, mailbox, opts: dict,
            rt: dict | None, parent_ends=(), parent_pid: int | None = None) -> None:
     """Main of the plant process."""
@@ -211,19 +221,31 @@ def _serve(plant: VirtualPlant, loop_conn, sup_conn, mailbox, opts: dict,
     ao_lat = opts["ao_latency"]
     hist: deque = deque(maxlen=4096)
     u = 0.0
-    pending: list[tuple[float, float]] = []  # (time it takes effect, value)
+    # the macro axis: slew rate (rad/s) and acceleration (rad/s^2) now; a command holds the
+    # acceleration until the next one (zero-order hold, like Va), the rate integrates it
+    mac = [0.0, 0.0]
+    # (time it takes effect, Va, macro rate, macro acceleration)
+    pending: list[tuple[float, float, float, float]] = []
     last_write = time.monotonic()
     wd = opts["ao_watchdog"]
+
+    def hold(dt: float) -> None:
+        if mac[0] == 0.0 and mac[1] == 0.0:
+            plant.advance(dt, u)
+        else:
+            _advance_moving(plant, dt, u, mac[0], mac[1])
+            mac[0] += mac[1] * dt
 
     def advance_to(t: float) -> None:
         nonlocal u
         while pending and pending[0][0] <= t:
-            te, val = pending.pop(0)
+            te, val, rate, acc = pending.pop(0)
             if te > plant.t:
-                plant.advance(te - plant.t, u)
+                hold(te - plant.t)
             u = val
+            mac[:] = (rate, acc)
         if t > plant.t:
-            plant.advance(t - plant.t, u)
+            hold(t - plant.t)
         y = plant.sample()
         hist.append((plant.t, y))
 
@@ -274,7 +296,8 @@ def _serve(plant: VirtualPlant, loop_conn, sup_conn, mailbox, opts: dict,
                 break  # the supervisor is gone
             if not ready:
                 if wd > 0 and u != 0.0 and time.monotonic() - last_write > wd:
-                    u = 0.0  # output watchdog expired
+                    u = 0.0  # output watchdog expired (the macro drive's too: it stops)
+                    mac[:] = (0.0, 0.0)
                     pending.clear()
                     mb[_MB_U] = 0.0
                 continue
@@ -288,9 +311,9 @@ def _serve(plant: VirtualPlant, loop_conn, sup_conn, mailbox, opts: dict,
                     continue
                 kind = msg[:1]
                 if kind == b"W":
-                    _, ident, tw, va, tnext = _W.unpack(msg)
+                    _, ident, tw, va, tnext, rate, acc = _W.unpack(msg)
                     last_write = time.monotonic()
-                    pending.append((tw + ao_lat, va))
+                    pending.append((tw + ao_lat, va, rate, acc))
                     advance_to(max(tnext, plant.t))
                     publish(ident, tnext)
                 elif kind == b"R":
@@ -311,6 +334,7 @@ def _serve(plant: VirtualPlant, loop_conn, sup_conn, mailbox, opts: dict,
                     last_write = time.monotonic()
                 elif kind == b"Z":
                     u = 0.0
+                    mac[:] = (0.0, 0.0)
                     pending.clear()
                     mb[_MB_U] = 0.0
                     if c is sup_conn:
@@ -387,6 +411,7 @@ class VirtualDAQ(DAQ):
         self._dac_rng = float(opts["dac_range"])
         self._dac_lsb = _lsb(self._dac_rng, int(opts["dac_bits"]))
         self._plant: VirtualPlant | None = None
+        self._initial = [0.0] * self.rig.n_links
         self._proc = None
         self._mailbox = None
 
@@ -403,7 +428,8 @@ class VirtualDAQ(DAQ):
         self._plant.tap(0.0, duration=0.0)
         self._plant.tap(0.0)
         self._plant.advance(1e-3, 0.0)
-        self._plant.reset()
+        n_modes = self._plant.n - len(self._initial)
+        self._plant.reset(np.concatenate([self._initial, np.zeros(n_modes)]))
         ctx = mp_context()
         self._mailbox = shared_memory.SharedMemory(create=True, size=_MB * 8)
         self._mb = np.ndarray((_MB,), dtype=np.float64, buffer=self._mailbox.buf)
@@ -507,6 +533,25 @@ class VirtualDAQ(DAQ):
         t = (time.monotonic_ns() - self.epoch_ns) * 1e-9
         self._conn.send_bytes(_B.pack(b"B", t))
         self._next_t = None
+
+    @property
+    def macro_outputs(self) -> tuple[str, ...]:
+        """The macro axis's commands (rate and acceleration drive the plant's prescribed
+        base motion; the angle is logged): on a rig with macro motion (formulation
+        'full')."""
+        if self.rig.model.formulation != "full" or not _PLANT_MOVES_MACRO:
+            return ()
+        return ("base_theta", "base_thetadot", "base_thetaddot")
+
+    def set_initial_joints(self, joints) -> None:
+        """Start the rig at these joint angles (rad), at rest, beam undeformed (supervisor
+        side, before :meth:`prepare`)."""
+        q = [float(v) for v in joints]
+        n_links = self.rig.n_links
+        if len(q) != n_links or not all(math.isfinite(v) for v in q):
+            raise DAQConfigError(f"virtual rig: initial joint angles: expected {n_links} "
+                                 f"finite angle(s) in rad (got {joints!r})")
+        self._initial = q
 
     def set_run_start(self, t0: float) -> None:
         """Loop time at which the run (fault schedule) starts."""
@@ -613,7 +658,11 @@ class VirtualDAQ(DAQ):
         self._va = va
         nxt = t + self._period if next_read is None else float(next_read)
         self._next_t = max(nxt, t)
-        self._conn.send_bytes(_W.pack(b"W", self._next_id, t, va, self._next_t))
+        rate = float(values.get("base_thetadot", 0.0))
+        acc = float(values.get("base_thetaddot", 0.0))
+        if not (math.isfinite(rate) and math.isfinite(acc)):
+            rate = acc = 0.0
+        self._conn.send_bytes(_W.pack(b"W", self._next_id, t, va, self._next_t, rate, acc))
 
     def last_output(self) -> dict[str, float]:
         return {"Va": self._va}

@@ -192,7 +192,10 @@ class Cycle:
         self.spin_ns = int(min(self.spin_us * 1e3, self.T_ns))
         self.est = Estimator(spec.rig.sensors, rate, spec.tip_ratio,
                              counts_per_rev=getattr(daq, "cpr", 0))
-        analog = tuple(c for c in daq.inputs if c in ("pot", "acc", "gauge"))
+        # inputs the experiment says are meaningless in it (the accelerometer in a macro
+        # slew: it rides on the base and its chain saturates) are logged, not checked
+        skip = getattr(spec.experiment, "unchecked_inputs", ())
+        analog = tuple(c for c in daq.inputs if c in ("pot", "acc", "gauge") and c not in skip)
         self.safety = SafetyMonitor(spec.limits, rate, analog, stuck=spec.stuck_check)
         # the controller's declared dead time, as a line of samples
         self.delay_n = int(round(getattr(spec.controller, "delay", 0.0) * rate))

@@ -58,6 +58,8 @@ class Experiment:
     name = "none"
     #: True when the experiment drives the macro axis (:meth:`macro_at`)
     moves_macro = False
+    #: inputs the loop's safety monitor does not check in this experiment (logged anyway)
+    unchecked_inputs: tuple[str, ...] = ()
     #: joint angles (rad) the rig should start at (None: wherever it is / at rest at 0)
     initial_joints: tuple[float, ...] | None = None
 
@@ -197,6 +199,9 @@ class MoveExperiment(Experiment):
 
     name = "move"
     moves_macro = True
+    # the accelerometer rides on the slewing base: its integrating chain saturates (the
+    # tip travels ~1 m), and the loop uses neither it nor a check of it here
+    unchecked_inputs = ("acc",)
 
     def __init__(self, slew: float = 90.0, time: float | None = None,
                  profile: str = "quintic", vmax: float | None = None,

@@ -202,6 +202,8 @@ def run(*, backend: str = "virtual", rig: Any = "unitau", controller=None,
     daq = make_daq(backend, rig=params, config=daq_config, rate_hz=rate_hz, faults=faults,
                    seed=seed)
     experiment.check_daq(daq)  # e.g. a move on a back end without a macro-axis output
+    if experiment.moves_macro and hasattr(daq, "enable_macro"):
+        daq.enable_macro()  # the virtual rig's plant takes the macro command as base motion
     if experiment.initial_joints is not None and hasattr(daq, "set_initial_joints"):
         daq.set_initial_joints(experiment.initial_joints)  # the virtual rig starts there
     mon_opts = monitor

@@ -57,6 +57,8 @@ from ...params import load_params
 from ...rig.adc import lsb as _lsb
 from ...rig.adc import quantize as _adc
 from ...simulate.plant import SENSORS, VirtualPlant
+from ...simulate.scenarios import BaseMotion
+from ...simulate.signals import table
 from ..rtos import mp_context, parent_death_signal, realtime_setup
 from .base import DAQ
 
@@ -184,14 +186,34 @@ _OPTIONS = {
 }
 
 
-_PLANT_MOVES_MACRO = False
+class _MacroAxis:
+    """The virtual rig's macro axis: the plant's prescribed slew is one cubic piece
+    (:func:`fsms.simulate.signals.table`, kind PPOLY: data ``[1, t_a, t_b, c3, c2, c1,
+    c0]`` at ``OFF_SIG`` of the plant's ``cf``, the kernels' documented layout), rewritten
+    before every hold to the command in force: the rate at the hold's start and the held
+    acceleration.  The piece ends far after the hold (at its end a piece stops moving)."""
 
+    HORIZON = 1e6  # s
 
-def _advance_moving(plant: VirtualPlant, dt: float, va: float, rate: float,
-                    acc: float) -> None:
-    """Hold ``va`` for ``dt`` s while the macro axis slews from ``rate`` rad/s at the
-    constant acceleration ``acc`` rad/s^2."""
-    raise DAQError("virtual rig: this plant has no macro motion")
+    def __init__(self, plant: VirtualPlant):
+        self.cf = plant.cf
+        self.o = int(plant.k.OFF_SIG)
+        if plant.base is None or plant.cf.size != self.o + 7 or plant.cf[self.o] != 1.0:
+            raise DAQConfigError("virtual rig: the plant's macro axis is not the one-piece "
+                                 "slew this back end drives")  # pragma: no cover - layout
+
+    @staticmethod
+    def base() -> BaseMotion:
+        return BaseMotion(slew=table([0.0, _MacroAxis.HORIZON], [0.0, 0.0], "cubic"))
+
+    def set(self, t: float, rate: float, acc: float) -> None:
+        cf, o = self.cf, self.o
+        cf[o + 1] = t
+        cf[o + 2] = t + self.HORIZON
+        cf[o + 3] = 0.0
+        cf[o + 4] = 0.5 * acc
+        cf[o + 5] = rate
+        cf[o + 6] = 0.0  # the angle itself does not enter the equations (rotating frame)
 
 
 def _serve(plant: VirtualPlant, loop_conn, sup_conn, mailbox, opts: dict,
@@ -229,12 +251,13 @@ def _serve(plant: VirtualPlant, loop_conn, sup_conn, mailbox, opts: dict,
     last_write = time.monotonic()
     wd = opts["ao_watchdog"]
 
+    axis = _MacroAxis(plant) if plant.base is not None else None
+
     def hold(dt: float) -> None:
-        if mac[0] == 0.0 and mac[1] == 0.0:
-            plant.advance(dt, u)
-        else:
-            _advance_moving(plant, dt, u, mac[0], mac[1])
+        if axis is not None:
+            axis.set(plant.t, mac[0], mac[1])
             mac[0] += mac[1] * dt
+        plant.advance(dt, u)
 
     def advance_to(t: float) -> None:
         nonlocal u
@@ -412,6 +435,7 @@ class VirtualDAQ(DAQ):
         self._dac_lsb = _lsb(self._dac_rng, int(opts["dac_bits"]))
         self._plant: VirtualPlant | None = None
         self._initial = [0.0] * self.rig.n_links
+        self._macro = False
         self._proc = None
         self._mailbox = None
 
@@ -421,7 +445,8 @@ class VirtualDAQ(DAQ):
             return
         try:
             self._plant = VirtualPlant(self.rig, substep_hz=float(self.options["substep_hz"]),
-                                       tap_duration=float(self.options["tap_duration"]))
+                                       tap_duration=float(self.options["tap_duration"]),
+                                       base=_MacroAxis.base() if self._macro else None)
         except ValueError as exc:  # a rig the virtual board cannot simulate: configuration
             raise DAQConfigError(str(exc)) from None
         self._plant.sample()  # compile every entry point now, not inside a loop cycle
@@ -539,9 +564,18 @@ class VirtualDAQ(DAQ):
         """The macro axis's commands (rate and acceleration drive the plant's prescribed
         base motion; the angle is logged): on a rig with macro motion (formulation
         'full')."""
-        if self.rig.model.formulation != "full" or not _PLANT_MOVES_MACRO:
+        if self.rig.model.formulation != "full":
             return ()
         return ("base_theta", "base_thetadot", "base_thetaddot")
+
+    def enable_macro(self) -> None:
+        """Drive the macro axis (supervisor side, before :meth:`prepare`): the plant then
+        takes the slew rate and acceleration of every write as its base motion (a plant
+        without it skips the base-motion terms)."""
+        if not self.macro_outputs:
+            raise DAQConfigError(f"virtual rig: rig '{self.rig.name}' has no macro motion "
+                                 "(formulation 'full' has it)")
+        self._macro = True
 
     def set_initial_joints(self, joints) -> None:
         """Start the rig at these joint angles (rad), at rest, beam undeformed (supervisor

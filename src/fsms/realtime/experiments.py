@@ -267,6 +267,9 @@ class MoveExperiment(Experiment):
                              f"'{rig.model.formulation}'")
         self._rig = rig
         model = build_model(rig)
+        if self.q0 is not None and len(self.q0) != model.n_links:
+            raise InputError(f"experiment.q0: expected {model.n_links} joint angle(s), rad "
+                             f"(got {len(self.q0)})")
         q = check_q0(model, self.q0)
         joints = q[:model.n_links]
         rad = math.radians

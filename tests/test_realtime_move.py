@@ -116,9 +116,10 @@ def test_move_on_the_virtual_rig_settles_like_fsms_move(tmp_path, model, shaper,
         assert log.units[name] == unit
     sh = exp.config()["shaper"] or {"amplitudes": [1.0], "times": [0.0]}
     run_part = log["state"] == 0
-    t = log.t[run_part]
+    t = log["t_read"][run_part]  # the command is the profile at the measured time
     want_theta = _quintic_shaped(t - START, math.pi / 2, 1.0, sh["amplitudes"], sh["times"])
-    assert np.max(np.abs(log["base_theta"][run_part] - want_theta)) < 1e-9
+    # linear interpolation in the 1 ms table: |theta''| dt^2 / 8 ~ 1e-6 rad
+    assert np.max(np.abs(log["base_theta"][run_part] - want_theta)) < 1e-5
     assert log["base_theta"][run_part][-1] == pytest.approx(math.pi / 2, abs=1e-12)
     rate = np.gradient(want_theta, t)
     assert np.max(np.abs(log["base_thetadot"][run_part] - rate)) < 2e-3 * np.max(rate)

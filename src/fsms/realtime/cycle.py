@@ -445,7 +445,7 @@ class Cycle:
             values = {"Va": u_out}
             if macro:
                 if self.state == RUN:
-                    mac = exp.macro_at(kr, tn)
+                    mac = exp.macro_at(tr)
                 else:
                     if mac_stop is None:
                         mac_stop = (tr, mac[0], mac[1])

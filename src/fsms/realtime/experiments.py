@@ -71,9 +71,9 @@ class Experiment:
         """(excitation V added to Va, controller applied?, tap impulse N s or 0) at cycle k."""
         return 0.0, True, 0.0
 
-    def macro_at(self, k: int, t: float) -> tuple[float, float, float]:
-        """The macro axis's command at cycle k: (slew angle rad, rate rad/s, acceleration
-        rad/s^2), from the start of the run.  Only called when :attr:`moves_macro`."""
+    def macro_at(self, t: float) -> tuple[float, float, float]:
+        """The macro axis's command at measured run time ``t`` (s): (slew angle rad, rate
+        rad/s, acceleration rad/s^2).  Only called when :attr:`moves_macro`."""
         return 0.0, 0.0, 0.0
 
     def check_daq(self, daq) -> None:
@@ -305,16 +305,25 @@ class MoveExperiment(Experiment):
         th, rate, acc = move.derivatives(np.arange(n) / rate_hz - self.start)
         before = np.arange(n) / rate_hz < self.start  # at rest until the move starts
         th[before] = rate[before] = acc[before] = 0.0
+        # the table the loop interpolates in: a cycle's command is the profile at the
+        # time it is written (the plant's clock, also after a late cycle), cheaply
         self._cmd = list(zip(th.tolist(), rate.tolist(), acc.tolist()))
+        self._last = (float(th[-1]), 0.0, 0.0)
         self._peaks = (float(np.max(np.abs(rate))), float(np.max(np.abs(acc))))
         self.joints = joints
 
     def at(self, k, t, est):
         return 0.0, True, 0.0
 
-    def macro_at(self, k, t):
+    def macro_at(self, t):
+        x = t * self.rate_hz
+        i = int(x) if x > 0 else 0
         cmd = self._cmd
-        return cmd[k] if k < len(cmd) else (cmd[-1][0], 0.0, 0.0)
+        if i + 1 >= len(cmd):
+            return self._last
+        a, b = cmd[i], cmd[i + 1]
+        f = min(x - i, 1.0) if x > 0 else 0.0
+        return (a[0] + f * (b[0] - a[0]), a[1] + f * (b[1] - a[1]), a[2] + f * (b[2] - a[2]))
 
     def check_daq(self, daq):
         have = getattr(daq, "macro_outputs", ())
@@ -342,7 +351,9 @@ class MoveExperiment(Experiment):
 
     def analyse(self, log):
         model = build_model(self._rig)  # the supervisor's process: the cached model
-        t = np.asarray(log.t, float)
+        # measured read times: the plant's clock (log.t is nominal, behind it after
+        # deadlines skipped in a stall)
+        t = np.asarray(log["t_read"], float)
         err = end_point_error(model, log["q_r1"], log["tip_displacement"], self.joints)
         return settling_summary(t - self.start, err, self.tol, self.period, self.move_time,
                                 self._peaks)

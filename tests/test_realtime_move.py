@@ -124,9 +124,13 @@ def test_move_on_the_virtual_rig_settles_like_fsms_move(tmp_path, model, shaper,
     rate = np.gradient(want_theta, t)
     assert np.max(np.abs(log["base_thetadot"][run_part] - rate)) < 2e-3 * np.max(rate)
     assert log.config["experiment"]["name"] == "move"
-    # the residual vibration, too (the estimate from the gauge vs the model's end point)
-    assert res.analysis["residual_end_point_m"] == pytest.approx(
-        ref["strategies"][strategy]["residual_end_point_m"], rel=0.10)
+    # the residual vibration, too (the largest end-point error after the move): the
+    # estimate carries the ADC's noise (1 LSB rms on the pot: 0.05 mm at the end point of
+    # the 0.3 m arm), which a maximum over ~2000 samples meets at up to ~4-5 sigma
+    sens = model.params.sensors
+    sigma = model.params.links[0].length * 20.0 / 2**16 / sens.pot_gain
+    want_res = ref["strategies"][strategy]["residual_end_point_m"]
+    assert abs(res.analysis["residual_end_point_m"] - want_res) <= 0.10 * want_res + 5 * sigma
 
 
 def test_a_stop_during_the_move_brings_the_macro_axis_to_rest(tmp_path):

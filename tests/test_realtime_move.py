@@ -20,10 +20,14 @@ import numpy as np
 import pytest
 
 import fsms
+from fsms.control.move import MoveSpec, run_move, settling_time
 from fsms.realtime import read_log, run
 from fsms.realtime.cycle import macro_stop_ramp
 from fsms.realtime.daq.virtual import parse_fault
 from fsms.realtime.experiments import MoveExperiment
+from fsms.simulate import BaseMotion
+from fsms.simulate.plant import VirtualPlant
+from fsms.simulate.sampled import run_sampled
 
 RATE = 1000.0
 START = 0.2  # s of rest before the move (the experiment's default)
@@ -47,12 +51,6 @@ def _quintic_shaped(t, slew, T, amplitudes, times):
 def _servo_held_reference(model, command, duration, tolerances, period):
     """The same slew on the sampled plant (servo at Va = 0), the slew given exactly as the
     plant's base motion: settling time (s from the move's start) of the true end point."""
-    from fsms.control.move import settling_time
-
-    from fsms.simulate import BaseMotion
-    from fsms.simulate.plant import VirtualPlant
-    from fsms.simulate.sampled import run_sampled
-
     plant = VirtualPlant(model.params, model, base=BaseMotion(slew=command))
     res = run_sampled(plant, 1.0 / RATE, duration)
     zero = np.zeros(model.n)
@@ -89,8 +87,6 @@ def test_macro_stop_ramp_decelerates_to_rest_consistently():
 ])
 def test_move_on_the_virtual_rig_settles_like_fsms_move(tmp_path, model, shaper, tol,
                                                         duration):
-    from fsms.control.move import MoveSpec, run_move
-
     exp = MoveExperiment(slew=90.0, time=1.0, shaper=shaper, tol=(tol,))
     res = run(rig="unitau", rate_hz=RATE, duration=duration, log=tmp_path / "move.h5",
               experiment=exp, seed=3)
@@ -106,9 +102,8 @@ def test_move_on_the_virtual_rig_settles_like_fsms_move(tmp_path, model, shaper,
     assert got is not None and want is not None, (got, want)
     assert got == pytest.approx(want, rel=0.10), (got, want)
     # the offline servo-held reference (exact slew, true end point) agrees to a few samples
-    held = _servo_held_reference(model, exp.command, START + T + spec.settle, (tol,),
-                                 exp.period)
-    assert got == pytest.approx(held[f"{tol:g}"] - START, abs=0.02), (got, held)
+    held = _servo_held_reference(model, exp.command, T + spec.settle, (tol,), exp.period)
+    assert got == pytest.approx(held[f"{tol:g}"], abs=0.02), (got, held)
     log = read_log(tmp_path / "move.h5")
     # the log: the macro command the loop sent, against the closed-form shaped quintic
     for name, unit in (("base_theta", "rad"), ("base_thetadot", "rad/s"),

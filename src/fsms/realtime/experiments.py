@@ -34,6 +34,7 @@ from typing import Any
 import numpy as np
 
 from ..control import shaping
+from ..control.move import settling_time
 from ..errors import DAQConfigError, InputError
 from ..lti.linearization import check_q0
 from ..lti.linearization import modes as _modes
@@ -390,15 +391,13 @@ def end_point_error(model, q_r1, tip, joints) -> np.ndarray:
 def settling_summary(t, err, tolerances, hold: float, move_time: float, peaks) -> dict:
     """Settling time (s from the move's start) per tolerance, computed by ``fsms move``'s
     settling function, and the residual and peak end-point error (m)."""
-    from ..cli.move import _settling_time  # lazy: the one settling function, fsms move's
-
     t = np.asarray(t, float)
     err = np.asarray(err, float)
     ok = np.isfinite(err) & (t >= 0)
     t, err = t[ok], err[ok]
     after = t >= move_time
     return {"move_time_s": move_time,
-            "settling_time_s": {f"{v:g}": _settling_time(t, err, v, hold)
+            "settling_time_s": {f"{v:g}": settling_time(t, err, v, hold)
                                 for v in tolerances},
             "residual_end_point_m": float(np.max(err[after])) if after.any() else None,
             "peak_end_point_error_m": float(np.max(err)) if err.size else None,

@@ -128,6 +128,27 @@ def test_move_on_the_virtual_rig_settles_like_fsms_move(tmp_path, model, shaper,
     assert abs(res.analysis["residual_end_point_m"] - want_res) <= 0.10 * want_res + 5 * sigma
 
 
+def test_compensation_in_the_loop_holds_the_end_point_like_fsms_move(tmp_path, model):
+    """The shaped move with --law coupling --compensate: fsms move's MoveController in the
+    loop.  The peak end-point error (2 mm instead of 47 mm) agrees with fsms move's within
+    10 %.  (Its residual, ~1 mm, sits where the estimate from pot and gauge -- the beam in
+    its first mode -- is no longer exact: the settling time to 1 mm is not compared.)"""
+    from fsms.realtime import builtin_controller
+
+    exp = MoveExperiment(slew=90.0, time=1.0, shaper="zvd", compensate=True, tol=(2e-3,))
+    ctrl = builtin_controller("coupling", 2.6, 1.0 / RATE, model=model)
+    res = run(rig="unitau", rate_hz=RATE, duration=3.0, log=tmp_path / "comp.h5",
+              experiment=exp, controller=ctrl, seed=5)
+    assert res.stop_reason == "completed", res.stop_reason
+    spec = MoveSpec(slew=math.pi / 2, move_time=1.0, shaper="zvd", gain=2.6, zeta=None,
+                    strategies=("shaping+damping+compensation",), settle=1.5,
+                    tolerances=(2e-3,), rate_hz=RATE)
+    ref, _ = run_move(model, spec)
+    want = ref["strategies"]["shaping+damping+compensation"]["peak_end_point_error_m"]
+    assert res.analysis["peak_end_point_error_m"] == pytest.approx(want, rel=0.10)
+    assert read_log(tmp_path / "comp.h5").config["controller"]["compensate"] is True
+
+
 def test_a_stop_during_the_move_brings_the_macro_axis_to_rest(tmp_path):
     exp = MoveExperiment(slew=90.0, time=1.0)
     res = run(rig="unitau", rate_hz=RATE, duration=3.0, log=tmp_path / "stop.h5",
@@ -185,6 +206,35 @@ def test_bad_move_specs_exit_2_with_one_line(tmp_path, capsys, args, message):
     lines = err.strip().splitlines()
     assert len(lines) == 1 and message in lines[0], err
     assert not log.exists()
+
+
+@pytest.mark.parametrize("args, message", [
+    # at q_r = 1.5 rad the 0.3 m arm points nearly along the deflection: 0.2992 m + 26 mm
+    (["--q0", "1.5", "--law", "coupling", "--gain", "2.6"],
+     "the micro arm (0.3 m at q_r = 1.5 rad) cannot reach that far across the beam"),
+    (["--law", "strain", "--gain", "0.3"], "experiment.compensate needs --law coupling"),
+    ([], "experiment.compensate needs --law coupling"),
+])
+def test_unreachable_or_impossible_compensation_exits_2(tmp_path, capsys, args, message):
+    log = tmp_path / "bad.h5"
+    rc, out, err = _main(capsys, "--experiment", "move", "--shaper", "zvd", "--compensate",
+                         "--duration", "3", "--log", str(log), *args)
+    assert rc == 2 and len(err.strip().splitlines()) == 1 and message in err, err
+    assert not log.exists()
+
+
+def test_check_reach_against_the_geometry():
+    """l sin(q + w') = l sin(q0) - w: reachable iff |l sin q0| + w <= l, and then the joint
+    angle asin((l sin q0 + w) / l) + w' must stay within the limit."""
+    from fsms.errors import InputError
+    from fsms.realtime.experiments import check_reach
+
+    check_reach(0.3, 0.0, 0.05, 0.1, math.pi / 2)  # asin(1/6) + 0.1 = 0.267 rad
+    with pytest.raises(InputError, match="cannot reach"):
+        check_reach(0.3, math.asin(0.9), 0.031, 0.0, math.pi / 2)  # 0.27 + 0.031 > 0.3
+    check_reach(0.3, math.asin(0.9), 0.029, 0.0, math.pi / 2)
+    with pytest.raises(InputError, match="needs the joint at up to 15.19 deg"):
+        check_reach(0.3, 0.0, 0.05, math.radians(5.6), math.radians(15.0))
 
 
 def test_move_options_need_the_move_experiment(tmp_path, capsys):

@@ -112,6 +112,10 @@ def rt_run_cmd(
     tol: Annotated[list[str] | None, typer.Option(
         "--tol", help="--experiment move: settling tolerances of the end point, m "
                       "(default 1e-3,1e-4).")] = None,
+    compensate: Annotated[bool, typer.Option(
+        "--compensate", help="--experiment move with --law coupling: the micro joint also "
+                             "holds the end point on the planned path (fsms move's "
+                             "compensation).")] = False,
     as_json: Json = False) -> None:
     """Run the fixed-rate loop: read, estimate, control, write, log.
 
@@ -136,7 +140,7 @@ def rt_run_cmd(
         raise UserError(f"--tol: expected lengths in m (got {','.join(tol)!r})") from None
     move = {"slew": slew, "time": move_time, "profile": profile_name, "vmax": vmax,
             "amax": amax, "shaper": shaper, "shaper_modes": shaper_modes, "q0": parse_q0(q0),
-            "tol": tols}
+            "tol": tols, "compensate": True if compensate else None}
     quiet = as_json
 
     def on_event(ev: dict) -> None:

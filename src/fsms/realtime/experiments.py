@@ -34,18 +34,19 @@ from typing import Any
 import numpy as np
 
 from ..control import shaping
-from ..control.move import settling_time
+from ..control.laws import CouplingDamping
+from ..control.move import MoveController, PlannedDeflection, settling_time
 from ..errors import DAQConfigError, InputError
 from ..lti.linearization import check_q0
 from ..lti.linearization import modes as _modes
 from ..model.compile import build_model
-from ..simulate.profiles import PROFILES, peak_rate_acceleration, profile
+from ..simulate.profiles import PROFILES, delay, peak_rate_acceleration, profile
 from ..simulate.scenarios import BaseMotion, base_motion_warning
 from .daq.base import MACRO_RATE_OUTPUT
 
 __all__ = ["EXPERIMENTS", "MACRO_COLUMNS", "DecayTest", "Experiment", "MoveExperiment",
-           "NoiseExcitation", "decay_damping", "end_point_error", "make_experiment",
-           "noise_modes"]
+           "NoiseExcitation", "check_reach", "decay_damping", "end_point_error",
+           "make_experiment", "noise_modes", "settling_summary"]
 
 EXPERIMENTS = ("none", "noise", "decay", "move")
 #: the macro axis's command, as the loop logs it and the DAQ takes it (slew angle from the
@@ -80,6 +81,11 @@ class Experiment:
     def check_daq(self, daq) -> None:
         """Refuse a back end the experiment cannot run on (before anything is driven)."""
         return None
+
+    def micro_controller(self, controller):
+        """The controller the loop runs in this experiment (after :meth:`prepare`): the
+        given one, or one built around it."""
+        return controller
 
     def config(self) -> dict[str, Any]:
         return {"name": self.name}
@@ -207,7 +213,8 @@ class MoveExperiment(Experiment):
     def __init__(self, slew: float = 90.0, time: float | None = None,
                  profile: str = "quintic", vmax: float | None = None,
                  amax: float | None = None, shaper: str = "none", shaper_modes: int = 1,
-                 v_tol: float = 0.05, q0=None, start: float = 0.2, tol=(1e-3, 1e-4)):
+                 v_tol: float = 0.05, q0=None, start: float = 0.2, tol=(1e-3, 1e-4),
+                 compensate: bool = False, joint_limit: float = 90.0):
         problems = []
 
         def number(key, value, *, positive=False, allow_none=False):
@@ -256,6 +263,10 @@ class MoveExperiment(Experiment):
         except (TypeError, ValueError):
             problems.append(f"experiment.q0 must be joint angles in rad (got {q0!r})")
             self.q0 = None
+        if not isinstance(compensate, bool):
+            problems.append(f"experiment.compensate must be true or false (got {compensate!r})")
+        self.compensate = bool(compensate)
+        self.joint_limit = number("joint_limit", joint_limit, positive=True)
         if problems:
             raise InputError("; ".join(problems))
         self.initial_joints = self.q0
@@ -312,6 +323,22 @@ class MoveExperiment(Experiment):
         self._last = (float(th[-1]), 0.0, 0.0)
         self._peaks = (float(np.max(np.abs(rate))), float(np.max(np.abs(acc))))
         self.joints = joints
+        self._reference = None
+        if self.compensate:
+            # the deflection the planned move holds the beam in (what the damping law is
+            # told not to damp, fsms move's reference), on the run's clock; its peak tip
+            # deflection and slope decide whether the arm can hold the end point
+            self._reference = PlannedDeflection(
+                model, delay(move, self.start), joints, self.start + T, 1.0 / rate_hz,
+                kind="locked" if self._shaper is not None else "quasi-static")
+            jac = model.output_jacobians(np.concatenate([joints, np.zeros(model.n_modes)]))
+            nl = model.n_links
+            w = np.max(np.abs(self._reference.qf @ np.asarray(jac["tip_displacement"][0],
+                                                              float)[nl:]))
+            sl = np.max(np.abs(self._reference.qf @ np.asarray(jac["tip_slope"][0],
+                                                               float)[nl:]))
+            check_reach(float(rig.links[0].length), float(joints[0]), float(w), float(sl),
+                        math.radians(self.joint_limit))
 
     def at(self, k, t, est):
         return 0.0, True, 0.0
@@ -325,6 +352,25 @@ class MoveExperiment(Experiment):
         a, b = cmd[i], cmd[i + 1]
         f = min(x - i, 1.0) if x > 0 else 0.0
         return (a[0] + f * (b[0] - a[0]), a[1] + f * (b[1] - a[1]), a[2] + f * (b[2] - a[2]))
+
+    def micro_controller(self, controller):
+        """With ``compensate``: fsms move's :class:`~fsms.control.move.MoveController`
+        around the coupling law (its damping, about the planned deflection, plus the joint
+        angle that keeps the end point on the planned path); else the law as given."""
+        if not self.compensate:
+            return controller
+        if not isinstance(controller, CouplingDamping):
+            raise InputError("experiment.compensate needs --law coupling (the law whose "
+                             "state estimate the compensation uses)")
+        if not np.allclose(controller.q_home, self.joints):
+            raise InputError(f"experiment.compensate: the coupling law's q_home "
+                             f"{list(controller.q_home)} must be the move's q0 "
+                             f"{list(self.joints)} (set q_home in the controller file)")
+        # gain-scheduled over the joint's range as fsms move schedules it (9 designs)
+        lim = math.radians(self.joint_limit)
+        grid = np.linspace(self.joints[0] - lim, self.joints[0] + lim, 9)
+        return MoveController(controller, compensate=True, schedule=grid,
+                              reference=self._reference)
 
     def check_daq(self, daq):
         have = getattr(daq, "macro_outputs", ())
@@ -348,6 +394,7 @@ class MoveExperiment(Experiment):
                 else self._shaper.to_dict(), "shaper_modes": self.shaper_modes,
                 "q0": None if self.q0 is None else list(self.q0), "start_s": self.start,
                 "tol_m": list(self.tol), "move_time_s": getattr(self, "move_time", None),
+                "compensate": self.compensate, "joint_limit_deg": self.joint_limit,
                 "warning": getattr(self, "warning", None)}
 
     def analyse(self, log):
@@ -355,12 +402,33 @@ class MoveExperiment(Experiment):
         # measured read times: the plant's clock (log.t is nominal, behind it after
         # deadlines skipped in a stall)
         t = np.asarray(log["t_read"], float)
-        err = end_point_error(model, log["q_r1"], log["tip_displacement"], self.joints)
+        # the run only: during the stop ramp the law is off and Va goes to zero
+        run = np.asarray(log["state"]) == 0
+        err = end_point_error(model, log["q_r1"][run], log["tip_displacement"][run],
+                              self.joints)
+        t = t[run]
         return settling_summary(t - self.start, err, self.tol, self.period, self.move_time,
                                 self._peaks)
 
 
 SHAPERS = ("none", "zv", "zvd", "zvdd", "ei")
+
+
+def check_reach(length: float, q_r0: float, w: float, slope: float, limit: float) -> None:
+    """Refuse (one line) an end-point compensation the micro arm (``length`` m at joint
+    angle ``q_r0``) cannot make for a tip deflection up to ``w`` m with slope ``slope``:
+    holding l sin(q + w') = l sin(q0) -/+ w needs |l sin(q0)| + w <= l, and the joint
+    angle asin(...) + w' within ``limit`` rad (fsms move's rule)."""
+    target = length * math.sin(q_r0)
+    if abs(target) + w > length:
+        raise InputError(f"experiment.compensate: the planned move deflects the tip up to "
+                         f"{w * 1e3:.4g} mm; the micro arm ({length:g} m at q_r = {q_r0:g} "
+                         "rad) cannot reach that far across the beam")
+    need = max(abs(math.asin((target + sgn * w) / length)) + slope for sgn in (-1.0, 1.0))
+    if need > limit:
+        raise InputError(f"experiment.compensate: holding the end point needs the joint at "
+                         f"up to {math.degrees(need):.4g} deg, beyond the joint limit "
+                         f"{math.degrees(limit):.4g} deg")
 
 
 def end_point_error(model, q_r1, tip, joints) -> np.ndarray:

@@ -196,6 +196,8 @@ def run(*, backend: str = "virtual", rig: Any = "unitau", controller=None,
     check_controller(controller, rate_hz)
     experiment = experiment if experiment is not None else Experiment()
     experiment.prepare(rate_hz, duration, params)
+    controller = experiment.micro_controller(controller)  # e.g. a move's compensation
+    check_controller(controller, rate_hz)
     log_path = check_log_path(log)
     if preflight <= 0:
         raise InputError(f"preflight must be > 0 s (got {preflight})")

@@ -81,29 +81,37 @@ def test_macro_stop_ramp_decelerates_to_rest_consistently():
 # ---------------------------------------------------------------- settling vs fsms move
 
 
-@pytest.mark.parametrize("shaper, tol, duration", [
-    ("zvd", 1e-3, 3.0),   # shaped: settles to 1 mm at the end of the move
-    ("none", 0.05, 4.0),  # unshaped: 62 mm residual, 1.7 % damping: 50 mm after ~2 s
+@pytest.mark.parametrize("shaper, gain, tol, duration", [
+    ("zvd", None, 1e-3, 3.0),   # shaped: settles to 1 mm at the end of the move
+    ("none", None, 0.05, 4.0),  # unshaped: 62 mm residual, 1.7 % damping: 50 mm after ~2 s
+    ("none", 2.6, 0.01, 4.0),   # damped (--law coupling --gain 2.6): 10 mm after ~2 s
 ])
-def test_move_on_the_virtual_rig_settles_like_fsms_move(tmp_path, model, shaper, tol,
+def test_move_on_the_virtual_rig_settles_like_fsms_move(tmp_path, model, shaper, gain, tol,
                                                         duration):
+    from fsms.realtime import builtin_controller
+
     exp = MoveExperiment(slew=90.0, time=1.0, shaper=shaper, tol=(tol,))
+    ctrl = builtin_controller("coupling", gain, 1.0 / RATE, model=model) if gain else None
     res = run(rig="unitau", rate_hz=RATE, duration=duration, log=tmp_path / "move.h5",
-              experiment=exp, seed=3)
+              experiment=exp, controller=ctrl, seed=3)
     assert res.stop_reason == "completed", res.stop_reason
     got = res.analysis["settling_time_s"][f"{tol:g}"]
     T = exp.move_time
-    strategy = "none" if shaper == "none" else "shaping"
+    strategy = ("none" if shaper == "none" else "shaping") if gain is None else (
+        "damping" if shaper == "none" else "shaping+damping")
     spec = MoveSpec(slew=math.pi / 2, move_time=1.0, shaper=shaper if shaper != "none"
                     else "zvd", strategies=(strategy,), settle=duration - START - T,
-                    tolerances=(tol,), rate_hz=RATE)
+                    tolerances=(tol,), rate_hz=RATE, gain=gain,
+                    zeta=None if gain else 0.1)
     ref, _ = run_move(model, spec)
     want = ref["strategies"][strategy]["settling_time_s"][f"{tol:g}"]
     assert got is not None and want is not None, (got, want)
     assert got == pytest.approx(want, rel=0.10), (got, want)
-    # the offline servo-held reference (exact slew, true end point) agrees to a few samples
-    held = _servo_held_reference(model, exp.command, T + spec.settle, (tol,), exp.period)
-    assert got == pytest.approx(held[f"{tol:g}"], abs=0.02), (got, held)
+    if gain is None:
+        # the offline servo-held reference (exact slew, true end point): a few samples
+        held = _servo_held_reference(model, exp.command, T + spec.settle, (tol,),
+                                     exp.period)
+        assert got == pytest.approx(held[f"{tol:g}"], abs=0.02), (got, held)
     log = read_log(tmp_path / "move.h5")
     # the log: the macro command the loop sent, against the closed-form shaped quintic
     for name, unit in (("base_theta", "rad"), ("base_thetadot", "rad/s"),

@@ -80,8 +80,11 @@ def rt_run(*, backend: str = "virtual", rig: str = "unitau", controller: str | N
     else:
         if gain is not None and law is None:
             raise InputError("--gain needs --law (strain, strain-rate or coupling)")
+        # a move at --q0: the coupling law is designed there (its home)
+        q0 = (move or {}).get("q0")
+        home = {"q_home": list(q0)} if law == "coupling" and q0 else {}
         ctrl = builtin_controller(law or "off", gain, dt,
-                                  model=model() if law == "coupling" else None)
+                                  model=model() if law == "coupling" else None, **home)
     cfg = load_daq_config(daq_config)
     path = cfg.pop("_path", None)
     fault_list = [parse_fault(f) for f in faults]

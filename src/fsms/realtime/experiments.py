@@ -323,22 +323,7 @@ class MoveExperiment(Experiment):
         self._last = (float(th[-1]), 0.0, 0.0)
         self._peaks = (float(np.max(np.abs(rate))), float(np.max(np.abs(acc))))
         self.joints = joints
-        self._reference = None
-        if self.compensate:
-            # the deflection the planned move holds the beam in (what the damping law is
-            # told not to damp, fsms move's reference), on the run's clock; its peak tip
-            # deflection and slope decide whether the arm can hold the end point
-            self._reference = PlannedDeflection(
-                model, delay(move, self.start), joints, self.start + T, 1.0 / rate_hz,
-                kind="locked" if self._shaper is not None else "quasi-static")
-            jac = model.output_jacobians(np.concatenate([joints, np.zeros(model.n_modes)]))
-            nl = model.n_links
-            w = np.max(np.abs(self._reference.qf @ np.asarray(jac["tip_displacement"][0],
-                                                              float)[nl:]))
-            sl = np.max(np.abs(self._reference.qf @ np.asarray(jac["tip_slope"][0],
-                                                               float)[nl:]))
-            check_reach(float(rig.links[0].length), float(joints[0]), float(w), float(sl),
-                        math.radians(self.joint_limit))
+        self._model = model
 
     def at(self, k, t, est):
         return 0.0, True, 0.0
@@ -354,23 +339,38 @@ class MoveExperiment(Experiment):
         return (a[0] + f * (b[0] - a[0]), a[1] + f * (b[1] - a[1]), a[2] + f * (b[2] - a[2]))
 
     def micro_controller(self, controller):
-        """With ``compensate``: fsms move's :class:`~fsms.control.move.MoveController`
-        around the coupling law (its damping, about the planned deflection, plus the joint
-        angle that keeps the end point on the planned path); else the law as given."""
-        if not self.compensate:
-            return controller
+        """The coupling law becomes fsms move's :class:`~fsms.control.move.MoveController`
+        around it: gain-scheduled over the joint's range, damping the vibration about the
+        planned deflection and, with ``compensate``, adding the joint angle that keeps the
+        end point on the planned path (the unreachable refused here, before the run).
+        Other laws run as given."""
         if not isinstance(controller, CouplingDamping):
-            raise InputError("experiment.compensate needs --law coupling (the law whose "
-                             "state estimate the compensation uses)")
+            if self.compensate:
+                raise InputError("experiment.compensate needs --law coupling (the law whose "
+                                 "state estimate the compensation uses)")
+            return controller
         if not np.allclose(controller.q_home, self.joints):
-            raise InputError(f"experiment.compensate: the coupling law's q_home "
-                             f"{list(controller.q_home)} must be the move's q0 "
-                             f"{list(self.joints)} (set q_home in the controller file)")
-        # gain-scheduled over the joint's range as fsms move schedules it (9 designs)
+            raise InputError(f"experiment 'move': the coupling law's q_home "
+                             f"{[float(v) for v in controller.q_home]} must be the move's q0 "
+                             f"{[float(v) for v in self.joints]} (set q_home in the "
+                             "controller file)")
+        model, joints, rate_hz = self._model, self.joints, self.rate_hz
+        # the deflection the planned move holds the beam in (what the law is told not to
+        # damp, fsms move's reference), on the run's clock
+        reference = PlannedDeflection(
+            model, delay(self.command, self.start), joints, self.start + self.move_time,
+            1.0 / rate_hz, kind="locked" if self._shaper is not None else "quasi-static")
         lim = math.radians(self.joint_limit)
-        grid = np.linspace(self.joints[0] - lim, self.joints[0] + lim, 9)
-        return MoveController(controller, compensate=True, schedule=grid,
-                              reference=self._reference)
+        if self.compensate:  # can the arm hold the end point against that deflection?
+            jac = model.output_jacobians(np.concatenate([joints, np.zeros(model.n_modes)]))
+            nl = model.n_links
+            w, sl = (float(np.max(np.abs(reference.qf @ np.asarray(jac[k][0], float)[nl:])))
+                     for k in ("tip_displacement", "tip_slope"))
+            check_reach(float(model.params.links[0].length), float(joints[0]), w, sl, lim)
+        # gain-scheduled over the joint's range as fsms move schedules it (9 designs)
+        grid = np.linspace(joints[0] - lim, joints[0] + lim, 9)
+        return MoveController(controller, compensate=self.compensate, schedule=grid,
+                              reference=reference)
 
     def check_daq(self, daq):
         have = getattr(daq, "macro_outputs", ())

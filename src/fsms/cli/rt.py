@@ -88,15 +88,15 @@ def rt_run_cmd(
         "--realtime", help="auto | on | off: SCHED_FIFO, CPU pinning, mlockall (auto falls "
                            "back where refused).")] = "auto",
     seed: with_help(Seed, "Seed of the noise (excitation, virtual sensors).") = None,
-    slew: Annotated[float | None, typer.Option(
-        "--slew", help="--experiment move: macro slew, deg (default 90).")] = None,
+    slew: Annotated[float, typer.Option(
+        "--slew", help="--experiment move: macro slew, deg (default 90).")] = 90.0,
     move_time: Annotated[float | None, typer.Option(
         "--time", help="--experiment move: duration of the slew profile, s (default 1; "
                        "with --vmax and --amax and no --time: the shortest they allow).")]
     = None,
-    profile_name: Annotated[str | None, typer.Option(
+    profile_name: Annotated[str, typer.Option(
         "--profile", help="--experiment move: quintic | minimum-jerk | cycloidal | "
-                          "trapezoidal.")] = None,
+                          "trapezoidal.")] = "quintic",
     vmax: Annotated[float | None, typer.Option(
         "--vmax", help="--experiment move: slew-rate limit, deg/s.")] = None,
     amax: Annotated[float | None, typer.Option(
@@ -104,9 +104,9 @@ def rt_run_cmd(
     shaper: Annotated[str | None, typer.Option(
         "--shaper", help="--experiment move: none | zv | zvd | zvdd | ei, on the beam's "
                          "locked modes at --q0.")] = None,
-    shaper_modes: Annotated[int | None, typer.Option(
-        "--shaper-modes", help="--experiment move: locked modes the shaper cancels.")]
-    = None,
+    shaper_modes: Annotated[int, typer.Option(
+        "--shaper-modes", help="--experiment move: locked modes the shaper cancels "
+                               "(default 1).")] = 1,
     q0: with_help(Q0, "--experiment move: the micro joint angles, rad (the virtual rig "
                       "starts there; the shaper is designed there).") = None,
     tol: Annotated[list[str] | None, typer.Option(
@@ -138,8 +138,12 @@ def rt_run_cmd(
         tols = [float(v) for v in parse_list(tol)] if tol else None
     except ValueError:
         raise UserError(f"--tol: expected lengths in m (got {','.join(tol)!r})") from None
-    move = {"slew": slew, "time": move_time, "profile": profile_name, "vmax": vmax,
-            "amax": amax, "shaper": shaper, "shaper_modes": shaper_modes, "q0": parse_q0(q0),
+    # the options fsms move shares (same defaults); a default is passed as "not given", so
+    # that only a move option the user set asks for --experiment move
+    move = {"slew": None if slew == 90.0 else slew, "time": move_time,
+            "profile": None if profile_name == "quintic" else profile_name, "vmax": vmax,
+            "amax": amax, "shaper": shaper,
+            "shaper_modes": None if shaper_modes == 1 else shaper_modes, "q0": parse_q0(q0),
             "tol": tols, "compensate": True if compensate else None}
     quiet = as_json
 

@@ -325,9 +325,6 @@ class MoveExperiment(Experiment):
         self.joints = joints
         self._model = model
 
-    def at(self, k, t, est):
-        return 0.0, True, 0.0
-
     def macro_at(self, t):
         x = t * self.rate_hz
         i = int(x) if x > 0 else 0

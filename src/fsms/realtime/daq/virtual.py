@@ -57,6 +57,8 @@ from ...params import load_params
 from ...rig.adc import lsb as _lsb
 from ...rig.adc import quantize as _adc
 from ...simulate.plant import SENSORS, VirtualPlant
+from ...simulate.scenarios import BaseMotion
+from ...simulate.signals import table
 from ..rtos import mp_context, parent_death_signal, realtime_setup
 from .base import DAQ
 
@@ -154,7 +156,7 @@ _MB = 24  # mailbox doubles
 _MB_ID, _MB_T, _MB_Y, _MB_YD, _MB_NOISE, _MB_STRAIN, _MB_PT, _MB_U, _MB_ERR = (
     0, 1, 2, 5, 8, 11, 12, 13, 14)
 _MB_TRUTH = 15  # q_r1, qd_r1, tip, va at plant time (for tests)
-_W = struct.Struct("<cqddd")   # W, id, t_write, Va, t_next
+_W = struct.Struct("<cqddddd")  # W, id, t_write, Va, t_next, macro rate, macro acceleration
 _R = struct.Struct("<cqd")     # R, id, t_read
 _T = struct.Struct("<cdd")     # T, t, impulse
 _B = struct.Struct("<cd")      # B (begin at loop time t), Z (zero), Q (quit), S (status)
@@ -184,6 +186,36 @@ _OPTIONS = {
 }
 
 
+class _MacroAxis:
+    """The virtual rig's macro axis: the plant's prescribed slew is one cubic piece
+    (:func:`fsms.simulate.signals.table`, kind PPOLY: data ``[1, t_a, t_b, c3, c2, c1,
+    c0]`` at ``OFF_SIG`` of the plant's ``cf``, the kernels' documented layout), rewritten
+    before every hold to the command in force: the rate at the hold's start and the held
+    acceleration.  The piece ends far after the hold (at its end a piece stops moving)."""
+
+    HORIZON = 1e6  # s
+
+    def __init__(self, plant: VirtualPlant):
+        self.cf = plant.cf
+        self.o = int(plant.k.OFF_SIG)
+        if plant.base is None or plant.cf.size != self.o + 7 or plant.cf[self.o] != 1.0:
+            raise DAQConfigError("virtual rig: the plant's macro axis is not the one-piece "
+                                 "slew this back end drives")  # pragma: no cover - layout
+
+    @staticmethod
+    def base() -> BaseMotion:
+        return BaseMotion(slew=table([0.0, _MacroAxis.HORIZON], [0.0, 0.0], "cubic"))
+
+    def set(self, t: float, rate: float, acc: float) -> None:
+        cf, o = self.cf, self.o
+        cf[o + 1] = t
+        cf[o + 2] = t + self.HORIZON
+        cf[o + 3] = 0.0
+        cf[o + 4] = 0.5 * acc
+        cf[o + 5] = rate
+        cf[o + 6] = 0.0  # the angle itself does not enter the equations (rotating frame)
+
+
 def _serve(plant: VirtualPlant, loop_conn, sup_conn, mailbox, opts: dict,
            rt: dict | None, parent_ends=(), parent_pid: int | None = None) -> None:
     """Main of the plant process."""
@@ -211,19 +243,32 @@ def _serve(plant: VirtualPlant, loop_conn, sup_conn, mailbox, opts: dict,
     ao_lat = opts["ao_latency"]
     hist: deque = deque(maxlen=4096)
     u = 0.0
-    pending: list[tuple[float, float]] = []  # (time it takes effect, value)
+    # the macro axis: slew rate (rad/s) and acceleration (rad/s^2) now; a command holds the
+    # acceleration until the next one (zero-order hold, like Va), the rate integrates it
+    mac = [0.0, 0.0]
+    # (time it takes effect, Va, macro rate, macro acceleration)
+    pending: list[tuple[float, float, float, float]] = []
     last_write = time.monotonic()
     wd = opts["ao_watchdog"]
+
+    axis = _MacroAxis(plant) if plant.base is not None else None
+
+    def hold(dt: float) -> None:
+        if axis is not None:
+            axis.set(plant.t, mac[0], mac[1])
+            mac[0] += mac[1] * dt
+        plant.advance(dt, u)
 
     def advance_to(t: float) -> None:
         nonlocal u
         while pending and pending[0][0] <= t:
-            te, val = pending.pop(0)
+            te, val, rate, acc = pending.pop(0)
             if te > plant.t:
-                plant.advance(te - plant.t, u)
+                hold(te - plant.t)
             u = val
+            mac[:] = (rate, acc)
         if t > plant.t:
-            plant.advance(t - plant.t, u)
+            hold(t - plant.t)
         y = plant.sample()
         hist.append((plant.t, y))
 
@@ -274,7 +319,8 @@ def _serve(plant: VirtualPlant, loop_conn, sup_conn, mailbox, opts: dict,
                 break  # the supervisor is gone
             if not ready:
                 if wd > 0 and u != 0.0 and time.monotonic() - last_write > wd:
-                    u = 0.0  # output watchdog expired
+                    u = 0.0  # output watchdog expired (the macro drive's too: it stops)
+                    mac[:] = (0.0, 0.0)
                     pending.clear()
                     mb[_MB_U] = 0.0
                 continue
@@ -288,9 +334,9 @@ def _serve(plant: VirtualPlant, loop_conn, sup_conn, mailbox, opts: dict,
                     continue
                 kind = msg[:1]
                 if kind == b"W":
-                    _, ident, tw, va, tnext = _W.unpack(msg)
+                    _, ident, tw, va, tnext, rate, acc = _W.unpack(msg)
                     last_write = time.monotonic()
-                    pending.append((tw + ao_lat, va))
+                    pending.append((tw + ao_lat, va, rate, acc))
                     advance_to(max(tnext, plant.t))
                     publish(ident, tnext)
                 elif kind == b"R":
@@ -311,6 +357,7 @@ def _serve(plant: VirtualPlant, loop_conn, sup_conn, mailbox, opts: dict,
                     last_write = time.monotonic()
                 elif kind == b"Z":
                     u = 0.0
+                    mac[:] = (0.0, 0.0)
                     pending.clear()
                     mb[_MB_U] = 0.0
                     if c is sup_conn:
@@ -387,6 +434,8 @@ class VirtualDAQ(DAQ):
         self._dac_rng = float(opts["dac_range"])
         self._dac_lsb = _lsb(self._dac_rng, int(opts["dac_bits"]))
         self._plant: VirtualPlant | None = None
+        self._initial = [0.0] * self.rig.n_links
+        self._macro = False
         self._proc = None
         self._mailbox = None
 
@@ -396,14 +445,16 @@ class VirtualDAQ(DAQ):
             return
         try:
             self._plant = VirtualPlant(self.rig, substep_hz=float(self.options["substep_hz"]),
-                                       tap_duration=float(self.options["tap_duration"]))
+                                       tap_duration=float(self.options["tap_duration"]),
+                                       base=_MacroAxis.base() if self._macro else None)
         except ValueError as exc:  # a rig the virtual board cannot simulate: configuration
             raise DAQConfigError(str(exc)) from None
         self._plant.sample()  # compile every entry point now, not inside a loop cycle
         self._plant.tap(0.0, duration=0.0)
         self._plant.tap(0.0)
         self._plant.advance(1e-3, 0.0)
-        self._plant.reset()
+        n_modes = self._plant.n - len(self._initial)
+        self._plant.reset(np.concatenate([self._initial, np.zeros(n_modes)]))
         ctx = mp_context()
         self._mailbox = shared_memory.SharedMemory(create=True, size=_MB * 8)
         self._mb = np.ndarray((_MB,), dtype=np.float64, buffer=self._mailbox.buf)
@@ -507,6 +558,34 @@ class VirtualDAQ(DAQ):
         t = (time.monotonic_ns() - self.epoch_ns) * 1e-9
         self._conn.send_bytes(_B.pack(b"B", t))
         self._next_t = None
+
+    @property
+    def macro_outputs(self) -> tuple[str, ...]:
+        """The macro axis's commands (rate and acceleration drive the plant's prescribed
+        base motion; the angle is logged): on a rig with macro motion (formulation
+        'full')."""
+        if self.rig.model.formulation != "full":
+            return ()
+        return ("base_theta", "base_thetadot", "base_thetaddot")
+
+    def enable_macro(self) -> None:
+        """Drive the macro axis (supervisor side, before :meth:`prepare`): the plant then
+        takes the slew rate and acceleration of every write as its base motion (a plant
+        without it skips the base-motion terms)."""
+        if not self.macro_outputs:
+            raise DAQConfigError(f"virtual rig: rig '{self.rig.name}' has no macro motion "
+                                 "(formulation 'full' has it)")
+        self._macro = True
+
+    def set_initial_joints(self, joints) -> None:
+        """Start the rig at these joint angles (rad), at rest, beam undeformed (supervisor
+        side, before :meth:`prepare`)."""
+        q = [float(v) for v in joints]
+        n_links = self.rig.n_links
+        if len(q) != n_links or not all(math.isfinite(v) for v in q):
+            raise DAQConfigError(f"virtual rig: initial joint angles: expected {n_links} "
+                                 f"finite angle(s) in rad (got {joints!r})")
+        self._initial = q
 
     def set_run_start(self, t0: float) -> None:
         """Loop time at which the run (fault schedule) starts."""
@@ -613,7 +692,11 @@ class VirtualDAQ(DAQ):
         self._va = va
         nxt = t + self._period if next_read is None else float(next_read)
         self._next_t = max(nxt, t)
-        self._conn.send_bytes(_W.pack(b"W", self._next_id, t, va, self._next_t))
+        rate = float(values.get("base_thetadot", 0.0))
+        acc = float(values.get("base_thetaddot", 0.0))
+        if not (math.isfinite(rate) and math.isfinite(acc)):
+            rate = acc = 0.0
+        self._conn.send_bytes(_W.pack(b"W", self._next_id, t, va, self._next_t, rate, acc))
 
     def last_output(self) -> dict[str, float]:
         return {"Va": self._va}

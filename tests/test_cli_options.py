@@ -136,7 +136,11 @@ def test_one_set_of_laws():
     assert set(TUNE_LAWS) == set(GAIN_LAWS)
     helps = {" ".join(path): next(p.help for p in options(cmd) if long_name(p) == "--law")
              for path, cmd in COMMANDS if any(long_name(p) == "--law" for p in options(cmd))}
-    assert set(helps) == {"control", "tune", "rt run"}
+    assert set(helps) == {"control", "tune", "rt run", "move"}
+    from fsms.cli.move import MOVE_LAWS
+    from fsms.control.move import LAWS as move_laws
+
+    assert set(MOVE_LAWS) == set(move_laws) and set(MOVE_LAWS) <= set(LAWS)
 
 
 @pytest.mark.parametrize("args, fragment", [

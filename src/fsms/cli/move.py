@@ -18,16 +18,19 @@ from .options import (
     Q0,
     Basis,
     Json,
+    Law,
     Modes,
     Params,
     Plot,
     UserError,
+    check_law,
     check_out,
     emit_json,
     load_rig,
     parse_list,
     parse_q0,
     warn,
+    with_help,
 )
 
 __all__ = ["move_cmd", "run_move"]
@@ -35,6 +38,7 @@ __all__ = ["move_cmd", "run_move"]
 _O = typer.Option
 STRATEGIES = ("none", "shaping", "damping", "shaping+damping",
               "shaping+damping+compensation")  # fsms.control.move.STRATEGIES (no import)
+MOVE_LAWS = ("coupling", "rns")  # fsms.control.move.LAWS (tests/test_cli_options.py checks)
 
 
 def run_move(model, slew_or_spec, move_time: float | None = None, *, warn_fn=None,
@@ -123,10 +127,9 @@ def move_cmd(
         shaper_from: Annotated[Path | None, _O(
             "--shaper-from", help="Design the shaper on identified modes: the JSON of "
                                   "`fsms identify --json` or `fsms damping --json`.")] = None,
-        law: Annotated[str | None, _O(
-            "--law", help="Damping law during and after the move: coupling | rns (adds the "
-                          "damping strategies; default coupling when --strategies asks).")]
-        = None,
+        law: with_help(Law, "Damping law during and after the move: coupling | rns (adds "
+                            "the damping strategies; default coupling when --strategies "
+                            "asks).") = None,
         zeta: Annotated[float | None, _O(
             "--zeta", help="Target damping ratio of the damped mode (default 0.1).")] = None,
         gain: Annotated[float | None, _O(
@@ -167,6 +170,8 @@ def move_cmd(
         tols = [float(v) for v in parse_list(tol)] if tol else [1e-3, 1e-4]
     except ValueError:
         raise UserError(f"--tol: expected lengths in m (got {','.join(tol)!r})") from None
+    if law is not None:
+        law = check_law("move", law, MOVE_LAWS)
     names = _strategies(strategies, shaper, law, compensate)
     if shaper is None:
         shaper = "zvd" if any("shaping" in v for v in names) else "none"

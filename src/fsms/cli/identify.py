@@ -41,11 +41,15 @@ def _print_modes(modes: list[dict], title: str) -> None:
     t = Table(title=title)
     for col in ("mode", "f [Hz]", "90% CI f [Hz]", "zeta", "90% CI zeta"):
         t.add_column(col, justify="right")
+    from ..identify.modal import format_interval  # lazy: keeps fsms --help free of SciPy
+
     for k, m in enumerate(modes, 1):
-        fci = m.get("f_ci") or [None, None]
-        t.add_row(str(k), f"{m['f_hz']:.6g}",
-                  "" if fci[0] is None else f"{fci[0]:.6g} .. {fci[1]:.6g}",
-                  f"{m['zeta']:.4g}", f"{m['zeta_ci'][0]:.4g} .. {m['zeta_ci'][1]:.4g}")
+        # a spurious mode (damping at the stability bound, intervals the data do not bound)
+        # is marked; its unbounded intervals print as such, not as 9.9e-314 .. 1.0e+295
+        fci = m.get("f_ci")
+        t.add_row(f"{k}{' (spurious)' if m.get('spurious') else ''}", f"{m['f_hz']:.6g}",
+                  "" if fci is None else format_interval(fci, ".6g"),
+                  f"{m['zeta']:.4g}", format_interval(m["zeta_ci"]))
     Console().print(t)
 
 

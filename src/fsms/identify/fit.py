@@ -31,8 +31,19 @@ from scipy.optimize import least_squares
 from .._deprecation import deprecated_alias, renamed_band
 from ..errors import InputError
 from .data import check_fs
-from .frf import spectra_estimate
 from .modal import Mode
+from .uncertainty import (
+    ANALYTIC_RTOL,
+    fit_weights,
+    group_residuals,
+    jackknife_covariance,
+    jackknife_steps,
+    lpm_covariance,
+    lpm_lines,
+    normal_covariance,
+    sandwich,
+    window_kernel,
+)
 
 __all__ = ["PAPER_STRUCTURES", "TFFit", "fit_tf", "paper_structure", "simulate_tf",
            "simulation_fit"]
@@ -267,143 +278,6 @@ def _levy_sk(x, H, sig, nb, m0, n, iters, tol):
     return b, a, n_done, converged
 
 
-def fit_weights(frf, i, mode, keep, smooth: int):
-    """``(sigma, raw variance)`` weighting output ``i`` of ``frf`` on the lines ``keep``:
-    given (an array), or from the FRF's error model by ``mode`` (smoothed over ``smooth``
-    lines)."""
-    H = frf.H[i, keep]
-    if isinstance(mode, np.ndarray) or isinstance(mode, (list, tuple)):
-        sig = np.asarray(mode, dtype=float)
-        if sig.shape != H.shape:
-            raise InputError(f"sigma has the wrong shape; expected {H.shape} instead of "
-                             f"{sig.shape}")
-    elif mode in ("variance", "auto"):
-        var = np.asarray(frf.variance[i, keep], dtype=float)
-        if not np.any(np.isfinite(var) & (var > 0)):
-            if mode == "variance":
-                raise InputError("this FRF has no variance estimates; use weighting='none'")
-            var = np.ones(H.shape)
-        raw = np.where(np.isfinite(var) & (var > 0), var, np.nanmedian(var[var > 0]))
-        if smooth > 1 and frf.method == "welch":
-            # weights from a running median of the variance: weights that follow each line's
-            # own random error estimate correlate with that error and bias the poles
-            from scipy.ndimage import median_filter
-
-            var = median_filter(raw, size=int(smooth) | 1, mode="nearest")
-        else:
-            var = raw
-        sig = np.sqrt(var)
-        good = np.isfinite(sig) & (sig > 0)
-        return np.maximum(np.where(good, sig, np.median(sig[good])),
-                          1e-3 * np.median(sig[good])), raw
-    elif mode == "coherence":
-        g2 = np.clip(frf.coherence[i, keep], 1e-6, 1 - 1e-9)
-        sig = np.abs(H) * np.sqrt((1 - g2) / g2)
-    elif mode in ("none", None):
-        sig = np.ones(H.shape)
-    else:
-        raise InputError(f"weighting must be 'variance', 'coherence', 'none' or an array "
-                         f"(got {mode!r})")
-    good = np.isfinite(sig) & (sig > 0)
-    fill = np.median(sig[good]) if good.any() else 1.0
-    sig = np.where(good, sig, fill)
-    return np.maximum(sig, 1e-3 * np.median(sig)), None
-
-
-def _jackknife(groups, gf, f, i, model, p, sig, bounds):
-    """Delete-a-group jackknife covariance of the NLS parameters over Welch segment groups."""
-    idx = np.searchsorted(gf, f)
-    idx = np.clip(idx, 0, gf.size - 1)
-    if not np.allclose(gf[idx], f, rtol=1e-12, atol=1e-12 * max(1.0, float(gf[-1]))):
-        raise InputError("jackknife: the FRF lines do not match its segment groups")
-    gxx, gyy, gxy = groups["Gxx"][:, idx], groups["Gyy"][:, i, idx], groups["Gxy"][:, i, idx]
-    txx, tyy, txy = gxx.sum(0), gyy.sum(0), gxy.sum(0)
-    est = groups.get("estimator", "H1")
-    # linearized (one Gauss-Newton step) delete-a-group estimates around the full fit
-    G0, J = model.eval(p, jac=True)
-    J = (J / sig).T
-    Jr = np.vstack([J.real, J.imag])
-    scale = np.linalg.norm(Jr, axis=0)
-    scale[scale == 0] = 1
-    R = []
-    for g in range(gxx.shape[0]):
-        Hg = spectra_estimate(txx - gxx[g], tyy - gyy[g], txy - gxy[g], est)[0]
-        e = (Hg - G0) / sig
-        R.append(np.concatenate([e.real, e.imag]))
-    steps = np.linalg.lstsq(Jr / scale, np.array(R).T, rcond=None)[0].T / scale
-    thetas = p + steps
-    th = np.array(thetas)
-    G = th.shape[0]
-    d = th - th.mean(axis=0)
-    return (G - 1) / G * d.T @ d
-
-
-def window_kernel(win: np.ndarray, fs: float, half_bins: int = 4, per_bin: int = 4):
-    """Offsets (Hz) and weights of the spectral window |W(nu)|**2 (normalized to sum 1).
-
-    ``E[Gxy](f) = integral |W(f - nu)|**2 G(nu) Suu(nu) dnu`` for a stationary process, so
-    for broadband input the Welch H1 estimates the model smoothed by this kernel.  W is
-    sampled at 1/per_bin of a line by one zero-padded FFT of the window.
-    """
-    n = win.size
-    Wf = np.fft.fft(win, n * per_bin)
-    k = np.arange(-half_bins * per_bin, half_bins * per_bin + 1)
-    c = np.abs(Wf[k % Wf.size]) ** 2
-    return k / per_bin * fs / n, c / c.sum()
-
-
-def sandwich(Jr: np.ndarray, rho: tuple[float, ...], K: int,
-              v: np.ndarray | None = None) -> np.ndarray:
-    """J' R J for residuals stacked [re(K); im(K)] with band correlation rho per block.
-
-    ``v`` (K,) are the residuals' variances relative to the weights (1 if None).
-    """
-    if v is not None:
-        Jr = Jr * np.sqrt(np.concatenate([v, v]))[:, None]
-    M = Jr.T @ Jr
-    for blk in (slice(0, K), slice(K, 2 * K)):
-        Jb = Jr[blk]
-        for j, r in enumerate(rho, 1):
-            if j >= K:
-                break
-            C = Jb[:-j].T @ Jb[j:]
-            M += r * (C + C.T)
-    return M
-
-
-def _lpm_lines(lp: dict, f: np.ndarray) -> np.ndarray:
-    """Indices of the lines ``f`` (Hz) among an LPM FRF's own lines."""
-    lf = np.asarray(lp["f"])
-    idx = np.clip(np.searchsorted(lf, f - 0.5 * lp["df"]), 0, lf.size - 1)  # nearest
-    if not np.allclose(lf[idx], f, rtol=1e-12, atol=1e-9 * lp["df"]):
-        raise InputError("the FRF lines do not match its LPM weights")
-    return idx
-
-
-def _lpm_covariance(lp: dict, f: np.ndarray, i: int, J: np.ndarray,
-                    sig: np.ndarray) -> np.ndarray:
-    """``J' Cov(e) J`` for an LPM FRF: its errors are ``G_k - G = w_k . V(window_k)``.
-
-    ``J`` (n_par, K) is the model Jacobian at the fitted lines ``f``, ``sig`` the weights.
-    With ``h_pj = sum_k conj(J_pk) w_k(j - start_k) / sig_k**2`` over the DFT noise lines
-    ``j`` (independent, circular, variance ``s_j**2``), the stacked real residual
-    projections have covariance ``Re(H diag(s**2) H^H) / 2``.
-    """
-    idx = _lpm_lines(lp, f)
-    w, start = np.asarray(lp["weights"])[idx], np.asarray(lp["start"])[idx]
-    m = w.shape[1]
-    j0 = int(start.min())
-    nj = int(start.max()) + m - j0
-    Jw = np.conj(J) / sig**2  # (n_par, K): residuals are (G - H) / sig, projected on J / sig
-    Hm = np.zeros((J.shape[0], nj), complex)
-    for r in range(m):
-        cols = start - j0 + r
-        np.add.at(Hm.T, cols, (Jw * w[:, r]).T)
-    # noise variance at every DFT line of the windows (the LPM's, interpolated)
-    s2 = np.interp(np.arange(j0, j0 + nj), np.asarray(lp["k"]), np.asarray(lp["noise_var"])[i])
-    return 0.5 * ((Hm * s2) @ Hm.conj().T).real
-
-
 def _varpro(model, H, sig, p0, lo, hi, nb: int, max_nfev: int | None):
     """Weighted NLS by variable projection: the numerator coefficients enter linearly.
 
@@ -521,7 +395,7 @@ def _ml_start(roots, b, x, Hc, sig, nb, m0, discrete, stable, delay, tau_int, fr
     smooth = leakage is True or leakage == "auto"
     kernel = gather = None
     if smooth and lp is not None and "kernel" in lp:
-        idx = _lpm_lines(lp, w / (2 * np.pi))
+        idx = lpm_lines(lp, w / (2 * np.pi))
         kernel = np.asarray(lp["kernel"])[idx].T
         jg = np.asarray(lp["start"])[idx][None, :] + np.arange(kernel.shape[0])[:, None]
         j0 = int(jg.min())
@@ -738,22 +612,21 @@ def fit_tf(frf, n_poles: int, n_zeros: int, *, output: int | str = 0,
     Jr = jac(p)
     dof = max(1, r.size - p.size)
     chi2 = float(r @ r / dof)
-    try:
-        JtJ_inv = np.linalg.pinv(Jr.T @ Jr)
-        if var_raw is not None:
-            # honest covariance: weights are smoothed, the errors have the per-line variance;
-            # each of re/im of a line carries half of its complex variance
-            v = var_raw / sig**2 / 2
-            e = model.eval(p) - H
-            chi2_raw = float(np.sum(np.abs(e) ** 2 / var_raw) / max(1, w.size - p.size / 2))
-            Mid = sandwich(Jr, frf.line_correlation, w.size, v)
-            cov = JtJ_inv @ Mid @ JtJ_inv * (1.0 if absolute_sigma else max(1.0, chi2_raw))
-            chi2 = chi2_raw
-        else:
-            Mid = sandwich(Jr, frf.line_correlation, w.size)
-            cov = JtJ_inv @ Mid @ JtJ_inv * (1.0 if absolute_sigma else chi2)
-    except np.linalg.LinAlgError:
-        cov = np.full((p.size, p.size), np.nan)
+    # the covariance from the uncertainty core: sandwich with the per-line variances and the
+    # window's line correlation, or the LPM's exact error covariance, or the jackknife
+    if var_raw is not None:
+        # honest covariance: weights are smoothed, the errors have the per-line variance;
+        # each of re/im of a line carries half of its complex variance
+        v = var_raw / sig**2 / 2
+        e = model.eval(p) - H
+        chi2_raw = float(np.sum(np.abs(e) ** 2 / var_raw) / max(1, w.size - p.size / 2))
+        Mid = sandwich(Jr, frf.line_correlation, w.size, v)
+        scale = 1.0 if absolute_sigma else max(1.0, chi2_raw)
+        chi2 = chi2_raw
+    else:
+        Mid = sandwich(Jr, frf.line_correlation, w.size)
+        scale = 1.0 if absolute_sigma else chi2
+    cov = normal_covariance(Jr, Mid) * scale
     groups = frf.info.get("groups") if isinstance(frf.info, dict) else None
     lpm = frf.info.get("lpm") if isinstance(frf.info, dict) else None
     if covariance not in ("auto", "jackknife", "sandwich", "lpm"):
@@ -764,16 +637,16 @@ def fit_tf(frf, n_poles: int, n_zeros: int, *, output: int | str = 0,
                          "estimator='LPM'))")
     if lpm is not None and covariance in ("auto", "lpm"):
         _, Jc = model.eval(p, jac=True)
-        Mid = _lpm_covariance(lpm, frf.f[keep], i, Jc, sig)
+        Mid = lpm_covariance(lpm, frf.f[keep], i, Jc, sig)
         chi2 = float(r @ r / max(1, w.size - p.size / 2))  # r: the weighted residuals
-        cov = JtJ_inv @ Mid @ JtJ_inv * (1.0 if absolute_sigma else max(1.0, chi2))
+        cov = normal_covariance(Jr, Mid) * (1.0 if absolute_sigma else max(1.0, chi2))
     if covariance == "jackknife" and (groups is None or len(groups["counts"]) < 4):
         raise InputError("covariance='jackknife' needs a Welch FRF with >= 4 segment groups")
     cov_dof = math.inf
     if method == "ml" and groups is not None and len(groups["counts"]) >= 4 and \
             covariance in ("auto", "jackknife"):
-        cov = _jackknife(groups, frf.info["groups_f"], frf.f[keep], i, model, p, sig,
-                         (lo, hi))
+        R = group_residuals(groups, frf.info["groups_f"], frf.f[keep], i, model.eval(p), sig)
+        cov = jackknife_covariance(jackknife_steps(Jr, R, rtol=ANALYTIC_RTOL))
         cov_dof = len(groups["counts"]) - 1
     sd = np.sqrt(np.clip(np.diag(cov), 0, None))
     # modes with CIs, physical units
@@ -820,7 +693,11 @@ def fit_tf(frf, n_poles: int, n_zeros: int, *, output: int | str = 0,
                  p, cov, tuple(names), fitp, G - H, w, chi2, converged, method, level,
                  {"sk_iterations": n_it, "sk_converged": sk_conv, "w_scale": ws,
                   "sigma": sig,
-                  "warnings": resolution_warnings(modes, frf, model.gather is not None)})
+                  # advice only for modes the data determine: a spurious mode's numbers are
+                  # meaningless ("record >= 3.14e+07 s")
+                  "warnings": resolution_warnings([m for m in modes if not m.spurious], frf,
+                                                  model.gather is not None)
+                  + spurious_warnings(modes)})
 
 
 #: half-power bandwidths (2 zeta f) narrower than this many DFT lines of an LPM FRF bias the
@@ -865,6 +742,13 @@ def resolution_warnings(modes, frf, kernel: bool = True) -> tuple[str, ...]:
                        f"{bw:.3g} Hz, lines {df:.3g} Hz apart): {why}; record >= "
                        f"{limit / bw:.3g} s")
     return tuple(out)
+
+
+def spurious_warnings(modes) -> tuple[str, ...]:
+    """One message per spurious mode (:attr:`Mode.spurious`): why it is not to be used."""
+    return tuple(f"the {m.f_hz:.4g} Hz mode is spurious ({'; '.join(m.flags)}): a mode of the "
+                 f"fit, not of the data; try fewer poles (--n-poles auto)"
+                 for m in modes if m.spurious)
 
 
 # ---------------------------------------------------------------- time-domain check

@@ -3,11 +3,14 @@
 :func:`fit_greybox` takes any callable ``model(theta)`` that returns the model's frequency
 responses for a parameter vector -- python-control systems (one per FRF output, or one
 SIMO system whose outputs follow the FRFs' outputs), or callables ``f(s)`` -- and minimizes
-``sum |G(i w) - H|**2 / sigma**2`` over all FRFs and outputs with bounds.  The covariance
-``s**2 (J'J)^-1`` (finite-difference Jacobian in log-parameters for positive parameters)
-gives intervals on every parameter; strongly correlated pairs are warned about.  The
-fsms-model-backed wrapper (beam stiffness, servo gains, sensor gains from ``fsms.params``)
-is :func:`fsms.identify.physical.fit_physical`, which shares the helpers below.
+``sum |G(i w) - H|**2 / sigma**2`` over all FRFs and outputs with bounds.  Weights,
+covariance and intervals come from :mod:`.uncertainty`, as for
+:func:`fsms.identify.physical.fit_physical` (the fsms-model-backed wrapper: beam stiffness,
+servo gains, sensor gains from ``fsms.params``): the delete-a-group jackknife when every FRF
+keeps >= 4 Welch segment groups, else the sandwich ``(J'J)^-1 J'RJ (J'J)^-1`` with the
+FRFs' line correlation (finite-difference Jacobian, log-parameters for positive
+parameters), scaled by the reduced chi-square; intervals symmetric in the log of a
+log-searched parameter.  Strongly correlated pairs are warned about.
 """
 
 from __future__ import annotations
@@ -16,22 +19,35 @@ import math
 import warnings
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
-from typing import NamedTuple
 
 import numpy as np
 from scipy.optimize import least_squares
-from scipy.stats import norm
 
 from .._deprecation import renamed_band
 from ..errors import InputError
 from .frf import FRF
+from .uncertainty import (  # noqa: F401 - SearchSpace, conditioned_covariance: old home
+    Block,
+    SearchSpace,
+    conditioned_covariance,
+    critical_value,
+    fit_weights,
+    group_residuals,
+    interval,
+    jackknife_covariance,
+    jackknife_steps,
+    lsq_covariance,
+    strong_correlations,
+)
 
 __all__ = ["GreyBoxFit", "fit_greybox"]
 
 
 @dataclass(frozen=True)
 class GreyBoxFit:
-    """Fitted physical parameters with standard deviations and intervals at ``level``."""
+    """Fitted physical parameters with standard deviations and intervals at ``level``
+    (symmetric in the log of the ``log_scale`` parameters; Student t with ``dof`` degrees
+    of freedom for the jackknife, ``covariance``)."""
 
     names: tuple[str, ...]
     params: np.ndarray
@@ -42,11 +58,15 @@ class GreyBoxFit:
     chi2_reduced: float
     converged: bool
     nfev: int
+    log_scale: tuple[bool, ...] = ()
+    covariance: str = "sandwich"
+    dof: float = math.inf
 
     @property
     def ci(self) -> np.ndarray:
-        z = float(norm.ppf(0.5 + self.level / 2))
-        return np.column_stack([self.params - z * self.std, self.params + z * self.std])
+        log = np.array(self.log_scale, bool) if self.log_scale else False
+        return np.column_stack(interval(self.params, self.std,
+                                        critical_value(self.level, self.dof), log))
 
     def as_dict(self) -> dict:
         """Per parameter: value, std and interval (the ``params`` part of :meth:`to_dict`)."""
@@ -56,7 +76,9 @@ class GreyBoxFit:
     def to_dict(self) -> dict:
         return {"params": self.as_dict(), "cov": self.cov.tolist(), "level": self.level,
                 "fit_percent": list(self.fit_percent), "chi2_reduced": self.chi2_reduced,
-                "converged": self.converged, "nfev": self.nfev}
+                "converged": self.converged, "nfev": self.nfev,
+                "covariance": self.covariance,
+                "dof": self.dof if math.isfinite(self.dof) else None}
 
 
 def _responses(obj, s: np.ndarray, n_expected: int) -> list[np.ndarray]:
@@ -124,27 +146,24 @@ def fit_greybox(model: Callable[[np.ndarray], object], frfs: FRF | Sequence[FRF]
     band = fmin_hz is not None or fmax_hz is not None
     sel = [f.select(fmin_hz, fmax_hz) if band else f for f in frfs]
     s_list = [1j * f.w for f in sel]
-    H_rows, sig_rows, s_rows = [], [], []
+    H_rows, sig_rows, s_rows, row_of = [], [], [], []
     for f, s in zip(sel, s_list):
         for k in range(f.n_outputs):
             H_rows.append(f.H[k])
-            if weighting == "variance":
-                sd = np.sqrt(f.variance[k])
-                good = np.isfinite(sd) & (sd > 0)
-                sd = np.where(good, sd, np.median(sd[good]) if good.any() else 1.0)
-                sd = np.maximum(sd, 1e-3 * np.median(sd))
+            if weighting == "variance":  # the line's own variance: no smoothing
+                sd = fit_weights(f, k, "variance", np.ones(f.f.size, bool), 1)[0]
             elif weighting == "none":
                 sd = np.full(f.f.size, np.median(np.abs(f.H[k])) or 1.0)
             else:
                 raise InputError(f"weighting must be 'variance' or 'none' (got {weighting!r})")
             sig_rows.append(sd)
             s_rows.append(s)
+            row_of.append((f, k))
     sp = SearchSpace(x0, lo, hi)  # positive parameters are searched in log scale
     to_theta = sp.theta
 
-    def resid(q):
-        th = to_theta(q)
-        obj = model(th)
+    def model_rows(q):
+        obj = model(to_theta(q))
         rows: list[np.ndarray] = []
         seq = isinstance(obj, (list, tuple))
         if seq and len(obj) == len(H_rows):  # one system per output row
@@ -158,6 +177,10 @@ def fit_greybox(model: Callable[[np.ndarray], object], frfs: FRF | Sequence[FRF]
         else:
             raise InputError(f"the model must return one system per FRF ({len(sel)}) or per "
                              f"output ({len(H_rows)})")
+        return rows
+
+    def resid(q):
+        rows = model_rows(q)
         # sd is the complex standard deviation: each of re/im has sd / sqrt(2)
         e = np.concatenate([(g - h) / sd * math.sqrt(2)
                             for g, h, sd in zip(rows, H_rows, sig_rows)])
@@ -175,9 +198,22 @@ def fit_greybox(model: Callable[[np.ndarray], object], frfs: FRF | Sequence[FRF]
     r = sol.fun
     dof = max(1, r.size - n_p)
     chi2 = float(r @ r / dof)
-    cond = conditioned_covariance(np.asarray(sol.jac))
+    # the uncertainty core: sandwich with each FRF's line correlation, or the jackknife;
+    # it takes the residuals block by block ([re; im] per output row)
+    n_all = r.size // 2
+    starts = np.cumsum([0] + [h.size for h in H_rows])
+    order = np.concatenate([np.r_[a:b, n_all + a:n_all + b] for a, b in
+                            zip(starts[:-1], starts[1:])])
+    J = np.asarray(sol.jac)[order]
+    cond = lsq_covariance(J, [Block(h.size, f.line_correlation) for h, (f, _) in
+                              zip(H_rows, row_of)], chi2)
+    cov_q, dof, how = cond.cov, math.inf, "sandwich"
+    R = _group_residuals(row_of, model_rows(q), sig_rows)
+    if R is not None:
+        cov_q, dof, how = jackknife_covariance(jackknife_steps(J, R)), R.shape[0] - 1, \
+            "jackknife"
     D = sp.dtheta(q)  # d theta / d q
-    cov = cond.cov * chi2 * np.outer(D, D)
+    cov = cov_q * np.outer(D, D)
     std = np.sqrt(np.clip(np.diag(cov), 0, None))
     with np.errstate(invalid="ignore", divide="ignore"):
         corr = cov / np.outer(std, std)
@@ -194,113 +230,20 @@ def fit_greybox(model: Callable[[np.ndarray], object], frfs: FRF | Sequence[FRF]
         pos += h.size
         fits.append(float(100 * (1 - np.linalg.norm(ek) / np.linalg.norm(h - h.mean()))))
     return GreyBoxFit(names, th, std, cov, level, tuple(fits), chi2,
-                      converged and math.isfinite(chi2), int(sol.nfev))
+                      converged and math.isfinite(chi2), int(sol.nfev),
+                      tuple(bool(b) for b in sp.logp), how, float(dof))
 
 
-# ------------------------------------------------- helpers shared with physical.py
-
-
-class SearchSpace:
-    """Search variables for bounded parameters: ``q = log(theta / x0)`` where the lower
-    bound and the start are positive (intervals stay positive), ``q = (theta - x0) /
-    scale`` otherwise (scale |x0|, half the bound span, or 1)."""
-
-    def __init__(self, x0: np.ndarray, lo: np.ndarray, hi: np.ndarray):
-        self.x0 = np.asarray(x0, float)
-        self.logp = (lo > 0) & (self.x0 > 0)
-        span = np.where(np.isfinite(hi - lo), (hi - lo) / 2, 1.0)
-        self.lin = np.where(self.x0 != 0, np.abs(self.x0), np.where(span > 0, span, 1.0))
-        self.q0, self.qlo, self.qhi = self.to_q(self.x0), self.to_q(lo), self.to_q(hi)
-
-    def to_q(self, th) -> np.ndarray:
-        th = np.asarray(th, float)
-        with np.errstate(divide="ignore", invalid="ignore"):
-            return np.where(self.logp, np.log(np.where(self.logp, th / self.x0, 1.0)),
-                            (th - self.x0) / self.lin)
-
-    def theta(self, q) -> np.ndarray:
-        return np.where(self.logp, self.x0 * np.exp(np.where(self.logp, q, 0.0)),
-                        self.x0 + np.asarray(q) * self.lin)
-
-    def dtheta(self, q) -> np.ndarray:
-        """d theta / d q per parameter."""
-        return np.where(self.logp, self.theta(q), self.lin)
-
-
-# Rank of the column-scaled Jacobian: a singular value below RANK_RTOL x the largest is
-# taken as zero.  The Jacobians are central differences (step 1e-5 in the search
-# variables), accurate to roughly sqrt(eps) of their largest entries, and the sandwich
-# J' S J squares the singular values, so a direction below ~100 sqrt(eps) carries no
-# information that survives double precision: whatever its computed variance, it is noise
-# (the sign of a rounding-level eigenvalue, which BLAS threading and the optimiser's end
-# point along the valley decide).
-RANK_RTOL = 100 * math.sqrt(np.finfo(float).eps)  # ~1.5e-6
-# a parameter whose weight in an unresolved direction exceeds this moves along it freely
-LOADING_TOL = 1e-4
-
-
-class Conditioning(NamedTuple):
-    """What :func:`conditioned_covariance` found: the covariance in the search variables,
-    parameters without influence, weak directions (for warnings) and parameters that lie
-    in a direction the data do not resolve at all (reported as unbounded)."""
-
-    cov: np.ndarray
-    insensitive: np.ndarray
-    null: np.ndarray
-    unbounded: np.ndarray
-
-
-def conditioned_covariance(J: np.ndarray, mid: np.ndarray | None = None) -> Conditioning:
-    """``(J'J)^-1 mid (J'J)^-1`` (``mid = J'J``: ``(J'J)^-1``) through an SVD of the
-    column-scaled Jacobian, positive semi-definite by construction; columns without
-    influence are flagged (their rows NaN).  ``null`` holds the weak directions of the
-    scaled Jacobian (singular value < 1e-4 of the largest; rows over all columns).
-
-    Directions below :data:`RANK_RTOL` are not resolved by the data: the sandwich is
-    formed on the resolved subspace only, and such a direction keeps the (huge) variance
-    of the plain inverse, so that its parameters show a correlation of +-1, and is flagged
-    in ``unbounded`` for every parameter with weight in it -- the same answer wherever
-    along the valley the optimiser stopped.
-    """
-    n = J.shape[1]
-    cn = np.linalg.norm(J, axis=0)
-    insensitive = ~(cn > 1e-12 * max(float(cn.max(initial=0.0)), 1e-300))
-    ok = ~insensitive
-    cov = np.full((n, n), np.nan)
-    null = np.zeros((0, n))
-    unbounded = np.zeros(n, bool)
-    if ok.any():
-        Js = J[:, ok] / cn[ok]
-        _, S, Vt = np.linalg.svd(Js, full_matrices=False)
-        S = np.maximum(S, S[0] * 1e-14)
-        L = (Vt.T / S) / cn[ok, None]  # (J'J)^-1 = L L'
-        lost = S < RANK_RTOL * S[0]
-        Vl = np.where(np.abs(Vt[lost]) > LOADING_TOL, Vt[lost], 0.0)
-        unbounded[ok] = np.any(Vl != 0, axis=0)
-        # a lost direction's variance goes to its own parameters only, not as rounding
-        # into the resolved ones
-        C_lost = (Vl.T / S[lost]) / cn[ok, None]
-        Lr = L[:, ~lost]
-        if mid is None:
-            C = np.hstack([Lr, C_lost])
-        else:  # L L' mid L L' = (L L' R)(L L' R)' with mid = R R', on the resolved part
-            lam, U = np.linalg.eigh(mid[np.ix_(ok, ok)])
-            C = np.hstack([(Lr @ Lr.T) @ (U * np.sqrt(np.clip(lam, 0, None))), C_lost])
-        cov[np.ix_(ok, ok)] = C @ C.T
-        weak = S < 1e-4 * S[0]
-        null = np.zeros((int(weak.sum()), n))
-        null[:, ok] = Vt[weak]
-    return Conditioning(cov, insensitive, null, unbounded)
-
-
-def strong_correlations(corr: np.ndarray, names, threshold: float) -> list[str]:
-    """One message per parameter pair whose estimates correlate beyond ``threshold``."""
-    out = []
-    n = len(names)
-    for i in range(n):
-        for j in range(i + 1, n):
-            r = corr[i, j]
-            if np.isfinite(r) and abs(r) > threshold:
-                out.append(f"{names[i]} and {names[j]} are strongly correlated (r = {r:+.4f}):"
-                           f" the data fix a combination of them, not each; fix one of them")
-    return out
+def _group_residuals(row_of, G_rows, sig_rows):
+    """Delete-a-group residuals over all rows (the jackknife), None unless every FRF keeps
+    >= 4 Welch segment groups (and the same number)."""
+    R = None
+    for (f, k), g, sd in zip(row_of, G_rows, sig_rows):
+        groups = f.info.get("groups") if isinstance(f.info, dict) else None
+        if groups is None or len(groups["counts"]) < 4:
+            return None
+        e = group_residuals(groups, f.info["groups_f"], f.f, k, g, sd, math.sqrt(2))
+        if R is not None and R.shape[0] != e.shape[0]:
+            return None
+        R = e if R is None else np.hstack([R, e])
+    return R

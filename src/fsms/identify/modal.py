@@ -1,9 +1,13 @@
 """Modal parameters with confidence intervals (the stabilization chart: :mod:`.order`).
 
 A :class:`Mode` holds a natural frequency (rad/s) and damping ratio with their standard
-deviations; intervals are normal-theory ``estimate +- z sd`` at the stored confidence level
-(0.90 by default; Student t with ``dof`` degrees of freedom), the damping interval symmetric
-in ``log(zeta)`` so that it stays above 0.
+deviations; intervals at the stored confidence level (0.90 by default; Student t with
+``dof`` degrees of freedom) follow the one convention of :mod:`.uncertainty`: symmetric in
+``log f`` and ``log zeta`` (both positive by nature), ``x exp(+-z sd / x)``.
+
+A mode the data do not determine is flagged (:attr:`Mode.spurious`): its damping at the
+stability bound (below :data:`ZETA_FLOOR`), or an interval that does not bound it (relative
+standard deviation above :data:`MAX_REL_SD`; printed as "unbounded", ``null`` in JSON).
 """
 
 from __future__ import annotations
@@ -12,9 +16,17 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.stats import norm, t
 
-__all__ = ["Mode", "modes_from_poles"]
+from .uncertainty import critical_value, interval
+
+__all__ = ["MAX_REL_SD", "ZETA_FLOOR", "Mode", "format_interval", "modes_from_poles"]
+
+#: damping below this sits at the fits' stability bound (1e-9): no structure damps this
+#: little, the mode is the fit's, not the data's
+ZETA_FLOOR = 1e-6
+#: a relative standard deviation above this leaves the order of magnitude open: the 90 %
+#: interval spans more than a factor 5 (exp(2 x 1.645 x 0.5)) -- "unbounded"
+MAX_REL_SD = 0.5
 
 
 @dataclass(frozen=True)
@@ -48,13 +60,12 @@ class Mode:
 
     @property
     def _z(self) -> float:
-        q = 0.5 + self.level / 2
-        return float(norm.ppf(q) if not math.isfinite(self.dof) else t.ppf(q, self.dof))
+        return critical_value(self.level, self.dof)
 
     @property
     def omega_ci(self) -> tuple[float, float]:
-        h = self._z * self.omega_std
-        return (self.omega - h, self.omega + h)
+        """Interval for ``omega``, symmetric in ``log(omega)`` (:func:`.uncertainty.interval`)."""
+        return interval(self.omega, self.omega_std, self._z)
 
     @property
     def f_ci(self) -> tuple[float, float]:
@@ -66,20 +77,64 @@ class Mode:
         """Interval for ``zeta``, symmetric in ``log(zeta)`` (delta method, ``sd(log zeta) =
         zeta_std / zeta``): always inside (0, inf), and for ``zeta_std << zeta`` the same as
         ``zeta +- z zeta_std``.  A non-positive estimate gets the plain symmetric interval."""
-        h = self._z * self.zeta_std
-        if not (self.zeta > 0 and math.isfinite(h)):
-            return (self.zeta - h, self.zeta + h)
-        r = math.exp(min(h / self.zeta, 700.0))  # sd >> zeta: (~0, huge), still finite
-        return (self.zeta / r, self.zeta * r)
+        return interval(self.zeta, self.zeta_std, self._z)
+
+    @staticmethod
+    def _unbounded(v: float, sd: float) -> bool:
+        return math.isinf(sd) or (math.isfinite(sd) and v > 0 and sd > MAX_REL_SD * v)
+
+    @property
+    def f_unbounded(self) -> bool:
+        """The frequency's interval does not bound it (infinite or relative sd > MAX_REL_SD)."""
+        return self._unbounded(self.omega, self.omega_std)
+
+    @property
+    def zeta_unbounded(self) -> bool:
+        """The damping's interval does not bound it (see :attr:`f_unbounded`)."""
+        return self._unbounded(self.zeta, self.zeta_std)
+
+    @property
+    def at_bound(self) -> bool:
+        """Damping at (or beyond) the stability bound: below :data:`ZETA_FLOOR`."""
+        return self.zeta < ZETA_FLOOR
+
+    @property
+    def flags(self) -> tuple[str, ...]:
+        """Why the mode is spurious (empty: it is not)."""
+        out = []
+        if self.at_bound:
+            out.append(f"damping {self.zeta:.2g} at the stability bound")
+        if self.f_unbounded or self.zeta_unbounded:
+            what = " and ".join(n for n, b in (("frequency", self.f_unbounded),
+                                               ("damping", self.zeta_unbounded)) if b)
+            out.append(f"{what} not bounded by the data (relative sd > {MAX_REL_SD:g})")
+        return tuple(out)
+
+    @property
+    def spurious(self) -> bool:
+        """Damping at the stability bound or an interval that does not bound the mode: a
+        mode of the fit (noise, an excess order), not one the data determine."""
+        return bool(self.flags)
 
     def to_dict(self) -> dict:
         def clean(v):
             return None if not math.isfinite(v) else float(v)
+
+        def ci(pair, unbounded):
+            return [None, None] if unbounded else [clean(v) for v in pair]
         return {"f_hz": clean(self.f_hz), "zeta": clean(self.zeta),
-                "f_ci": [clean(v) for v in self.f_ci],
-                "zeta_ci": [clean(v) for v in self.zeta_ci],
+                "f_ci": ci(self.f_ci, self.f_unbounded),
+                "zeta_ci": ci(self.zeta_ci, self.zeta_unbounded),
                 "f_std_hz": clean(self.omega_std / (2 * math.pi)),
-                "zeta_std": clean(self.zeta_std), "level": self.level}
+                "zeta_std": clean(self.zeta_std), "level": self.level,
+                "spurious": self.spurious, "flags": list(self.flags)}
+
+
+def format_interval(ci, spec: str = ".4g") -> str:
+    """``"lo .. hi"`` of a JSON interval (:meth:`Mode.to_dict`), "unbounded" when null."""
+    if ci is None or ci[0] is None or ci[1] is None:
+        return "unbounded"
+    return f"{ci[0]:{spec}} .. {ci[1]:{spec}}"
 
 
 def modes_from_poles(poles, *, min_imag: float = 0.0) -> list[Mode]:

@@ -55,9 +55,20 @@ from ..params import (
     to_toml,
 )
 from .data import read_record
-from .fit import fit_weights, sandwich, window_kernel
-from .frf import FRF, excited, frf_from_record, spectra_estimate
-from .greybox import SearchSpace, conditioned_covariance, strong_correlations
+from .frf import FRF, excited, frf_from_record
+from .uncertainty import (
+    Block,
+    SearchSpace,
+    critical_value,
+    fit_weights,
+    group_residuals,
+    interval,
+    jackknife_covariance,
+    jackknife_steps,
+    lsq_covariance,
+    strong_correlations,
+    window_kernel,
+)
 
 __all__ = ["PhysicalFit", "fit_physical", "greybox_file", "parameter_paths",
            "parse_free", "with_parameters"]
@@ -490,31 +501,20 @@ def _messages(names, corr, null, insensitive, corr_warn) -> list[str]:
     return msgs
 
 
-def _jackknife_steps(J, rows, data, G):
-    """Linearized delete-a-group estimates (one Gauss-Newton step from the fit, in the
-    search variables) over the Welch segment groups every FRF keeps; None without them."""
+def _group_residuals(rows, data, G):
+    """Delete-a-group residuals (rows: groups; columns: every sensor's stacked lines) over
+    the Welch segment groups every FRF keeps; None without them."""
     R = None
     for (_, frf, row), dat, g in zip(rows, data, G):
-        keep, sd = dat.keep, dat.sig
         groups = frf.info.get("groups") if isinstance(frf.info, dict) else None
         if groups is None or len(groups["counts"]) < 4:
             return None
-        gf = frf.info["groups_f"]
-        idx = np.clip(np.searchsorted(gf, frf.f[keep]), 0, gf.size - 1)
-        gxx, gyy, gxy = (groups["Gxx"][:, idx], groups["Gyy"][:, row, idx],
-                         groups["Gxy"][:, row, idx])
-        txx, tyy, txy = gxx.sum(0), gyy.sum(0), gxy.sum(0)
-        e = []
-        for k in range(gxx.shape[0]):
-            Hk = spectra_estimate(txx - gxx[k], tyy - gyy[k], txy - gxy[k], groups["estimator"])[0]
-            ek = (g - Hk) / sd * math.sqrt(2)
-            e.append(np.concatenate([ek.real, ek.imag]))
-        e = np.array(e)
+        e = group_residuals(groups, frf.info["groups_f"], frf.f[dat.keep], row, g, dat.sig,
+                            math.sqrt(2))
         if R is not None and R.shape[0] != e.shape[0]:
             return None
         R = e if R is None else np.hstack([R, e])
-    P = conditioned_covariance(J)[0]
-    return -(P @ J.T @ R.T).T
+    return R
 
 
 def fit_physical(params, frfs, free, *, input: str = "Va", q0=None,
@@ -586,9 +586,6 @@ def fit_physical(params, frfs, free, *, input: str = "Va", q0=None,
     """
     fmin_hz, fmax_hz = renamed_band(deprecated, fmin_hz, fmax_hz, "fit_physical")
     from scipy.optimize import least_squares
-    from scipy.stats import norm
-    from scipy.stats import t as student_t
-
 
     if covariance not in ("auto", "jackknife", "sandwich"):
         raise InputError(f"covariance must be 'auto', 'jackknife' or 'sandwich' "
@@ -663,31 +660,23 @@ def fit_physical(params, frfs, free, *, input: str = "Va", q0=None,
             min(q[j] + h, qhi[j]) - max(q[j] - h, qlo[j]))
     G = responses(q)
     # sandwich with the per-line variances and the line correlation, block per sensor
-    mid = np.zeros((q.size, q.size))
-    chi2_num = 0.0
-    pos = 0
-
+    blocks, chi2_num = [], 0.0
     for g, dat in zip(G, data):
-        hh, sd, raw, K = dat.H, dat.sig, dat.raw, dat.H.size
-        Jb = np.vstack([J[pos:pos + K], J[pos + K:pos + 2 * K]])
-        pos += 2 * K
-        v = None if raw is None else raw / sd**2
-        mid += sandwich(Jb, dat.rho, K, v)
+        hh, sd, raw = dat.H, dat.sig, dat.raw
+        blocks.append(Block(hh.size, dat.rho, None if raw is None else raw / sd**2))
         chi2_num += float(np.sum(np.abs(g - hh) ** 2 / (sd**2 if raw is None else raw)))
     chi2 = chi2_num / max(1.0, n_lines - q.size / 2)
-    cond = conditioned_covariance(J, mid)
-    cov_q, insensitive, null = cond.cov, cond.insensitive, cond.null
     scale = 1.0 if absolute_sigma else (max(1.0, chi2) if honest else chi2)
-    cov_q = cov_q * scale
-    jk = None if covariance == "sandwich" else _jackknife_steps(J, rows, data, G)
-    if covariance == "jackknife" and jk is None:
+    cond = lsq_covariance(J, blocks, scale)
+    cov_q, insensitive, null = cond.cov, cond.insensitive, cond.null
+    R = None if covariance == "sandwich" else _group_residuals(rows, data, G)
+    if covariance == "jackknife" and R is None:
         raise InputError("covariance='jackknife' needs Welch FRFs with >= 4 segment groups "
                          "(from estimate_frf)")
     dof = math.inf
-    if jk is not None:
-        d = jk - jk.mean(axis=0)
-        cov_q = (jk.shape[0] - 1) / jk.shape[0] * d.T @ d
-        dof = jk.shape[0] - 1
+    if R is not None:
+        cov_q = jackknife_covariance(jackknife_steps(J, R))
+        dof = R.shape[0] - 1
     theta = to_theta(q)
     D = sp.dtheta(q)
     cov = cov_q * np.outer(D, D)
@@ -697,11 +686,9 @@ def fit_physical(params, frfs, free, *, input: str = "Va", q0=None,
     # unresolved directions: no interval, wherever along them the optimiser stopped
     sd_q[insensitive | cond.unbounded] = np.inf
     std = sd_q * D
-    z = float(norm.ppf(0.5 + level / 2) if not math.isfinite(dof) else
-              student_t.ppf(0.5 + level / 2, dof))
-    with np.errstate(over="ignore", invalid="ignore"):  # unidentified: (0, inf)
-        ci = np.column_stack([np.where(logp, theta * np.exp(-z * sd_q), theta - z * std),
-                              np.where(logp, theta * np.exp(z * sd_q), theta + z * std)])
+    # one convention (uncertainty.interval): log-symmetric for the log-searched parameters
+    # (sd / value = sd_q there), symmetric for the others; unidentified: (0, inf)
+    ci = np.column_stack(interval(theta, std, critical_value(level, dof), logp))
     corr[insensitive, :] = np.nan
     corr[:, insensitive] = np.nan
     np.fill_diagonal(corr, 1.0)
@@ -726,7 +713,7 @@ def fit_physical(params, frfs, free, *, input: str = "Va", q0=None,
     return PhysicalFit(fitted, params, tuple(names), theta, x0, std, ci, cov, corr,
                        tuple(bool(b) for b in logp), level, sensors, nrmse, fitp, fdict,
                        res, gdict, float(chi2), converged, state["nfev"], sampling,
-                       "sandwich" if jk is None else "jackknife", float(dof), tuple(msgs),
+                       "sandwich" if R is None else "jackknife", float(dof), tuple(msgs),
                        {"cost": float(sol.cost), "status": int(sol.status)})
 
 

@@ -62,6 +62,7 @@ from ..identify import Record, damping_file, identify_file, write_record
 from ..identify.data import read_record
 from ..identify.decay import damping_from_decay
 from ..identify.frf import frf_from_record
+from ..identify.modal import format_interval
 from ..lti.linearization import modes
 from ..lti.transfer import transfer_function
 from ..model.compile import build_model
@@ -619,8 +620,8 @@ def section_identification(out: Path, duration: float = IDENT_DURATION,
     rows = []
     for s, modes_ in identified.items():
         for md in modes_:
-            rows.append([s, md["f_hz"], f"{md['f_ci'][0]:.4g} .. {md['f_ci'][1]:.4g}",
-                         md["zeta"], f"{md['zeta_ci'][0]:.3g} .. {md['zeta_ci'][1]:.3g}"])
+            rows.append([s, md["f_hz"], format_interval(md["f_ci"]),
+                         md["zeta"], format_interval(md["zeta_ci"], ".3g")])
     sec.body += [
         _p(f"The virtual unitau rig (nonlinear model, velocity servo, sensor chain; "
            f"fsms.simulate.plant.VirtualPlant) excited by {duration:g} s of band-limited "
@@ -709,7 +710,7 @@ def section_decay(out: Path, duration: float = DECAY_DURATION) -> Section:
            "(fsms.identify.damping_file):"),
         _table(["run", "f [Hz]", "zeta", "90 % confidence interval"],
                [["controller off", mode["f_hz"], mode["zeta"],
-                 f"{mode['zeta_ci'][0]:.4g} .. {mode['zeta_ci'][1]:.4g}"]]),
+                 format_interval(mode["zeta_ci"])]]),
     ]
     return sec
 

@@ -94,13 +94,15 @@ def frf_cmd(data: Data,
 def identify_cmd(data: Data,
                  input: Annotated[str, typer.Option("--input", "-i", help="Input column.")],
                  output: Annotated[str, typer.Option("--output", help="Output column.")],
-                 n_poles: Annotated[int | None, typer.Option(
-                     "--n-poles", help="Denominator order (required).")] = None,
-                 n_zeros: Annotated[int | None, typer.Option(
-                     "--n-zeros", help="Numerator order (required).")] = None,
-                 old_poles: Annotated[int | None, typer.Option(
+                 n_poles: Annotated[str | None, typer.Option(
+                     "--n-poles", help="Denominator order (required), or 'auto': chosen by "
+                                       "stabilization, the zeros following.")] = None,
+                 n_zeros: Annotated[str | None, typer.Option(
+                     "--n-zeros", help="Numerator order (required unless --n-poles "
+                                       "auto).")] = None,
+                 old_poles: Annotated[str | None, typer.Option(
                      "--poles", hidden=True, help="Deprecated: --n-poles.")] = None,
-                 old_zeros: Annotated[int | None, typer.Option(
+                 old_zeros: Annotated[str | None, typer.Option(
                      "--zeros", hidden=True, help="Deprecated: --n-zeros.")] = None,
                  fs: Fs = None, fmin: Fmin = None, fmax: Fmax = None,
                  discrete: Annotated[bool, typer.Option(
@@ -126,8 +128,12 @@ def identify_cmd(data: Data,
     if old_zeros is not None:
         deprecated("`fsms identify --zeros N`", "--n-zeros N")
         n_zeros = old_zeros if n_zeros is None else n_zeros
-    if n_poles is None or n_zeros is None:
-        raise UserError("--n-poles and --n-zeros are required (the model orders)")
+    n_poles, n_zeros = _order_arg(n_poles, "--n-poles"), _order_arg(n_zeros, "--n-zeros")
+    if n_zeros == "auto" and n_poles != "auto":
+        raise UserError("--n-zeros auto goes with --n-poles auto")
+    if n_poles is None or (n_zeros is None and n_poles != "auto"):
+        raise UserError("--n-poles and --n-zeros are required (the model orders), or "
+                        "--n-poles auto")
     from ..identify import identify_file  # lazy: keeps fsms --help free of SymPy/SciPy
 
     d = identify_file(data, input, output, n_poles, n_zeros, fs=fs, fmin_hz=fmin, fmax_hz=fmax,
@@ -136,10 +142,22 @@ def identify_cmd(data: Data,
     if as_json:
         emit_json(d)
         return
-    _print_modes(d["modes"], f"{output}/{input}: {n_poles} poles, {n_zeros} zeros, "
+    if "order" in d:
+        typer.echo(f"order (--n-poles auto): {d['order']['reason']}")
+    _print_modes(d["modes"], f"{output}/{input}: {d['n_poles']} poles, {d['n_zeros']} zeros, "
                              f"simulation fit {d['fit_percent']:.1f} %")
     for w in d["warnings"]:
         typer.echo(f"warning: {w}")
+
+
+def _order_arg(v: str | None, opt: str) -> int | str | None:
+    """An order option: a non-negative integer, 'auto' (--n-poles, --n-zeros) or None."""
+    if v is None or v.strip().lower() == "auto":
+        return None if v is None else "auto"
+    try:
+        return int(v)
+    except ValueError:
+        raise UserError(f"{opt} must be an integer or 'auto' (got {v!r})") from None
 
 
 def damping_cmd(data: Data,

@@ -11,10 +11,12 @@ from pathlib import Path
 import numpy as np
 
 from .._deprecation import renamed_band
+from ..errors import InputError
 from .data import read_record, write_frf
 from .decay import damping_from_decay
 from .fit import fit_tf, simulation_fit
 from .frf import ESTIMATORS, canonical_estimator, detect_period, frf_from_record
+from .order import select_order
 from .plot import plot_decay, plot_frf
 
 __all__ = ["damping_file", "frf_file", "identify_file"]
@@ -45,7 +47,8 @@ def frf_file(data, input: str, outputs: list[str], *, fs: float | None = None,
     return d
 
 
-def identify_file(data, input: str, output: str, poles: int, zeros: int, *,
+def identify_file(data, input: str, output: str, poles: int | str, zeros: int | str | None,
+                  *,
                   fs: float | None = None, fmin_hz: float | None = None,
                   fmax_hz: float | None = None, discrete: bool = False,
                   periodic: bool | None = None, nperseg: int | None = None,
@@ -59,6 +62,10 @@ def identify_file(data, input: str, output: str, poles: int, zeros: int, *,
     'H1' / 'H2' / 'Hv' Welch (or whole periods).  ``fit_percent`` is the time-domain fit of
     the model's simulated output to the measured one (periodic steady state for periodic
     data, from rest otherwise).
+
+    ``poles='auto'`` chooses the order by stabilization (:func:`~fsms.identify.order.
+    select_order`; ``zeros`` then ``None`` or 'auto': as many zeros as poles in discrete
+    time, one fewer in continuous time); the choice and why are in ``d['order']``.
     """
     fmin_hz, fmax_hz = renamed_band(deprecated, fmin_hz, fmax_hz, "identify_file")
     rec = read_record(data, fs)
@@ -72,8 +79,18 @@ def identify_file(data, input: str, output: str, poles: int, zeros: int, *,
         estimator = "H1" if periodic or nperseg is not None or u.size // 2 < 64 else "LPM"
     frf = frf_from_record(rec, input, [output], periodic=periodic, nperseg=nperseg,
                           estimator=estimator)
-    fit = fit_tf(frf, poles, zeros, fmin_hz=fmin_hz, fmax_hz=fmax_hz, discrete=discrete,
-                 delay=delay)
+    order = None
+    if poles == "auto":
+        if zeros not in (None, "auto"):
+            raise InputError("with --n-poles auto the zeros follow the poles (as many in "
+                             "discrete time, one fewer in continuous time): leave out "
+                             "--n-zeros")
+        order = select_order(frf, fmin_hz=fmin_hz, fmax_hz=fmax_hz, discrete=discrete,
+                             delay=delay)
+        fit, poles, zeros = order.fit, order.n_poles, order.n_zeros
+    else:
+        fit = fit_tf(frf, poles, zeros, fmin_hz=fmin_hz, fmax_hz=fmax_hz, discrete=discrete,
+                     delay=delay)
     if periodic:
         P = frf.info["period_samples"]
         n = frf.info["n_periods"] * P
@@ -88,7 +105,10 @@ def identify_file(data, input: str, output: str, poles: int, zeros: int, *,
     d.update({"fit_percent": fp, "periodic": bool(periodic), "n_lines": int(fit.w.size),
               "warnings": list(fit.info.get("warnings", ())),
               "estimator": frf.estimator, "frf_method": frf.method,
-              "fs": rec.fs, "input": input, "output": output})
+              "fs": rec.fs, "input": input, "output": output,
+              "n_poles": int(poles), "n_zeros": int(zeros)})
+    if order is not None:
+        d["order"] = order.to_dict()
     return d
 
 

@@ -32,7 +32,7 @@ from .uncertainty import (  # noqa: F401 - SearchSpace, conditioned_covariance: 
     conditioned_covariance,
     critical_value,
     fit_weights,
-    group_residuals,
+    frf_group_residuals,
     interval,
     jackknife_covariance,
     jackknife_steps,
@@ -208,7 +208,8 @@ def fit_greybox(model: Callable[[np.ndarray], object], frfs: FRF | Sequence[FRF]
     cond = lsq_covariance(J, [Block(h.size, f.line_correlation) for h, (f, _) in
                               zip(H_rows, row_of)], chi2)
     cov_q, dof, how = cond.cov, math.inf, "sandwich"
-    R = _group_residuals(row_of, model_rows(q), sig_rows)
+    R = frf_group_residuals([(f, k, f.f, g, sd) for (f, k), g, sd in
+                             zip(row_of, model_rows(q), sig_rows)], math.sqrt(2))
     if R is not None:
         cov_q, dof, how = jackknife_covariance(jackknife_steps(J, R)), R.shape[0] - 1, \
             "jackknife"
@@ -233,17 +234,3 @@ def fit_greybox(model: Callable[[np.ndarray], object], frfs: FRF | Sequence[FRF]
                       converged and math.isfinite(chi2), int(sol.nfev),
                       tuple(bool(b) for b in sp.logp), how, float(dof))
 
-
-def _group_residuals(row_of, G_rows, sig_rows):
-    """Delete-a-group residuals over all rows (the jackknife), None unless every FRF keeps
-    >= 4 Welch segment groups (and the same number)."""
-    R = None
-    for (f, k), g, sd in zip(row_of, G_rows, sig_rows):
-        groups = f.info.get("groups") if isinstance(f.info, dict) else None
-        if groups is None or len(groups["counts"]) < 4:
-            return None
-        e = group_residuals(groups, f.info["groups_f"], f.f, k, g, sd, math.sqrt(2))
-        if R is not None and R.shape[0] != e.shape[0]:
-            return None
-        R = e if R is None else np.hstack([R, e])
-    return R

@@ -61,7 +61,7 @@ from .uncertainty import (
     SearchSpace,
     critical_value,
     fit_weights,
-    group_residuals,
+    frf_group_residuals,
     interval,
     jackknife_covariance,
     jackknife_steps,
@@ -501,22 +501,6 @@ def _messages(names, corr, null, insensitive, corr_warn) -> list[str]:
     return msgs
 
 
-def _group_residuals(rows, data, G):
-    """Delete-a-group residuals (rows: groups; columns: every sensor's stacked lines) over
-    the Welch segment groups every FRF keeps; None without them."""
-    R = None
-    for (_, frf, row), dat, g in zip(rows, data, G):
-        groups = frf.info.get("groups") if isinstance(frf.info, dict) else None
-        if groups is None or len(groups["counts"]) < 4:
-            return None
-        e = group_residuals(groups, frf.info["groups_f"], frf.f[dat.keep], row, g, dat.sig,
-                            math.sqrt(2))
-        if R is not None and R.shape[0] != e.shape[0]:
-            return None
-        R = e if R is None else np.hstack([R, e])
-    return R
-
-
 def fit_physical(params, frfs, free, *, input: str = "Va", q0=None,
                  fmin_hz: float | None = None, fmax_hz: float | None = None,
                  weighting: str = "auto", sampling: str = "continuous",
@@ -669,7 +653,9 @@ def fit_physical(params, frfs, free, *, input: str = "Va", q0=None,
     scale = 1.0 if absolute_sigma else (max(1.0, chi2) if honest else chi2)
     cond = lsq_covariance(J, blocks, scale)
     cov_q, insensitive, null = cond.cov, cond.insensitive, cond.null
-    R = None if covariance == "sandwich" else _group_residuals(rows, data, G)
+    R = None if covariance == "sandwich" else frf_group_residuals(
+        [(frf, row, frf.f[dat.keep], g, dat.sig) for (_, frf, row), dat, g in
+         zip(rows, data, G)], math.sqrt(2))
     if covariance == "jackknife" and R is None:
         raise InputError("covariance='jackknife' needs Welch FRFs with >= 4 segment groups "
                          "(from estimate_frf)")

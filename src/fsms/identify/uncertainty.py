@@ -40,9 +40,9 @@ from ..errors import InputError
 from .frf import spectra_estimate
 
 __all__ = ["ANALYTIC_RTOL", "LOADING_TOL", "RANK_RTOL", "Block", "Conditioning", "SearchSpace",
-           "conditioned_covariance", "critical_value", "fit_weights", "group_residuals",
-           "interval", "jackknife_covariance", "jackknife_steps", "lpm_covariance",
-           "lpm_lines", "lsq_covariance", "normal_covariance", "sandwich",
+           "conditioned_covariance", "critical_value", "fit_weights", "frf_group_residuals",
+           "group_residuals", "interval", "jackknife_covariance", "jackknife_steps",
+           "lpm_covariance", "lpm_lines", "lsq_covariance", "normal_covariance", "sandwich",
            "strong_correlations", "window_kernel"]
 
 #: an interval's log half-width is capped here: a quantity the data do not bound gets
@@ -355,6 +355,23 @@ def group_residuals(groups: dict, gf: np.ndarray, f: np.ndarray, row: int, G: np
         e = (G - Hg) / sig * factor
         R.append(np.concatenate([e.real, e.imag]))
     return np.array(R)
+
+
+def frf_group_residuals(items, factor: float = 1.0) -> np.ndarray | None:
+    """Delete-a-group residuals of several FRF outputs side by side (columns: each item's
+    stacked lines, in order), or None unless every FRF keeps >= 4 Welch segment groups (the
+    same number).  ``items``: ``(frf, row, f, G, sig)`` -- the FRF, its output row, the
+    fitted lines (Hz), the model response and the weights there."""
+    R = None
+    for frf, row, f, G, sig in items:
+        groups = frf.info.get("groups") if isinstance(frf.info, dict) else None
+        if groups is None or len(groups["counts"]) < 4:
+            return None
+        e = group_residuals(groups, frf.info["groups_f"], f, row, G, sig, factor)
+        if R is not None and R.shape[0] != e.shape[0]:
+            return None
+        R = e if R is None else np.hstack([R, e])
+    return R
 
 
 def jackknife_steps(J: np.ndarray, R: np.ndarray, *, rtol: float = RANK_RTOL) -> np.ndarray:

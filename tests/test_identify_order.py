@@ -67,9 +67,12 @@ def test_auto_order_daisy(capsys):
     assert code == 0, err
     d = json.loads(out)
     assert d["order"]["n_modes"] == 2 and d["n_poles"] == 4 and d["n_zeros"] == 4
-    f = sorted(m["f_hz"] for m in d["modes"] if not m["spurious"])
     # the arm's two resonances (the 4-pole fit of the issue: 0.0583 and 0.1267 cycles/sample)
-    assert f == pytest.approx([0.05825, 0.12672], rel=2e-3)
+    chosen = [c for c in d["order"]["candidates"] if c["n_poles"] == 4][0]
+    assert chosen["physical_hz"] == pytest.approx([0.05825, 0.12672], rel=1e-3)
+    # ... and the fit of that order by the method 'auto' chose (output error: periodic input)
+    f = sorted(m["f_hz"] for m in d["modes"] if not m["spurious"])
+    assert f == pytest.approx([0.05825, 0.12672], rel=5e-3)
     # text: the chosen order and why
     code, out, err = run(capsys, "identify", DAISY, "--input", "u", "--output", "y",
                          "--n-poles", "auto", "--discrete", "--fs", "1")
@@ -79,9 +82,10 @@ def test_auto_order_daisy(capsys):
 
 @needs_daisy
 def test_over_ordered_fit_flags_spurious_modes(capsys):
+    # the issue's case: the frequency-domain fit of 12 poles ('auto' picks the OE fit here)
     code, out, err = run(capsys, "identify", DAISY, "--input", "u", "--output", "y",
                          "--n-poles", "12", "--n-zeros", "12", "--discrete", "--fs", "1",
-                         "--json")
+                         "--method", "frequency", "--json")
     assert code == 0, err
     d = json.loads(out)
     spur = [m for m in d["modes"] if m["spurious"]]
@@ -98,7 +102,8 @@ def test_over_ordered_fit_flags_spurious_modes(capsys):
     # the two real modes are still there, not flagged
     assert len([m for m in d["modes"] if not m["spurious"] and m["f_hz"] < 0.2]) >= 2
     code, out, err = run(capsys, "identify", DAISY, "--input", "u", "--output", "y",
-                         "--n-poles", "12", "--n-zeros", "12", "--discrete", "--fs", "1")
+                         "--n-poles", "12", "--n-zeros", "12", "--discrete", "--fs", "1",
+                         "--method", "frequency")
     assert code == 0, err
     assert "unbounded" in out and "(spurious)" in out
     assert "e-314" not in out and "e+295" not in out

@@ -8,6 +8,7 @@ import pytest
 from scipy.linalg import toeplitz
 from scipy.stats import norm
 
+from fsms.identify.frf_error import SegmentGroups
 from fsms.identify.modal import Mode, format_interval
 from fsms.identify.uncertainty import (
     Block,
@@ -90,17 +91,17 @@ def test_group_residuals_are_delete_a_group_h1_estimates():
     n_g, K = 5, 7
     f = np.linspace(1, 7, K)
     gxy = RNG.standard_normal((n_g, 1, K)) + 1j * RNG.standard_normal((n_g, 1, K))
-    groups = {"Gxx": np.ones((n_g, K)), "Gyy": np.ones((n_g, 1, K)), "Gxy": gxy,
-              "estimator": "H1", "counts": [1] * n_g}
+    groups = SegmentGroups(counts=np.ones(n_g), Gxx=np.ones((n_g, K)), Gyy=np.ones((n_g, 1, K)),
+                           Gxy=gxy, f=f, estimator="H1")
     G = np.full(K, 0.3 + 0.1j)
     sig = np.linspace(1, 2, K)
-    R = group_residuals(groups, f, f, 0, G, sig, math.sqrt(2))
+    R = group_residuals(groups, f, 0, G, sig, math.sqrt(2))
     for g in range(n_g):
         Hg = (gxy[:, 0].sum(0) - gxy[g, 0]) / (n_g - 1)
         e = (G - Hg) / sig * math.sqrt(2)
         np.testing.assert_allclose(R[g], np.r_[e.real, e.imag], rtol=1e-12)
     with pytest.raises(ValueError, match="do not match its segment groups"):
-        group_residuals(groups, f, f + 0.5, 0, G, sig)
+        group_residuals(groups, f + 0.5, 0, G, sig)
 
 
 def test_unresolved_direction_is_flagged_not_inverted():

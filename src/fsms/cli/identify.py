@@ -9,15 +9,18 @@ import typer
 
 from .options import (
     DEFAULT_RIG,
+    Columns,
     Fmax,
     Fmin,
     Fs,
+    GainUnit,
     Json,
     Modes,
     Nperseg,
     Out,
     Params,
     Periodic,
+    PhaseUnit,
     Plot,
     UserError,
     check_out,
@@ -30,8 +33,12 @@ from .options import (
 
 __all__ = ["damping_cmd", "frf_cmd", "greybox_cmd", "identify_cmd"]
 
-DATA_HELP = "Measured data: .csv (header; time column or --fs), .h5, .uff/.unv, .mat."
+DATA_HELP = ("Measured data: CSV or text (.csv/.txt/.dat; header, '# t u y' line or "
+             "--columns; time column or --fs), .h5, .uff/.unv, .mat.")
 Data = Annotated[Path, typer.Argument(help=DATA_HELP)]
+FRF_DATA_HELP = (DATA_HELP[:-1] + "; or an FRF file: fsms .h5, UFF 58 function type 4, "
+                 "text table of f + gain/phase or re/im (decided by the content).")
+FrfData = Annotated[Path, typer.Argument(help=FRF_DATA_HELP)]
 
 
 def _print_modes(modes: list[dict], title: str) -> None:
@@ -68,7 +75,10 @@ def frf_cmd(data: Data,
             period: Annotated[int | None, typer.Option(
                 "--period", help="Period in samples (implies --periodic; default: "
                                  "detected).")] = None,
-            out: with_help(Out, "Write the FRF: .uff or .h5.") = None,
+            fmin: with_help(Fmin, "Lowest line kept, Hz.") = None,
+            fmax: with_help(Fmax, "Highest line kept, Hz.") = None,
+            columns: Columns = None,
+            out: with_help(Out, "Write the FRF: .uff or .h5 (.h5 keeps the error model).") = None,
             plot: with_help(Plot, "Write a PNG (magnitude, phase, coherence).") = None,
             as_json: Json = False) -> None:
     """Non-parametric FRFs (H1/H2/Hv) with coherence of outputs against one input (Hz)."""
@@ -76,7 +86,8 @@ def frf_cmd(data: Data,
     from ..identify import frf_file  # lazy: keeps fsms --help free of SymPy/SciPy
 
     d = frf_file(data, input, parse_list(output), fs=fs, nperseg=nperseg, periodic=periodic,
-                 period=period, out=out, plot=plot, **given(estimator=estimator))
+                 period=period, out=out, plot=plot, fmin_hz=fmin, fmax_hz=fmax,
+                 columns=columns, **given(estimator=estimator))
     if as_json:
         emit_json(d)
         return
@@ -91,9 +102,13 @@ def frf_cmd(data: Data,
                    f"{sum(coh) / max(1, len(coh)):.3f}")
 
 
-def identify_cmd(data: Data,
-                 input: Annotated[str, typer.Option("--input", "-i", help="Input column.")],
-                 output: Annotated[str, typer.Option("--output", help="Output column.")],
+def identify_cmd(data: FrfData,
+                 input: Annotated[str | None, typer.Option(
+                     "--input", "-i", help="Input column (of an FRF file: its input; "
+                                           "optional).")] = None,
+                 output: Annotated[str | None, typer.Option(
+                     "--output", help="Output column (of an FRF file: which output; "
+                                      "optional with one).")] = None,
                  n_poles: Annotated[str | None, typer.Option(
                      "--n-poles", help="Denominator order (required), or 'auto': chosen by "
                                        "stabilization, the zeros following.")] = None,
@@ -114,11 +129,24 @@ def identify_cmd(data: Data,
                                          "| Hv (Welch).")] = None,
                  nperseg: with_help(Nperseg, "Welch segment length, samples; implies Welch "
                                              "for random data.") = None,
+                 columns: Columns = None, gain_unit: GainUnit = None,
+                 phase_unit: PhaseUnit = None,
+                 method: Annotated[str | None, typer.Option(
+                     "--method", help="auto (default: chosen by the record, reported) | "
+                                      "frequency (FRF -> rational fit) | oe (output-error "
+                                      "fit of the simulated output).")] = None,
+                 validate: Annotated[Path | None, typer.Option(
+                     "--validate", help="Validate on another record (same channels, same "
+                                        "rate): NRMSE fit and residual tests.")] = None,
+                 split: Annotated[float | None, typer.Option(
+                     "--split", help="Fit this fraction of the record (e.g. 0.5), validate "
+                                     "on the rest.")] = None,
                  plot: with_help(Plot, "Write a PNG of the fit.") = None,
                  as_json: Json = False) -> None:
     """Fit a rational transfer function; modes (Hz, zeta) with 90 % intervals.
 
-    fit_percent is the time-domain fit of the simulated to the measured output.
+    fit_percent is the time-domain fit of the simulated to the measured output (its metric
+    is printed with it); --validate / --split add the fit on held-out data.
     """
     check_out(plot=plot)
     # --poles is a list of complex poles elsewhere (control): the orders are --n-poles/-zeros
@@ -137,15 +165,30 @@ def identify_cmd(data: Data,
     from ..identify import identify_file  # lazy: keeps fsms --help free of SymPy/SciPy
 
     d = identify_file(data, input, output, n_poles, n_zeros, fs=fs, fmin_hz=fmin, fmax_hz=fmax,
-                      discrete=discrete, nperseg=nperseg, plot=plot,
-                      **given(estimator=estimator))
+                      discrete=discrete, nperseg=nperseg, plot=plot, columns=columns,
+                      gain_unit=gain_unit, phase_unit=phase_unit, validate=validate,
+                      split=split, **given(estimator=estimator, method=method))
     if as_json:
         emit_json(d)
         return
+    ident = d["identification"]
+    typer.echo(f"method: {ident['method']} ({ident['reason']})")
     if "order" in d:
         typer.echo(f"order (--n-poles auto): {d['order']['reason']}")
-    _print_modes(d["modes"], f"{output}/{input}: {d['n_poles']} poles, {d['n_zeros']} zeros, "
-                             f"simulation fit {d['fit_percent']:.1f} %")
+    _print_modes(d["modes"], f"{d['output']}/{d['input']}: {d['n_poles']} poles, "
+                             f"{d['n_zeros']} zeros")
+    if d["fit_percent"] is not None:
+        typer.echo(f"fit: {d['fit_percent']:.1f} % ({d['fit_metric']}, in-sample)")
+    else:
+        typer.echo(f"fit: {d['frf_fit_percent']:.1f} % (FRF fit; an FRF file: no time-domain "
+                   "check)")
+    if "steady_state_fit_percent" in d:
+        typer.echo(f"fit: {d['steady_state_fit_percent']:.1f} % ({d['steady_state_metric']}, "
+                   "in-sample)")
+    if "validation" in d:
+        _print_validation(d["validation"])
+    for n in d.get("notes", ()):
+        typer.echo(f"note: {n}")
     for w in d["warnings"]:
         typer.echo(f"warning: {w}")
 
@@ -160,6 +203,19 @@ def _order_arg(v: str | None, opt: str) -> int | str | None:
         raise UserError(f"{opt} must be an integer or 'auto' (got {v!r})") from None
 
 
+def _print_validation(v: dict) -> None:
+    w, x = v["whiteness"], v["cross_correlation"]
+    typer.echo(f"validation on {v['data']} ({v['n_samples']} samples): {v['fit_percent']:.1f} "
+               f"% ({v['metric']})")
+    typer.echo(f"  residual whiteness: {'white' if w['white'] else 'NOT white'} "
+               f"(max |r(k)| {w['max_abs_r']:.3f}, {w['level']:.0%} bound {w['bound']:.3f}, "
+               f"{w['n_outside']} lags outside; Ljung-Box p {w['p_value']:.2g})")
+    typer.echo(f"  input-residual cross-correlation: "
+               f"{'none' if x['independent'] else 'PRESENT (unmodelled dynamics)'} "
+               f"(max |r(k)| {x['max_abs_r']:.3f}, {x['level']:.0%} bound {x['bound']:.3f}, "
+               f"{x['n_outside']} lags outside)")
+
+
 def damping_cmd(data: Data,
                 signal: Annotated[str, typer.Option("--signal", help="Column with the "
                                                                      "decay.")],
@@ -168,13 +224,15 @@ def damping_cmd(data: Data,
                     "--method", help="logdec | hilbert | nls (default) | pencil "
                                      "(multi-mode).")] = None,
                 n_modes: with_help(Modes, "Modes to fit (pencil, nls; default 1).") = None,
+                columns: Columns = None,
                 plot: with_help(Plot, "Write a PNG of the fit.") = None,
                 as_json: Json = False) -> None:
     """Frequency (Hz) and damping ratio from a free decay, with 90 % intervals."""
     check_out(plot=plot)
     from ..identify import damping_file  # lazy: keeps fsms --help free of SymPy/SciPy
 
-    d = damping_file(data, signal, fs=fs, plot=plot, **given(method=method, n_modes=n_modes))
+    d = damping_file(data, signal, fs=fs, plot=plot, columns=columns,
+                     **given(method=method, n_modes=n_modes))
     if as_json:
         emit_json(d)
         return
@@ -182,7 +240,7 @@ def damping_cmd(data: Data,
                              f"{d['start_s']:.3g}..{d['stop_s']:.3g} s")
 
 
-def greybox_cmd(data: Data,
+def greybox_cmd(data: FrfData,
                 output: Annotated[list[str], typer.Option(
                     "--output", help="Sensor column named as the plant output (pot, acc, "
                                      "gauge, ...) or COLUMN=SENSOR; repeat or separate by "
@@ -201,6 +259,8 @@ def greybox_cmd(data: Data,
                 sampling: Annotated[str, typer.Option(
                     "--sampling", help="zoh (input held between samples, as a DAQ does) | "
                                        "continuous.")] = "zoh",
+                columns: Columns = None, gain_unit: GainUnit = None,
+                phase_unit: PhaseUnit = None,
                 out: with_help(Out, "Write the fitted rig (TOML).") = None,
                 as_json: Json = False) -> None:
     """Fit physical rig parameters jointly to several sensors' FRFs, with 90 % intervals."""
@@ -209,7 +269,8 @@ def greybox_cmd(data: Data,
 
     d = greybox_file(data, params, input, parse_list(output), parse_list(free), fs=fs,
                      nperseg=nperseg, periodic=periodic, fmin_hz=fmin, fmax_hz=fmax,
-                     sampling=sampling, out=out)
+                     sampling=sampling, out=out, columns=columns, gain_unit=gain_unit,
+                     phase_unit=phase_unit)
     if as_json:
         emit_json(d)
         return
@@ -228,6 +289,8 @@ def greybox_cmd(data: Data,
     typer.echo("fit: " + ", ".join(f"{s} NRMSE {v['nrmse']:.3g}"
                                    for s, v in d["sensors"].items())
                + f"; chi2 {d['chi2_reduced']:.3g}")
+    for n in d.get("notes", ()):
+        typer.echo(f"note: {n}")
     for w in d["warnings"]:
         typer.echo(f"warning: {w}")
     if out is not None:

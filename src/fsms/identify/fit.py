@@ -31,6 +31,7 @@ from scipy.optimize import least_squares
 from .._deprecation import deprecated_alias, renamed_band
 from ..errors import InputError
 from .data import check_fs
+from .frf_error import LPMErrorModel, WelchErrorModel
 from .modal import Mode
 from .uncertainty import (
     ANALYTIC_RTOL,
@@ -146,7 +147,8 @@ class TFFit:
                 "num": [float(c) for c in self.num], "den": [float(c) for c in self.den],
                 "dt": self.dt, "delay": self.delay, "frf_fit_percent": self.fit_percent,
                 "chi2_reduced": self.chi2_reduced, "converged": self.converged,
-                "method": self.method}
+                "method": self.method, "covariance": self.info.get("covariance"),
+                "notes": list(self.info.get("notes", ()))}
 
 
 # ---------------------------------------------------------------- parametrization
@@ -390,16 +392,17 @@ def _ml_start(roots, b, x, Hc, sig, nb, m0, discrete, stable, delay, tau_int, fr
     # the model as the estimator sees it: smoothed by the Welch window's kernel, or by the
     # LPM's own per-line operator (E[G_k] = sum_r kernel[k, r] G(j_k + r): the LPM estimate
     # is linear in the data and flattens a resonance narrower than its window)
-    info = frf.info if isinstance(frf.info, dict) else {}
-    win, lp = info.get("window"), info.get("lpm")
+    em = frf.error_model
+    win = em.window if isinstance(em, WelchErrorModel) else None
+    lp = em if isinstance(em, LPMErrorModel) else None
     smooth = leakage is True or leakage == "auto"
     kernel = gather = None
-    if smooth and lp is not None and "kernel" in lp:
+    if smooth and lp is not None:
         idx = lpm_lines(lp, w / (2 * np.pi))
-        kernel = np.asarray(lp["kernel"])[idx].T
-        jg = np.asarray(lp["start"])[idx][None, :] + np.arange(kernel.shape[0])[:, None]
+        kernel = lp.kernel[idx].T
+        jg = lp.start[idx][None, :] + np.arange(kernel.shape[0])[:, None]
         j0 = int(jg.min())
-        wg, gather = 2 * np.pi * float(lp["df"]) * np.arange(j0, int(jg.max()) + 1), jg - j0
+        wg, gather = 2 * np.pi * lp.df * np.arange(j0, int(jg.max()) + 1), jg - j0
     elif smooth and win is not None:
         off_hz, kernel = window_kernel(np.asarray(win), frf.fs)
         wg = w[None, :] + 2 * np.pi * off_hz[:, None]
@@ -528,6 +531,9 @@ def fit_tf(frf, n_poles: int, n_zeros: int, *, output: int | str = 0,
     H = frf.H[i, keep]
     sig, var_raw = fit_weights(frf, i, weighting, keep, sigma_smooth)
     if discrete:
+        if dt is None and not math.isfinite(frf.fs):
+            raise InputError(f"a discrete fit needs the sampling rate, which this FRF "
+                             f"({frf.method} file) does not store: give dt (--fs HZ)")
         dt = 1 / frf.fs if dt is None else float(dt)
         if not dt > 0:
             raise InputError(f"dt must be positive (got {dt})")
@@ -627,27 +633,31 @@ def fit_tf(frf, n_poles: int, n_zeros: int, *, output: int | str = 0,
         Mid = sandwich(Jr, frf.line_correlation, w.size)
         scale = 1.0 if absolute_sigma else chi2
     cov = normal_covariance(Jr, Mid) * scale
-    groups = frf.info.get("groups") if isinstance(frf.info, dict) else None
-    lpm = frf.info.get("lpm") if isinstance(frf.info, dict) else None
+    em = frf.error_model
+    groups = em.groups if isinstance(em, WelchErrorModel) else None
+    lpm = em if isinstance(em, LPMErrorModel) else None
     if covariance not in ("auto", "jackknife", "sandwich", "lpm"):
         raise InputError(f"covariance must be 'auto', 'jackknife', 'sandwich' or 'lpm' "
                          f"(got {covariance!r})")
     if covariance == "lpm" and lpm is None:
         raise InputError("covariance='lpm' needs an LPM FRF (estimate_frf(..., "
                          "estimator='LPM'))")
+    cov_kind = "sandwich"
     if lpm is not None and covariance in ("auto", "lpm"):
+        cov_kind = "lpm"
         _, Jc = model.eval(p, jac=True)
         Mid = lpm_covariance(lpm, frf.f[keep], i, Jc, sig)
         chi2 = float(r @ r / max(1, w.size - p.size / 2))  # r: the weighted residuals
         cov = normal_covariance(Jr, Mid) * (1.0 if absolute_sigma else max(1.0, chi2))
-    if covariance == "jackknife" and (groups is None or len(groups["counts"]) < 4):
+    if covariance == "jackknife" and (groups is None or len(groups.counts) < 4):
         raise InputError("covariance='jackknife' needs a Welch FRF with >= 4 segment groups")
     cov_dof = math.inf
-    if method == "ml" and groups is not None and len(groups["counts"]) >= 4 and \
+    if method == "ml" and groups is not None and len(groups.counts) >= 4 and \
             covariance in ("auto", "jackknife"):
-        R = group_residuals(groups, frf.info["groups_f"], frf.f[keep], i, model.eval(p), sig)
+        R = group_residuals(groups, frf.f[keep], i, model.eval(p), sig)
         cov = jackknife_covariance(jackknife_steps(Jr, R, rtol=ANALYTIC_RTOL))
-        cov_dof = len(groups["counts"]) - 1
+        cov_dof = len(groups.counts) - 1
+        cov_kind = "jackknife"
     sd = np.sqrt(np.clip(np.diag(cov), 0, None))
     # modes with CIs, physical units
     modes = []
@@ -692,12 +702,28 @@ def fit_tf(frf, n_poles: int, n_zeros: int, *, output: int | str = 0,
                  tuple(modes), np.real_if_close(real_poles),
                  p, cov, tuple(names), fitp, G - H, w, chi2, converged, method, level,
                  {"sk_iterations": n_it, "sk_converged": sk_conv, "w_scale": ws,
-                  "sigma": sig,
+                  "sigma": sig, "covariance": cov_kind,
+                  "notes": error_model_notes(frf, weighting),
                   # advice only for modes the data determine: a spurious mode's numbers are
                   # meaningless ("record >= 3.14e+07 s")
                   "warnings": resolution_warnings([m for m in modes if not m.spurious], frf,
                                                   model.gather is not None)
                   + spurious_warnings(modes)})
+
+
+def error_model_notes(frf, weighting="auto") -> tuple[str, ...]:
+    """What a fit of ``frf`` lacks when the FRF carries no error model (an FRF read from a
+    UFF/CSV file of another tool, or an fsms HDF5 file written before error models were
+    stored): said in the result instead of guessed silently."""
+    if frf.error_model is not None or not isinstance(weighting, str) or \
+            weighting not in ("auto", "variance"):
+        return ()
+    has_var = bool(np.any(np.isfinite(frf.variance) & (frf.variance > 0)))
+    how = ("lines weighted by its stored variances" if has_var else
+           "equal weights on every line (no variances)")
+    return (f"the FRF ({frf.method}) carries no error model: {how}, no leakage kernel, "
+            "intervals from the linearized sandwich scaled by the residuals (no jackknife "
+            "or LPM covariance)",)
 
 
 #: half-power bandwidths (2 zeta f) narrower than this many DFT lines of an LPM FRF bias the
@@ -723,10 +749,10 @@ def resolution_warnings(modes, frf, kernel: bool = True) -> tuple[str, ...]:
     transient).  The interval may or may not reach the truth.  Welch FRFs are fitted through
     the window's leakage kernel and whole-period DFTs have no leakage: no warning there.
     """
-    lp = frf.info.get("lpm") if frf.method == "lpm" else None
-    if not lp:
+    lp = frf.error_model
+    if frf.method != "lpm" or not isinstance(lp, LPMErrorModel):
         return ()
-    df = float(lp["df"])
+    df = lp.df
     limit = LPM_KERNEL_MIN_LINES if kernel else LPM_MIN_LINES
     out = []
     for m in modes:

@@ -38,6 +38,7 @@ from scipy.stats import t as student_t
 
 from ..errors import InputError
 from .frf import spectra_estimate
+from .frf_error import LPMErrorModel, SegmentGroups, WelchErrorModel, error_model_from_info
 
 __all__ = ["ANALYTIC_RTOL", "LOADING_TOL", "RANK_RTOL", "Block", "Conditioning", "SearchSpace",
            "conditioned_covariance", "critical_value", "fit_weights", "frf_group_residuals",
@@ -302,16 +303,16 @@ def lsq_covariance(J: np.ndarray, blocks, scale: float) -> Conditioning:
     return cond._replace(cov=cond.cov * scale)
 
 
-def lpm_lines(lp: dict, f: np.ndarray) -> np.ndarray:
+def lpm_lines(lp: LPMErrorModel, f: np.ndarray) -> np.ndarray:
     """Indices of the lines ``f`` (Hz) among an LPM FRF's own lines."""
-    lf = np.asarray(lp["f"])
-    idx = np.clip(np.searchsorted(lf, f - 0.5 * lp["df"]), 0, lf.size - 1)  # nearest
-    if not np.allclose(lf[idx], f, rtol=1e-12, atol=1e-9 * lp["df"]):
+    lf = lp.f
+    idx = np.clip(np.searchsorted(lf, f - 0.5 * lp.df), 0, lf.size - 1)  # nearest
+    if not np.allclose(lf[idx], f, rtol=1e-12, atol=1e-9 * lp.df):
         raise InputError("the FRF lines do not match its LPM weights")
     return idx
 
 
-def lpm_covariance(lp: dict, f: np.ndarray, i: int, J: np.ndarray,
+def lpm_covariance(lp: LPMErrorModel, f: np.ndarray, i: int, J: np.ndarray,
                    sig: np.ndarray) -> np.ndarray:
     """``J' Cov(e) J`` for an LPM FRF: its errors are ``G_k - G = w_k . V(window_k)``.
 
@@ -320,8 +321,9 @@ def lpm_covariance(lp: dict, f: np.ndarray, i: int, J: np.ndarray,
     ``j`` (independent, circular, variance ``s_j**2``), the stacked real residual
     projections have covariance ``Re(H diag(s**2) H^H) / 2``.
     """
+    lp = error_model_from_info(lp)  # an old-style info["lpm"] dict too
     idx = lpm_lines(lp, f)
-    w, start = np.asarray(lp["weights"])[idx], np.asarray(lp["start"])[idx]
+    w, start = lp.weights[idx], lp.start[idx]
     m = w.shape[1]
     j0 = int(start.min())
     nj = int(start.max()) + m - j0
@@ -331,24 +333,25 @@ def lpm_covariance(lp: dict, f: np.ndarray, i: int, J: np.ndarray,
         cols = start - j0 + r
         np.add.at(Hm.T, cols, (Jw * w[:, r]).T)
     # noise variance at every DFT line of the windows (the LPM's, interpolated)
-    s2 = np.interp(np.arange(j0, j0 + nj), np.asarray(lp["k"]), np.asarray(lp["noise_var"])[i])
+    s2 = np.interp(np.arange(j0, j0 + nj), lp.k, lp.noise_var[i])
     return 0.5 * ((Hm * s2) @ Hm.conj().T).real
 
 
 # ---------------------------------------------------------------- jackknife
 
 
-def group_residuals(groups: dict, gf: np.ndarray, f: np.ndarray, row: int, G: np.ndarray,
+def group_residuals(groups: SegmentGroups, f: np.ndarray, row: int, G: np.ndarray,
                     sig: np.ndarray, factor: float = 1.0) -> np.ndarray:
     """Residuals ``factor (G - H_g) / sig`` (stacked ``[re; im]``, one row per group) of
     the model response ``G`` at the lines ``f`` against each delete-a-group FRF ``H_g``
-    (the Welch estimate of all segment groups but ``g``); ``gf`` are the groups' lines."""
+    (the Welch estimate of all segment groups but ``g``)."""
+    gf = groups.f
     idx = np.clip(np.searchsorted(gf, f), 0, gf.size - 1)
     if not np.allclose(gf[idx], f, rtol=1e-12, atol=1e-12 * max(1.0, float(gf[-1]))):
         raise InputError("jackknife: the FRF lines do not match its segment groups")
-    gxx, gyy, gxy = groups["Gxx"][:, idx], groups["Gyy"][:, row, idx], groups["Gxy"][:, row, idx]
+    gxx, gyy, gxy = groups.Gxx[:, idx], groups.Gyy[:, row, idx], groups.Gxy[:, row, idx]
     txx, tyy, txy = gxx.sum(0), gyy.sum(0), gxy.sum(0)
-    est = groups.get("estimator", "H1")
+    est = groups.estimator
     R = []
     for g in range(gxx.shape[0]):
         Hg = spectra_estimate(txx - gxx[g], tyy - gyy[g], txy - gxy[g], est)[0]
@@ -364,10 +367,11 @@ def frf_group_residuals(items, factor: float = 1.0) -> np.ndarray | None:
     fitted lines (Hz), the model response and the weights there."""
     R = None
     for frf, row, f, G, sig in items:
-        groups = frf.info.get("groups") if isinstance(frf.info, dict) else None
-        if groups is None or len(groups["counts"]) < 4:
+        em = frf.error_model
+        groups = em.groups if isinstance(em, WelchErrorModel) else None
+        if groups is None or len(groups.counts) < 4:
             return None
-        e = group_residuals(groups, frf.info["groups_f"], f, row, G, sig, factor)
+        e = group_residuals(groups, f, row, G, sig, factor)
         if R is not None and R.shape[0] != e.shape[0]:
             return None
         R = e if R is None else np.hstack([R, e])

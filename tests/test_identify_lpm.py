@@ -9,7 +9,7 @@ import pytest
 import scipy.signal as sg
 
 from fsms.identify import Mode, detect_period, estimate_frf, fit_tf
-from fsms.identify.fit import _lpm_covariance
+from fsms.identify.uncertainty import lpm_covariance as _lpm_covariance
 
 FS = 100.0
 # a lightly damped resonance (0.03 cycles/sample = 3 Hz, r = 0.995) and a real pole
@@ -237,8 +237,11 @@ def test_lpm_warns_when_a_mode_spans_too_few_lines():
     assert fits[20_000].modes[0].zeta == pytest.approx(zeta, rel=0.03)
     # Welch FRFs are fitted through their leakage kernel: no warning
     u, y = _record(5, n=2_000, noise=0.002)
-    assert fit_tf(estimate_frf(u, y, FS, nperseg=1000), 3, 2, discrete=True, fmin_hz=0.5,
-                  fmax_hz=12).info["warnings"] == ()
+    # (the only warning there: the 50 s segments' fit puts its damping at the stability
+    # bound, and says so -- that mode is spurious)
+    ws = fit_tf(estimate_frf(u, y, FS, nperseg=1000), 3, 2, discrete=True, fmin_hz=0.5,
+                fmax_hz=12).info["warnings"]
+    assert not any("spans" in w for w in ws) and all("spurious" in w for w in ws)
 
 
 def test_lpm_kernel_removes_the_flattening_of_a_sharp_mode():

@@ -48,11 +48,15 @@ def _print_modes(modes: list[dict], title: str) -> None:
     t = Table(title=title)
     for col in ("mode", "f [Hz]", "90% CI f [Hz]", "zeta", "90% CI zeta"):
         t.add_column(col, justify="right")
+    from ..identify.modal import format_interval  # lazy: keeps fsms --help free of SciPy
+
     for k, m in enumerate(modes, 1):
-        fci = m.get("f_ci") or [None, None]
-        t.add_row(str(k), f"{m['f_hz']:.6g}",
-                  "" if fci[0] is None else f"{fci[0]:.6g} .. {fci[1]:.6g}",
-                  f"{m['zeta']:.4g}", f"{m['zeta_ci'][0]:.4g} .. {m['zeta_ci'][1]:.4g}")
+        # a spurious mode (damping at the stability bound, intervals the data do not bound)
+        # is marked; its unbounded intervals print as such, not as 9.9e-314 .. 1.0e+295
+        fci = m.get("f_ci")
+        t.add_row(f"{k}{' (spurious)' if m.get('spurious') else ''}", f"{m['f_hz']:.6g}",
+                  "" if fci is None else format_interval(fci, ".6g"),
+                  f"{m['zeta']:.4g}", format_interval(m["zeta_ci"]))
     Console().print(t)
 
 
@@ -105,13 +109,15 @@ def identify_cmd(data: FrfData,
                  output: Annotated[str | None, typer.Option(
                      "--output", help="Output column (of an FRF file: which output; "
                                       "optional with one).")] = None,
-                 n_poles: Annotated[int | None, typer.Option(
-                     "--n-poles", help="Denominator order (required).")] = None,
-                 n_zeros: Annotated[int | None, typer.Option(
-                     "--n-zeros", help="Numerator order (required).")] = None,
-                 old_poles: Annotated[int | None, typer.Option(
+                 n_poles: Annotated[str | None, typer.Option(
+                     "--n-poles", help="Denominator order (required), or 'auto': chosen by "
+                                       "stabilization, the zeros following.")] = None,
+                 n_zeros: Annotated[str | None, typer.Option(
+                     "--n-zeros", help="Numerator order (required unless --n-poles "
+                                       "auto).")] = None,
+                 old_poles: Annotated[str | None, typer.Option(
                      "--poles", hidden=True, help="Deprecated: --n-poles.")] = None,
-                 old_zeros: Annotated[int | None, typer.Option(
+                 old_zeros: Annotated[str | None, typer.Option(
                      "--zeros", hidden=True, help="Deprecated: --n-zeros.")] = None,
                  fs: Fs = None, fmin: Fmin = None, fmax: Fmax = None,
                  discrete: Annotated[bool, typer.Option(
@@ -150,8 +156,12 @@ def identify_cmd(data: FrfData,
     if old_zeros is not None:
         deprecated("`fsms identify --zeros N`", "--n-zeros N")
         n_zeros = old_zeros if n_zeros is None else n_zeros
-    if n_poles is None or n_zeros is None:
-        raise UserError("--n-poles and --n-zeros are required (the model orders)")
+    n_poles, n_zeros = _order_arg(n_poles, "--n-poles"), _order_arg(n_zeros, "--n-zeros")
+    if n_zeros == "auto" and n_poles != "auto":
+        raise UserError("--n-zeros auto goes with --n-poles auto")
+    if n_poles is None or (n_zeros is None and n_poles != "auto"):
+        raise UserError("--n-poles and --n-zeros are required (the model orders), or "
+                        "--n-poles auto")
     from ..identify import identify_file  # lazy: keeps fsms --help free of SymPy/SciPy
 
     d = identify_file(data, input, output, n_poles, n_zeros, fs=fs, fmin_hz=fmin, fmax_hz=fmax,
@@ -163,7 +173,10 @@ def identify_cmd(data: FrfData,
         return
     ident = d["identification"]
     typer.echo(f"method: {ident['method']} ({ident['reason']})")
-    _print_modes(d["modes"], f"{d['output']}/{d['input']}: {n_poles} poles, {n_zeros} zeros")
+    if "order" in d:
+        typer.echo(f"order (--n-poles auto): {d['order']['reason']}")
+    _print_modes(d["modes"], f"{d['output']}/{d['input']}: {d['n_poles']} poles, "
+                             f"{d['n_zeros']} zeros")
     if d["fit_percent"] is not None:
         typer.echo(f"fit: {d['fit_percent']:.1f} % ({d['fit_metric']}, in-sample)")
     else:
@@ -178,6 +191,16 @@ def identify_cmd(data: FrfData,
         typer.echo(f"note: {n}")
     for w in d["warnings"]:
         typer.echo(f"warning: {w}")
+
+
+def _order_arg(v: str | None, opt: str) -> int | str | None:
+    """An order option: a non-negative integer, 'auto' (--n-poles, --n-zeros) or None."""
+    if v is None or v.strip().lower() == "auto":
+        return None if v is None else "auto"
+    try:
+        return int(v)
+    except ValueError:
+        raise UserError(f"{opt} must be an integer or 'auto' (got {v!r})") from None
 
 
 def _print_validation(v: dict) -> None:

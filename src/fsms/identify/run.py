@@ -28,6 +28,7 @@ from .frf import (
 )
 from .frf_io import write_frf
 from .oe import fit_oe
+from .order import select_order
 from .plot import plot_decay, plot_frf
 from .validate import METRIC_SIM, METRIC_SIM_REST, METRIC_STEADY, steady_state_fit, validate_model
 
@@ -58,7 +59,8 @@ def frf_file(data, input: str, outputs: list[str], *, fs: float | None = None,
     return d
 
 
-def identify_file(data, input: str | None, output: str | None, poles: int, zeros: int, *,
+def identify_file(data, input: str | None, output: str | None, poles: int | str,
+                  zeros: int | str | None, *,
                   fs: float | None = None, fmin_hz: float | None = None,
                   fmax_hz: float | None = None, discrete: bool = False,
                   periodic: bool | None = None, nperseg: int | None = None,
@@ -91,8 +93,16 @@ def identify_file(data, input: str | None, output: str | None, poles: int, zeros
     the FRF as it is (with its stored error model, or a note that it has none),
     ``input``/``output`` name its channels (optional for a single output) and
     ``fit_percent`` is ``None``.
+
+    ``poles='auto'`` chooses the order by stabilization on the FRF
+    (:func:`~fsms.identify.order.select_order`; ``zeros`` then ``None`` or 'auto': as many
+    zeros as poles in discrete time, one fewer in continuous time) and fits it by the
+    chosen method; the choice and why are in ``order``.
     """
     fmin_hz, fmax_hz = renamed_band(deprecated, fmin_hz, fmax_hz, "identify_file")
+    if poles == "auto" and zeros not in (None, "auto"):
+        raise InputError("with --n-poles auto the zeros follow the poles (as many in discrete "
+                         "time, one fewer in continuous time): leave out --n-zeros")
     if validate is not None and split is not None:
         raise InputError("give --validate or --split, not both")
     rec = read_measurement(data, fs, columns=columns, gain_unit=gain_unit,
@@ -113,8 +123,14 @@ def identify_file(data, input: str | None, output: str | None, poles: int, zeros
         if frf.n_outputs != 1:
             raise InputError(f"{Path(data).name}: the FRF has outputs "
                              f"{', '.join(frf.output_names)}: give --output")
-        fit = fit_tf(frf, poles, zeros, fmin_hz=fmin_hz, fmax_hz=fmax_hz, discrete=discrete,
-                     delay=delay)
+        order = None
+        if poles == "auto":
+            order = select_order(frf, fmin_hz=fmin_hz, fmax_hz=fmax_hz, discrete=discrete,
+                                 delay=delay)
+            fit, poles, zeros = order.fit, order.n_poles, order.n_zeros
+        else:
+            fit = fit_tf(frf, poles, zeros, fmin_hz=fmin_hz, fmax_hz=fmax_hz,
+                         discrete=discrete, delay=delay)
         if plot is not None:
             _save(plot_frf(frf, [fit], title=Path(data).name), plot)
         d = fit.to_dict()
@@ -125,7 +141,7 @@ def identify_file(data, input: str | None, output: str | None, poles: int, zeros
                   "output": output, "source": "frf",
                   "identification": {"method": "frequency", "chosen_by": "data",
                                      "reason": "the data file holds an FRF"}})
-        return d
+        return _with_order(d, poles, zeros, order)
     if input is None or output is None:
         raise InputError(f"{Path(data).name} is a time record: give --input and --output "
                          f"(its channels: {', '.join(rec.names)})")
@@ -146,6 +162,13 @@ def identify_file(data, input: str | None, output: str | None, poles: int, zeros
             raise DataError(f"{Path(validate).name}: the validation record is sampled at "
                             f"{vrec.fs:g} Hz, the fitted one at {rec.fs:g} Hz")
         held_out = (vrec.signal(input), vrec.signal(output), Path(validate).name)
+    order = None
+    if poles == "auto":  # the order from the FRF's stabilization, whichever method fits it
+        est, per = choose_estimator(u, estimator, nperseg=nperseg, periodic=periodic)
+        order = select_order(frf_from_record(rec, input, [output], periodic=per,
+                                             nperseg=nperseg, estimator=est),
+                             fmin_hz=fmin_hz, fmax_hz=fmax_hz, discrete=discrete, delay=delay)
+        poles, zeros = order.n_poles, order.n_zeros
     band = fmin_hz is not None or fmax_hz is not None
     chosen, reason = choose_method(u, rec.fs, method, band=band,
                                    frf_options=estimator != "auto" or nperseg is not None)
@@ -168,6 +191,14 @@ def identify_file(data, input: str | None, output: str | None, poles: int, zeros
             "metric_from_rest": rest.metric}
     if plot is not None and frf is not None:
         _save(plot_frf(frf, [fit], title=Path(data).name), plot)
+    return _with_order(d, poles, zeros, order)
+
+
+def _with_order(d: dict, poles: int, zeros: int, order) -> dict:
+    """The fitted orders, and the automatic choice (``order``) when there was one."""
+    d.update({"n_poles": int(poles), "n_zeros": int(zeros)})
+    if order is not None:
+        d["order"] = order.to_dict()
     return d
 
 

@@ -187,7 +187,8 @@ def test_shaping_plus_damping_settles_three_times_faster_than_none(unitau):
 
 @pytest.mark.parametrize("args, words", [
     (["--strategies", "fast"], "--strategies: unknown fast"),
-    (["--law", "velocity", "--strategies", "damping"], "`fsms move` cannot run law 'velocity' (it runs coupling, rns)"),
+    (["--law", "velocity", "--strategies", "damping"],
+     "`fsms move` cannot run law 'velocity' (it runs coupling, rns)"),
     (["--compensate"], "--compensate is added to shaping + damping"),
     (["--strategies", "damping", "--zeta", "-1"], "--zeta must be >= 0"),
     (["--joint-limit", "0"], "--joint-limit must be > 0"),

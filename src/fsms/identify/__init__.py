@@ -32,41 +32,7 @@ Free decay
 Frequencies are rad/s in the API; ``fs`` and anything named ``*_hz`` are in Hz.
 """
 
-from .data import DataError, Record, read_record, write_record
-from .decay import DECAY_METHODS, DecayFit, damping_from_decay, detect_decay_start
-from .fit import (
-                  PAPER_STRUCTURES,
-                  TFFit,
-                  fit_tf,
-                  paper_structure,
-                  simulate,  # noqa: F401 - deprecated name of simulate_tf, not in __all__
-                  simulate_tf,
-                  simulation_fit,
-)
-from .frf import (
-                  ESTIMATORS,
-                  FRF,
-                  detect_period,
-                  estimate_frf,
-                  frf_from_record,
-                  read_frf,
-                  read_measurement,
-)
-from .frf_error import LPMErrorModel, PeriodicErrorModel, WelchErrorModel
-from .frf_io import write_frf
-from .greybox import GreyBoxFit, fit_greybox
-from .modal import Mode, modes_from_poles
-from .oe import fit_oe
-from .order import StabilizationChart, stabilization
-from .physical import PhysicalFit, fit_physical, parameter_paths
-from .run import choose_method, damping_file, frf_file, identify_file
-from .validate import (
-                       Validation,
-                       cross_correlation_test,
-                       nrmse_percent,
-                       validate_model,
-                       whiteness_test,
-)
+from importlib import import_module
 
 __all__ = [
     "DECAY_METHODS",
@@ -114,3 +80,66 @@ __all__ = [
     "write_frf",
     "write_record",
 ]
+
+# name -> (submodule, name there); loaded on first use (PEP 562), so importing one
+# submodule (e.g. the decay fits) does not import them all
+_WHERE = {
+    "DECAY_METHODS": ("decay", "DECAY_METHODS"),
+    "DataError": ("data", "DataError"),
+    "DecayFit": ("decay", "DecayFit"),
+    "ESTIMATORS": ("frf", "ESTIMATORS"),
+    "FRF": ("frf", "FRF"),
+    "GreyBoxFit": ("greybox", "GreyBoxFit"),
+    "LPMErrorModel": ("frf_error", "LPMErrorModel"),
+    "Mode": ("modal", "Mode"),
+    "PAPER_STRUCTURES": ("fit", "PAPER_STRUCTURES"),
+    "PeriodicErrorModel": ("frf_error", "PeriodicErrorModel"),
+    "PhysicalFit": ("physical", "PhysicalFit"),
+    "Record": ("data", "Record"),
+    "StabilizationChart": ("order", "StabilizationChart"),
+    "TFFit": ("fit", "TFFit"),
+    "Validation": ("validate", "Validation"),
+    "WelchErrorModel": ("frf_error", "WelchErrorModel"),
+    "choose_method": ("run", "choose_method"),
+    "cross_correlation_test": ("validate", "cross_correlation_test"),
+    "damping_file": ("run", "damping_file"),
+    "damping_from_decay": ("decay", "damping_from_decay"),
+    "detect_decay_start": ("decay", "detect_decay_start"),
+    "detect_period": ("frf", "detect_period"),
+    "estimate_frf": ("frf", "estimate_frf"),
+    "fit_greybox": ("greybox", "fit_greybox"),
+    "fit_oe": ("oe", "fit_oe"),
+    "fit_physical": ("physical", "fit_physical"),
+    "fit_tf": ("fit", "fit_tf"),
+    "frf_file": ("run", "frf_file"),
+    "frf_from_record": ("frf", "frf_from_record"),
+    "identify_file": ("run", "identify_file"),
+    "modes_from_poles": ("modal", "modes_from_poles"),
+    "nrmse_percent": ("validate", "nrmse_percent"),
+    "paper_structure": ("fit", "paper_structure"),
+    "parameter_paths": ("physical", "parameter_paths"),
+    "read_frf": ("frf", "read_frf"),
+    "read_measurement": ("frf", "read_measurement"),
+    "read_record": ("data", "read_record"),
+    "simulate": ("fit", "simulate"),
+    "simulate_tf": ("fit", "simulate_tf"),
+    "simulation_fit": ("fit", "simulation_fit"),
+    "stabilization": ("order", "stabilization"),
+    "validate_model": ("validate", "validate_model"),
+    "whiteness_test": ("validate", "whiteness_test"),
+    "write_frf": ("frf_io", "write_frf"),
+    "write_record": ("data", "write_record"),
+}
+
+
+def __getattr__(name: str):
+    if name in _WHERE:
+        module, attr = _WHERE[name]
+        value = getattr(import_module(f"{__name__}.{module}"), attr)
+        globals()[name] = value
+        return value
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+
+
+def __dir__():
+    return sorted(set(globals()) | set(__all__))

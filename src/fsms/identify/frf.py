@@ -25,7 +25,6 @@ from pathlib import Path
 from types import MappingProxyType
 
 import numpy as np
-from scipy import signal as _sig
 
 from .._deprecation import renamed_band, warn_renamed
 from ..errors import InputError
@@ -244,8 +243,10 @@ def _window(window, nperseg: int) -> np.ndarray:
             raise InputError(f"window has the wrong length; expected {nperseg} instead of "
                              f"{w.size}")
         return w
+    from scipy.signal import get_window  # lazy: scipy.signal takes ~1 s to import
+
     try:
-        return _sig.get_window(window, nperseg)
+        return get_window(window, nperseg)
     except (ValueError, TypeError) as exc:
         raise InputError(f"window: {exc}") from None
 
@@ -339,7 +340,9 @@ def _spectra(u: np.ndarray, Y: np.ndarray, w: np.ndarray, noverlap: int, detrend
         if detrend == "constant":
             np.subtract(view, view.mean(axis=1, keepdims=True), out=b)
         elif detrend == "linear":
-            b[:] = _sig.detrend(view, axis=1, type="linear")
+            from scipy.signal import detrend as linear_detrend  # lazy: as in _window
+
+            b[:] = linear_detrend(view, axis=1, type="linear")
         else:
             b[:] = view
         b *= w

@@ -33,8 +33,7 @@ import math
 from typing import NamedTuple
 
 import numpy as np
-from scipy.stats import norm
-from scipy.stats import t as student_t
+from scipy.special import ndtri, stdtrit  # the quantiles scipy.stats computes, lighter to import
 
 from ..errors import InputError
 from .frf import spectra_estimate
@@ -57,7 +56,7 @@ _MAX_LOG_HALF_WIDTH = 700.0
 def critical_value(level: float, dof: float = math.inf) -> float:
     """Two-sided quantile for a ``level`` interval: normal, or Student t with ``dof``."""
     q = 0.5 + level / 2
-    return float(norm.ppf(q) if not math.isfinite(dof) else student_t.ppf(q, dof))
+    return float(ndtri(q) if not math.isfinite(dof) else stdtrit(dof, q))
 
 
 def interval(value, sd, z: float, log=True):

@@ -27,7 +27,7 @@ except ImportError:  # pragma: no cover - older typer uses click itself
 
 from .._version import __version__
 from ..errors import FsmsError
-from . import control, identify, model, move, report, rt, simulate
+from . import control, identify, model, move, move_map, report, rt, simulate
 from .options import DEFAULT_RIG, UserError
 
 __all__ = ["UserError", "app", "main"]
@@ -51,7 +51,7 @@ for _name, _cmd in (("model", model.model_cmd), ("modes", model.modes_cmd),
                     ("tf", model.tf_cmd), ("frf", identify.frf_cmd),
                     ("identify", identify.identify_cmd), ("damping", identify.damping_cmd),
                     ("greybox", identify.greybox_cmd), ("simulate", simulate.simulate_cmd),
-                    ("move", move.move_cmd),
+                    ("move", move.move_cmd), ("move-map", move_map.move_map_cmd),
                     ("paper", report.paper_cmd), ("control", control.control_cmd),
                     ("tune", control.tune_cmd)):
     # the whole first docstring line (click would cut it at the first "eq.")

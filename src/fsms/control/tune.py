@@ -46,8 +46,8 @@ from .batch.engine import default_threads
 from .run import closed_loop, mode_energy, mode_zeta
 from .workflow import GAIN_LAWS, make_controller
 
-__all__ = ["ENGINES_TUNE", "batch_obstacle", "closed_loop_metrics", "parse_constraints",
-           "parse_grid", "parse_limits", "parse_uncertainty", "run_closed_chunk", "tune"]
+__all__ = ["ENGINES_TUNE", "batch_obstacle", "closed_loop_metrics", "connect_scheduler",
+           "parse_constraints", "parse_grid", "parse_limits", "parse_uncertainty", "run_closed_chunk", "tune"]
 
 #: engines of :func:`tune`: ``auto`` (the linear batch engine where it applies, else
 #: ``closed-loop``), the batch engines (1-link rigs, the coupling law in acceleration form
@@ -182,7 +182,8 @@ def run_chunk(design: Params, arrays: dict[str, Any], gains: np.ndarray, draw: n
     return np.column_stack([res.metrics[k] for k in METRICS])
 
 
-def _connect(address: str, timeout: float = 3.0):
+def connect_scheduler(address: str, timeout: float = 3.0):
+    """A ``dask.distributed.Client`` of the scheduler at ``address`` (one-line errors)."""
     try:
         from dask.distributed import Client
     except ImportError:
@@ -328,7 +329,7 @@ def tune(params: Params, *, gains, n_draws: int = 1, uncertainty: str | None = N
     results = np.zeros((g_all.size, len(METRICS)))
     own_client = None
     if scheduler is not None and client is None:
-        own_client = client = _connect(scheduler)
+        own_client = client = connect_scheduler(scheduler)
     try:
         if engine == "closed-loop":
             _tune_closed(params, plants, g_all, d_all, duration, dt, law, qh, tip_impulse,

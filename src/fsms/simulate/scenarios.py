@@ -27,8 +27,9 @@ from . import _signals as ks
 from .joints import normalize_joints
 from .signals import Signal
 
-__all__ = ["BaseMotion", "base_motion_warning", "deflection_warning", "modal_damping",
-           "spin_up", "spin_warning", "tip_deflection", "tip_impulse"]
+__all__ = ["BaseMotion", "base_motion_warning", "check_move_envelope", "deflection_warning",
+           "modal_damping", "move_envelope_message", "spin_up", "spin_warning",
+           "tip_deflection", "tip_impulse"]
 
 # Validity envelope of base motion (docs/model.md), measured against the geometrically exact
 # reference on table1 (docs/bench-stiffening.md): tip histories and turning-frame
@@ -168,6 +169,32 @@ def spin_warning(model: NumericModel, q0, spin: float) -> str | None:
     q, _ = steady_state(model, q0, spin)
     slope = model.outputs(q, np.zeros(model.n))["tip_slope"]
     return deflection_warning(model, slope, q[:model.n_links], steady=True)
+
+
+def move_envelope_message(model: NumericModel, base: BaseMotion | None, duration: float,
+                          q0, result) -> str | None:
+    """Why a simulated base motion left the envelope where fsms is within 1 % of the
+    geometrically exact reference (docs/bench-stiffening.md), or None: its slew rate
+    (:func:`base_motion_warning`) or the beam's tip slope in ``result`` (a
+    :class:`~fsms.simulate.SimulationResult` of it) for the links' angles
+    (:func:`deflection_warning`).  The deflection is judged on the simulation because no
+    bound on the command alone separates the moves: 90 deg in 0.3 s is inside it on a stiff
+    rig and far outside on ``table1``, whose slew rate stays below the rate bound."""
+    msg = base_motion_warning(model, base, duration, q0)
+    if msg is not None or base is None or not base.moving:
+        return msg
+    return deflection_warning(model, result["tip_slope"], result.q[:, :model.n_links])
+
+
+def check_move_envelope(model: NumericModel, base: BaseMotion | None, duration: float,
+                        q0, result) -> None:
+    """Raise :class:`~fsms.errors.InputError` (one line naming the limit) for a move outside
+    the envelope of :func:`move_envelope_message`: ``fsms move`` refuses such slews rather
+    than report the small-deflection model's settling time for them."""
+    msg = move_envelope_message(model, base, duration, q0, result)
+    if msg is not None:
+        raise InputError(f"this move is outside what fsms models within 1 %: {msg}; slew "
+                         "more slowly or by less")
 
 
 def tip_gradient(model: NumericModel, q0=None) -> np.ndarray:

@@ -27,6 +27,7 @@ import numpy as np
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT / "tests"))
 sys.path.insert(0, str(ROOT / "src"))
+sys.path.insert(0, str(ROOT / "benchmarks"))
 
 from reference.ancf_beam import AncfBeam, Base, TipLink, quintic  # noqa: E402
 from reference.inextensible_beam import from_params as reduced_beam  # noqa: E402
@@ -41,10 +42,21 @@ FAST = (8, 1e-3)
 SETTLE = 2.0
 
 
-def rig(radius: float = 0.0, stiffening: bool = True):
+STIFF_FACTOR = 3.0  # the stiff rig: table1's beam STIFF_FACTOR times thicker
+
+
+def rig(radius: float = 0.0, stiffening: bool = True, thicker: float = 1.0):
+    """table1 (hub radius ``radius``); ``thicker`` > 1: its beam that many times thicker
+    (mass x thicker, I x thicker^3), the stiff rig of acceptance 3's 0.3 s slew."""
     data = to_dict(load_params("table1"))
     data["macro"]["radius"] = radius
     data["model"]["stiffening"] = stiffening
+    if thicker != 1.0:
+        b = data["beam"]
+        b["thickness"] *= thicker
+        b["I"] *= thicker**3
+        b["mass_per_length"] *= thicker
+        data["name"] = f"table1, beam {thicker:g}x thicker"
     return params_from_dict(data, source="table1")
 
 
@@ -276,12 +288,121 @@ def envelope_section(quick: bool) -> list[str]:
                     "there.", ""]
 
 
+STIFF_SETTING = (8, 1.25e-4)  # the stiff rig's first mode is 9.3 Hz: a 4x finer step
+
+
+def _refusal(params, angle, slew) -> str:
+    """What `fsms move` says about this slew: "runs" or its refusal (the envelope check of
+    fsms.simulate.scenarios, on fsms's own simulation)."""
+    from fsms.errors import InputError
+    from fsms.simulate.scenarios import check_move_envelope
+
+    m = build_model(params)
+    base = BaseMotion(slew=rest_to_rest(math.radians(slew[1]), slew[2]))
+    res = simulate(m, slew[2] + SETTLE, q0=[angle], joints="locked", base=base, dt=1e-3,
+                   rtol=1e-8)
+    try:
+        check_move_envelope(m, base, slew[2], [angle], res)
+    except InputError:
+        return "refuses"
+    return "runs"
+
+
+def acceptance3_section(quick: bool) -> list[str]:
+    """Issue 20, acceptance 3: 90 deg slews in 1 s and 0.3 s, spin frequencies at 0.5 and
+    1 times the first frequency at rest; errors with and without the stiffening term."""
+    lines = ["## Issue 20, acceptance 3: slews in 1 s and 0.3 s, spin at 0.5 ω₁ and ω₁", "",
+             "90° quintic slews, joint locked, undamped; *history* and *residual* as above, "
+             "fsms with / without the stiffening term. On `table1` (and `unitau`, the same "
+             "beam at 2.08 Hz) 90° in 0.3 s is a large-deflection move (peak |w'(L)| above "
+             "1 rad; 90° in 0.5 s is already 64 % off, table below): `fsms move` refuses it. "
+             f"The 0.3 s slew is checked on a stiff rig: `table1` with its beam "
+             f"{STIFF_FACTOR:g}x thicker (first locked mode 9.32 Hz at joint 0, 10.94 Hz at "
+             f"π/2). Reference: table1 {CONVERGED[0]} elements, step {CONVERGED[1]:g} s; stiff "
+             f"rig {STIFF_SETTING[0]} elements, step {STIFF_SETTING[1]:g} s (its convergence: "
+             "the *ref. step x2* column, the same against a twice coarser step). *fsms move*: "
+             "whether the command runs the slew or refuses it (the validity envelope of "
+             "`fsms.simulate.scenarios`, judged on fsms's simulation).", "",
+             "| rig | joint | move | peak |w'(L)| [rad] | ref. residual [mm] | history | "
+             "residual | without: history | residual | ref. step x2: history | fsms move |",
+             "|---|---|---|---|---|---|---|---|---|---|---|"]
+    cases = [(1.0, 0.0, 1.0), (1.0, math.pi / 2, 1.0), (1.0, 0.0, 0.3),
+             (STIFF_FACTOR, 0.0, 0.3), (STIFF_FACTOR, math.pi / 2, 0.3)]
+    for thick, angle, T in (cases[:1] + cases[3:4] if quick else cases):
+        slew = ("quintic", 90, T)
+        stiff = thick != 1.0
+        setting = STIFF_SETTING if stiff else CONVERGED
+        p = rig(thicker=thick)
+        row = [p.name if stiff else "table1", "0" if angle == 0 else "π/2", f"90° in {T:g} s"]
+        try:
+            t, yr = ref_run(p, angle, slew, setting=setting)
+        except RuntimeError as exc:  # the reference itself fails in a large deflection
+            t, yr = None, str(exc)
+        for st in (True, False):
+            tf, y, slope = fsms_run(rig(stiffening=st, thicker=thick), angle, slew)
+            if st:
+                row.append(f"{np.max(np.abs(slope)):.3f}")
+            if t is None:
+                row += (["-"] if st else []) + ["-", "-"]
+                continue
+            h, r, ra = metrics(tf, y, yr, T)
+            if st:
+                row.append(f"{1e3 * ra:.2f}")
+            row += [f"{100 * h:.2f} %", pct(r)]
+        if t is not None and stiff:
+            t2, y2 = ref_run(p, angle, slew, setting=(setting[0], 2 * setting[1]))
+            row.append(f"{100 * metrics(t2, y2, yr, T)[0]:.2f} %")
+        else:
+            row.append("")
+        row.append(_refusal(p, angle, slew))
+        lines.append("| " + " | ".join(row) + " |")
+    lines += ["", "Turning-frame first frequency about the steady spin Ω, ω₁ the first locked "
+              "frequency at rest at that joint angle (reference: "
+              f"{CONVERGED[0]} elements). *slope*: fsms's steady tip slope.", "",
+              "| rig | joint | ω₁ [rad/s] | Ω/ω₁ | reference [Hz] | fsms [Hz] | error | "
+              "without stiffening | slope [rad] |", "|---|---|---|---|---|---|---|---|---|"]
+    for thick in (1.0, STIFF_FACTOR):
+        p = rig(thicker=thick)
+        m, moff = build_model(p), build_model(rig(stiffening=False, thicker=thick))
+        for angle in (0.0, math.pi / 2):
+            w1 = modes(m, [angle], "locked").omega[0]
+            ref = reference(p, CONVERGED[0], angle)
+            for ratio in (0.5, 1.0):
+                W = ratio * w1
+                fr = ref.first_frequency(Base(thd=W)) / (2 * math.pi)
+                f = modes(m, [angle], "locked", spin=W).frequencies_hz[0]
+                q, _ = steady_state(m, [angle], W)
+                slope = m.outputs(q, np.zeros(m.n))["tip_slope"]
+                try:
+                    md = modes(moff, [angle], "locked", spin=W)
+                    off = ("unstable" if np.min(md.damping_ratios) < -1e-9
+                           else pct(md.frequencies_hz[0] / fr - 1))
+                except ValueError:
+                    off = "no steady state"
+                lines.append(f"| {'table1' if thick == 1 else p.name} | "
+                             f"{'0' if angle == 0 else 'π/2'} | {w1:.3f} | {ratio:g} | "
+                             f"{fr:.6f} | {f:.6f} | {100 * (f / fr - 1):+.3f} % | {off} | "
+                             f"{slope:+.4f} |")
+    return lines + [""]
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--out", type=Path, default=ROOT / "docs" / "bench-stiffening.md")
     ap.add_argument("--quick", action="store_true", help="fewer cases (smoke run)")
+    ap.add_argument("--only-acceptance3", action="store_true",
+                    help="rerun only the issue-20 acceptance-3 section of the output file")
     args = ap.parse_args()
     t0 = time.perf_counter()
+    if args.only_acceptance3:
+        from _report import write_section
+
+        lines = acceptance3_section(args.quick)
+        lines += [f"Run time of this section {time.perf_counter() - t0:.0f} s "
+                  f"({datetime.date.today().isoformat()})."]
+        write_section(args.out, "acceptance-3", "\n".join(lines))
+        print("\n".join(lines))
+        return
     lines = ["# Base motion against a geometrically exact beam (geometric stiffening)", "",
              f"Generated by `python benchmarks/bench_stiffening.py` on "
              f"{datetime.date.today().isoformat()}. The reference is "
@@ -299,6 +420,8 @@ def main() -> None:
     lines += spin_section()
     print(f"spin done, {time.perf_counter() - t0:.0f} s", flush=True)
     lines += envelope_section(args.quick)
+    a3 = acceptance3_section(args.quick)
+    lines += ["<!-- acceptance-3 -->", *a3, "<!-- /acceptance-3 -->", ""]
     lines += [f"Run time {time.perf_counter() - t0:.0f} s."]
     args.out.write_text("\n".join(lines) + "\n", encoding="utf-8")
     print("\n".join(lines))

@@ -24,7 +24,7 @@ def table1():
 
 @pytest.mark.parametrize("shaper", ["none", "zvd"])
 def test_cells_are_single_moves(table1, shaper):
-    qs, ts = [0.0, math.pi / 2], [1.0, 2.2]
+    qs, ts = [0.0, math.pi / 2], [2.2, 2.6]  # inside the validity envelope
     m = settling_map(table1, qs, ts, shaper=shaper, tol=1e-3, settle=2.0, threads=2)
     key = "none" if shaper == "none" else "shaping"
     for i, q in enumerate(qs):
@@ -40,7 +40,11 @@ def test_cells_are_single_moves(table1, shaper):
     # the first locked mode of table1 over the configuration (issue 20: 1.92 -> 2.32 Hz)
     assert m.first_mode_hz == pytest.approx([1.920, 2.324], abs=2e-3)
     if shaper == "zvd":  # shaped on the exact mode, the slow moves settle (undamped rig)
-        assert np.all(m.settled[:, 1])
+        assert np.all(m.settled)
+    else:  # unshaped, the undamped rig settles to 1 mm only where a slew time hits a
+        # spectral zero of the quintic at that configuration's frequency
+        assert not m.settled[0].any() and m.settled[1, 1]
+    assert not m.outside.any()
 
 
 def test_threads_do_not_change_the_map(table1):
@@ -69,6 +73,14 @@ def test_envelope_marks_the_moves_the_reference_rejects(table1):
     # tip slope 1.16 rad), 90 deg in 3 s within 0.01 %; the unshaped map marks the first
     m = settling_map(table1, [0.0], [0.5, 3.0], settle=1.0, threads=1)
     assert m.outside.tolist() == [[True, False]]
+
+
+def test_cells_fsms_move_refuses_are_marked(table1):
+    # table1, joint at pi/2, 90 deg in 1 s: 2.6 % off the exact beam (docs/bench-stiffening.md)
+    m = settling_map(table1, [math.pi / 2], [1.0], settle=1.0, threads=1)
+    assert m.outside.tolist() == [[True]]
+    with pytest.raises(InputError, match="outside what fsms models within 1 %"):
+        run_move(table1, math.pi / 2, 1.0, q0=[math.pi / 2], settle=1.0)
 
 
 def test_bad_map_input(table1):

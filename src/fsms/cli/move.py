@@ -73,6 +73,7 @@ def run_move(model, slew: float, move_time: float | None, *, profile_name: str =
     from ..simulate import simulate  # lazy: as above
     from ..simulate.profiles import profile  # lazy: as above
     from ..simulate.scenarios import BaseMotion, base_motion_warning  # lazy: as above
+    from ..simulate.scenarios import check_move_envelope  # lazy: as above
 
     if not model.has_base_motion:
         raise InputError("fsms move needs a rig with macro motion (formulation 'full')")
@@ -114,6 +115,7 @@ def run_move(model, slew: float, move_time: float | None, *, profile_name: str =
                        rtol=1e-8)
         if res.status == "failed":
             raise InputError(f"the {name} move's simulation failed: {res.message}")
+        check_move_envelope(model, base, t_cmd, q, res)  # > 1 % off the exact beam: refuse
         t = res["t"]
         err = np.hypot(res["end_effector_x"] - rigid["end_effector_x"],
                        res["end_effector_y"] - rigid["end_effector_y"])

@@ -105,12 +105,19 @@ def _library_digest(name: str, seen: set[str], h) -> None:
         _library_digest(dep, seen, h)
 
 
+# CPython 3.11's ast.parse is not thread-safe (two threads parsing at once can raise
+# SystemError "AST constructor recursion depth mismatch"), and simulations run on threads
+# (fsms move-map, Dask workers) hash their kernel's source at every call
+_PARSE_LOCK = threading.Lock()
+
+
 def _hash(source: str) -> tuple[str, bool]:
     """(module hash, whether the module compiles anything: it imports fsms.jit.backend)."""
     lib = hashlib.sha256()
     seen: set[str] = set()
-    for dep in sorted(_imported_fsms_modules(ast.parse(source), None)):
-        _library_digest(dep, seen, lib)
+    with _PARSE_LOCK:
+        for dep in sorted(_imported_fsms_modules(ast.parse(source), None)):
+            _library_digest(dep, seen, lib)
     h = hashlib.sha256(source.encode("utf-8"))
     h.update(b"\0" + lib.digest())
     compiles = "fsms.jit.backend" in seen

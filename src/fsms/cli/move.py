@@ -72,8 +72,11 @@ def run_move(model, slew: float, move_time: float | None, *, profile_name: str =
     from ..lti.linearization import modes as _modes  # lazy: as above
     from ..simulate import simulate  # lazy: as above
     from ..simulate.profiles import profile  # lazy: as above
-    from ..simulate.scenarios import BaseMotion, base_motion_warning  # lazy: as above
-    from ..simulate.scenarios import check_move_envelope  # lazy: as above
+    from ..simulate.scenarios import (  # lazy: as above
+        BaseMotion,
+        base_motion_warning,
+        check_move_envelope,
+    )
 
     if not model.has_base_motion:
         raise InputError("fsms move needs a rig with macro motion (formulation 'full')")

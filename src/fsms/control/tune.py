@@ -47,7 +47,8 @@ from .run import closed_loop, mode_energy, mode_zeta
 from .workflow import GAIN_LAWS, make_controller
 
 __all__ = ["ENGINES_TUNE", "batch_obstacle", "closed_loop_metrics", "connect_scheduler",
-           "parse_constraints", "parse_grid", "parse_limits", "parse_uncertainty", "run_closed_chunk", "tune"]
+           "parse_constraints", "parse_grid", "parse_limits", "parse_uncertainty",
+           "run_closed_chunk", "tune"]
 
 #: engines of :func:`tune`: ``auto`` (the linear batch engine where it applies, else
 #: ``closed-loop``), the batch engines (1-link rigs, the coupling law in acceleration form

@@ -89,8 +89,9 @@ def main() -> None:
     kw = dict(q_r=np.linspace(0, math.pi / 2, n), move_times=np.linspace(0.3, 3.0, n))
     settling_map(model, q_r=[0.0], move_times=[1.0], threads=1)  # warm: kernel load
     maps = {}
-    for shaper in ("none", "zvd"):
-        for threads in (1, os.cpu_count() or 1):
+    for shaper in ("none", "zvd"):  # the speed-up of threads: on the unshaped map
+        for threads in ((1, os.cpu_count() or 1) if shaper == "none" else
+                        (os.cpu_count() or 1,)):
             load0 = _load()
             m = settling_map(model, shaper=shaper, threads=threads, **kw)
             maps[shaper] = m
@@ -106,10 +107,12 @@ def main() -> None:
                 s, _ = run_move(model, math.pi / 2, float(t), shaper="zvd", q0=[float(q)],
                                 tolerances=(1e-3,))
             except InputError:  # outside the validity envelope: the map marks it
-                assert maps["zvd"].outside[i, j], (q, t)
+                # run_move runs the unshaped move beside the shaped one, and refuses if
+                # either leaves the envelope
+                assert maps["zvd"].outside[i, j] or maps["none"].outside[i, j], (q, t)
                 refused += 1
                 continue
-            assert not maps["zvd"].outside[i, j], (q, t)
+            assert not (maps["zvd"].outside[i, j] or maps["none"].outside[i, j]), (q, t)
             ref = s["strategies"]["shaping"]
             st = ref["settling_time_s"]["0.001"]
             got = maps["zvd"].settling_s[i, j]
@@ -150,7 +153,8 @@ def main() -> None:
         f"process took {rows[0][2]:.1f} s (unshaped) and {rows[1][2]:.1f} s (ZVD) wall. "
         f"The map's cells equal the loop of `run_move` to {worst:.1e} (settling time s, "
         "residual m; the same simulation), and `run_move` refused exactly the "
-        f"{refused} cells the map marks *outside envelope*: their tip slope leaves the "
+        f"{refused} cells the unshaped or the ZVD map marks *outside envelope* (it runs the "
+        "unshaped move beside the shaped one): their tip slope leaves the "
         "small-deflection envelope of `fsms.simulate.scenarios` (docs/bench-stiffening.md); "
         "the map computes and marks them (`fsms move` refuses them; the peer's time counts "
         "their simulations too).",

@@ -230,7 +230,7 @@ def settling_map(model: NumericModel, q_r=None, move_times=None, *, slew: float 
         own_client = client = connect_scheduler(scheduler)
     try:
         if client is not None:
-            workers = f"dask {getattr(client, 'scheduler', None) and client.scheduler.address}"
+            workers = f"dask scheduler {client.scheduler.address}"
             _on_dask(client, model.params, rows, cols, qg, tg, opts, record)
         else:
             workers = f"{n_threads} threads"

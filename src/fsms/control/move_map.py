@@ -233,7 +233,7 @@ def settling_map(model: NumericModel, q_r=None, move_times=None, *, slew: float 
             workers = f"dask scheduler {client.scheduler.address}"
             _on_dask(client, model.params, rows, cols, qg, tg, opts, record)
         else:
-            workers = f"{n_threads} threads"
+            workers = f"{n_threads} thread{'s' if n_threads > 1 else ''}"
             # the first cell alone: it loads (or compiles) the kernels once, not per thread
             record(0, 1, _cells(model, rows[:1], cols[:1], qg, tg, sched, opts))
             Ranges(nq * nt - 1, n_threads).run(lambda a, b: record(

@@ -138,8 +138,9 @@ def test_fsms_move_refuses_a_large_deflection_slew(capsys):
     code = main(["move", "-p", "table1", "--slew", "90", "--time", "0.3", "--settle", "1"])
     err = capsys.readouterr().err
     assert code == 2
-    assert len(err.strip().splitlines()) == 1
-    assert "outside what fsms models within 1 %" in err and "tip slope" in err
+    errors = [line for line in err.strip().splitlines() if line.startswith("error:")]
+    assert len(errors) == 1 and err.strip().splitlines()[-1] == errors[0]  # after progress
+    assert "outside what fsms models within 1 %" in errors[0] and "tip slope" in errors[0]
 
 
 def test_fsms_move_runs_the_fast_slew_on_the_stiff_rig():

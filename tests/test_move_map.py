@@ -13,7 +13,8 @@ import pytest
 from fsms import build_model, load_params
 from fsms.cli import main
 from fsms.cli.move import run_move
-from fsms.control.move_map import settling_map, settling_time
+from fsms.control.move import settling_time
+from fsms.control.move_map import settling_map
 from fsms.errors import InputError
 
 

@@ -34,39 +34,20 @@ from ..simulate.engine import simulate
 from ..simulate.profiles import profile
 from ..simulate.scenarios import BaseMotion, move_envelope_message
 from .batch.ranges import Ranges
+from .move import end_point_error, settling_time
 from .shaping import Shaper, schedule
 from .tune import connect_scheduler
 
-__all__ = ["MAP_SHAPERS", "MoveCell", "MoveMap", "end_point_error", "map_chunk", "move_cell",
-           "plot_map", "settling_map", "settling_time"]
+__all__ = ["MAP_SHAPERS", "MoveCell", "MoveMap", "map_chunk", "move_cell", "plot_map",
+           "settling_map"]
 
 #: ``shaper`` choices of the map (as ``fsms move --shaper``)
 MAP_SHAPERS = ("none", "zv", "zvd", "zvdd", "ei")
 
-# the simulation settings of ``fsms move`` (a cell must be that command's run)
+# the simulation settings of ``fsms move`` for a locked joint (a cell must be that command's
+# run: fsms.control.move, the rig without a servo; its default rate 1 kHz)
 _DT = 1e-3
 _RTOL = 1e-8
-
-
-def settling_time(t, err, tol: float, hold: float) -> float | None:
-    """First sample time (s) after which ``err`` stays within ``tol`` to the record's end;
-    None unless it then stays there for at least ``hold`` s (one period of the first mode:
-    a zero crossing of the vibration near the end is not settling)."""
-    above = np.flatnonzero(err > tol)
-    if above.size == 0:
-        return 0.0
-    if above[-1] == err.size - 1 or t[-1] - t[above[-1] + 1] < hold:
-        return None
-    return float(t[above[-1] + 1])
-
-
-def end_point_error(model: NumericModel, q, res) -> np.ndarray:
-    """Distance (m) of the end effector from where the rigid, undeformed system at joint
-    angles ``q`` puts it, in the frame turning with the slew."""
-    rigid = model.outputs(np.concatenate([q[:model.n_links], np.zeros(model.n_modes)]),
-                          np.zeros(model.n))
-    return np.hypot(res["end_effector_x"] - rigid["end_effector_x"],
-                    res["end_effector_y"] - rigid["end_effector_y"])
 
 
 @dataclass(frozen=True)
@@ -97,7 +78,7 @@ def move_cell(model: NumericModel, q0, slew: float, move_time: float, *, tol: fl
         raise InputError(f"the move from q_r = {q[0]:g} rad in {move_time:g} s failed: "
                          f"{res.message}")
     t = res["t"]
-    err = end_point_error(model, q, res)
+    err = end_point_error(model, res, q[:model.n_links])
     return MoveCell(settling_time(t, err, tol, period), float(np.max(err[t >= t_cmd])),
                     t_cmd, move_envelope_message(model, base, t_cmd, q, res))
 

@@ -80,9 +80,9 @@ def move_map_cmd(
         slew: Annotated[float, _O("--slew", help="Macro slew, deg (default 90).")] = 90.0,
         profile_name: Annotated[str, _O(
             "--profile", help="quintic | minimum-jerk | cycloidal | trapezoidal.")] = "quintic",
-        shaper: Annotated[str, _O(
+        shaper: Annotated[str | None, _O(
             "--shaper", help="none | zv | zvd | zvdd | ei: input shaper on the beam's locked "
-                             "modes, scheduled over q_r.")] = "none",
+                             "modes, scheduled over q_r (default none).")] = None,
         shaper_modes: Annotated[int, _O(
             "--shaper-modes", help="Locked modes the shaper cancels (convolved), default "
                                    "1.")] = 1,
@@ -106,6 +106,7 @@ def move_map_cmd(
     whose move leaves the model's validity envelope are computed and marked.
     """
     check_out(out=out, plot=plot)
+    shaper = shaper or "none"
     qs = parse_range("--q-r", q_r, angles=True)
     ts = parse_range("--times", times)
     try:

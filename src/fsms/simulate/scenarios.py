@@ -177,13 +177,16 @@ def move_envelope_message(model: NumericModel, base: BaseMotion | None, duration
     geometrically exact reference (docs/bench-stiffening.md), or None: its slew rate
     (:func:`base_motion_warning`) or the beam's tip slope in ``result`` (a
     :class:`~fsms.simulate.SimulationResult` of it) for the links' angles
-    (:func:`deflection_warning`).  The deflection is judged on the simulation because no
-    bound on the command alone separates the moves: 90 deg in 0.3 s is inside it on a stiff
-    rig and far outside on ``table1``, whose slew rate stays below the rate bound."""
+    (:func:`deflection_warning`) at the move's configuration ``q0``.  The deflection is
+    judged on the simulation because no bound on the command alone separates the moves: 90
+    deg in 0.3 s is inside it on a stiff rig and far outside on ``table1``, whose slew rate
+    stays below the rate bound.  The envelope was measured with the joints locked at a
+    configuration, so a strategy that moves the joints (damping, compensation) is judged at
+    the configuration it starts from."""
     msg = base_motion_warning(model, base, duration, q0)
     if msg is not None or base is None or not base.moving:
         return msg
-    return deflection_warning(model, result["tip_slope"], result.q[:, :model.n_links])
+    return deflection_warning(model, result["tip_slope"], _q0(model, q0)[:model.n_links])
 
 
 def check_move_envelope(model: NumericModel, base: BaseMotion | None, duration: float,

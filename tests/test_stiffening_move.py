@@ -150,3 +150,19 @@ def test_fsms_move_runs_the_fast_slew_on_the_stiff_rig():
     # tighter, 0.02 rad, than the 0.053 rad this move reaches)
     with pytest.raises(InputError, match="tip slope"):
         run_move(model(THICKER), math.pi / 2, 0.3, q0=[math.pi / 2], settle=1.0)
+
+
+def test_a_strategy_moving_the_joint_is_judged_at_its_start():
+    """table1's compensated 90 deg in 1 s swings the joint ~12 deg (past the 11.5 deg where
+    a link counts as across the beam): judged at q0 = 0, where the envelope was measured
+    (joint locked), it runs; the same tip slope with the joint locked across is refused."""
+    from fsms.control.move import MoveSpec
+    from fsms.control.move import run_move as run_strategies
+
+    spec = MoveSpec(math.pi / 2, 1.0, settle=1.0, estimator="ideal",
+                    strategies=("shaping+damping+compensation",))
+    s, _ = run_strategies(model(), spec)
+    r = s["strategies"]["shaping+damping+compensation"]
+    assert r["peak_joint_angle_rad"] > math.radians(11.5)
+    with pytest.raises(InputError, match="tip slope"):
+        run_move(model(), math.pi / 2, 1.0, q0=[math.pi / 2], settle=1.0)

@@ -65,7 +65,7 @@ from ..simulate.engine import AccelerationLaw, simulate
 from ..simulate.plant import VirtualPlant
 from ..simulate.profiles import profile
 from ..simulate.sampled import run_sampled
-from ..simulate.scenarios import BaseMotion, base_motion_warning
+from ..simulate.scenarios import BaseMotion, base_motion_warning, check_move_envelope
 from . import shaping
 from .base import Controller
 from .run import VELOCITY_LOOP_GAIN, measurements
@@ -504,6 +504,7 @@ def run_move(model: NumericModel, spec: MoveSpec, *, warn_fn: Callable | None = 
                             float(np.max(np.abs(res0["tip_slope"]))))
     for name in spec.strategies:
         cmd, sh, t_cmd, ctrl, res, torque = done.pop(name, None) or strategy(name)
+        check_move_envelope(model, BaseMotion(slew=cmd), t_cmd, q, res)  # > 1 % off: refuse
         if warn_fn is not None:
             warn_fn(base_motion_warning(model, BaseMotion(slew=cmd), t_cmd, q))
         t = res.t

@@ -31,7 +31,6 @@ import importlib.util
 import json
 import linecache
 import os
-import re
 import secrets
 import stat
 import sys
@@ -58,18 +57,30 @@ NOTICE_DELAY_S = 0.5  # a block that loads cached machine code is done before th
 
 # ------------------------------------------------------------------ hashing
 
-# import statements, at any indentation, parenthesised ones whole: only these lines are
-# parsed (parsing whole modules was most of the time of loading a cached kernel); a line of
-# a docstring that looks like an import only makes the hash more conservative
-_IMPORT_LINE = re.compile(r"^[ \t]*(?:from[ \t]+[.\w]+[ \t]+import[ \t]*(?:\([^)]*\)|[^\n]*)"
-                          r"|import[ \t]+[^\n]*)", re.M)
+def _import_lines(source: str):
+    """The import statements of ``source``, at any indentation, a parenthesised one joined
+    whole: only these lines are parsed (parsing whole modules was most of the time of
+    loading a cached kernel).  A docstring line that looks like an import only makes the
+    hash more conservative."""
+    lines = source.splitlines()
+    i = 0
+    while i < len(lines):
+        text = lines[i].split("#", 1)[0].strip()  # an import holds no string, so no '#'
+        i += 1
+        if not (text.startswith("import ") or (text.startswith("from ") and " import" in text)):
+            continue
+        if "(" in text:
+            while ")" not in text and i < len(lines):
+                text += " " + lines[i].split("#", 1)[0].strip()
+                i += 1
+        yield text
 
 
 def _import_statements(source: str) -> list[ast.stmt]:
     found = []
-    for m in _IMPORT_LINE.finditer(source):
+    for text in _import_lines(source):
         try:
-            found.extend(ast.parse(m.group(0).strip()).body)
+            found.extend(ast.parse(text).body)
         except SyntaxError:  # prose that starts like an import
             continue
     return found

@@ -22,7 +22,11 @@ from .options import (
     Modes,
     Params,
     Plot,
+    Settle,
+    Shaper,
+    ShaperModes,
     UserError,
+    VTol,
     check_law,
     check_out,
     emit_json,
@@ -115,15 +119,11 @@ def move_cmd(
         vmax: Annotated[float | None, _O("--vmax", help="Slew-rate limit, deg/s.")] = None,
         amax: Annotated[float | None, _O("--amax", help="Slew-acceleration limit, "
                                                         "deg/s^2.")] = None,
-        shaper: Annotated[str | None, _O(
-            "--shaper", help="none | zv | zvd | zvdd | ei: input shaper on the beam's locked "
+        shaper: with_help(Shaper, "none | zv | zvd | zvdd | ei: input shaper on the beam's locked "
                              "modes at --q0 (default none; zvd when --strategies asks for "
-                             "shaping).")] = None,
-        shaper_modes: Annotated[int, _O(
-            "--shaper-modes", help="Locked modes the shaper cancels (convolved), default "
-                                   "1.")] = 1,
-        v_tol: Annotated[float, _O("--v-tol", help="EI tolerable residual vibration, "
-                                                   "fraction (default 0.05).")] = 0.05,
+                             "shaping).") = None,
+        shaper_modes: ShaperModes = 1,
+        v_tol: VTol = 0.05,
         shaper_from: Annotated[Path | None, _O(
             "--shaper-from", help="Design the shaper on identified modes: the JSON of "
                                   "`fsms identify --json` or `fsms damping --json`.")] = None,
@@ -152,8 +152,7 @@ def move_cmd(
         rate: Annotated[float, _O("--rate", help="Controller / sampled-plant rate, Hz "
                                                  "(default 1000).")] = 1000.0,
         q0: Q0 = None,
-        settle: Annotated[float, _O("--settle", help="Simulated time after the move, s "
-                                                     "(default 3).")] = 3.0,
+        settle: Settle = 3.0,
         tol: Annotated[list[str] | None, _O(
             "--tol", help="Settling tolerances of the end point, m (default 1e-3,1e-4).")]
         = None,

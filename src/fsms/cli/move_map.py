@@ -19,7 +19,11 @@ from .options import (
     Out,
     Params,
     Plot,
+    Settle,
+    Shaper,
+    ShaperModes,
     UserError,
+    VTol,
     check_out,
     emit_json,
     load_rig,
@@ -80,16 +84,11 @@ def move_map_cmd(
         slew: Annotated[float, _O("--slew", help="Macro slew, deg (default 90).")] = 90.0,
         profile_name: Annotated[str, _O(
             "--profile", help="quintic | minimum-jerk | cycloidal | trapezoidal.")] = "quintic",
-        shaper: Annotated[str | None, _O(
-            "--shaper", help="none | zv | zvd | zvdd | ei: input shaper on the beam's locked "
-                             "modes, scheduled over q_r (default none).")] = None,
-        shaper_modes: Annotated[int, _O(
-            "--shaper-modes", help="Locked modes the shaper cancels (convolved), default "
-                                   "1.")] = 1,
-        v_tol: Annotated[float, _O("--v-tol", help="EI tolerable residual vibration, "
-                                                   "fraction (default 0.05).")] = 0.05,
-        settle: Annotated[float, _O("--settle", help="Simulated time after the move, s "
-                                                     "(default 3).")] = 3.0,
+        shaper: with_help(Shaper, "none | zv | zvd | zvdd | ei: input shaper on the beam's locked "
+                             "modes, scheduled over q_r (default none).") = None,
+        shaper_modes: ShaperModes = 1,
+        v_tol: VTol = 0.05,
+        settle: Settle = 3.0,
         tol: Annotated[list[str] | None, _O(
             "--tol", help="Settling tolerance of the end point, m (default 1e-3).")] = None,
         workers: Annotated[int | None, _O("--workers", help="Local threads.")] = None,

@@ -109,6 +109,17 @@ Poles = Annotated[list[str] | None, typer.Option(
                     "(place; conjugate pairs).")]
 
 
+# the macro-move options fsms move, fsms move-map and fsms rt run --experiment move share
+Shaper = Annotated[str | None, typer.Option(
+    "--shaper", help="none | zv | zvd | zvdd | ei: input shaper on the beam's locked modes.")]
+ShaperModes = Annotated[int, typer.Option(
+    "--shaper-modes", help="Locked modes the shaper cancels (convolved), default 1.")]
+VTol = Annotated[float, typer.Option(
+    "--v-tol", help="EI tolerable residual vibration, fraction (default 0.05).")]
+Settle = Annotated[float, typer.Option(
+    "--settle", help="Simulated time after the move, s (default 3).")]
+
+
 def with_help(kind: Any, text: str) -> Any:
     """``kind`` (one of the types above) with a command's own help text: only the text may
     differ between commands, never the name, flag, type or default."""

@@ -20,8 +20,8 @@ from .defaults import FRF_ESTIMATOR, IDENTIFY_ESTIMATOR
 from .fit import fit_tf, simulation_fit
 from .frf import (
     FRF,
+    _is_periodic,
     choose_estimator,
-    detect_period,
     frf_channels,
     frf_from_record,
     read_measurement,
@@ -294,14 +294,6 @@ def _identify_oe(rec, input, output, poles, zeros, discrete, periodic):
         d["steady_state_fit_percent"], _ = steady_state_fit(fit, u, y, rec.fs)
         d["steady_state_metric"] = METRIC_STEADY
     return d, fit, frf
-
-
-def _is_periodic(u) -> bool:
-    try:
-        detect_period(u)
-    except ValueError:
-        return False
-    return True
 
 
 def _fit_percent(y, ym):

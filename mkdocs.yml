@@ -30,7 +30,7 @@ nav:
       - Identification methods: identification.md
       - Convergence of the assumed modes: convergence.md
       - "Vibration control: matched vs mismatched": control.md
-      - "Move and settle: profiles, input shaping": move.md
+      - "Move and settle: slews, shaping, damping, settling maps": move.md
       - Design decisions: decisions.md
       - "Architecture: one line per module": architecture.md
   - Benchmarks: benchmarks.md

@@ -72,7 +72,7 @@ from .run import VELOCITY_LOOP_GAIN, measurements
 from .workflow import make_controller
 
 __all__ = ["COMPENSATION_BANDWIDTH", "LAWS", "SHAPER_CHOICES", "STRATEGIES", "MoveController",
-           "MoveSpec", "end_point_error", "run_move", "settling_time"]
+           "MoveSpec", "check_reach", "end_point_error", "run_move", "settling_time"]
 
 SHAPER_CHOICES = ("none", "zv", "zvd", "zvdd", "ei")
 STRATEGIES = ("none", "shaping", "damping", "shaping+damping",
@@ -405,22 +405,28 @@ def _law(spec: MoveSpec, model, joints, dt):
     return law
 
 
-def _check_compensation(model, joints, limit: float, peak_w: float, peak_s: float) -> None:
-    """Refuse, in one line, a compensation the arm cannot reach or the joint limit forbids
-    (judged on the uncompensated move's peak tip deflection and slope)."""
-    ell = float(model.params.links[0].length)
-    target = ell * math.sin(joints[0])
-    worst = max(abs(target + peak_w), abs(target - peak_w))
-    if worst > ell:
-        raise InputError(f"--compensate: the tip deflects up to {peak_w * 1e3:.4g} mm; the "
-                         f"micro arm ({ell:g} m at q_r = {joints[0]:g} rad) cannot reach "
-                         "that far across the beam")
-    need = max(abs(math.asin(min(1.0, (target + sgn * peak_w) / ell))) + peak_s
+def check_reach(length: float, q_r0: float, w: float, slope: float, limit: float, *,
+                what: str = "--compensate") -> None:
+    """Refuse (one line, naming ``what``) an end-point compensation the micro arm (``length``
+    m at joint angle ``q_r0``) cannot make for a tip deflection up to ``w`` m with slope
+    ``slope``: holding l sin(q + w') = l sin(q0) -/+ w needs |l sin(q0)| + w <= l, and the
+    joint angle asin(...) + w' within ``limit`` rad."""
+    target = length * math.sin(q_r0)
+    if abs(target) + w > length:
+        raise InputError(f"{what}: the tip deflects up to {w * 1e3:.4g} mm; the micro arm "
+                         f"({length:g} m at q_r = {q_r0:g} rad) cannot reach that far across "
+                         "the beam")
+    need = max(abs(math.asin(min(1.0, (target + sgn * w) / length))) + slope
                for sgn in (-1.0, 1.0))
     if need > limit:
-        raise InputError(f"--compensate: holding the end point needs the joint at up to "
+        raise InputError(f"{what}: holding the end point needs the joint at up to "
                          f"{math.degrees(need):.4g} deg, beyond the joint limit "
                          f"{math.degrees(limit):.4g} deg")
+
+
+def _check_compensation(model, joints, limit: float, peak_w: float, peak_s: float) -> None:
+    """:func:`check_reach` on the uncompensated move's peak tip deflection and slope."""
+    check_reach(float(model.params.links[0].length), float(joints[0]), peak_w, peak_s, limit)
 
 
 def _run_one(spec: MoveSpec, model, joints, q, base: BaseMotion, duration: float,

@@ -35,7 +35,7 @@ import numpy as np
 
 from ..control import shaping
 from ..control.laws import CouplingDamping
-from ..control.move import MoveController, PlannedDeflection, settling_time
+from ..control.move import MoveController, PlannedDeflection, check_reach, settling_time
 from ..errors import DAQConfigError, InputError
 from ..lti.linearization import check_q0
 from ..lti.linearization import modes as _modes
@@ -363,7 +363,8 @@ class MoveExperiment(Experiment):
             nl = model.n_links
             w, sl = (float(np.max(np.abs(reference.qf @ np.asarray(jac[k][0], float)[nl:])))
                      for k in ("tip_displacement", "tip_slope"))
-            check_reach(float(model.params.links[0].length), float(joints[0]), w, sl, lim)
+            check_reach(float(model.params.links[0].length), float(joints[0]), w, sl, lim,
+                        what="experiment.compensate")
         # gain-scheduled over the joint's range as fsms move schedules it (9 designs)
         grid = np.linspace(joints[0] - lim, joints[0] + lim, 9)
         return MoveController(controller, compensate=self.compensate, schedule=grid,
@@ -409,23 +410,6 @@ class MoveExperiment(Experiment):
 
 
 SHAPERS = ("none", "zv", "zvd", "zvdd", "ei")
-
-
-def check_reach(length: float, q_r0: float, w: float, slope: float, limit: float) -> None:
-    """Refuse (one line) an end-point compensation the micro arm (``length`` m at joint
-    angle ``q_r0``) cannot make for a tip deflection up to ``w`` m with slope ``slope``:
-    holding l sin(q + w') = l sin(q0) -/+ w needs |l sin(q0)| + w <= l, and the joint
-    angle asin(...) + w' within ``limit`` rad (fsms move's rule)."""
-    target = length * math.sin(q_r0)
-    if abs(target) + w > length:
-        raise InputError(f"experiment.compensate: the planned move deflects the tip up to "
-                         f"{w * 1e3:.4g} mm; the micro arm ({length:g} m at q_r = {q_r0:g} "
-                         "rad) cannot reach that far across the beam")
-    need = max(abs(math.asin((target + sgn * w) / length)) + slope for sgn in (-1.0, 1.0))
-    if need > limit:
-        raise InputError(f"experiment.compensate: holding the end point needs the joint at "
-                         f"up to {math.degrees(need):.4g} deg, beyond the joint limit "
-                         f"{math.degrees(limit):.4g} deg")
 
 
 def end_point_error(model, q_r1, tip, joints) -> np.ndarray:

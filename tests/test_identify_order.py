@@ -81,6 +81,22 @@ def test_auto_order_daisy(capsys):
 
 
 @needs_daisy
+def test_a_record_that_shows_no_order_says_so(capsys, tmp_path):
+    """The first half of the arm (512 samples, discrete): no mode stays put from 2 to 6
+    poles, so `auto` cannot read the order off it: a warning says so, no claimed modes."""
+    rows = Path(DAISY).read_text().splitlines()
+    half = tmp_path / "half.csv"
+    half.write_text("\n".join(rows[:513]) + "\n")
+    code, out, err = run(capsys, "identify", half, "--input", "u", "--output", "y",
+                         "--n-poles", "auto", "--discrete", "--fs", "1", "--json")
+    assert code == 0, err
+    d = json.loads(out)
+    assert d["order"]["n_modes"] == 0
+    assert any("the record does not show its order" in w and "give --n-poles" in w
+               for w in d["warnings"])
+
+
+@needs_daisy
 def test_over_ordered_fit_flags_spurious_modes(capsys):
     # the issue's case: the frequency-domain fit of 12 poles ('auto' picks the OE fit here)
     code, out, err = run(capsys, "identify", DAISY, "--input", "u", "--output", "y",

@@ -190,6 +190,12 @@ def select_order(frf, *, output: int | str = 0, fmin_hz: float | None = None,
     n = 2 * (best + 1)
     phys = counts[best]
     more = cands[best + 1:]
+    if not phys:  # nothing to read the order off: say so rather than claim a choice
+        why = (f"no mode stays put from one order to the next (f within {100 * f_tol:g} %, "
+               f"zeta within {100 * zeta_tol:g} %) up to {cands[-1]['n_poles']} poles: "
+               f"the record does not show its order; {n} poles used, give --n-poles")
+        return OrderChoice(n, _zeros_for(n, discrete, zero_excess), 0, chosen, why,
+                           tuple(cands))
     why = (f"{n} poles: {len(phys)} mode(s) ({', '.join(f'{md.f_hz:.4g}' for md in phys)} Hz) "
            f"in the band, bounded, and staying put at {n + 2} poles (f within "
            f"{100 * f_tol:g} %, zeta within {100 * zeta_tol:g} %)")

@@ -199,6 +199,8 @@ def _with_order(d: dict, poles: int, zeros: int, order) -> dict:
     d.update({"n_poles": int(poles), "n_zeros": int(zeros)})
     if order is not None:
         d["order"] = order.to_dict()
+        if order.n_modes == 0:
+            d.setdefault("warnings", []).append(f"--n-poles auto: {order.reason}")
     return d
 
 

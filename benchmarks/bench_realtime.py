@@ -63,18 +63,24 @@ def steal_ms(a, b) -> dict[str, float]:
 # ---------------------------------------------------------------- 1. timing
 
 
-def timing_run(rate: float, duration: float, tmp: Path, realtime="auto") -> dict:
+def timing_run(rate: float, duration: float, tmp: Path, realtime="auto",
+               law: str = "strain") -> dict:
+    """``fsms.realtime.run`` on the virtual rig with a tap at 1 s: ``law`` ``strain``
+    (G = 0.3) or ``coupling`` (g = 1 1/s, the paper's law with its Kalman estimate)."""
+    from fsms import build_model, load_params
     from fsms.realtime import DecayTest, builtin_controller, run
 
+    gain, model = (1.0, build_model(load_params(RIG))) if law == "coupling" else (0.3, None)
     s0 = steal()
     load0 = os.getloadavg()[0]
-    res = run(rig=RIG, controller=builtin_controller("strain", 0.3, 1 / rate), rate_hz=rate,
-              duration=duration, log=tmp / f"timing_{int(rate)}_{realtime}.h5",
+    log = tmp / f"timing_{int(rate)}_{law}_{realtime}.h5"
+    res = run(rig=RIG, controller=builtin_controller(law, gain, 1 / rate, model=model),
+              rate_hz=rate, duration=duration, log=log,
               experiment=DecayTest(impulse=0.15, t_tap=1.0), realtime=realtime)
     s = dict(res.summary)
     s.update(stop_reason=res.stop_reason, steal_ms=steal_ms(s0, steal()),
-             load=[round(load0, 2), round(os.getloadavg()[0], 2)],
-             policy=res.realtime["loop"].get("policy"))
+             load=[round(load0, 2), round(os.getloadavg()[0], 2)], law=law,
+             policy=res.realtime["loop"].get("policy"), causes=attribute_misses(log))
     return s
 
 
@@ -110,55 +116,82 @@ import ctypes, gc, json, os, sys, time
 rate, duration, cpu = float(sys.argv[1]), float(sys.argv[2]), int(sys.argv[3])
 libc = ctypes.CDLL(None)
 libc.prctl(29, 1, 0, 0, 0)
-os.sched_setaffinity(0, {cpu})
+if cpu >= 0:  # pinned and memory-locked like the fsms loop; else neither
+    os.sched_setaffinity(0, {cpu})
+    libc.mlockall(3)
 try:
     os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(80))
     policy = "SCHED_FIFO"
 except OSError:
     policy = "SCHED_OTHER"
-libc.mlockall(3)
 gc.disable()
 T = int(1e9 / rate)
-spin = min(150_000, T // 4)
+spin = min(200_000, T // 4)
 n = int(duration * rate)
 mono = time.monotonic_ns
+late = [0] * n
 t0 = mono() + T
-late, missed = [], 0
-k = 0
-while k < n:
+for k in range(n):
     d = t0 + k * T
     rem = d - mono()
     if rem > spin:
         time.sleep((rem - spin) * 1e-9)
     while mono() < d:
         pass
-    lt = mono() - d
-    if lt > 5 * T:  # the same skip rule as the loop
-        skip = lt // T
-        missed += skip
-        t0 += skip * T
-    late.append(lt)
-    k += 1
+    late[k] = mono() - d
 late.sort()
-over = sum(1 for x in late if T < x <= 5 * T)
-print(json.dumps({"policy": policy, "late_p99_us": late[int(0.99 * len(late))] / 1e3,
-                  "late_max_us": late[-1] / 1e3, "missed": missed, "late_cycles": over,
-                  "cycles": len(late)}))
+missed = sum(1 for x in late if x > T)
+print(json.dumps({"policy": policy, "late_p99_us": late[int(0.99 * n)] / 1e3,
+                  "late_max_us": late[-1] / 1e3, "deadlines_missed": missed, "cycles": n,
+                  "fraction": missed / n}))
 """
 
 
-def machine_floor(rate: float, duration: float) -> dict:
+def machine_floor(rate: float, duration: float, pinned: bool) -> dict:
     """What this machine does to a bare SCHED_FIFO sleep/spin loop with no work (no I/O,
-    no Python beyond the timing), pinned like the fsms loop: the floor under any loop."""
-    cpu = max(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else 0
+    no plant, no log): sleep until 0.2 ms (at most a quarter period) before each deadline,
+    then spin; a deadline is missed when its cycle starts more than one period late.
+    ``pinned``: pinned to the fsms loop's CPU and memory-locked like it; else neither."""
+    cpu = max(os.sched_getaffinity(0)) if pinned and hasattr(os, "sched_getaffinity") else -1
     s0 = steal()
     r = subprocess.run([sys.executable, "-c", _FLOOR, str(rate), str(duration), str(cpu)],
                        capture_output=True, text=True, timeout=duration * 3 + 60)
     d = json.loads(r.stdout)
-    d["steal_ms"] = steal_ms(s0, steal())
-    d["deadlines_missed"] = d["missed"] + d["late_cycles"]
-    d["fraction"] = d["deadlines_missed"] / (d["cycles"] + d["missed"])
+    d.update(steal_ms=steal_ms(s0, steal()), pinned=pinned, rate_hz=rate)
     return d
+
+
+#: acceptance of the real-time loop: deadlines missed <= 1.5 x the better floor + this
+SLACK = {1000.0: 0.0005, 5000.0: 0.002}
+
+
+def attribute_misses(path) -> dict[str, int]:
+    """Why each deadline of a run log was missed, from its per-cycle records: skipped after
+    a stall before the cycle (the loop was off the CPU when it was due), or an overrun
+    whose cycle waited for the virtual plant (stale sample), lost the CPU in the middle
+    (``compute`` - ``compute_cpu`` is most of it), started late after an earlier stall, or
+    computed for too long."""
+    from fsms.realtime import read_log
+
+    log = read_log(path)
+    T = 1.0 / log.fs
+    late, comp, cpu = (np.asarray(log[k]) for k in ("lateness", "compute", "compute_cpu"))
+    over, skipped = np.asarray(log["overrun"]) > 0, np.asarray(log["missed"])
+    stale = np.asarray(log["stale"]) > 0 if "stale" in log.samples else np.zeros_like(over)
+    off = comp - cpu
+    out = {"stall before the cycle (deadlines skipped)": int(skipped.sum()),
+           "waited for the virtual plant": 0, "CPU taken during the cycle": 0,
+           "started late after a stall": 0, "long computation": 0}
+    for i in np.flatnonzero(over):
+        if stale[i]:
+            out["waited for the virtual plant"] += 1
+        elif off[i] >= 0.5 * comp[i]:
+            out["CPU taken during the cycle"] += 1
+        elif late[i] > 0.5 * T:
+            out["started late after a stall"] += 1
+        else:
+            out["long computation"] += 1
+    return out
 
 
 # ---------------------------------------------------------------- 2. decay
@@ -369,107 +402,151 @@ def report(data: dict) -> str:
     if data.get("refused_off"):
         L += ["", f"*fsms, realtime off* (the fallback without SCHED_FIFO or pinning) at "
               f"1 kHz was refused by the dry run: {data['refused_off']}."]
-    fl = data.get("floor")
-    if fl:
-        L += ["", f"*Machine floor*, measured in the same run: a bare {fl['policy']} sleep/spin "
-              "loop with no work at all (no I/O, no plant, no log), pinned and locked like "
-              f"the fsms loop, 1 kHz for {data['duration']:g} s: lateness p99 "
-              f"{fl['late_p99_us']:.1f} µs, max {fl['late_max_us']:.0f} µs; "
-              f"{fl['deadlines_missed']} deadlines missed ({100 * fl['fraction']:.3f} %; "
-              f"steal cpu0 / cpu1 {fl['steal_ms'].get('cpu0', 0):.0f} / "
-              f"{fl['steal_ms'].get('cpu1', 0):.0f} ms): what the VM does to a loop that "
-              "does nothing, a minute apart from the fsms runs (stalls of 1-250 ms come and "
-              "go with the host's load, so single minutes differ by 10x)."]
     L += ["", "Jitter is |period - T| of consecutive cycle starts; an overrun is a cycle that "
-          "ended after the next deadline (after a stall the loop catches up, so one stall of "
-          "L ms costs about L/T overruns); *stale* counts virtual-rig samples served "
-          "extrapolated because the plant process was late.", "",
-          "### 2. Closed-loop decay of the 2 Hz mode (Figs. 8-9), 1 kHz", "",
-          "zeta of tip_displacement after the tap, by `fsms.identify.damping_from_decay` "
-          "(NLS, what `fsms damping LOG --signal tip_displacement` computes) and by a quick "
-          "log-decrement, for the "
-          "real-time run and for the same controller offline (the loop's timing, in "
-          "process); *fsms control* is `fsms control --law coupling --gain 1` (its open-loop "
-          "run for *off*; an ideal 5 mN s tap: linear regime, as the loop's 0.15 N s "
-          "half-sine tap of 8 ms is); the ratios are real-time NLS over each.", "",
-          "| controller | f [Hz] | zeta real-time NLS (log-dec) | zeta offline NLS "
-          "(log-dec) | zeta fsms control | zeta linear theory | real-time / offline | "
-          "real-time / fsms control |",
-          "|---|---|---|---|---|---|---|---|"]
+          "ended after the next deadline; a cycle that starts more than a period late skips "
+          "the deadlines it missed (counted: *skipped*), so one stall of L ms costs about "
+          "L/T deadlines, as it does a loop that does nothing; *stale* counts virtual-rig "
+          "samples served extrapolated because the plant process was late."]
+    floors = data.get("floors", {})
+    if floors:
+        L += ["", "### Against the machine's floor", "",
+              "Each fsms run follows, in the same run of this script, two bare SCHED_FIFO "
+              "sleep/spin loops that do nothing (sleep until 0.2 ms - at most a quarter "
+              "period - before the deadline, then spin; a deadline is missed when its cycle "
+              "starts more than a period late), one pinned to the loop's CPU and "
+              "memory-locked like the fsms loop, one neither: what the VM does to a loop "
+              "with no work.  Acceptance: fsms misses <= 1.5 x the better floor + 0.05 % "
+              "(1 kHz) / + 0.2 % (5 kHz).", "",
+              "| fsms run | floor pinned | floor unpinned | fsms | fsms / better floor | "
+              "limit | met | where fsms's misses came from |",
+              "|---|---|---|---|---|---|---|---|"]
+        for name, s in data["timing"]:
+            fl = floors.get(str(s["rate_hz"]))
+            if not fl or "realtime off" in name or "peer" in name:
+                continue
+            best = min(f["fraction"] for f in fl)
+            frac = s["overrun_fraction"]
+            slack = SLACK.get(s["rate_hz"])
+            limit = f"{100 * (1.5 * best + slack):.3f} %" if slack is not None else "–"
+            met = "–" if slack is None else ("yes" if frac <= 1.5 * best + slack else "no")
+            ratio = f"{frac / best:.2f}" if best > 0 else "– (floor 0)"
+            causes = ", ".join(f"{k} {v}" for k, v in s.get("causes", {}).items() if v)
+            L.append(f"| {name} {s['rate_hz']:g} Hz ({s.get('law', 'strain')}) | "
+                     f"{100 * fl[0]['fraction']:.3f} % | {100 * fl[1]['fraction']:.3f} % | "
+                     f"{100 * frac:.3f} % | {ratio} | {limit} | {met} | {causes or '–'} |")
+    if "decay" in data:
+        L += ["",
+              "### 2. Closed-loop decay of the 2 Hz mode (Figs. 8-9), 1 kHz", "",
+              "zeta of tip_displacement after the tap, by `fsms.identify.damping_from_decay` "
+              "(NLS, what `fsms damping LOG --signal tip_displacement` computes) and by a quick "
+              "log-decrement, for the "
+              "real-time run and for the same controller offline (the loop's timing, in "
+              "process); *fsms control* is `fsms control --law coupling --gain 1` (its open-loop "
+              "run for *off*; an ideal 5 mN s tap: linear regime, as the loop's 0.15 N s "
+              "half-sine tap of 8 ms is); the ratios are real-time NLS over each.", "",
+              "| controller | f [Hz] | zeta real-time NLS (log-dec) | zeta offline NLS "
+              "(log-dec) | zeta fsms control | zeta linear theory | real-time / offline | "
+              "real-time / fsms control |",
+              "|---|---|---|---|---|---|---|---|"]
 
-    def num(v):
-        return v if isinstance(v, str) else f"{v:.4f}"
+        def num(v):
+            return v if isinstance(v, str) else f"{v:.4f}"
 
-    for r in data["decay"]:
-        lin = "–" if r["zeta_linear"] is None else f"{r['zeta_linear']:.4f}"
-        a, b = r["zeta_rt_nls"], r.get("zeta_offline_nls", r["zeta_offline"])
-        c = r.get("zeta_fsms_control", "–")
+        for r in data["decay"]:
+            lin = "–" if r["zeta_linear"] is None else f"{r['zeta_linear']:.4f}"
+            a, b = r["zeta_rt_nls"], r.get("zeta_offline_nls", r["zeta_offline"])
+            c = r.get("zeta_fsms_control", "–")
 
-        def ratio(x, y):
-            return f"{x / y:.3f}" if not isinstance(x, str) and not isinstance(y, str) else "–"
+            def ratio(x, y):
+                return f"{x / y:.3f}" if not isinstance(x, str) and not isinstance(y, str) else "–"
 
-        L.append(f"| {r['controller']} | {r['f_hz']:.4f} | {num(a)} ({r['zeta_rt']:.4f}) | "
-                 f"{num(b)} ({r['zeta_offline']:.4f}) | {num(c)} | {lin} | {ratio(a, b)} | "
-                 f"{ratio(a, c)} |")
-    L += ["", "### 3. SIGKILL during a 12 s run, 10 s after it started", "",
-          "*seconds logged* is the measured time (`t_read`) of the last sample in the file.",
-          "", "| process killed | samples in the log | deadlines skipped | seconds logged | "
-          "stop reason | CLI exit |", "|---|---|---|---|---|---|"]
-    for r in data["sigkill"]:
-        L.append(f"| {r['victim']} | {r['samples']} | {r.get('missed', 0)} | "
-                 f"{r['seconds_logged']:.3f} | {r['stop_reason']} | {r['exit_code']} |")
-    n = data["identify"]
-    L += ["", "### 4. Identification from a 60 s random-noise run", "",
-          f"`fsms identify LOG --input Va --output gauge --n-poles 4 --n-zeros 3 --fmax 50`: "
-          f"modes {', '.join(f'{f:.4f}' for f in n['identified_hz'])} Hz (zeta "
-          f"{', '.join(f'{z:.4f}' for z in n['identified_zeta'])}); the rig's linear modes "
-          f"{', '.join(f'{f:.4f}' for f in n['rig_hz'])} Hz; relative errors "
-          f"{', '.join(f'{100 * e:.2f} %' for e in n['rel_error'] if e is not None)}; "
-          f"simulation fit {n['fit_percent']:.1f} %.", ""]
+            L.append(f"| {r['controller']} | {r['f_hz']:.4f} | {num(a)} ({r['zeta_rt']:.4f}) | "
+                     f"{num(b)} ({r['zeta_offline']:.4f}) | {num(c)} | {lin} | {ratio(a, b)} | "
+                     f"{ratio(a, c)} |")
+    if "sigkill" in data:
+        L += ["", "### 3. SIGKILL during a 12 s run, 10 s after it started", "",
+              "*seconds logged* is the measured time (`t_read`) of the last sample in the file.",
+              "", "| process killed | samples in the log | deadlines skipped | seconds logged | "
+              "stop reason | CLI exit |", "|---|---|---|---|---|---|"]
+        for r in data["sigkill"]:
+            L.append(f"| {r['victim']} | {r['samples']} | {r.get('missed', 0)} | "
+                     f"{r['seconds_logged']:.3f} | {r['stop_reason']} | {r['exit_code']} |")
+    if "identify" in data:
+        n = data["identify"]
+        L += ["", "### 4. Identification from a 60 s random-noise run", "",
+              f"`fsms identify LOG --input Va --output gauge --n-poles 4 --n-zeros 3 --fmax 50`: "
+              f"modes {', '.join(f'{f:.4f}' for f in n['identified_hz'])} Hz (zeta "
+              f"{', '.join(f'{z:.4f}' for z in n['identified_zeta'])}); the rig's linear modes "
+              f"{', '.join(f'{f:.4f}' for f in n['rig_hz'])} Hz; relative errors "
+              f"{', '.join(f'{100 * e:.2f} %' for e in n['rel_error'] if e is not None)}; "
+              f"simulation fit {n['fit_percent']:.1f} %.", ""]
     return "\n".join(L)
+
+
+SECTIONS = ("timing", "decay", "kill", "identify")
 
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--duration", type=float, default=60.0)
     ap.add_argument("--rates", default="1000,2000,5000")
-    ap.add_argument("--out", default=str(ROOT / "docs" / "bench-realtime.md"))
+    ap.add_argument("--sections", default=",".join(SECTIONS),
+                    help="comma-separated subset of " + ", ".join(SECTIONS) + "; a subset "
+                    "prints its report (and --json) instead of rewriting docs/bench-realtime.md")
+    ap.add_argument("--out", default=None)
     ap.add_argument("--json", default=None)
     args = ap.parse_args()
     rates = [float(r) for r in args.rates.split(",")]
+    sections = [x.strip() for x in args.sections.split(",") if x.strip()]
+    bad = [x for x in sections if x not in SECTIONS]
+    if bad:
+        ap.error(f"unknown section(s) {', '.join(bad)}; expected {', '.join(SECTIONS)}")
+    out = args.out or (str(ROOT / "docs" / "bench-realtime.md")
+                       if set(sections) == set(SECTIONS) else None)
     tmp = Path(tempfile.mkdtemp(prefix="fsms-bench-rt-"))
     data = {"host": platform.node() or "?", "cpus": os.cpu_count(),
             "date": time.strftime("%Y-%m-%d %H:%M"), "duration": args.duration,
-            "load_start": round(os.getloadavg()[0], 2), "timing": []}
-    for rate in rates:
-        s = timing_run(rate, args.duration, tmp)
-        data["timing"].append(("fsms", s))
-        print(f"fsms {rate:g} Hz: p99 {s['jitter_p99_us']:.1f} µs, deadlines missed "
-              f"{s['deadlines_missed']} ({100 * s['overrun_fraction']:.3f} %), stop "
-              f"{s['stop_reason']}", flush=True)
-    data["floor"] = machine_floor(1000.0, args.duration)
-    print(f"machine floor 1 kHz: {data['floor']}", flush=True)
-    try:
-        s = timing_run(1000.0, args.duration, tmp, realtime="off")
-        data["timing"].append(("fsms, realtime off", s))
-        print(f"fsms realtime off: p99 {s['jitter_p99_us']:.1f} µs", flush=True)
-    except ValueError as exc:  # the dry run refused the rate: that is the result
-        data["refused_off"] = str(exc)
-        print(f"fsms realtime off: refused: {exc}", flush=True)
-    work = float(np.median([t[1]["compute_p50_us"] for t in data["timing"][:1]])) * 1e-6
-    s = naive_peer(1000.0, args.duration, work)
-    data["timing"].append(("peer: time.sleep loop", s))
-    print(f"peer: p99 {s['jitter_p99_us']:.1f} µs", flush=True)
-    data["decay"] = decay_runs(1000.0, tmp)
-    for r in data["decay"]:
-        print(r, flush=True)
-    data["sigkill"] = [sigkill_run(tmp, "fsms-rt-loop"), sigkill_run(tmp, "fsms-rt-log")]
-    for r in data["sigkill"]:
-        print({k: v for k, v in r.items() if k != "cli_json"}, flush=True)
-    data["identify"] = noise_identify(tmp)
-    print(data["identify"], flush=True)
+            "load_start": round(os.getloadavg()[0], 2), "timing": [], "floors": {}}
+    if "timing" in sections:
+        for rate in rates:
+            # the floors right before the run they are compared with
+            fl = [machine_floor(rate, args.duration, pinned=True),
+                  machine_floor(rate, args.duration, pinned=False)]
+            data["floors"][str(rate)] = fl
+            law = "coupling" if rate == 1000.0 else "strain"
+            s = timing_run(rate, args.duration, tmp, law=law)
+            data["timing"].append(("fsms", s))
+            print(f"{rate:g} Hz: floor pinned {100 * fl[0]['fraction']:.3f} %, unpinned "
+                  f"{100 * fl[1]['fraction']:.3f} %; fsms ({law}) p99 "
+                  f"{s['jitter_p99_us']:.1f} µs, deadlines missed {s['deadlines_missed']} "
+                  f"({100 * s['overrun_fraction']:.3f} %), {s['causes']}, stop "
+                  f"{s['stop_reason']}", flush=True)
+        if 1000.0 in rates:
+            try:
+                s = timing_run(1000.0, args.duration, tmp, realtime="off")
+                data["timing"].append(("fsms, realtime off", s))
+                print(f"fsms realtime off: p99 {s['jitter_p99_us']:.1f} µs", flush=True)
+            except ValueError as exc:  # the dry run refused the rate: that is the result
+                data["refused_off"] = str(exc)
+                print(f"fsms realtime off: refused: {exc}", flush=True)
+            work = data["timing"][0][1]["compute_p50_us"] * 1e-6
+            s = naive_peer(1000.0, args.duration, work)
+            data["timing"].append(("peer: time.sleep loop", s))
+            print(f"peer: p99 {s['jitter_p99_us']:.1f} µs", flush=True)
+    if "decay" in sections:
+        data["decay"] = decay_runs(1000.0, tmp)
+        for r in data["decay"]:
+            print(r, flush=True)
+    if "kill" in sections:
+        data["sigkill"] = [sigkill_run(tmp, "fsms-rt-loop"), sigkill_run(tmp, "fsms-rt-log")]
+        for r in data["sigkill"]:
+            print({k: v for k, v in r.items() if k != "cli_json"}, flush=True)
+    if "identify" in sections:
+        data["identify"] = noise_identify(tmp)
+        print(data["identify"], flush=True)
     text = report(data)
-    Path(args.out).write_text(text + "\n")
+    if out:
+        Path(out).write_text(text + "\n")
     if args.json:
         Path(args.json).write_text(json.dumps(data, indent=1, default=str))
     print(text)

@@ -165,6 +165,43 @@ class _Blocking(Controller):
         return {"Va": 0.1}
 
 
+class _Stalling(Controller):
+    """Sleeps 8 ms in the cycle at 0.5 s (off the CPU) and busy-waits 8 ms at 1.0 s."""
+
+    def update(self, t, y):
+        if abs(t - 0.5) < 1e-9:
+            time.sleep(0.008)
+        elif abs(t - 1.0) < 1e-9:
+            end = time.perf_counter() + 0.008
+            while time.perf_counter() < end:
+                pass
+        return {"Va": 0.1}
+
+
+def test_a_stall_skips_the_deadlines_it_missed_and_shows_where_the_time_went(tmp_path):
+    """After an 8 ms cycle the loop skips the ~7 deadlines it missed instead of running 7
+    cycles back to back; compute_cpu tells a cycle that lost the CPU (sleep) from one that
+    used it (busy wait)."""
+    res = _run(tmp_path, controller=_Stalling(1 / RATE), duration=1.5)
+    assert res.stop_reason == "completed"
+    log = read_log(tmp_path / "run.h5")
+    for t_stall, busy in ((0.5, False), (1.0, True)):
+        k = int(np.argmin(np.abs(log.t - t_stall)))
+        comp, cpu = log["compute"][k], log["compute_cpu"][k]
+        assert comp >= 0.008 and log["overrun"][k] == 1.0
+        if busy:
+            assert cpu >= 0.007
+        else:
+            assert comp - cpu >= 0.007
+        # the next cycle starts ~7 periods late and skips them (catching up would be ~7
+        # overruns in a row; a stall of the machine may add one or two)
+        assert log["missed"][k + 1] >= 6
+        assert np.sum(log["overrun"][k + 1:k + 10]) <= 3
+    ok = (log["compute"] < 0.004) & (log["compute"] > 0)
+    assert np.all(log["compute_cpu"][ok] <= log["compute"][ok] + 20e-6)  # CPU <= wall
+    assert np.all(log["compute_cpu"] >= 0)
+
+
 def test_controller_crash_stops_with_outputs_at_zero(tmp_path):
     res = _run(tmp_path, controller=_Crashing(1 / RATE))
     assert res.stop_reason == "controller error: RuntimeError: boom"

@@ -99,9 +99,11 @@ _FIXED = (
     Signal("lateness", "s", "duration", "start of the cycle minus its deadline"),
     Signal("compute", "s", "duration", "read + estimate + control + write time of the "
            "cycle"),
+    Signal("compute_cpu", "s", "duration", "CPU time the loop process used in the cycle "
+           "(compute minus this: time the CPU was taken from the loop)"),
     Signal("overrun", "-", "flag", "1 when the cycle ended after the next deadline"),
     Signal("missed", "-", "counts", "deadlines skipped just before this cycle (after a "
-           "stall longer than max_catchup periods)"),
+           "stall longer than max_catchup periods, default 1)"),
     Signal("state", "-", "state", "0 running, 1 ramping the outputs to zero, 2 stopped "
            "(outputs 0)"),
     Signal("stale", "-", "flag", "1 when the virtual rig served an extrapolated sample "

@@ -2,11 +2,18 @@
 
 Per cycle: read -> condition (estimates) -> safety -> controller/experiment -> write ->
 ring.  Timing.  Cycle k is due at ``t0 + k T`` on ``CLOCK_MONOTONIC``.  The loop sleeps
-until ``spin`` µs before the deadline and spins for the rest (hybrid sleep/spin); it never
-skips a cycle — a late cycle runs at once and the loop catches up — so sample k always has
-the nominal time ``t = k T`` (``t_read`` is the measured one).  Per cycle it records the
-period (start-to-start), lateness (start - deadline), computation time (start to the end
-of the write) and whether it overran (finished after the next deadline).
+until ``spin`` µs before the deadline and spins for the rest (hybrid sleep/spin).  A cycle
+that starts more than ``max_catchup`` periods late (default 1: the machine took the CPU
+for longer than a period) skips the deadlines it missed and the grid moves on, instead of
+running the missed cycles back to back to catch up: catching up would read the same
+instant several times, feed the controller samples a period apart that are not, and turn
+one stall of L into about L / (T - compute) overruns instead of L / T.  Sample k keeps the
+nominal time ``t = k T``; ``t_read`` (measured) runs ahead of it by the skipped deadlines
+(the ``missed`` column).  Per cycle it records the period (start-to-start), lateness
+(start - deadline), computation time (start to the end of the write) and the CPU time the
+process used in it (``compute_cpu``: compute minus this is time the CPU was taken from the
+loop, by the hypervisor or an interrupt, the evidence of a stall), and whether it overran
+(finished after the next deadline).
 
 Before any output is driven the loop runs a dry run (``preflight`` s, outputs held at
 zero) at the requested rate; when the machine cannot hold the rate (cycle time above 80 %
@@ -187,8 +194,12 @@ class Cycle:
         self.T_ns = 1e9 / rate
         # spin the last 150 µs before a deadline (400 without SCHED_FIFO), at most a quarter
         # (half) period: a loop that never sleeps starves the kernel's work on its CPU
+        # (a tenth of the period when the virtual plant shares the loop's CPU: it can only
+        # integrate while the loop does not run)
+        shared = getattr(daq, "shares_loop_cpu", False)
         self.spin_us = spec.spin_us if spec.spin_us is not None else (
-            min(150.0, 0.25e6 * self.T) if fifo else min(400.0, 0.5e6 * self.T))
+            min(150.0, (0.1e6 if shared else 0.25e6) * self.T) if fifo
+            else min(400.0, 0.5e6 * self.T))
         self.spin_ns = int(min(self.spin_us * 1e3, self.T_ns))
         self.est = Estimator(spec.rig.sensors, rate, spec.tip_ratio,
                              counts_per_rev=getattr(daq, "cpr", 0))
@@ -333,6 +344,7 @@ class Cycle:
         ctrl, exp, est, safety = spec.controller, spec.experiment, self.est, self.safety
         begin_stop = self.begin_stop
         mono = time.monotonic_ns
+        cpu_ns = time.thread_time_ns
         delay_n, delay_line = self.delay_n, self.delay_line
 
         ctrl.reset()
@@ -351,9 +363,9 @@ class Cycle:
         inputs = daq.inputs
         i_in = [ix[c] for c in inputs]
         i_est = [ix[c] for c in est.names]
-        i_t, i_tr, i_per, i_late, i_comp, i_ov, i_miss, i_state = (
-            ix["t"], ix["t_read"], ix["period"], ix["lateness"], ix["compute"], ix["overrun"],
-            ix["missed"], ix["state"])
+        i_t, i_tr, i_per, i_late, i_comp, i_cpu, i_ov, i_miss, i_state = (
+            ix["t"], ix["t_read"], ix["period"], ix["lateness"], ix["compute"],
+            ix["compute_cpu"], ix["overrun"], ix["missed"], ix["state"])
         i_uc, i_ex, i_va, i_on, i_tap = (ix["u_ctrl"], ix["excitation"], ix["Va"],
                                          ix["controller_on"], ix["tap"])
         u_out = 0.0
@@ -375,6 +387,7 @@ class Cycle:
         while True:
             wait_until(deadline, spin_ns)
             now = mono()
+            cpu0 = cpu_ns()
             t = (now - epoch) * 1e-9
             tn = kr * T
             tr = (now - start_ns) * 1e-9  # measured run time: the stop ramp runs on it
@@ -459,6 +472,7 @@ class Cycle:
                 self.reason = self.reason or f"DAQ error: {exc}"
                 break
             end = mono()
+            row[i_cpu] = (cpu_ns() - cpu0) * 1e-9
             overrun = end > nxt
             row[i_t] = tn
             row[i_tr] = tr

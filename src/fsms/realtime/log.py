@@ -57,7 +57,8 @@ VERSION = 2
 # ---------------------------------------------------------------- schema
 
 #: bookkeeping written before the inputs, and the loop's estimates and commands after them
-TIMING = ("t", "t_read", "period", "lateness", "compute", "overrun", "missed", "state")
+TIMING = ("t", "t_read", "period", "lateness", "compute", "compute_cpu", "overrun", "missed",
+          "state")
 ESTIMATES = ("q_r1", "qd_r1", "strain", "tip_displacement")
 COMMANDS = ("u_ctrl", "excitation", "Va", "controller_on", "tap")
 
@@ -337,6 +338,7 @@ def logger_main(path: str, ring: SampleRing, meta: Mapping[str, Mapping], fs: fl
             if k in cols}
     cursor = 0
     lost = 0
+    buf: list[np.ndarray] = []  # rows read from the ring since the last flush
     last_flush = time.monotonic()
     finish = None
     try:
@@ -360,11 +362,17 @@ def logger_main(path: str, ring: SampleRing, meta: Mapping[str, Mapping], fs: fl
                 rows, cursor, l = _drain_to_stop(ring, cursor, rows, l, cols, w)
             lost += l
             if len(rows):
-                w.append(rows)
+                buf.append(rows)
                 for k, v in keep.items():
                     v.append(rows[:, cols[k]].copy())
             now = time.monotonic()
             if finish is not None or now - last_flush >= flush_interval:
+                # the rows go to the file once per flush, not per read of the ring: half
+                # the HDF5 calls, and this process's CPU is time the other CPU of a small
+                # VM is busy while the loop runs (docs/decisions.md RT22-4)
+                if buf:
+                    w.append(buf[0] if len(buf) == 1 else np.concatenate(buf))
+                    buf = []
                 w.flush()
                 last_flush = now
             if finish is not None:
@@ -387,6 +395,8 @@ def logger_main(path: str, ring: SampleRing, meta: Mapping[str, Mapping], fs: fl
             pass
     except BaseException as exc:  # keep what we have
         try:
+            if buf:
+                w.append(np.concatenate(buf))
             w.flush()
             w.fh.attrs["stop_reason"] = f"logger error: {type(exc).__name__}: {exc}"
             w.fh.close()

@@ -78,7 +78,7 @@ class RealtimeSettings:
     spin_us: float | None = None  # spin before each deadline; default min(150 µs, T/4)
                                   # with SCHED_FIFO, min(400 µs, T/2) without
     lock_memory: bool = True
-    max_catchup: int = 5         # a cycle starting later than this many periods skips the
+    max_catchup: int = 1         # a cycle starting later than this many periods skips the
                                  # deadlines it missed instead of catching up on them
 
     def __post_init__(self):
@@ -100,6 +100,8 @@ class RealtimeSettings:
             cpu = self.loop_cpu if self.loop_cpu is not None else (cpus[-1] if cpus else None)
             prio = self.priority
         else:
+            # the first CPU, away from the loop's: sharing the loop's CPU (plant_cpu = the
+            # loop's) was measured and rejected, docs/decisions.md RT22-2
             cpu = self.plant_cpu if self.plant_cpu is not None else (cpus[0] if cpus else None)
             prio = self.plant_priority
         return {"mode": self.mode, "priority": prio, "cpu": cpu, "n_cpus": len(cpus),

@@ -246,7 +246,11 @@ def run(*, backend: str = "virtual", rig: Any = "unitau", controller=None,
         raise
     try:
         try:
-            daq.prepare(rt=rt.for_process("plant")) if backend == "virtual" else daq.prepare()
+            if backend == "virtual":
+                daq.prepare(rt=rt.for_process("plant"),
+                            loop_cpu=loop_rt.get("cpu") if loop_rt else None)
+            else:
+                daq.prepare()
         except DAQConfigError:
             raise
         names, meta = signal_meta(daq.inputs, daq.units, macro=experiment.moves_macro)

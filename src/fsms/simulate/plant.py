@@ -118,6 +118,10 @@ def _model_key(params) -> Any:
         return id(params), params
 
 
+# the force schedule without a tap in progress (empty; the kernels only read it)
+_NO_FORCE = (np.zeros(0), np.zeros(0))
+
+
 class VirtualPlant:
     """The rig ``params`` simulated: model + servo + sensor chain (see module docstring).
 
@@ -239,6 +243,8 @@ class VirtualPlant:
         the taps in progress) as the kernels take it: breakpoints ``tb`` and the force
         ``fv[i]`` on [tb[i], tb[i+1]) (zero before tb[0] and after the last)."""
         pulses = self.pulses if pulses is None else list(pulses)
+        if not pulses:  # the common case, once per step of the virtual rig: no arrays to build
+            return _NO_FORCE
         cuts = sorted({t0 + tau * j / self._SEG for t0, tau, _ in pulses
                        for j in range(self._SEG + 1)})
         fv = [self._force(0.5 * (a + b), pulses) for a, b in zip(cuts[:-1], cuts[1:])]

@@ -216,6 +216,25 @@ class _MacroAxis:
         cf[o + 6] = 0.0  # the angle itself does not enter the equations (rotating frame)
 
 
+def _poller(conns):
+    """``ready(timeout) -> [connections with data]`` for a fixed set of connections: one
+    ``select.poll`` object kept for the whole run (``multiprocessing.connection.wait``
+    builds a selector on every call, a large part of the plant's time per message)."""
+    import select
+
+    if not hasattr(select, "poll"):  # pragma: no cover - Windows pipes are not pollable
+        return lambda timeout: wait(conns, timeout=timeout)
+    poll = select.poll()
+    by_fd = {}
+    for c in conns:
+        by_fd[c.fileno()] = c
+        poll.register(c.fileno(), select.POLLIN)
+
+    def ready(timeout: float):
+        return [by_fd[fd] for fd, _ in poll.poll(timeout * 1e3)]
+    return ready
+
+
 def _serve(plant: VirtualPlant, loop_conn, sup_conn, mailbox, opts: dict,
            rt: dict | None, parent_ends=(), parent_pid: int | None = None) -> None:
     """Main of the plant process."""
@@ -295,26 +314,37 @@ def _serve(plant: VirtualPlant, loop_conn, sup_conn, mailbox, opts: dict,
                 return out
         return hist[-1][1]
 
+    # slots _MB_T .. _MB_U of the mailbox, filled here and copied in one assignment; the
+    # sensor noise drawn a block at a time (the same stream as three draws per sample)
+    pub = np.zeros(_MB_U + 1 - _MB_T)
+    noise = np.zeros((0, 3))
+    n_used = 0
+
     def publish(ident: int, ts: float) -> None:
+        nonlocal noise, n_used
         y = value_at(ts)
+        if n_used == len(noise):
+            noise, n_used = rng.normal(0.0, 1.0, (512, 3)) * sd, 0
+        pub[0] = ts
+        pub[_MB_Y - _MB_T:_MB_NOISE - _MB_T] = y[:6]  # values, then their derivatives
+        pub[_MB_NOISE - _MB_T:_MB_STRAIN - _MB_T] = noise[n_used]
+        n_used += 1
+        pub[_MB_STRAIN - _MB_T] = y[6]
+        pub[_MB_PT - _MB_T] = plant.t
+        pub[_MB_U - _MB_T] = u
         mb[_MB_ID] = -2  # being written (the client never takes a half-written sample)
-        mb[_MB_T] = ts
-        mb[_MB_Y:_MB_Y + 3] = y[:3]
-        mb[_MB_YD:_MB_YD + 3] = y[3:6]
-        mb[_MB_NOISE:_MB_NOISE + 3] = rng.normal(0.0, 1.0, 3) * sd
-        mb[_MB_STRAIN] = y[6]
-        mb[_MB_PT] = plant.t
-        mb[_MB_U] = u
+        mb[_MB_T:_MB_U + 1] = pub
         tr = plant.x
         mb[_MB_TRUTH] = tr[0]
         mb[_MB_TRUTH + 1] = tr[plant.n]
         mb[_MB_ID] = ident  # last: the client waits for it
 
     conns = [c for c in (loop_conn, sup_conn) if c is not None]
+    ready_conns = _poller(conns)
     running = True
     try:
         while running:
-            ready = wait(conns, timeout=0.02)
+            ready = ready_conns(0.02)
             if parent_pid is not None and os.getppid() != parent_pid:
                 break  # the supervisor is gone
             if not ready:
@@ -329,6 +359,7 @@ def _serve(plant: VirtualPlant, loop_conn, sup_conn, mailbox, opts: dict,
                     msg = c.recv_bytes()
                 except (EOFError, OSError):
                     conns.remove(c)
+                    ready_conns = _poller(conns)
                     if c is sup_conn or not conns:
                         running = False
                     continue
@@ -438,11 +469,15 @@ class VirtualDAQ(DAQ):
         self._macro = False
         self._proc = None
         self._mailbox = None
+        #: the plant process runs on the loop's CPU (set by :meth:`prepare`)
+        self.shares_loop_cpu = False
 
     # -- supervisor side -----------------------------------------------------------
-    def prepare(self, rt: dict | None = None) -> None:
+    def prepare(self, rt: dict | None = None, *, loop_cpu: int | None = None) -> None:
         if self._proc is not None:
             return
+        self.shares_loop_cpu = bool(rt) and rt.get("cpu") is not None \
+            and rt.get("cpu") == loop_cpu
         try:
             self._plant = VirtualPlant(self.rig, substep_hz=float(self.options["substep_hz"]),
                                        tap_duration=float(self.options["tap_duration"]),
@@ -592,15 +627,18 @@ class VirtualDAQ(DAQ):
         self._run_t0 = float(t0)
 
     def _wait(self, ident: int) -> np.ndarray:
-        """The mailbox once it holds sample ``ident``: spin briefly, then sleep in 20 µs
-        steps (the plant may share this CPU at a lower priority: spinning would starve
+        """The mailbox once it holds sample ``ident``: spin, then sleep in 20 µs steps
+        (at once when the plant shares this CPU at a lower priority: spinning would starve
         it).  A board answers in bounded time, so when the plant process is late by more
         than ``stale_after`` periods (a hiccup of the simulation, not of the rig) the
         newest complete sample is returned instead and counted as stale; the plant catches
         up with the queued messages, which carry their own times."""
         mb = self._mb
         now = time.monotonic_ns()
-        spin_until = now + 30_000
+        # On its own CPU the loop spins until the sample is due to be served stale: a sleep
+        # of 20 µs often lasts 50-100 µs on a VM.  On the plant's CPU spinning would only
+        # delay the sample it waits for.
+        spin_until = now + (0 if self.shares_loop_cpu else self._stale_ns)
         stale_at = now + self._stale_ns
         limit = now + self._timeout_ns
         while mb[_MB_ID] != ident:

@@ -126,3 +126,23 @@ def test_demo(capsys, tmp_path):
 def test_help_lists_units(capsys):
     code, out, _ = run(capsys, "modes", "--help")
     assert code == 0 and "rad" in out and "Hz" in out
+
+
+def test_paper_sections_runs_a_subset_and_says_what_it_left_out(capsys, tmp_path):
+    out = tmp_path / "rep"
+    s = run_json(capsys, "paper", "--sections", "equations", "--out", str(out), "--json")
+    assert s["sections_done"] == ["equations"]
+    assert "decay" in s["sections_not_run"] and "equations" not in s["sections_not_run"]
+    rows = {r["key"]: r for r in s["paper_vs_fsms"]}
+    eq = [r for r in rows.values() if r["section"] == "equations"]
+    other = [r for r in rows.values() if r["section"] == "decay"]
+    assert eq and all(r["status"] == "computed" for r in eq)
+    assert other and all(r["status"].startswith("not run") for r in other)
+    assert (out / "report.html").exists() and (out / "summary.json").exists()
+
+
+def test_paper_sections_bad_name_is_one_line(capsys, tmp_path):
+    code, _, err = run(capsys, "paper", "--sections", "equations,figs", "--out",
+                       str(tmp_path / "rep"))
+    assert code == 2 and "--sections: unknown section(s) figs" in err
+    assert len(err.strip().splitlines()) == 1 and not (tmp_path / "rep").exists()

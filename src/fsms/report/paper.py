@@ -999,6 +999,7 @@ def paper_report(out_dir: str | Path, progress: Callable[[str, int, int], None] 
     for sec in done:
         summary.update(sec.numbers)
     summary["sections_done"] = [s.key for s in done]
+    summary["sections_not_run"] = [k for k, _ in SECTIONS if k not in summary["sections_done"]]
     summary["figure_structure"] = {k: v for s in done for k, v in s.structure.items()}
     summary["citation"] = {**PAPER_CITATION, "references": list(PAPER_REFERENCES)}
     summary["sections"] = {

@@ -255,6 +255,7 @@ def compare(summary: dict[str, Any]) -> list[dict[str, Any]]:
     paper in ``unit``; ``relative`` divides it by the paper's value.
     """
     done = set(summary.get("sections_done", ()))
+    not_run = set(summary.get("sections_not_run", ()))
     rows = []
     for pn in PAPER_NUMBERS:
         v = _number(lookup(summary, pn.summary))
@@ -265,8 +266,10 @@ def compare(summary: dict[str, Any]) -> list[dict[str, Any]]:
         }
         if v is None:
             row.update(difference=None, relative=None,
-                       status=(f"not yet computed (section {pn.section})"
-                               if pn.section not in done else "not computed"))
+                       status=("not computed" if pn.section in done else
+                               f"not run (section {pn.section}, --sections)"
+                               if pn.section in not_run else
+                               f"not yet computed (section {pn.section})"))
         else:
             d = v - pn.value
             row.update(difference=d, relative=d / pn.value if pn.value else None,

@@ -385,11 +385,12 @@ def report(data: dict) -> str:
          "during each run (from /proc/stat), which is where the long stalls come from.", "",
          f"### 1. Timing, {data['duration']:g} s per run", "",
          "| loop | rate | policy | jitter p50 / p99 / p99.9 / max [µs] | lateness p99 / "
-         "max [µs] | compute p50 / p99 [µs] | deadlines missed (late + skipped) | stale "
+         "max [µs] | compute p50 / p99 [µs] | deadlines missed (overruns + skipped) | stale "
          "| steal cpu0 / cpu1 [ms] | stop |", "|---|---|---|---|---|---|---|---|---|---|"]
     for name, s in data["timing"]:
         st = s.get("steal_ms", {})
-        L.append(f"| {name} | {s['rate_hz']:g} Hz | {s.get('policy', '–')} | "
+        law = f" ({s['law']} law)" if s.get("law") and "peer" not in name else ""
+        L.append(f"| {name}{law} | {s['rate_hz']:g} Hz | {s.get('policy', '–')} | "
                  f"{fmt_us(s['jitter_p50_us'])} / {fmt_us(s['jitter_p99_us'])} / "
                  f"{fmt_us(s['jitter_p999_us'])} / {fmt_us(s['jitter_max_us'])} | "
                  f"{fmt_us(s['lateness_p99_us'])} / {fmt_us(s['lateness_max_us'])} | "

@@ -19,11 +19,10 @@ from ..identify import damping_from_decay
 from ..model.compile import NumericModel
 from ..names import Signals, rate_name
 from ..rig.sensors import gauge_voltage, pot_voltage
-from ..simulate import AccelerationLaw, simulate
-from ..simulate import tip_impulse as impulse_state
 from ..simulate.plant import VirtualPlant
 from ..simulate.result import SimulationResult
 from ..simulate.sampled import Excitation, LinearLaw, run_sampled
+from ..simulate.scenarios import tip_impulse as impulse_state
 from .base import Controller, ZeroController
 from .laws import StateFeedback, locked_modes
 
@@ -106,6 +105,8 @@ def closed_loop(plant: NumericModel, controller: Controller, duration: float, *,
         cmds.append(vals)
         return np.asarray(vals[:nl] + [0.0] * (nl - len(vals)))
 
+    if outs[0] in ("torque", "torque_1", "torque1", "qdd_r1") or outs[0].startswith("qdd"):
+        from ..simulate.engine import AccelerationLaw, simulate  # lazy: continuous laws only
     if outs[0] in ("torque", "torque_1", "torque1"):
         sim = simulate(plant, duration, x0=x0, q0=None if x0 is not None else q0,
                        joints="torque", torque=command, method="rk4", dt=controller.dt,
@@ -174,6 +175,8 @@ def _velocity_loop(plant: NumericModel, controller: Controller, duration: float,
         else:
             cmd = held(int(math.floor(r + tol / dt)))
         return kv * (cmd - x[plant.n: plant.n + nl])
+
+    from ..simulate.engine import AccelerationLaw, simulate  # lazy: as in closed_loop
 
     return simulate(plant, duration, x0=x0, q0=None if x0 is not None else q0,
                     joints="prescribed", prescribed=AccelerationLaw(law, "velocity loop"),

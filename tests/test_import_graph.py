@@ -293,6 +293,24 @@ def test_lazy_reexports_are_listed():
         assert getattr(fsms, name) is not None, name
 
 
+def test_the_sampled_plant_does_not_load_the_engine():
+    """fsms.simulate resolves its names on first use (decision PERF16e): the virtual rig and
+    fsms control's servo loop never load the engine's integrators."""
+    code = ("import sys\n"
+            "from fsms.simulate.plant import VirtualPlant\n"
+            "from fsms.simulate import run_sampled, Signal, BaseMotion\n"
+            "import fsms.control.workflow\n"
+            "assert 'fsms.simulate.engine' not in sys.modules, 'engine'\n"
+            "assert 'fsms.jit.integrate' not in sys.modules, 'integrate'\n"
+            "import fsms.simulate as s\n"
+            "for n in s.__all__:\n"
+            "    assert getattr(s, n) is not None and n in dir(s), n\n"
+            "assert 'fsms.simulate.engine' in sys.modules\n")
+    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                       timeout=300)
+    assert r.returncode == 0, r.stderr[-2000:]
+
+
 def test_subpackages_as_attributes():
     """``import fsms`` then ``fsms.linear.plant`` (as before the top level became lazy)."""
     code = ("import fsms, sys\n"

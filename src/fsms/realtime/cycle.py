@@ -471,8 +471,8 @@ class Cycle:
             except DAQError as exc:
                 self.reason = self.reason or f"DAQ error: {exc}"
                 break
+            row[i_cpu] = (cpu_ns() - cpu0) * 1e-9  # read inside [now, end]: never > compute
             end = mono()
-            row[i_cpu] = (cpu_ns() - cpu0) * 1e-9
             overrun = end > nxt
             row[i_t] = tn
             row[i_tr] = tr
